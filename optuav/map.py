@@ -1,0 +1,524 @@
+"""The threat map: the clipped Voronoi graph of the threats and the target (paper Sec. II.A.1,
+MODEL.md section 1).
+
+Construction
+------------
+The generators are the distinct threat centres and the target ω.  Each generator's Voronoi
+cell, clipped to the rectangular region, is computed directly as the intersection of the
+rectangle with the half-planes ``|x - p| <= |x - q|`` (Sutherland-Hodgman clipping, nearest
+generators first, stopped once no farther generator can cut the cell).  This needs no Qhull,
+so degenerate inputs (no threats, collinear or cocircular generators, duplicates, points on
+the border) have no special cases: every cell is a closed convex polygon.  The polygons'
+vertices, merged within a tolerance of ``1e-9`` times the region's diameter, are the nodes
+V' (Voronoi vertices, points where Voronoi edges meet the border, and the corners); their
+sides are the edges E' (Voronoi edges between two cells, and border segments between
+consecutive border nodes).
+
+Threat rule: a node strictly inside a threat circle (distance < radius) is removed with its
+edges; an edge whose closest point to a threat centre is nearer than the radius is removed.
+The final domain D is the set of surviving vertices of the target's own cell; two vertices
+of D are joined by a *chord* (a straight flight inside the convex cell) unless it cuts a
+threat circle.  Starts given as points snap to the nearest surviving node outside D; a UAV
+whose node cannot reach D is cut off (:class:`~optuav.errors.StartError`).  Nodes that cannot
+reach D are then dropped and the remaining nodes are numbered in lexicographic order of
+their coordinates (x, then y); these are the node ids everywhere else.
+
+The map is exposed as a :class:`networkx.Graph` (node attribute ``pos``) and as NumPy arrays
+for hot code.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Any
+
+import networkx as nx
+import numpy as np
+from scipy import sparse
+
+from .errors import MapError, ScenarioError, StartError
+from .scenario import Scenario
+
+__all__ = ["ThreatMap", "StartSnap", "build_map", "voronoi_cells", "segment_point_distance"]
+
+
+@dataclass(frozen=True)
+class StartSnap:
+    """How one UAV's start became a node: what was given, the node, and how far it moved."""
+
+    uav: int
+    given: tuple[float, float] | int
+    node: int
+    distance: float
+
+    @property
+    def snapped(self) -> bool:
+        return not isinstance(self.given, int)
+
+
+@dataclass
+class ThreatMap:
+    """The flyable graph, the final domain and the UAVs' start nodes.
+
+    Attributes
+    ----------
+    scenario : Scenario
+        The scenario the map was built from.
+    pos : ndarray, shape (V, 2)
+        Node coordinates p(v).
+    edges : ndarray, shape (E, 2)
+        Edges as node id pairs ``u < v``, sorted.
+    adjacency : scipy.sparse.csr_matrix, shape (V, V), bool
+        Symmetric adjacency of the graph (no self-loops; loitering is a motion rule).
+    neighbors : list of ndarray
+        ``neighbors[v]`` is H(v) without v, sorted.
+    final_domain : ndarray, shape (|D|,)
+        Sorted node ids of D.
+    in_domain : ndarray, shape (V,), bool
+        Membership mask of D.
+    chord : ndarray, shape (V, V), bool
+        ``chord[u, v]`` is true for two distinct vertices of D joined by a flyable chord.
+    starts : ndarray, shape (n,)
+        Start node x_i^0 of each UAV.
+    start_snaps : list of StartSnap
+        How each start was obtained (and how far a point start moved).
+    graph : networkx.Graph
+        The same graph, nodes 0..V-1 with attributes ``pos``, ``in_domain``, ``border``;
+        edges with ``length`` and ``kind`` (``"voronoi"`` or ``"border"``).
+    """
+
+    scenario: Scenario
+    pos: np.ndarray
+    edges: np.ndarray
+    edge_kind: list[str]
+    edge_cells: list[tuple[int, ...]]
+    final_domain: np.ndarray
+    starts: np.ndarray
+    start_snaps: list[StartSnap]
+    generators: np.ndarray
+    cells: list[np.ndarray]
+    removed: dict[str, int] = field(default_factory=dict)
+    tol: float = 1e-9
+    adjacency: sparse.csr_matrix = field(init=False, repr=False)
+    neighbors: list[np.ndarray] = field(init=False, repr=False)
+    in_domain: np.ndarray = field(init=False, repr=False)
+    chord: np.ndarray = field(init=False, repr=False)
+    graph: nx.Graph = field(init=False, repr=False)
+
+    def __post_init__(self):
+        V = len(self.pos)
+        e = self.edges
+        data = np.ones(2 * len(e), dtype=bool)
+        rows = np.concatenate([e[:, 0], e[:, 1]]) if len(e) else np.zeros(0, int)
+        cols = np.concatenate([e[:, 1], e[:, 0]]) if len(e) else np.zeros(0, int)
+        self.adjacency = sparse.csr_matrix((data, (rows, cols)), shape=(V, V), dtype=bool)
+        self.neighbors = [np.sort(self.adjacency.indices[self.adjacency.indptr[v] : self.adjacency.indptr[v + 1]]) for v in range(V)]
+        self.in_domain = np.zeros(V, dtype=bool)
+        self.in_domain[self.final_domain] = True
+        self.chord = np.zeros((V, V), dtype=bool)
+        D = self.final_domain
+        for a_i, a in enumerate(D):
+            for b in D[a_i + 1 :]:
+                if _segment_clear(self.pos[a], self.pos[b], self.threats, self.tol):
+                    self.chord[a, b] = self.chord[b, a] = True
+        g = nx.Graph(name=self.scenario.name)
+        for v in range(V):
+            g.add_node(v, pos=(float(self.pos[v, 0]), float(self.pos[v, 1])), in_domain=bool(self.in_domain[v]), border=bool(self._on_border(self.pos[v])))
+        for (u, v), kind, cells in zip(self.edges.tolist(), self.edge_kind, self.edge_cells):
+            g.add_edge(u, v, length=float(np.linalg.norm(self.pos[u] - self.pos[v])), kind=kind, cells=cells)
+        self.graph = g
+
+    # -- basic facts -------------------------------------------------------------------
+    @property
+    def n_nodes(self) -> int:
+        return len(self.pos)
+
+    @property
+    def n_uavs(self) -> int:
+        return len(self.starts)
+
+    @property
+    def target(self) -> np.ndarray:
+        return np.asarray(self.scenario.target, dtype=float)
+
+    @property
+    def threats(self) -> np.ndarray:
+        """Threats as an array of rows (x, y, radius), shape (m, 3)."""
+        t = self.scenario.threats
+        return np.array([[th.x, th.y, th.radius] for th in t], dtype=float).reshape(-1, 3)
+
+    @property
+    def max_degree(self) -> int:
+        """Δ, the largest node degree (Lemma 3.1)."""
+        return int(max((len(nb) for nb in self.neighbors), default=0))
+
+    def _on_border(self, p) -> bool:
+        r = self.scenario.region
+        t = self.tol
+        return abs(p[0] - r.xmin) <= t or abs(p[0] - r.xmax) <= t or abs(p[1] - r.ymin) <= t or abs(p[1] - r.ymax) <= t
+
+    def summary(self) -> str:
+        """A few lines describing the map (what ``optuav map`` prints)."""
+        s = self.scenario
+        lines = [
+            f"scenario {s.name!r}: region {s.region.as_list()}, target {tuple(s.target)}, "
+            f"{len(s.threats)} threats, {self.n_uavs} UAVs",
+            f"map: {self.n_nodes} nodes, {len(self.edges)} edges, max degree {self.max_degree}"
+            + (
+                f" (threat rule removed {self.removed.get('threat_nodes', 0)} nodes and "
+                f"{self.removed.get('threat_edges', 0)} edges; {self.removed.get('unreachable_nodes', 0)} "
+                "nodes that cannot reach D dropped)"
+            ),
+            f"final domain D: {len(self.final_domain)} vertices {self.final_domain.tolist()}, "
+            f"{int(self.chord.sum() // 2)} flyable chords",
+        ]
+        for snap in self.start_snaps:
+            if snap.snapped:
+                lines.append(
+                    f"uavs[{snap.uav}]: start {_fmt_pt(snap.given)} snapped to node {snap.node} "
+                    f"at {_fmt_pt(self.pos[snap.node])} ({snap.distance:.4g} away)"
+                )
+            else:
+                lines.append(f"uavs[{snap.uav}]: start node {snap.node} at {_fmt_pt(self.pos[snap.node])}")
+        return "\n".join(lines)
+
+    def to_json(self) -> dict[str, Any]:
+        """The ``optuav map --json`` object, without the mission keys that need the motion model."""
+        s = self.scenario
+        return {
+            "scenario": s.name,
+            "nodes": self.pos.tolist(),
+            "edges": self.edges.tolist(),
+            "final_domain": self.final_domain.tolist(),
+            "chords": [[int(a), int(b)] for a, b in zip(*np.nonzero(np.triu(self.chord)))],
+            "starts": self.starts.tolist(),
+            "start_snaps": [
+                {"uav": sn.uav, "given": (list(sn.given) if sn.snapped else sn.given), "node": sn.node, "distance": sn.distance}
+                for sn in self.start_snaps
+            ],
+            "target": [float(s.target[0]), float(s.target[1])],
+            "threats": self.threats.tolist(),
+            "region": s.region.as_list(),
+        }
+
+
+def _fmt_pt(p) -> str:
+    return f"({float(p[0]):.6g}, {float(p[1]):.6g})"
+
+
+# ============================================================================ geometry
+
+
+def segment_point_distance(a: np.ndarray, b: np.ndarray, pts: np.ndarray) -> np.ndarray:
+    """Distance from each point in ``pts`` (shape (m, 2)) to the segment [a, b]."""
+    pts = np.asarray(pts, dtype=float).reshape(-1, 2)
+    ab = np.asarray(b, float) - np.asarray(a, float)
+    L2 = float(ab @ ab)
+    if L2 == 0.0:
+        return np.linalg.norm(pts - a, axis=1)
+    t = np.clip(((pts - a) @ ab) / L2, 0.0, 1.0)
+    proj = a + t[:, None] * ab
+    return np.linalg.norm(pts - proj, axis=1)
+
+
+def _segment_clear(a, b, threats: np.ndarray, tol: float) -> bool:
+    """True when the segment [a, b] comes no closer to any threat centre than its radius."""
+    if len(threats) == 0:
+        return True
+    d = segment_point_distance(a, b, threats[:, :2])
+    return bool(np.all(d >= threats[:, 2] - tol))
+
+
+def _clip(poly: list[tuple[float, float]], nrm: np.ndarray, off: float, tol: float):
+    """Clip a convex polygon by the half-plane ``nrm . x <= off`` (nrm a unit vector)."""
+    out = []
+    m = len(poly)
+    nx_, ny_ = float(nrm[0]), float(nrm[1])
+    s = [nx_ * p[0] + ny_ * p[1] - off for p in poly]
+    for i in range(m):
+        P, Q = poly[i], poly[(i + 1) % m]
+        sP, sQ = s[i], s[(i + 1) % m]
+        if sP <= tol:
+            out.append(P)
+        if (sP < -tol and sQ > tol) or (sP > tol and sQ < -tol):
+            t = sP / (sP - sQ)
+            out.append((P[0] + t * (Q[0] - P[0]), P[1] + t * (Q[1] - P[1])))
+    return out
+
+
+def voronoi_cells(generators: np.ndarray, region, tol: float) -> list[np.ndarray]:
+    """The Voronoi cell of each generator clipped to ``region``, as counter-clockwise
+    polygons (arrays of shape (k, 2)).  Generators must be distinct."""
+    G = np.asarray(generators, dtype=float)
+    rect = [(region.xmin, region.ymin), (region.xmax, region.ymin), (region.xmax, region.ymax), (region.xmin, region.ymax)]
+    cells = []
+    for i, p in enumerate(G):
+        d = np.linalg.norm(G - p, axis=1)
+        order = np.argsort(d, kind="stable")
+        poly = list(rect)
+        rmax = max(math.hypot(x - p[0], y - p[1]) for x, y in poly)
+        for j in order:
+            if j == i:
+                continue
+            if d[j] > 2.0 * rmax + tol:
+                break
+            q = G[j]
+            nrm = (q - p) / d[j]
+            off = float((q @ q - p @ p) / (2.0 * d[j]))
+            poly = _clip(poly, nrm, off, tol)
+            if len(poly) < 3:
+                raise MapError(f"the Voronoi cell of generator {tuple(p)} degenerated during clipping")
+            rmax = max(math.hypot(x - p[0], y - p[1]) for x, y in poly)
+        cells.append(np.array(poly, dtype=float))
+    return cells
+
+
+class _UnionFind:
+    def __init__(self, n):
+        self.p = list(range(n))
+
+    def find(self, a):
+        while self.p[a] != a:
+            self.p[a] = self.p[self.p[a]]
+            a = self.p[a]
+        return a
+
+    def union(self, a, b):
+        ra, rb = self.find(a), self.find(b)
+        if ra != rb:
+            self.p[max(ra, rb)] = min(ra, rb)
+
+
+# ============================================================================ build
+
+
+def _generators(scenario: Scenario):
+    """Distinct generators: index 0 is the target, then the distinct threat centres."""
+    centres: dict[tuple[float, float], int] = {}
+    gens = [tuple(map(float, scenario.target))]
+    for t in scenario.threats:
+        key = (float(t.x), float(t.y))
+        if key not in centres:
+            centres[key] = len(gens)
+            gens.append(key)
+    return np.array(gens, dtype=float)
+
+
+def build_map(scenario: Scenario) -> ThreatMap:
+    """Build the threat map of a scenario (MODEL.md section 1).
+
+    Raises
+    ------
+    MapError
+        When no vertex of the target's cell survives the threat rule.
+    StartError
+        When a UAV's start is in D, is not a node id, or cannot reach D.
+    ScenarioError
+        When the final domain cannot hold all the UAVs.
+
+    Examples
+    --------
+    >>> from optuav.scenario import Scenario, Region, Threat, UAV
+    >>> s = Scenario("square", Region(0, 10, 0, 10), (5.0, 5.0),
+    ...              threats=(Threat(2, 5), Threat(8, 5), Threat(5, 2), Threat(5, 8)),
+    ...              uavs=(UAV((0.0, 0.0)),))
+    >>> m = build_map(s)
+    >>> len(m.final_domain)
+    4
+    """
+    region = scenario.region
+    tol = 1e-9 * region.diameter
+    gens = _generators(scenario)
+    cells = voronoi_cells(gens, region, tol)
+
+    # -- merge polygon vertices into nodes
+    all_pts = np.concatenate(cells)
+    owner = np.concatenate([np.full(len(c), i) for i, c in enumerate(cells)])
+    from scipy.spatial import cKDTree
+
+    uf = _UnionFind(len(all_pts))
+    for a, b in cKDTree(all_pts).query_pairs(10 * tol):
+        uf.union(a, b)
+    roots = np.array([uf.find(a) for a in range(len(all_pts))])
+    uniq, node_of = np.unique(roots, return_inverse=True)
+    pos = np.zeros((len(uniq), 2))
+    np.add.at(pos, node_of, all_pts)
+    pos /= np.bincount(node_of)[:, None]
+    # snap border coordinates exactly onto the border
+    for col, lo, hi in ((0, region.xmin, region.xmax), (1, region.ymin, region.ymax)):
+        pos[np.abs(pos[:, col] - lo) <= 10 * tol, col] = lo
+        pos[np.abs(pos[:, col] - hi) <= 10 * tol, col] = hi
+
+    # -- edges: polygon sides, recorded with the cells they bound
+    edge_cells: dict[tuple[int, int], set[int]] = {}
+    start = 0
+    cell_nodes = []
+    for ci, c in enumerate(cells):
+        ids = node_of[start : start + len(c)]
+        start += len(c)
+        # drop consecutive duplicates after merging
+        seq = [int(v) for k, v in enumerate(ids) if v != ids[k - 1]] if len(ids) > 1 else [int(ids[0])]
+        cell_nodes.append(np.array(seq))
+        for k in range(len(seq)):
+            u, v = seq[k], seq[(k + 1) % len(seq)]
+            if u != v:
+                edge_cells.setdefault((min(u, v), max(u, v)), set()).add(ci)
+    # split edges at nodes lying inside them (T-junctions from merging)
+    edge_cells = _split_t_junctions(edge_cells, pos, tol)
+    V0 = len(pos)
+
+    # -- threat rule
+    threats = np.array([[t.x, t.y, t.radius] for t in scenario.threats], dtype=float).reshape(-1, 3)
+    node_ok = np.ones(V0, dtype=bool)
+    if len(threats):
+        dist = np.linalg.norm(pos[:, None, :] - threats[None, :, :2], axis=2)
+        node_ok = np.all(dist >= threats[None, :, 2] - tol, axis=1)
+    keep_edges = {}
+    n_threat_edges = 0
+    for (u, v), cs in edge_cells.items():
+        if not (node_ok[u] and node_ok[v]):
+            continue
+        if not _segment_clear(pos[u], pos[v], threats, tol):
+            n_threat_edges += 1
+            continue
+        keep_edges[(u, v)] = cs
+    target_cell = set(cell_nodes[0].tolist())
+    D0 = sorted(v for v in target_cell if node_ok[v])
+    if not D0:
+        raise MapError(
+            f"{scenario.source or scenario.name}: every vertex of the target's Voronoi cell lies inside a threat zone: "
+            "the final domain is empty"
+        )
+
+    # -- reachability of D (graph edges, plus chords inside D)
+    g0 = nx.Graph()
+    g0.add_nodes_from(np.nonzero(node_ok)[0].tolist())
+    g0.add_edges_from(keep_edges)
+    reach = set()
+    for comp in nx.connected_components(g0):
+        if comp & set(D0):
+            reach |= comp
+    reach |= set(D0)
+    in_D0 = np.zeros(V0, dtype=bool)
+    in_D0[D0] = True
+
+    # -- starts given as points snap before the drop; ids refer to the final numbering
+    src = scenario.source or scenario.name
+    provisional: list[tuple[int, Any, int | None, float]] = []
+    candidates = np.nonzero(node_ok & ~in_D0)[0]
+    for i, u in enumerate(scenario.uavs):
+        if u.start_is_node:
+            provisional.append((i, u.start, None, 0.0))
+            continue
+        if len(candidates) == 0:
+            raise StartError(f"{src}: uavs[{i}].start: the map has no node outside the final domain to start from", uav=i)
+        d = np.linalg.norm(pos[candidates] - np.asarray(u.start), axis=1)
+        k = int(np.argmin(d))
+        node = int(candidates[k])
+        if node not in reach:
+            raise StartError(
+                f"{src}: uavs[{i}].start: {_fmt_pt(u.start)} snaps to the node at {_fmt_pt(pos[node])}, "
+                "which threat zones cut off from the final domain: UAV {i} cannot reach the target".replace("{i}", str(i)),
+                uav=i,
+            )
+        provisional.append((i, u.start, node, float(d[k])))
+
+    kept = np.array(sorted(reach, key=lambda v: (pos[v, 0], pos[v, 1])), dtype=int)
+    new_id = -np.ones(V0, dtype=int)
+    new_id[kept] = np.arange(len(kept))
+    pos_final = pos[kept]
+    edges_final = []
+    kinds, cells_of = [], []
+    for (u, v), cs in keep_edges.items():
+        if new_id[u] < 0 or new_id[v] < 0:
+            continue
+        a, b = sorted((int(new_id[u]), int(new_id[v])))
+        edges_final.append((a, b, tuple(sorted(cs))))
+    edges_final.sort()
+    for a, b, cs in edges_final:
+        kinds.append("voronoi" if len(cs) >= 2 else "border")
+        cells_of.append(cs)
+    edges_arr = np.array([(a, b) for a, b, _ in edges_final], dtype=int).reshape(-1, 2)
+    D = np.sort(new_id[D0])
+
+    starts, snaps = [], []
+    in_D = np.zeros(len(kept), dtype=bool)
+    in_D[D] = True
+    for i, given, node, dist in provisional:
+        if node is None:
+            if given >= len(kept):
+                raise StartError(f"{src}: uavs[{i}].start: node id {given} out of range (the map has nodes 0..{len(kept) - 1})", uav=i)
+            if in_D[given]:
+                raise StartError(f"{src}: uavs[{i}].start: node {given} is in the final domain; a UAV must start outside it", uav=i)
+            node_final = int(given)
+        else:
+            node_final = int(new_id[node])
+        starts.append(node_final)
+        snaps.append(StartSnap(i, given, node_final, dist))
+
+    tm = ThreatMap(
+        scenario=scenario,
+        pos=pos_final,
+        edges=edges_arr,
+        edge_kind=kinds,
+        edge_cells=cells_of,
+        final_domain=D,
+        starts=np.array(starts, dtype=int),
+        start_snaps=snaps,
+        generators=gens,
+        cells=cells,
+        removed={
+            "threat_nodes": int((~node_ok).sum()),
+            "threat_edges": n_threat_edges,
+            "unreachable_nodes": int(node_ok.sum() - len(kept)),
+        },
+        tol=tol,
+    )
+    _check_capacity(tm)
+    return tm
+
+
+def _split_t_junctions(edge_cells, pos, tol):
+    out: dict[tuple[int, int], set[int]] = {}
+    for (u, v), cs in edge_cells.items():
+        a, b = pos[u], pos[v]
+        ab = b - a
+        L2 = float(ab @ ab)
+        t = ((pos - a) @ ab) / L2
+        d = segment_point_distance(a, b, pos)
+        inner = np.nonzero((d <= 10 * tol) & (t > 1e-12) & (t < 1 - 1e-12))[0]
+        inner = [w for w in inner if w != u and w != v]
+        chain = [u] + sorted(inner, key=lambda w: t[w]) + [v]
+        for p, q in zip(chain[:-1], chain[1:]):
+            out.setdefault((min(p, q), max(p, q)), set()).update(cs)
+    return out
+
+
+def final_capacity(tm: ThreatMap) -> int:
+    """How many UAVs the final domain can hold under the scenario's direction rule."""
+    from .motion import max_separated_set
+
+    return len(max_separated_set(tm, list(tm.final_domain)))
+
+
+def _check_capacity(tm: ThreatMap) -> None:
+    m = tm.scenario.mission
+    n = tm.n_uavs
+    D = len(tm.final_domain)
+    src = tm.scenario.source or tm.scenario.name
+    if n > D:
+        raise ScenarioError(
+            f"{n} UAVs but the final domain has only {D} vertices (each UAV needs its own final vertex)",
+            source=src,
+            field="uavs",
+        )
+    if m.direction == "min_separation" and m.min_separation_deg > 0:
+        cap = final_capacity(tm)
+        if n > cap:
+            raise ScenarioError(
+                f"{n} UAVs but at most {cap} vertices of the final domain are pairwise "
+                f"{m.min_separation_deg:g} degrees apart (mission.min_separation_deg)",
+                source=src,
+                field="uavs",
+            )

@@ -1,0 +1,403 @@
+"""The motion model: admissible moves per stage, reachable sets, direction rules and the
+minimum time over target (paper eq. (1), the sets U_i^k; MODEL.md sections 2 and 3).
+
+Stages are k = 0..N; x_i^0 is UAV i's start (outside D).  With H(v) the neighbours of v
+(plus v itself when loitering is allowed), the move from x^{k-1} to x^k is admissible when
+
+* 1 <= k <= N-2: x^k ∈ H(x^{k-1}) \\ D           (no entry into D before the last two stages)
+* k = N-1:       x^k ∈ H(x^{k-1})                (D may be entered)
+* k = N:         x^k ∈ D and either x^k ∈ H(x^{k-1}), or x^{k-1} ∈ D and x^k is x^{k-1} itself
+                 or joined to it by a flyable chord (the paper's H ∪ D).
+
+:func:`stage_moves` gives these as sparse boolean matrices ``M_k[u, v]``.  Each UAV's
+reachable sets R_i^k are the nodes reachable from its start by stage k *and* from which D can
+still be reached at stage N (forward and backward pruning).  The terminal direction rule
+couples the UAVs: ``distinct_vertices`` (x_i^N ≠ x_j^N) or ``min_separation`` θ (bearings of
+p(x_i^N) − ω pairwise at least θ apart, circular difference); ``collision_free`` also forbids
+two UAVs on one node at any stage k >= 1.
+
+The minimum time over target N* is the least N >= 1 for which a joint path exists.  It is
+searched up to a bound: ``mission.max_horizon`` if given, else ``2 V + 4`` (V nodes).  Without
+``collision_free`` nothing new becomes feasible past that bound (each UAV's set of reachable
+final vertices at N+2 contains the one at N, and the sets settle within V stages), so an
+empty search is a proof of infeasibility; with ``collision_free`` it is a bound only.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from functools import cached_property
+
+import networkx as nx
+import numpy as np
+from scipy import sparse
+
+from .errors import InfeasibleMissionError
+from .map import ThreatMap
+
+__all__ = [
+    "MotionModel",
+    "stage_moves",
+    "terminal_compatible",
+    "max_separated_set",
+    "default_max_horizon",
+    "min_horizon",
+    "feasibility",
+    "resolve_horizon",
+    "count_paths",
+]
+
+
+def _base(tm: ThreatMap, loiter: bool) -> sparse.csr_matrix:
+    A = tm.adjacency.astype(bool)
+    if loiter:
+        A = (A + sparse.identity(tm.n_nodes, dtype=bool, format="csr")).astype(bool)
+    return sparse.csr_matrix(A)
+
+
+def stage_moves(tm: ThreatMap, k: int, N: int, loiter: bool | None = None) -> sparse.csr_matrix:
+    """Boolean matrix ``M[u, v]``: the move x^{k-1} = u -> x^k = v is admissible (1 <= k <= N)."""
+    if not 1 <= k <= N:
+        raise ValueError(f"stage k={k} outside 1..N={N}")
+    if loiter is None:
+        loiter = tm.scenario.mission.loiter
+    A = _base(tm, loiter)
+    notD = sparse.diags((~tm.in_domain).astype(float)).astype(bool)
+    onlyD = sparse.diags(tm.in_domain.astype(float)).astype(bool)
+    if k == N:
+        inner = sparse.csr_matrix(tm.chord) + sparse.identity(tm.n_nodes, dtype=bool, format="csr")
+        inner = onlyD @ inner  # rows in D only
+        M = (A + inner).astype(bool) @ onlyD  # columns in D only
+    elif k == N - 1:
+        M = A
+    else:
+        M = A @ notD
+    M = sparse.csr_matrix(M.astype(bool))
+    M.eliminate_zeros()
+    return M
+
+
+def terminal_compatible(tm: ThreatMap, direction: str | None = None, min_separation_deg: float | None = None) -> np.ndarray:
+    """``C[u, v]``: two UAVs may end at u and v together (u != v, and bearings far enough apart)."""
+    m = tm.scenario.mission
+    direction = direction or m.direction
+    theta = m.min_separation_deg if min_separation_deg is None else min_separation_deg
+    V = tm.n_nodes
+    C = ~np.eye(V, dtype=bool)
+    if direction == "min_separation" and theta > 0:
+        b = bearings(tm)
+        diff = np.abs(b[:, None] - b[None, :]) % (2 * math.pi)
+        diff = np.minimum(diff, 2 * math.pi - diff)
+        C &= diff >= math.radians(theta) - 1e-12
+    return C
+
+
+def bearings(tm: ThreatMap) -> np.ndarray:
+    """Bearing (radians, in (-pi, pi]) of p(v) − ω for every node."""
+    d = tm.pos - tm.target
+    return np.arctan2(d[:, 1], d[:, 0])
+
+
+def max_separated_set(tm: ThreatMap, nodes) -> list[int]:
+    """A largest subset of ``nodes`` that UAVs can occupy together at stage N."""
+    nodes = [int(v) for v in nodes]
+    C = terminal_compatible(tm)
+    g = nx.Graph()
+    g.add_nodes_from(nodes)
+    g.add_edges_from((u, v) for a, u in enumerate(nodes) for v in nodes[a + 1 :] if C[u, v])
+    clique, _ = nx.max_weight_clique(g, weight=None)
+    return sorted(clique)
+
+
+def default_max_horizon(tm: ThreatMap) -> int:
+    """The documented search bound on N: ``mission.max_horizon`` or ``2 V + 4``."""
+    mh = tm.scenario.mission.max_horizon
+    return int(mh) if mh is not None else 2 * tm.n_nodes + 4
+
+
+@dataclass
+class MotionModel:
+    """Stage-by-stage admissible moves and pruned reachable sets for horizon ``N``.
+
+    Attributes
+    ----------
+    map : ThreatMap
+    N : int
+        The horizon (time over target).
+    moves : list of csr_matrix
+        ``moves[k]`` for k = 1..N is the (V, V) admissible-move matrix (``moves[0]`` is None).
+    reachable : ndarray, shape (n, N+1, V), bool
+        ``reachable[i, k, v]``: v ∈ R_i^k (reachable from the start by stage k and able to
+        reach D at stage N).
+    """
+
+    map: ThreatMap
+    N: int
+    loiter: bool | None = None
+    moves: list = field(init=False, repr=False)
+    forward: np.ndarray = field(init=False, repr=False)
+    reachable: np.ndarray = field(init=False, repr=False)
+
+    def __post_init__(self):
+        tm = self.map
+        if self.loiter is None:
+            self.loiter = tm.scenario.mission.loiter
+        N, V, n = self.N, tm.n_nodes, tm.n_uavs
+        if N < 1:
+            raise ValueError(f"horizon N must be at least 1, got {N}")
+        self.moves = [None] + [stage_moves(tm, k, N, self.loiter) for k in range(1, N + 1)]
+        F = np.zeros((n, N + 1, V), dtype=bool)
+        F[np.arange(n), 0, tm.starts] = True
+        for k in range(1, N + 1):
+            MT = self.moves[k].T.tocsr()
+            F[:, k, :] = (MT @ F[:, k - 1, :].T.astype(np.int32)).T > 0
+        B = np.zeros((N + 1, V), dtype=bool)
+        B[N] = tm.in_domain
+        for k in range(N, 0, -1):
+            B[k - 1] = (self.moves[k] @ B[k].astype(np.int32)) > 0
+        self.forward = F
+        self.reachable = F & B[None, :, :]
+
+    @property
+    def n_uavs(self) -> int:
+        return self.map.n_uavs
+
+    def R(self, i: int, k: int) -> np.ndarray:
+        """Node ids of R_i^k."""
+        return np.nonzero(self.reachable[i, k])[0]
+
+    def successors(self, i: int, k: int, v: int) -> np.ndarray:
+        """Admissible x_i^{k+1} from x_i^k = v that keep D reachable (within R_i^{k+1})."""
+        M = self.moves[k + 1]
+        nxt = M.indices[M.indptr[v] : M.indptr[v + 1]]
+        return np.sort(nxt[self.reachable[i, k + 1, nxt]])
+
+    def individually_feasible(self) -> np.ndarray:
+        """Per UAV: does it have at least one admissible path of length N?"""
+        return self.reachable[:, self.N, :].any(axis=1)
+
+    @cached_property
+    def path_counts(self) -> np.ndarray:
+        """Number of admissible single-UAV paths of each UAV (as floats; may be large)."""
+        return np.array([count_paths(self, i) for i in range(self.n_uavs)], dtype=float)
+
+    def paths(self, i: int, limit: int = 1_000_000) -> np.ndarray:
+        """All admissible paths of UAV i, shape (P, N+1); refuses past ``limit`` paths."""
+        from .errors import SizeLimitError
+
+        c = count_paths(self, i)
+        if c > limit:
+            raise SizeLimitError(f"UAV {i} has {c:.3g} admissible paths at N={self.N}, more than the limit {limit}")
+        out = []
+
+        def rec(k, prefix):
+            if k == self.N:
+                out.append(list(prefix))
+                return
+            for w in self.successors(i, k, prefix[-1]):
+                prefix.append(int(w))
+                rec(k + 1, prefix)
+                prefix.pop()
+
+        start = int(self.map.starts[i])
+        if self.reachable[i, 0, start]:
+            rec(0, [start])
+        return np.array(out, dtype=int).reshape(-1, self.N + 1)
+
+
+def count_paths(mm: MotionModel, i: int) -> float:
+    """Count UAV i's admissible paths by a forward DP over its reachable sets."""
+    V = mm.map.n_nodes
+    c = np.zeros(V)
+    c[mm.map.starts[i]] = 1.0 if mm.reachable[i, 0, mm.map.starts[i]] else 0.0
+    for k in range(1, mm.N + 1):
+        c = (mm.moves[k].T.astype(float) @ c) * mm.reachable[i, k]
+    return float(c.sum())
+
+
+# ============================================================================ feasibility
+
+
+def _assign_finals(finals: list[np.ndarray], C: np.ndarray, distinct_only: bool):
+    """Pick one final vertex per UAV from its candidates, pairwise compatible; None if impossible."""
+    n = len(finals)
+    if distinct_only:
+        g = nx.Graph()
+        left = [("u", i) for i in range(n)]
+        g.add_nodes_from(left)
+        for i, f in enumerate(finals):
+            for v in f:
+                g.add_edge(("u", i), ("v", int(v)))
+        match = nx.bipartite.hopcroft_karp_matching(g, top_nodes=left)
+        if all(("u", i) in match for i in range(n)):
+            return [match[("u", i)][1] for i in range(n)]
+        return None
+    order = sorted(range(n), key=lambda i: len(finals[i]))
+    chosen: dict[int, int] = {}
+
+    def rec(j):
+        if j == n:
+            return True
+        i = order[j]
+        for v in finals[i]:
+            if all(C[v, w] for w in chosen.values()):
+                chosen[i] = int(v)
+                if rec(j + 1):
+                    return True
+                del chosen[i]
+        return False
+
+    return [chosen[i] for i in range(n)] if rec(0) else None
+
+
+def _collision_free_feasible(mm: MotionModel, C: np.ndarray) -> bool:
+    """Exact feasibility of the joint constraints with collision_free, by a small MILP (HiGHS via SciPy)."""
+    from scipy.optimize import Bounds, LinearConstraint, milp
+
+    tm, N, n = mm.map, mm.N, mm.n_uavs
+    # variables: y[i, k, u, v] for admissible moves within reachable sets
+    var_index = {}
+    for i in range(n):
+        for k in range(1, N + 1):
+            M = mm.moves[k].tocoo()
+            ok = mm.reachable[i, k - 1, M.row] & mm.reachable[i, k, M.col]
+            for u, v in zip(M.row[ok], M.col[ok]):
+                var_index[(i, k, int(u), int(v))] = len(var_index)
+    nv = len(var_index)
+    if nv == 0:
+        return False
+    rows, cols, vals, lo, hi = [], [], [], [], []
+    r = 0
+
+    def add(entries, lb, ub):
+        nonlocal r
+        for c, a in entries:
+            rows.append(r)
+            cols.append(c)
+            vals.append(a)
+        lo.append(lb)
+        hi.append(ub)
+        r += 1
+
+    out_of: dict = {}
+    in_of: dict = {}
+    for (i, k, u, v), c in var_index.items():
+        out_of.setdefault((i, k - 1, u), []).append(c)
+        in_of.setdefault((i, k, v), []).append(c)
+    for i in range(n):
+        s = int(tm.starts[i])
+        add([(c, 1.0) for c in out_of.get((i, 0, s), [])], 1, 1)
+        for k in range(1, N):
+            for v in mm.R(i, k):
+                ent = [(c, 1.0) for c in in_of.get((i, k, int(v)), [])] + [(c, -1.0) for c in out_of.get((i, k, int(v)), [])]
+                add(ent, 0, 0)
+    # occupancy <= 1 per node and stage k >= 1 (covers distinct final vertices)
+    for k in range(1, N + 1):
+        for v in range(tm.n_nodes):
+            ent = [(c, 1.0) for i in range(n) for c in in_of.get((i, k, v), [])]
+            if len(ent) > 1:
+                add(ent, 0, 1)
+    # separation conflicts at stage N
+    D = tm.final_domain
+    for a, u in enumerate(D):
+        for w in D[a + 1 :]:
+            if not C[u, w]:
+                ent = [(c, 1.0) for i in range(n) for v in (int(u), int(w)) for c in in_of.get((i, N, v), [])]
+                if len(ent) > 1:
+                    add(ent, 0, 1)
+    A = sparse.csr_matrix((vals, (rows, cols)), shape=(r, nv))
+    res = milp(np.zeros(nv), constraints=LinearConstraint(A, lo, hi), integrality=np.ones(nv), bounds=Bounds(0, 1))
+    return res.status == 0
+
+
+@dataclass(frozen=True)
+class Feasibility:
+    """Whether a horizon admits a joint path, and why not."""
+
+    N: int
+    feasible: bool
+    reason: str = ""
+    finals: tuple[int, ...] | None = None
+
+
+def feasibility(tm: ThreatMap, N: int, mm: MotionModel | None = None) -> Feasibility:
+    """Decide whether horizon N admits a joint path satisfying every rule of MODEL.md section 2."""
+    mm = mm if mm is not None else MotionModel(tm, N)
+    ind = mm.individually_feasible()
+    if not ind.all():
+        bad = np.nonzero(~ind)[0].tolist()
+        who = ", ".join(f"UAV {i}" for i in bad)
+        return Feasibility(N, False, f"{who} cannot reach the final domain at stage N={N} under the stage rules")
+    m = tm.scenario.mission
+    C = terminal_compatible(tm)
+    finals = [mm.R(i, N) for i in range(tm.n_uavs)]
+    distinct_only = not (m.direction == "min_separation" and m.min_separation_deg > 0)
+    assign = _assign_finals(finals, C, distinct_only)
+    if assign is None:
+        rule = "distinct final vertices" if distinct_only else f"final bearings {m.min_separation_deg:g} degrees apart"
+        detail = "; ".join(f"UAV {i} can end at {f.tolist()}" for i, f in enumerate(finals))
+        return Feasibility(N, False, f"at N={N} no choice of final vertices gives {rule} ({detail})")
+    if m.collision_free and not _collision_free_feasible(mm, C):
+        return Feasibility(N, False, f"at N={N} every joint path puts two UAVs on one node at some stage (collision_free)")
+    return Feasibility(N, True, "", tuple(assign))
+
+
+def min_horizon(tm: ThreatMap, max_horizon: int | None = None) -> int:
+    """N*: the least N >= 1 with a feasible joint path.
+
+    Raises
+    ------
+    InfeasibleMissionError
+        When no N up to the bound (:func:`default_max_horizon`) is feasible; the message says why.
+    """
+    bound = max_horizon if max_horizon is not None else default_max_horizon(tm)
+    reasons = []
+    reach_any = np.zeros(tm.n_uavs, dtype=bool)
+    stages_of = [[] for _ in range(tm.n_uavs)]
+    for N in range(1, bound + 1):
+        mm = MotionModel(tm, N)
+        ind = mm.individually_feasible()
+        reach_any |= ind
+        for i in np.nonzero(ind)[0]:
+            stages_of[i].append(N)
+        f = feasibility(tm, N, mm)
+        if f.feasible:
+            return N
+        reasons.append(f.reason)
+    src = tm.scenario.source or tm.scenario.name
+    if not reach_any.all():
+        bad = ", ".join(f"UAV {i}" for i in np.nonzero(~reach_any)[0])
+        raise InfeasibleMissionError(f"{src}: {bad} cannot reach the final domain at any N <= {bound} (mission.max_horizon)")
+    common = set(stages_of[0]).intersection(*map(set, stages_of[1:]))
+    if not common:
+        detail = "; ".join(f"UAV {i} at N in {_fmt_stages(s)}" for i, s in enumerate(stages_of))
+        raise InfeasibleMissionError(f"{src}: the UAVs can reach D only at different stages ({detail}), no common N <= {bound}")
+    raise InfeasibleMissionError(f"{src}: no feasible horizon N <= {bound}; at N={bound}: {reasons[-1]}")
+
+
+def _fmt_stages(s: list[int]) -> str:
+    if len(s) <= 6:
+        return "{" + ", ".join(map(str, s)) + "}"
+    return "{" + ", ".join(map(str, s[:4])) + ", ..., " + str(s[-1]) + "}"
+
+
+def resolve_horizon(tm: ThreatMap, horizon: int | str | None = None) -> int:
+    """The horizon to plan with: N* for ``"min"`` (the scenario's default), or a fixed N that
+    is checked feasible (a fixed N below N* raises with the reason)."""
+    h = tm.scenario.mission.horizon if horizon is None else horizon
+    if h == "min":
+        return min_horizon(tm)
+    N = int(h)
+    if N < 1:
+        raise InfeasibleMissionError(f"horizon must be at least 1, got {N}")
+    f = feasibility(tm, N)
+    if not f.feasible:
+        src = tm.scenario.source or tm.scenario.name
+        try:
+            nstar = min_horizon(tm)
+            extra = f" (the minimum time over target is N*={nstar})"
+        except InfeasibleMissionError:
+            extra = ""
+        raise InfeasibleMissionError(f"{src}: mission.horizon={N} is infeasible: {f.reason}{extra}")
+    return N
