@@ -62,3 +62,14 @@ __all__ = [
     "SizeLimitError",
     "ConsensusWarning",
 ]
+
+
+def certify(problem, paths, **options):
+    """The exact cost of a joint path, whether it is admissible, and its gap to the certified
+    optimum (the integer program of MODEL.md section 8); see :mod:`optuav.formulation`."""
+    from .formulation.certify import certify as _certify
+
+    return _certify(problem, paths, **options)
+
+
+__all__.append("certify")
