@@ -1,0 +1,211 @@
+"""Exact best responses and the regret of a joint path (paper Sec. III, the Nash condition of
+the Full Information Algorithm's step 2; MODEL.md sections 4 and 6).
+
+The path game has identical interests: every UAV pays the team cost (eqs. (4)-(5))
+
+    J = Σ_{k=0}^{N-1} α^k ||a^k − ω||² + ||a^N − ω||²,    a^k = (1/n) Σ_j p(x_j^k).
+
+When every UAV but i keeps its path, the centre is a^k = (p(x_i^k) + S^k)/n with
+S^k = Σ_{j≠i} p(x_j^k) fixed, so the stage cost depends on UAV i's node alone and UAV i's
+best unilateral change is a shortest path problem over its reachable sets R_i^k:
+
+    J_N(v) = ||(p(v) + S^N)/n − ω||²                    v ∈ R_i^N compatible with the others' finals
+    J_k(v) = α^k ||(p(v) + S^k)/n − ω||² + min_{u ∈ U_i^{k+1}(v)} J_{k+1}(u)
+
+(backward DP, one vectorised sparse min-reduction per stage).  The joint rules that couple the
+UAVs hold for the deviation: UAV i's final vertex must be compatible with every other UAV's
+final (``terminal_compatible``: distinct, and bearings apart under ``min_separation``), and
+with ``collision_free`` UAV i avoids the others' nodes at stages 1..N−1.
+
+The *regret* of a joint path is the most any one UAV can gain by changing its own path alone,
+``max_i (J(x) − min_{x_i'} J(x_i', x_{−i}))``; it is 0 exactly at a Nash equilibrium of the
+path game (for the identical-interest game, every pure equilibrium is a local minimum of J
+under single-UAV moves, and the team optimum is the best one).
+
+:func:`successor_min` is the min-over-successors kernel of every backward DP in this package
+(here and in :func:`optuav.planners.partial_information.reduced_dp`).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from scipy import sparse
+
+from ..cost import as_paths, team_cost, validate
+from ..errors import PathError
+from ..map import ThreatMap
+from ..motion import MotionModel, terminal_compatible
+
+__all__ = ["successor_min", "stage_weights", "best_response", "regret"]
+
+
+def stage_weights(N: int, discount: float) -> np.ndarray:
+    """Weights w_k of the stage costs in J: α^k for k < N and 1 for the terminal stage, shape (N+1,)."""
+    w = float(discount) ** np.arange(N + 1, dtype=float)
+    w[N] = 1.0
+    return w
+
+
+def successor_min(M: sparse.csr_matrix, values: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Row-wise minimum of ``values`` over the successors of each node.
+
+    Parameters
+    ----------
+    M : csr_matrix, shape (V, V), bool
+        ``M[u, v]``: the move u -> v is admissible (``MotionModel.moves[k]``).
+    values : ndarray, shape (V,) or (V, Q)
+        The value of each successor node (per column); ``inf`` marks a forbidden node.
+
+    Returns
+    -------
+    best : ndarray, shape like ``values``
+        ``best[u] = min_{v: M[u, v]} values[v]`` (``inf`` when u has no finite successor).
+    arg : ndarray of int, shape like ``values``
+        The minimising successor (the smallest node id among ties), −1 where ``best`` is inf.
+
+    Examples
+    --------
+    >>> M = sparse.csr_matrix(np.array([[0, 1, 1], [0, 0, 1], [0, 0, 0]], dtype=bool))
+    >>> best, arg = successor_min(M, np.array([5.0, 2.0, 2.0]))
+    >>> best.tolist(), arg.tolist()
+    ([2.0, 2.0, inf], [1, 2, -1])
+    """
+    vals = np.asarray(values, dtype=float)
+    squeeze = vals.ndim == 1
+    if squeeze:
+        vals = vals[:, None]
+    V, Q = M.shape[0], vals.shape[1]
+    best = np.full((V, Q), np.inf)
+    arg = np.full((V, Q), -1, dtype=int)
+    counts = np.diff(M.indptr)
+    rows = np.nonzero(counts)[0]
+    if len(rows):
+        cand = vals[M.indices]  # (nnz, Q)
+        starts = M.indptr[rows]
+        mins = np.minimum.reduceat(cand, starts, axis=0)
+        hit = cand <= np.repeat(mins, counts[rows], axis=0)
+        pos = np.where(hit, np.arange(len(M.indices))[:, None], len(M.indices))
+        first = np.minimum.reduceat(pos, starts, axis=0)
+        ok = np.isfinite(mins)
+        best[rows] = mins
+        arg[rows] = np.where(ok, M.indices[np.minimum(first, len(M.indices) - 1)], -1)
+    if squeeze:
+        return best[:, 0], arg[:, 0]
+    return best, arg
+
+
+def _others_fixed_masks(tm: ThreatMap, P: np.ndarray, i: int):
+    """Finals UAV i may take, and per stage the nodes it must avoid, when the others keep P."""
+    n, L = P.shape
+    N = L - 1
+    others = [j for j in range(n) if j != i]
+    C = terminal_compatible(tm)
+    final_ok = tm.in_domain.copy()
+    for j in others:
+        final_ok &= C[:, P[j, N]]
+    avoid = np.zeros((N + 1, tm.n_nodes), dtype=bool)
+    if tm.scenario.mission.collision_free and others:
+        for k in range(1, N):
+            avoid[k, P[others, k]] = True
+    return final_ok, avoid
+
+
+def best_response(tm: ThreatMap, paths, i: int, *, mm: MotionModel | None = None, discount: float | None = None) -> tuple[float, np.ndarray | None]:
+    """UAV i's exact best path when the other UAVs keep theirs.
+
+    Parameters
+    ----------
+    tm : ThreatMap
+    paths : array_like, shape (n, N+1)
+        The joint path; only the other UAVs' rows are used.
+    i : int
+        The deviating UAV.
+    mm : MotionModel, optional
+        The motion model for horizon N (built when not given).
+    discount : float, optional
+        α; the scenario's ``mission.discount`` by default.
+
+    Returns
+    -------
+    cost : float
+        The team cost J of the best joint path (``inf`` when UAV i has no admissible path).
+    path : ndarray, shape (N+1,), or None
+        UAV i's best path x_i^0..x_i^N (ties go to the smaller node id at each stage).
+
+    Raises
+    ------
+    PathError
+        When ``paths`` is malformed or ``i`` is not a UAV.
+    """
+    P = as_paths(tm, paths)
+    n, L = P.shape
+    N = L - 1
+    if n != tm.n_uavs:
+        raise PathError(f"{n} paths for {tm.n_uavs} UAVs")
+    if not 0 <= i < n:
+        raise PathError(f"UAV {i} does not exist (the scenario has UAVs 0..{n - 1})")
+    if N < 1:
+        raise PathError("paths must have at least two stages (x^0 and x^N)")
+    if mm is None or mm.N != N:
+        mm = MotionModel(tm, N)
+    alpha = tm.scenario.mission.discount if discount is None else discount
+    w = stage_weights(N, alpha)
+    others = [j for j in range(n) if j != i]
+    S = tm.pos[P[others]].sum(axis=0) if others else np.zeros((N + 1, 2))  # (N+1, 2)
+    final_ok, avoid = _others_fixed_masks(tm, P, i)
+    # stage costs c[k, v] = w_k ||(p(v) + S^k)/n − ω||², inf outside the allowed nodes
+    centre = (tm.pos[None, :, :] + S[:, None, :]) / n  # (N+1, V, 2)
+    c = w[:, None] * np.sum((centre - tm.target) ** 2, axis=2)
+    allowed = mm.reachable[i] & ~avoid
+    allowed[N] &= final_ok
+    c = np.where(allowed, c, np.inf)
+    J = c[N]
+    arg = np.empty((N, tm.n_nodes), dtype=int)
+    for k in range(N - 1, -1, -1):
+        best, arg[k] = successor_min(mm.moves[k + 1], J)
+        J = c[k] + best
+    s = int(tm.starts[i])
+    if not math.isfinite(J[s]):
+        return math.inf, None
+    path = np.empty(N + 1, dtype=int)
+    path[0] = s
+    for k in range(N):
+        path[k + 1] = arg[k, path[k]]
+    return float(J[s]), path
+
+
+def regret(tm: ThreatMap, paths, *, mm: MotionModel | None = None, discount: float | None = None) -> tuple[float, np.ndarray]:
+    """The most any one UAV can gain by changing its own path alone.
+
+    Parameters
+    ----------
+    tm : ThreatMap
+    paths : array_like, shape (n, N+1)
+        An admissible joint path.
+
+    Returns
+    -------
+    value : float
+        ``max_i gain_i`` (0 at a Nash equilibrium of the path game).
+    per_uav : ndarray, shape (n,)
+        ``gain_i = J(paths) − best_response(tm, paths, i)[0]``, clipped at 0 (round-off).
+
+    Raises
+    ------
+    PathError
+        When ``paths`` is not an admissible joint path (the validator's first complaint).
+    """
+    P = as_paths(tm, paths)
+    bad = validate(tm, P)
+    if bad:
+        raise PathError(f"regret needs an admissible joint path: {bad[0]}")
+    N = P.shape[1] - 1
+    if mm is None or mm.N != N:
+        mm = MotionModel(tm, N)
+    J = team_cost(tm, P, discount)
+    gains = np.array([J - best_response(tm, P, i, mm=mm, discount=discount)[0] for i in range(P.shape[0])])
+    tol = 1e-9 * max(1.0, abs(J))
+    gains = np.where(gains < tol, 0.0, gains)
+    return float(gains.max(initial=0.0)), gains
