@@ -1,0 +1,637 @@
+"""The full-information planner: Nash equilibria of the path game by backward dynamic
+programming over the joint state (paper Sec. III, "Full Information Algorithm"; Lemma 3.1).
+
+Every UAV knows every position, so the state of the game at stage k is the joint node
+x^k = (x_1^k, ..., x_n^k).  The cost (paper eqs. (4)-(5), MODEL.md section 4)
+
+    J = Σ_{k=0}^{N-1} α^k ||a^k − ω||² + ||a^N − ω||²,   a^k = (1/n) Σ_i p(x_i^k),
+
+is the same for every UAV (identical interests), so the team optimum is the best pure Nash
+equilibrium.  The algorithm follows the paper's three steps:
+
+1. **Step 1** (U_i^k, R_i^k).  The admissible moves of eq. (1) per stage and the pruned
+   reachable sets R_i^k come from :class:`optuav.motion.MotionModel`.  The joint state space
+   at stage k is the product R^k = R_1^k × ... × R_n^k, held as an n-dimensional array.
+2. **Step 2** (backward DP, stage N to 0).  The Bellman recursion
+
+       V_N(x) = ||a(x) − ω||²                     if x satisfies the terminal direction rule,
+       V_k(x) = α^k ||a(x) − ω||² + min_{x' ∈ U^{k+1}(x)} V_{k+1}(x'),
+
+   with U^{k+1}(x) = U_1^{k+1}(x_1) × ... × U_n^{k+1}(x_n).  The terminal rule
+   (``distinct_vertices`` or ``min_separation``, :func:`optuav.motion.terminal_compatible`)
+   is a +inf mask on R^N, and ``collision_free`` a +inf mask on R^k for 1 <= k <= N-1.
+   Because the moves are per UAV, the minimum over the product of the U_i is taken one UAV
+   axis at a time (a min-plus contraction per axis): n·|R|^n·Δ work per stage instead of
+   |R|^n·Δ^n.  The stage cost itself is a broadcast sum of per-axis coordinate vectors.
+3. **Step 3** (forward simulation).  From x^0 the greedy policy on V_{k+1} gives x^1..x^N;
+   the policy is returned as a :class:`JointPolicy` (a feedback law on every joint state).
+
+With ``equilibria="all"`` every pure Nash equilibrium of the path game is listed: an
+admissible joint path from which no single UAV can lower J by changing its own path alone
+(the terminal and collision rules still binding on the deviation).  They are found on the
+tensor of the costs of all joint paths (one axis per UAV's admissible paths): a joint path is
+an equilibrium when its cost is the minimum along every axis.  The tensor is a broadcast sum
+of per-UAV and per-pair matrices (J is quadratic in the positions), so building it costs
+O(n² Π_i P_i).
+
+Both modes estimate their memory before allocating and raise
+:class:`~optuav.errors.SizeLimitError`, with the estimate, past ``budget`` bytes.
+
+References
+----------
+D. Bauso, L. Giarré, R. Pesenti, "Multiple UAV cooperative path planning via neuro-dynamic
+programming", Sec. III (Full Information Algorithm, steps 1-3) and Lemma 3.1 (complexity
+O(n N Δ^{n(N+1)})).
+"""
+
+from __future__ import annotations
+
+import itertools
+import math
+import time
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from ..cost import centre_trajectory, team_cost
+from ..errors import OptuavError, SizeLimitError
+from ..map import ThreatMap
+from ..motion import MotionModel, terminal_compatible
+from ..result import PlanResult
+
+__all__ = [
+    "DEFAULT_BUDGET",
+    "JointPolicy",
+    "SizeEstimate",
+    "solve_full_information",
+    "backward_dp",
+    "dp_size",
+    "equilibria_size",
+    "all_equilibria",
+]
+
+#: Default memory budget of one solve, in bytes (1 GiB); raise it with ``budget=``.
+DEFAULT_BUDGET = 2**30
+
+_PLANNER = "full-info"
+_OPTIONS = ("equilibria", "budget", "discount", "time_limit", "tol")
+
+
+# ============================================================================ size estimates
+
+
+@dataclass(frozen=True)
+class SizeEstimate:
+    """What a computation would allocate and do, before it is run.
+
+    Attributes
+    ----------
+    what : str
+        ``"dp"`` (the backward DP) or ``"equilibria"`` (the joint-path tensor).
+    bytes : float
+        Estimated peak memory in bytes.
+    work : float
+        Estimated elementary operations (array cells touched).
+    cells : float
+        The largest single array, in cells.
+    detail : str
+        A sentence naming the sizes behind the estimate.
+    """
+
+    what: str
+    bytes: float
+    work: float
+    cells: float
+    detail: str
+
+    def check(self, budget: float) -> None:
+        """Raise :class:`SizeLimitError` when ``bytes`` exceeds ``budget``."""
+        if self.bytes > budget:
+            raise SizeLimitError(
+                f"full-info: the {'backward DP' if self.what == 'dp' else 'list of all equilibria'} would need about "
+                f"{_fmt_bytes(self.bytes)} ({self.detail}; about {self.work:.3g} operations), more than the budget of "
+                f"{_fmt_bytes(budget)}; raise it with budget=<bytes> (CLI: -o budget=<bytes>) or plan a smaller team/horizon"
+            )
+
+
+def _fmt_bytes(b: float) -> str:
+    for unit, scale in (("GiB", 2**30), ("MiB", 2**20), ("KiB", 2**10)):
+        if b >= scale:
+            return f"{b / scale:.3g} {unit}"
+    return f"{b:.0f} B"
+
+
+def _sizes(mm: MotionModel) -> np.ndarray:
+    """(N+1, n) int: |R_i^k|."""
+    return mm.reachable.sum(axis=2).T.astype(np.int64)
+
+
+def dp_size(mm: MotionModel) -> SizeEstimate:
+    """Memory and work of :func:`backward_dp` on ``mm`` (before allocating anything).
+
+    The DP keeps one float64 value table per stage (Σ_k Π_i |R_i^k| cells) and, while
+    contracting the axes of stage k, two work arrays of the intermediate shapes
+    (|R_1^k|, ..., |R_i^k|, |R_{i+1}^{k+1}|, ..., |R_n^{k+1}|).
+    """
+    S = _sizes(mm).astype(float)
+    N, n = mm.N, mm.n_uavs
+    deg = _max_out_degree(mm)
+    tables = float(S.prod(axis=1).sum())
+    peak, work = 0.0, 0.0
+    for k in range(N):
+        for i in range(n + 1):
+            shape = np.concatenate([S[k, :i], S[k + 1, i:]])
+            cells = float(shape.prod())
+            peak = max(peak, cells)
+            if i < n:
+                work += cells / max(S[k + 1, i], 1) * S[k, i] * deg[k + 1]
+    big = int(np.argmax(S.prod(axis=1)))
+    detail = (
+        f"{tables:.3g} joint states over N+1={N + 1} stages, the largest stage k={big} with "
+        f"{' x '.join(str(int(s)) for s in S[big])} = {S[big].prod():.3g} states, n={n} UAVs"
+    )
+    return SizeEstimate("dp", 8.0 * (tables + 3 * peak), work, peak, detail)
+
+
+def equilibria_size(mm: MotionModel) -> SizeEstimate:
+    """Memory and work of :func:`all_equilibria`: the tensor of all joint paths.
+
+    The tensor has Π_i P_i float64 cells (P_i = UAV i's admissible paths), with a boolean
+    mask and one temporary of the same shape.
+    """
+    P = mm.path_counts
+    n = mm.n_uavs
+    cells = float(np.prod(P))
+    detail = f"{' x '.join(f'{int(p)}' for p in P)} = {cells:.3g} joint paths, n={n} UAVs"
+    return SizeEstimate("equilibria", cells * (8 + 8 + 2) + 8.0 * P.sum() * (mm.N + 1) * 3, cells * (n * n + n), cells, detail)
+
+
+def _max_out_degree(mm: MotionModel) -> np.ndarray:
+    """(N+1,) max number of admissible moves out of one node into stage k (0 for k = 0)."""
+    out = np.zeros(mm.N + 1, dtype=float)
+    for k in range(1, mm.N + 1):
+        M = mm.moves[k]
+        out[k] = float(np.diff(M.indptr).max()) if M.nnz else 0.0
+    return out
+
+
+# ============================================================================ the DP
+
+
+def _stage_weights(N: int, alpha: float) -> np.ndarray:
+    w = alpha ** np.arange(N + 1, dtype=float)
+    w[N] = 1.0
+    return w
+
+
+def _stage_cost(tm: ThreatMap, nodes: list[np.ndarray], weight: float) -> np.ndarray:
+    """weight · ||a − ω||² on the joint grid ``nodes[0] × ... × nodes[n-1]`` (shape (|R_1|, ..., |R_n|))."""
+    n = len(nodes)
+    cx = np.zeros([1] * n)
+    cy = np.zeros([1] * n)
+    for i, v in enumerate(nodes):
+        shape = [1] * n
+        shape[i] = len(v)
+        q = (tm.pos[v] - tm.target) / n
+        cx = cx + q[:, 0].reshape(shape)
+        cy = cy + q[:, 1].reshape(shape)
+    g = cx * cx
+    g += cy * cy
+    if weight != 1.0:
+        g *= weight
+    return g
+
+
+def _pair_mask(nodes: list[np.ndarray], ok_pair) -> np.ndarray | None:
+    """AND over UAV pairs of ``ok_pair(u_ids, v_ids) -> (|u|, |v|) bool``, broadcast to the joint grid."""
+    n = len(nodes)
+    mask = None
+    for i in range(n):
+        for j in range(i + 1, n):
+            shape = [1] * n
+            shape[i], shape[j] = len(nodes[i]), len(nodes[j])
+            m = ok_pair(nodes[i], nodes[j]).reshape(shape)
+            mask = m if mask is None else (mask & m)
+    return mask
+
+
+def _successor_table(mm: MotionModel, i: int, k: int, local_next: np.ndarray) -> tuple[np.ndarray, list[np.ndarray]]:
+    """UAV i's moves from R_i^k into R_i^{k+1}, in local indices.
+
+    Returns a padded (|R_i^k|, Δ) table (a short row repeats its first successor, which
+    leaves a minimum unchanged) and the unpadded lists.
+    """
+    M = mm.moves[k + 1]
+    lists = []
+    for v in mm.R(i, k):
+        nxt = M.indices[M.indptr[v] : M.indptr[v + 1]]
+        nxt = np.sort(local_next[nxt[mm.reachable[i, k + 1, nxt]]])
+        lists.append(nxt)
+    width = max((len(s) for s in lists), default=0)
+    table = np.zeros((len(lists), max(width, 1)), dtype=np.intp)
+    for r, s in enumerate(lists):
+        if len(s) == 0:  # cannot happen with pruned reachable sets; keep +inf by pointing nowhere
+            raise AssertionError(f"UAV {i}: node {mm.R(i, k)[r]} in R^{k} has no successor in R^{k + 1}")
+        table[r, : len(s)] = s
+        table[r, len(s) :] = s[0]
+    return table, lists
+
+
+def _contract(W: np.ndarray, axis: int, table: np.ndarray) -> np.ndarray:
+    """Min-plus contraction of one axis: out[..., u, ...] = min_d W[..., table[u, d], ...]."""
+    shape = W.shape
+    A = int(np.prod(shape[:axis], dtype=np.int64))
+    B = int(np.prod(shape[axis + 1 :], dtype=np.int64))
+    W3 = W.reshape(A, shape[axis], B)
+    r = table.shape[0]
+    out = np.take(W3, table[:, 0], axis=1)
+    if table.shape[1] > 1:
+        buf = np.empty_like(out)
+        for d in range(1, table.shape[1]):
+            col = table[:, d]
+            np.take(W3, col, axis=1, out=buf)
+            np.minimum(out, buf, out=out)
+    return out.reshape(shape[:axis] + (r,) + shape[axis + 1 :])
+
+
+@dataclass
+class JointPolicy:
+    """The feedback policy of the full-information game on the joint states.
+
+    The policy is greedy with respect to the stored value tables: from joint state x at
+    stage k (each UAV on a node of its R_i^k) the team moves to the admissible joint node
+    x^{k+1} minimising V_{k+1}.  Ties are broken by the lexicographically smallest local
+    index (deterministic).
+
+    Attributes
+    ----------
+    nodes : list of list of ndarray
+        ``nodes[k][i]`` = node ids of R_i^k (the axis labels of ``values[k]``), k = 0..N.
+    values : list of ndarray
+        ``values[k]``, shape (|R_1^k|, ..., |R_n^k|): the optimal cost-to-go from stage k,
+        stage k's own (discounted) cost included; +inf where no admissible continuation.
+        ``values[0][start]`` is the optimal J.
+    successors : list of list of list of ndarray
+        ``successors[k][i][r]``: local indices (into ``nodes[k+1][i]``) of the moves of UAV
+        i from its r-th node of R_i^k, k = 0..N-1.
+    """
+
+    nodes: list[list[np.ndarray]]
+    values: list[np.ndarray]
+    successors: list[list[list[np.ndarray]]] = field(repr=False)
+    tables: list[list[np.ndarray]] = field(repr=False, default_factory=list)
+
+    @property
+    def N(self) -> int:
+        return len(self.values) - 1
+
+    def _local(self, k: int, x) -> tuple[int, ...]:
+        x = np.asarray(x, dtype=int).ravel()
+        out = []
+        for i, v in enumerate(x):
+            hit = np.nonzero(self.nodes[k][i] == v)[0]
+            if len(hit) == 0:
+                raise OptuavError(f"UAV {i}: node {v} is not in its reachable set R^{k} (nodes {self.nodes[k][i].tolist()})")
+            out.append(int(hit[0]))
+        return tuple(out)
+
+    def value(self, k: int, x) -> float:
+        """V_k at joint node ``x`` (node ids, one per UAV)."""
+        return float(self.values[k][self._local(k, x)])
+
+    def action(self, k: int, x) -> np.ndarray:
+        """The joint node x^{k+1} the policy moves to from joint node ``x`` at stage k (k < N)."""
+        if not 0 <= k < self.N:
+            raise OptuavError(f"policy stage k={k} outside 0..N-1={self.N - 1}")
+        loc = self._local(k, x)
+        succ = [self.successors[k][i][r] for i, r in enumerate(loc)]
+        sub = self.values[k + 1][np.ix_(*succ)]
+        if not np.isfinite(sub).any():
+            raise OptuavError(f"no admissible continuation from joint node {np.asarray(x).tolist()} at stage {k}")
+        best = np.unravel_index(int(np.argmin(sub)), sub.shape)
+        return np.array([self.nodes[k + 1][i][succ[i][b]] for i, b in enumerate(best)], dtype=int)
+
+    def simulate(self, x0) -> np.ndarray:
+        """Step 3: the joint path x^0..x^N under the policy, shape (n, N+1)."""
+        x = np.asarray(x0, dtype=int)
+        out = [x]
+        for k in range(self.N):
+            x = self.action(k, x)
+            out.append(x)
+        return np.stack(out, axis=1)
+
+    def table(self, k: int) -> np.ndarray:
+        """The whole policy at stage k: node ids of x^{k+1} for every joint state of R^k.
+
+        Returns an int array of shape (|R_1^k|, ..., |R_n^k|, n); rows of joint states with
+        no admissible continuation are -1.  Computed on demand by enumerating the joint
+        moves (Δ^n per state).
+        """
+        n = len(self.nodes[k])
+        shape = self.values[k].shape
+        best = np.full(shape, np.inf)
+        arg = np.zeros(shape + (n,), dtype=np.intp)
+        tabs = self.tables[k]
+        for combo in itertools.product(*[range(t.shape[1]) for t in tabs]):
+            idx = tuple(tabs[i][:, d].reshape([-1 if j == i else 1 for j in range(n)]) for i, d in enumerate(combo))
+            cand = self.values[k + 1][idx]
+            better = cand < best
+            best = np.where(better, cand, best)
+            for i in range(n):
+                arg[..., i] = np.where(better, np.broadcast_to(idx[i], shape), arg[..., i])
+        out = np.stack([self.nodes[k + 1][i][arg[..., i]] for i in range(n)], axis=-1)
+        out[~np.isfinite(best)] = -1
+        return out
+
+
+def backward_dp(tm: ThreatMap, mm: MotionModel, *, discount: float | None = None, deadline: float | None = None) -> JointPolicy | None:
+    """Step 2 of the Full Information Algorithm: the value tables V_N, ..., V_0.
+
+    Parameters
+    ----------
+    tm : ThreatMap
+    mm : MotionModel
+        Step 1 (the U_i^k and R_i^k) for the horizon N.
+    discount : float, optional
+        α (default the mission's).
+    deadline : float, optional
+        A ``time.perf_counter()`` value; the DP returns None when it passes it.
+
+    Returns
+    -------
+    JointPolicy or None
+        None when the deadline passed.
+    """
+    m = tm.scenario.mission
+    alpha = m.discount if discount is None else float(discount)
+    N, n = mm.N, mm.n_uavs
+    w = _stage_weights(N, alpha)
+    nodes = [[mm.R(i, k) for i in range(n)] for k in range(N + 1)]
+    local = np.full((n, N + 1, tm.n_nodes), -1, dtype=np.intp)
+    for k in range(N + 1):
+        for i in range(n):
+            local[i, k, nodes[k][i]] = np.arange(len(nodes[k][i]))
+    C = terminal_compatible(tm)
+    values: list[np.ndarray] = [None] * (N + 1)  # type: ignore[list-item]
+    succ: list[list[list[np.ndarray]]] = [None] * N  # type: ignore[list-item]
+    tables: list[list[np.ndarray]] = [None] * N  # type: ignore[list-item]
+
+    V = _stage_cost(tm, nodes[N], w[N])
+    ok = _pair_mask(nodes[N], lambda a, b: C[np.ix_(a, b)])
+    if ok is not None:
+        V = np.where(ok, V, np.inf)
+    values[N] = V
+    for k in range(N - 1, -1, -1):
+        if deadline is not None and time.perf_counter() > deadline:
+            return None
+        tabs, lists = zip(*[_successor_table(mm, i, k, local[i, k + 1]) for i in range(n)])
+        tables[k], succ[k] = list(tabs), list(lists)
+        W = values[k + 1]
+        for i in range(n):
+            W = _contract(W, i, tabs[i])
+        W += _stage_cost(tm, nodes[k], w[k])
+        if m.collision_free and k >= 1:
+            apart = _pair_mask(nodes[k], lambda a, b: a[:, None] != b[None, :])
+            if apart is not None:
+                W[~apart] = np.inf
+        values[k] = W
+    return JointPolicy(nodes, values, succ, tables)
+
+
+# ============================================================================ all equilibria
+
+
+def _joint_path_tensor(tm: ThreatMap, mm: MotionModel, paths: list[np.ndarray], alpha: float) -> np.ndarray:
+    """J over all joint paths, shape (P_1, ..., P_n); +inf where the joint path is inadmissible."""
+    n, N = mm.n_uavs, mm.N
+    w = _stage_weights(N, alpha)
+    Q = [(tm.pos[p] - tm.target) / n for p in paths]  # (P_i, N+1, 2)
+    Qw = [q * w[None, :, None] for q in Q]
+    J = np.zeros([1] * n)
+    for i in range(n):
+        shape = [1] * n
+        shape[i] = len(paths[i])
+        J = J + np.einsum("pkc,pkc->p", Qw[i], Q[i]).reshape(shape)
+    for i in range(n):
+        for j in range(i + 1, n):
+            shape = [1] * n
+            shape[i], shape[j] = len(paths[i]), len(paths[j])
+            G = 2.0 * Qw[i].reshape(len(paths[i]), -1) @ Q[j].reshape(len(paths[j]), -1).T
+            J = J + G.reshape(shape)
+    C = terminal_compatible(tm)
+    cf = tm.scenario.mission.collision_free
+
+    def ok_pair(pi, pj):
+        ok = C[np.ix_(pi[:, N], pj[:, N])]
+        if cf and N > 1:
+            for k in range(1, N):
+                ok &= pi[:, k][:, None] != pj[:, k][None, :]
+        return ok
+
+    ok = _pair_mask(paths, ok_pair)
+    J = np.broadcast_to(J, tuple(len(p) for p in paths)).copy()
+    if ok is not None:
+        J[~ok] = np.inf
+    return J
+
+
+def all_equilibria(tm: ThreatMap, mm: MotionModel, *, discount: float | None = None, tol: float = 1e-9, budget: float = DEFAULT_BUDGET):
+    """Every pure Nash equilibrium of the path game at horizon ``mm.N``.
+
+    A joint path is an equilibrium when it is admissible and no UAV can lower J by more
+    than ``tol`` (relative, ``tol * (1 + |J|)``) by changing its own path alone, with the
+    terminal (and collision) rules still binding on the changed joint path.
+
+    Returns
+    -------
+    equilibria : ndarray, shape (E, n, N+1)
+        Sorted by cost, ties in the lexicographic order of the UAVs' path indices.
+    costs : ndarray, shape (E,)
+        Their costs J, recomputed with :func:`optuav.cost.team_cost`.
+    n_joint, n_admissible : int
+        Joint paths enumerated and, of them, admissible.
+
+    Raises
+    ------
+    SizeLimitError
+        When the joint-path tensor would exceed ``budget`` bytes.
+    """
+    alpha = tm.scenario.mission.discount if discount is None else float(discount)
+    equilibria_size(mm).check(budget)
+    n, N = mm.n_uavs, mm.N
+    paths = [mm.paths(i, limit=max(int(budget // 8), 1)) for i in range(n)]
+    J = _joint_path_tensor(tm, mm, paths, alpha)
+    eq = np.isfinite(J)
+    for i in range(n):
+        mn = J.min(axis=i, keepdims=True)
+        eq &= J <= mn + tol * (1.0 + np.abs(np.where(np.isfinite(mn), mn, 0.0)))
+    idx = np.argwhere(eq)  # lexicographic
+    P = np.stack([np.stack([paths[i][r[i]] for i in range(n)]) for r in idx]) if len(idx) else np.zeros((0, n, N + 1), int)
+    costs = np.array([team_cost(tm, p, alpha) for p in P], dtype=float)
+    order = np.argsort(costs, kind="stable")
+    return P[order], costs[order], int(J.size), int(np.isfinite(J).sum())
+
+
+def _equilibria_frame(P: np.ndarray, costs: np.ndarray, optimum: float):
+    import pandas as pd
+
+    n = P.shape[1] if P.ndim == 3 else 0
+    data: dict[str, Any] = {
+        "cost": costs,
+        "ratio": costs / optimum if optimum > 0 else np.where(costs > 0, np.inf, 1.0),
+        "paths": [tuple(tuple(int(v) for v in row) for row in p) for p in P],
+    }
+    for i in range(n):
+        data[f"uav{i}"] = [tuple(int(v) for v in p[i]) for p in P]
+    return pd.DataFrame(data)
+
+
+# ============================================================================ the planner
+
+
+def _options(tm: ThreatMap, options: dict[str, Any]) -> dict[str, Any]:
+    file_opts = dict(tm.scenario.planners.get(_PLANNER, {}) or tm.scenario.planners.get("full_information", {}))
+    opts = {**file_opts, **options}
+    unknown = sorted(set(opts) - set(_OPTIONS))
+    if unknown:
+        raise OptuavError(f"full-info: unknown option(s) {', '.join(map(repr, unknown))}; it accepts {', '.join(_OPTIONS)}")
+    eqm = opts.get("equilibria", "best")
+    if eqm not in ("best", "all"):
+        raise OptuavError(f'full-info: option equilibria must be "best" or "all", got {eqm!r}')
+    for key in ("budget", "time_limit", "tol", "discount"):
+        if key in opts and opts[key] is not None:
+            try:
+                opts[key] = float(opts[key])
+            except (TypeError, ValueError):
+                raise OptuavError(f"full-info: option {key} must be a number, got {opts[key]!r}") from None
+    if opts.get("budget", 1.0) <= 0:
+        raise OptuavError(f"full-info: option budget must be positive (bytes), got {opts['budget']!r}")
+    if opts.get("discount") is not None and not 0 < opts["discount"] <= 1:
+        raise OptuavError(f"full-info: option discount must be in (0, 1], got {opts['discount']!r}")
+    return opts
+
+
+def solve_full_information(tm: ThreatMap, *, horizon: int, seed: int | None = None, equilibria: str = "best", budget: float = DEFAULT_BUDGET, **options: Any) -> PlanResult:
+    """Plan with full information: the best Nash equilibrium (the team optimum) by backward DP.
+
+    Parameters
+    ----------
+    tm : ThreatMap
+    horizon : int
+        N, the time over target (a feasible one; :func:`optuav.solve` resolves ``"min"``).
+    seed : int, optional
+        Recorded only: the algorithm is deterministic (ties go to the smallest node index).
+    equilibria : {"best", "all"}
+        ``"all"`` also lists every pure Nash equilibrium of the path game (see
+        :func:`all_equilibria`).
+    budget : float
+        Memory budget in bytes (default :data:`DEFAULT_BUDGET`, 1 GiB).  The DP and the
+        equilibrium tensor are sized before allocation and refused past it.
+    **options
+        ``discount`` (override α), ``time_limit`` (seconds; checked between DP stages),
+        ``tol`` (relative tolerance of the equilibrium test, default 1e-9).  Settings under
+        ``[planners.full-info]`` in the scenario file are defaults for these.
+
+    Returns
+    -------
+    PlanResult
+        Status ``"optimal"`` with the paths, their centre trajectory and cost (recomputed
+        with :func:`optuav.cost.team_cost`); ``"infeasible"`` when no joint path exists at N;
+        ``"time_limit"`` when the DP ran out of time.  ``extras`` holds ``policy``
+        (:class:`JointPolicy`), ``dp_value``, ``joint_states`` (per stage), ``estimate``
+        (:class:`SizeEstimate`) and, with ``equilibria="all"``: ``equilibria`` (a pandas
+        DataFrame: cost, ratio to the optimum, paths, one column per UAV), ``equilibrium_paths``
+        (E, n, N+1), ``n_equilibria``, ``worst_equilibrium`` (paths, cost),
+        ``price_of_stability``, ``price_of_anarchy``, ``n_joint_paths``, ``n_admissible``.
+
+    Raises
+    ------
+    SizeLimitError
+        When the estimate exceeds ``budget``.
+    OptuavError
+        For an unknown or malformed option.
+
+    Examples
+    --------
+    >>> import optuav
+    >>> r = optuav.solve("models/example1.toml", "full-info")
+    >>> r.status, r.horizon
+    ('optimal', 5)
+    """
+    t0 = time.perf_counter()
+    explicit = dict(options)
+    if equilibria != "best":
+        explicit["equilibria"] = equilibria
+    if budget != DEFAULT_BUDGET:
+        explicit["budget"] = budget
+    opts = _options(tm, explicit)
+    mode = opts.get("equilibria", "best")
+    budget = opts.get("budget", DEFAULT_BUDGET)
+    discount = opts.get("discount")
+    alpha = tm.scenario.mission.discount if discount is None else discount
+    tol = opts.get("tol", 1e-9)
+    time_limit = opts.get("time_limit")
+    N = int(horizon)
+    record = dict(opts, equilibria=mode, budget=budget, horizon=N)
+
+    def result(status, paths, cost, message="", extras=None, centre=None):
+        return PlanResult(
+            planner=_PLANNER,
+            scenario=tm.scenario.name,
+            horizon=N,
+            paths=paths,
+            cost=cost,
+            status=status,
+            iterations=1,
+            runtime_s=time.perf_counter() - t0,
+            options=record,
+            seed=seed,
+            centre=centre,
+            message=message,
+            extras=extras or {},
+        )
+
+    empty = np.zeros((tm.n_uavs, 0), dtype=int)
+    mm = MotionModel(tm, N)  # step 1
+    if not mm.individually_feasible().all():
+        bad = ", ".join(f"UAV {i}" for i in np.nonzero(~mm.individually_feasible())[0])
+        return result("infeasible", empty, float("nan"), f"{bad} cannot reach the final domain at stage N={N}")
+    est = dp_size(mm)
+    est.check(budget)
+    deadline = None if time_limit is None else t0 + time_limit
+    policy = backward_dp(tm, mm, discount=alpha, deadline=deadline)  # step 2
+    if policy is None:
+        return result("time_limit", empty, float("nan"), f"the backward DP did not finish within time_limit={time_limit:g} s")
+    x0 = np.asarray(tm.starts, dtype=int)
+    v0 = policy.value(0, x0)
+    sizes = [tuple(int(s) for s in v.shape) for v in policy.values]
+    extras: dict[str, Any] = {"policy": policy, "dp_value": v0, "joint_states": sizes, "estimate": est}
+    if not math.isfinite(v0):
+        return result("infeasible", empty, float("nan"), f"no joint path satisfies the terminal direction rules at N={N}", extras)
+    paths = policy.simulate(x0)  # step 3
+    cost = team_cost(tm, paths, alpha)
+    message = ""
+    if mode == "all":
+        if deadline is not None and time.perf_counter() > deadline:
+            return result("time_limit", paths, cost, "time_limit reached before listing the equilibria", extras, centre_trajectory(tm, paths))
+        P, costs, n_joint, n_adm = all_equilibria(tm, mm, discount=alpha, tol=tol, budget=budget)
+        df = _equilibria_frame(P, costs, cost)
+        worst = int(np.argmax(costs)) if len(costs) else None
+        pos = costs[0] / cost if len(costs) and cost > 0 else 1.0
+        poa = costs[worst] / cost if worst is not None and cost > 0 else 1.0
+        extras.update(
+            equilibria=df,
+            equilibrium_paths=P,
+            n_equilibria=len(costs),
+            worst_equilibrium={"paths": P[worst] if worst is not None else None, "cost": float(costs[worst]) if worst is not None else None},
+            price_of_stability=float(pos),
+            price_of_anarchy=float(poa),
+            n_joint_paths=n_joint,
+            n_admissible=n_adm,
+        )
+        message = (
+            f"{len(costs)} pure Nash equilibria among {n_adm} admissible joint paths; "
+            f"worst J = {costs[worst]:.6g}; price of stability {pos:.4g}, price of anarchy {poa:.4g}"
+        )
+    return result("optimal", paths, cost, message, extras, centre_trajectory(tm, paths))
