@@ -1,0 +1,141 @@
+"""Certify a joint path against the certified optimum of the integer program (MODEL.md section 8).
+
+:func:`certify` evaluates any joint path (from any planner, or by hand): its exact cost J
+(paper eq. (4)-(5)), whether it is admissible (the independent validator
+:func:`optuav.cost.validate`, MODEL.md section 2), the certified optimum and proven lower
+bound of :func:`optuav.formulation.solve.solve_milp` for the same horizon, and the relative
+gap of the path to that optimum.  Since every pure Nash equilibrium of the identical-interest
+path game costs at least the team optimum (MODEL.md section 4), ``gap_to_optimum`` is how far
+an equilibrium is from the best one.
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass, field
+from typing import Any
+
+import numpy as np
+
+from ..cost import as_paths, team_cost, validate
+
+__all__ = ["Certificate", "certify"]
+
+
+@dataclass
+class Certificate:
+    """What :func:`certify` proves about a joint path.
+
+    Attributes
+    ----------
+    cost : float
+        The exact team cost J of the path (nan when the path is malformed).
+    admissible : bool
+    violations : list of str
+        The validator's messages (empty when admissible).
+    horizon : int
+    optimum : float or None
+        Cost of the certified optimal joint path (the best incumbent when ``status`` is not
+        "optimal").
+    lower_bound : float or None
+        Proven lower bound on the optimum.
+    gap_to_optimum : float or None
+        (cost − optimum) / optimum for an admissible path.
+    gap_to_bound : float or None
+        (cost − lower_bound) / cost: a proven bound on how far the path can be from optimal.
+    status : str
+        The status of the optimum's solve ("optimal", "time_limit", "infeasible", ...).
+    optimal_paths : ndarray or None
+    result : PlanResult or None
+        The full solve result.
+    """
+
+    cost: float
+    admissible: bool
+    violations: list = field(default_factory=list)
+    horizon: int = 0
+    optimum: float | None = None
+    lower_bound: float | None = None
+    gap_to_optimum: float | None = None
+    gap_to_bound: float | None = None
+    status: str = ""
+    optimal_paths: np.ndarray | None = None
+    result: Any = field(default=None, repr=False)
+
+    @property
+    def is_optimal(self) -> bool:
+        """The path is admissible and within the solve's tolerance of a proven optimum."""
+        return bool(self.admissible and self.status == "optimal" and self.gap_to_optimum is not None and self.gap_to_optimum <= 1e-6)
+
+    def to_dict(self) -> dict[str, Any]:
+        d = asdict(self)
+        d.pop("result", None)
+        if d["optimal_paths"] is not None:
+            d["optimal_paths"] = np.asarray(d["optimal_paths"]).tolist()
+        return d
+
+
+def certify(problem, paths, *, discount: float | None = None, time_limit: float | None = None, **options) -> Certificate:
+    """Exact cost, admissibility and gap to the certified optimum of a joint path.
+
+    Parameters
+    ----------
+    problem : ThreatMap, Scenario or scenario path
+    paths : array_like, shape (n, N+1)
+        Node ids x_i^0..x_i^N of each UAV; N is the horizon certified.
+    discount : float, optional
+        Overrides the scenario's discount (in the cost and the optimum alike).
+    time_limit : float, optional
+        Seconds for the optimum's solve.
+    **options
+        Passed to :func:`~optuav.formulation.solve.solve_milp` (always with the "l2" objective).
+
+    Returns
+    -------
+    Certificate
+
+    Examples
+    --------
+    >>> import optuav
+    >>> tm = optuav.build_map(optuav.load_scenario("models/example1.toml"))
+    >>> best = optuav.solve(tm, "milp")
+    >>> c = optuav.certify(tm, best.paths)
+    >>> c.admissible, c.status, c.gap_to_optimum < 1e-9
+    (True, 'optimal', True)
+    """
+    from ..api import as_map
+    from ..motion import feasibility
+    from .solve import solve_milp
+
+    tm = as_map(problem)
+    viol = validate(tm, paths)
+    try:
+        P = as_paths(tm, paths)
+        N = P.shape[1] - 1
+        cost = team_cost(tm, P, discount) if P.shape[0] == tm.n_uavs and N >= 0 else float("nan")
+    except Exception as exc:  # malformed: the validator already says why
+        del exc
+        return Certificate(float("nan"), False, [str(v) for v in viol], status="error")
+    cert = Certificate(cost=cost, admissible=not viol, violations=[str(v) for v in viol], horizon=N)
+    if N < 1 or P.shape[0] != tm.n_uavs:
+        cert.status = "error"
+        return cert
+    f = feasibility(tm, N)
+    if not f.feasible:
+        cert.status = "infeasible"
+        cert.violations.append(f"horizon N={N} admits no joint path: {f.reason}")
+        return cert
+    if discount is not None:
+        options["discount"] = discount
+    res = solve_milp(tm, horizon=N, time_limit=time_limit, **options)
+    cert.result = res
+    cert.status = res.status
+    if res.paths.size:
+        cert.optimum = float(res.cost)
+        cert.optimal_paths = res.paths
+    cert.lower_bound = res.lower_bound
+    if cert.admissible and cert.optimum is not None:
+        opt = cert.optimum
+        cert.gap_to_optimum = max(cost - opt, 0.0) / max(abs(opt), 1e-12)
+    if cert.admissible and cert.lower_bound is not None:
+        cert.gap_to_bound = max(cost - cert.lower_bound, 0.0) / max(abs(cost), 1e-12)
+    return cert

@@ -1,0 +1,153 @@
+"""A heuristic joint path to warm-start the certificate: sequential planning followed by
+best-response rounds.
+
+Each UAV in turn solves its single-UAV problem exactly by backward DP over its reachable
+sets (paper eq. (1) moves, the stage cost (5) of the *true* centre with the other UAVs'
+positions fixed), restricted to final vertices compatible with the others' finals
+(:func:`optuav.motion.terminal_compatible`) and, when collision-free, to nodes the others do
+not occupy.  The first round plans the UAVs one after the other, with the not-yet-planned UAVs
+standing at ω; later rounds are best responses, repeated until no UAV improves the team cost
+J (so the result is a pure Nash equilibrium of the path game of MODEL.md section 4, an upper
+bound on the optimum, not the optimum).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ..motion import MotionModel, terminal_compatible
+
+__all__ = ["best_response_path", "heuristic_paths"]
+
+
+def best_response_path(
+    mm: MotionModel,
+    i: int,
+    others_sum: np.ndarray,
+    n: int,
+    weights: np.ndarray,
+    allowed_final: np.ndarray,
+    blocked: np.ndarray | None = None,
+    norm: str = "l2",
+) -> tuple[np.ndarray | None, float]:
+    """UAV i's best path given the sum of the other UAVs' offsets p − ω per stage.
+
+    Parameters
+    ----------
+    mm : MotionModel
+    i : int
+    others_sum : ndarray, shape (N+1, 2)
+        Σ_{j ≠ i} (p(x_j^k) − ω).
+    n : int
+        Team size.
+    weights : ndarray, shape (N+1,)
+    allowed_final : ndarray, shape (V,), bool
+    blocked : ndarray, shape (N+1, V), bool, optional
+        Nodes UAV i may not use at each stage.
+    norm : {"l2", "l1", "linf"}
+
+    Returns
+    -------
+    path : ndarray, shape (N+1,) or None
+    cost : float
+        The team cost of the resulting joint path (inf when there is none).
+    """
+    from .model import stage_norm
+
+    tm, N = mm.map, mm.N
+    off = tm.pos - tm.target
+    ok = mm.reachable[i].copy()
+    ok[N] &= allowed_final
+    if blocked is not None:
+        ok &= ~blocked
+    value = np.full(tm.n_nodes, np.inf)
+    g = weights[N] * stage_norm((off + others_sum[N]) / n, norm)
+    value[ok[N]] = g[ok[N]]
+    choice = [None] * (N + 1)
+    for k in range(N - 1, -1, -1):
+        M = mm.moves[k + 1]
+        vals = value[M.indices]
+        nxt = np.full(tm.n_nodes, -1, dtype=np.int64)
+        best = np.full(tm.n_nodes, np.inf)
+        nnz_rows = np.nonzero(np.diff(M.indptr))[0]
+        if len(nnz_rows):
+            mins = np.minimum.reduceat(vals, M.indptr[nnz_rows])
+            # argmin within each row
+            for u, lo_, hi_ in zip(nnz_rows, M.indptr[nnz_rows], M.indptr[nnz_rows + 1]):
+                j = lo_ + int(np.argmin(vals[lo_:hi_]))
+                nxt[u] = M.indices[j]
+            best[nnz_rows] = mins
+        g = weights[k] * stage_norm((off + others_sum[k]) / n, norm)
+        value = np.where(ok[k] & np.isfinite(best), g + best, np.inf)
+        choice[k] = nxt
+    s = int(tm.starts[i])
+    if not np.isfinite(value[s]):
+        return None, np.inf
+    path = [s]
+    for k in range(N):
+        path.append(int(choice[k][path[-1]]))
+    return np.array(path, dtype=int), float(value[s])
+
+
+def heuristic_paths(mm: MotionModel, weights: np.ndarray, *, collision_free: bool = False, norm: str = "l2", max_rounds: int = 50):
+    """A feasible joint path by sequential planning and best-response rounds (None if none found).
+
+    Returns
+    -------
+    paths : ndarray, shape (n, N+1) or None
+    rounds : int
+        Best-response rounds run.
+    """
+    tm, N = mm.map, mm.N
+    n, V = tm.n_uavs, tm.n_nodes
+    off = tm.pos - tm.target
+    C = terminal_compatible(tm)
+    P = np.zeros((n, N + 1), dtype=int)
+    planned: list[int] = []
+    order = np.argsort(mm.reachable[:, N, :].sum(axis=1), kind="stable")
+
+    def constraints(i, members):
+        allowed = np.ones(V, dtype=bool)
+        blocked = np.zeros((N + 1, V), dtype=bool) if collision_free else None
+        for j in members:
+            if j == i:
+                continue
+            allowed &= C[P[j, N]]
+            if collision_free:
+                blocked[np.arange(1, N), P[j, 1:N]] = True
+        return allowed, blocked
+
+    for i in order:
+        allowed, blocked = constraints(i, planned)
+        S = off[P[planned]].sum(axis=0) if planned else np.zeros((N + 1, 2))
+        path, _ = best_response_path(mm, int(i), S, n, weights, allowed, blocked, norm)
+        if path is None:
+            return None, 0
+        P[i] = path
+        planned.append(int(i))
+    everyone = list(range(n))
+
+    def cost(Q):
+        return float(weights @ _stage(off[Q].mean(axis=0), norm))
+
+    best = cost(P)
+    rounds = 0
+    for rounds in range(1, max_rounds + 1):
+        improved = False
+        for i in everyone:
+            allowed, blocked = constraints(i, everyone)
+            S = off[P].sum(axis=0) - off[P[i]]
+            path, c = best_response_path(mm, i, S, n, weights, allowed, blocked, norm)
+            if path is not None and c < best - 1e-12 * max(1.0, abs(best)):
+                P[i] = path
+                best = c
+                improved = True
+        if not improved:
+            break
+    return P, rounds
+
+
+def _stage(d, norm):
+    from .model import stage_norm
+
+    return stage_norm(d, norm)

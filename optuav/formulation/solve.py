@@ -1,0 +1,491 @@
+"""The exact solve of the certificate (MODEL.md section 8) with HiGHS, and the ``"milp"`` planner.
+
+HiGHS solves MILPs, not mixed-integer QPs, so the squared objective J of paper eq. (4)-(5)
+is solved exactly by an **outer approximation** on top of MILP solves:
+
+1. the model of :mod:`optuav.formulation.model` with an epigraph t[k] >= ||d[k]||² per stage
+   (d[k] = a^k − ω), replaced by tangent cuts ``t[k] >= 2 q·d[k] − ||q||²`` (valid since the
+   square is convex); the MILP optimum is then a lower bound on the optimum of J;
+2. solve the MILP (warm-started from the best joint path known), evaluate the true J of every
+   improving solution HiGHS reports (a callback) and keep the best as the incumbent;
+3. add a tangent cut at every stage where such a solution's t[k] under-estimates ||d[k]||²;
+4. stop when the incumbent's true cost meets the MILP's proven bound (relative ``rel_gap``),
+   or at ``time_limit`` with status ``"time_limit"``, the incumbent and the best bound.
+
+Finite convergence: a binary solution cut once can never again be under-estimated at its own
+centres, and there are finitely many.  The initial cut set is a ring of tangents per stage
+around the warm start's centre distance plus the warm start's own centres (the heuristic of
+:mod:`optuav.formulation.heuristic`).  The linear variants "l1" and "linf" are exact MILPs
+and solve in one HiGHS run.  ``backend="scip"`` solves the cvxpy model with SCIP (a true
+MIQP solver) instead, when ``pyscipopt`` is installed (``pip install optuav[scip]``).
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from typing import Any
+
+import numpy as np
+
+from ..cost import team_cost, validate
+from ..errors import OptuavError
+from ..map import ThreatMap
+from ..motion import feasibility
+from ..result import PlanResult
+from .heuristic import heuristic_paths
+from .model import Formulation, build_model
+
+__all__ = ["solve_milp", "solve_formulation", "outer_approximation", "export_model", "BACKENDS"]
+
+BACKENDS = ("highs", "scip")
+
+_DEFAULTS = dict(rel_gap=1e-6, abs_gap=1e-9, warm_start=True, ring=8, callback_cuts=True, stage_bounds=True, max_iterations=200, threads=None, verbose=False)
+
+
+def _highs_model(f: Formulation, verbose: bool):
+    import highspy
+
+    h = highspy.Highs()
+    h.setOptionValue("output_flag", bool(verbose))
+    lp = highspy.HighsLp()
+    lp.num_col_ = f.n_cols
+    lp.num_row_ = f.n_rows
+    lp.col_cost_ = f.cost
+    lp.col_lower_ = f.col_lo
+    lp.col_upper_ = f.col_hi
+    inf = highspy.kHighsInf
+    lp.row_lower_ = np.where(np.isfinite(f.row_lo), f.row_lo, -inf)
+    lp.row_upper_ = np.where(np.isfinite(f.row_hi), f.row_hi, inf)
+    lp.offset_ = f.offset
+    A = f.A.tocsc()
+    lp.a_matrix_.format_ = highspy.MatrixFormat.kColwise
+    lp.a_matrix_.start_ = A.indptr
+    lp.a_matrix_.index_ = A.indices
+    lp.a_matrix_.value_ = A.data
+    lp.integrality_ = [highspy.HighsVarType.kInteger if v else highspy.HighsVarType.kContinuous for v in f.integrality]
+    lp.col_lower_ = np.where(np.isfinite(f.col_lo), f.col_lo, -inf)
+    lp.col_upper_ = np.where(np.isfinite(f.col_hi), f.col_hi, inf)
+    h.passModel(lp)
+    return h
+
+
+class _Cuts:
+    """Tangent cuts t[k] >= 2 q·d[k] − ||q||², deduplicated, tiny coefficients zeroed."""
+
+    def __init__(self, f: Formulation, scale: float):
+        self.f = f
+        self.seen: set = set()
+        self.pending: list = []
+        self.tol = 1e-9 * max(scale, 1e-12)
+        self.count = 0
+
+    def add(self, k: int, q) -> None:
+        q = np.where(np.abs(q) < self.tol, 0.0, np.asarray(q, dtype=float))
+        key = (k, round(float(q[0]), 9), round(float(q[1]), 9))
+        if key in self.seen:
+            return
+        self.seen.add(key)
+        self.pending.append((k, q))
+
+    def flush(self, h) -> int:
+        import highspy
+
+        f = self.f
+        nc = 0
+        for k, q in self.pending:
+            idx = [f.t_col(k)]
+            val = [1.0]
+            for c in (0, 1):
+                if q[c] != 0.0:
+                    idx.append(f.d_col(k, c))
+                    val.append(-2.0 * q[c])
+            h.addRow(-float(q @ q), highspy.kHighsInf, len(idx), np.array(idx, dtype=np.int32), np.array(val))
+            nc += 1
+        self.count += nc
+        self.pending = []
+        return nc
+
+
+def outer_approximation(f: Formulation, *, time_limit: float | None = None, warm_paths=None, **options) -> dict[str, Any]:
+    """The exact HiGHS solve of ``f`` (outer approximation for "l2", one MILP otherwise).
+
+    Returns
+    -------
+    dict
+        ``status`` ("optimal", "time_limit", "infeasible", "error"), ``paths`` (incumbent or
+        None), ``cost`` (its objective value), ``lower_bound``, ``iterations`` (MILP solves),
+        ``nodes``, ``cuts``, ``solver_time_s``, ``message``, ``retries`` (presolve-off re-solves).
+    """
+    import highspy
+
+    opts = {**_DEFAULTS, **options}
+    t0 = time.perf_counter()
+    deadline = math.inf if time_limit is None else t0 + float(time_limit)
+    tm = f.map
+    h = _highs_model(f, opts["verbose"])
+    h.setOptionValue("mip_rel_gap", min(1e-4, opts["rel_gap"] / 10))
+    h.setOptionValue("mip_abs_gap", opts["abs_gap"])
+    if opts["threads"]:
+        h.resetGlobalScheduler(True)
+        h.setOptionValue("threads", int(opts["threads"]))
+    l2 = f.objective == "l2"
+    scale = float(np.max(np.abs(f.offsets))) if f.offsets.size else 1.0
+    cuts = _Cuts(f, scale)
+    best = {"paths": None, "cost": math.inf}
+    seen_solutions: list = []
+
+    def consider(paths) -> None:
+        c = f.true_cost(paths)
+        if c < best["cost"] - 1e-12 * max(1.0, abs(c)):
+            best["cost"], best["paths"] = c, np.array(paths)
+
+    if warm_paths is not None:
+        consider(warm_paths)
+    if l2:
+        # initial cuts: a ring per stage at the warm start's distance (or a box-scale radius)
+        ring = int(opts["ring"])
+        for k in range(1, f.N + 1):
+            if best["paths"] is not None:
+                dk = f.offsets[best["paths"][:, k]].mean(axis=0)
+                cuts.add(k, dk)
+                r = float(np.hypot(*dk))
+            else:
+                r = 0.0
+            if r <= 0:
+                lo = np.nan_to_num(f.col_lo[f.d_col(k, 0) : f.d_col(k, 1) + 1], neginf=-scale)
+                hi = np.nan_to_num(f.col_hi[f.d_col(k, 0) : f.d_col(k, 1) + 1], posinf=scale)
+                r = 0.25 * float(np.hypot(*(hi - lo)))
+            for j in range(ring):
+                ang = 2 * math.pi * j / max(ring, 1)
+                cuts.add(k, r * np.array([math.cos(ang), math.sin(ang)]))
+        cuts.flush(h)
+    if opts["callback_cuts"]:
+
+        def on_solution(e):
+            sol = np.array(e.data_out.mip_solution)
+            if sol.size >= f.n_x:
+                seen_solutions.append(sol[: f.n_cols].copy())
+
+        h.cbMipImprovingSolution.subscribe(on_solution)
+    iterations = nodes = retries = 0
+    lower = -math.inf
+    status, message = "error", ""
+    while True:
+        remaining = deadline - time.perf_counter()
+        if remaining <= 0:
+            status = "time_limit"
+            break
+        if iterations >= opts["max_iterations"]:
+            status, message = "time_limit", f"stopped after max_iterations={opts['max_iterations']} MILP solves"
+            break
+        h.setOptionValue("time_limit", float(min(remaining, 1e9)))
+        if best["paths"] is not None:
+            z = f.column_vector(best["paths"])
+            sol = highspy.HighsSolution()
+            sol.col_value = list(z)
+            sol.value_valid = True
+            h.setSolution(sol)
+        seen_solutions.clear()
+        h.run()
+        iterations += 1
+        ms = h.getModelStatus()
+        info = h.getInfo()
+        nodes += int(max(info.mip_node_count, 0))
+        bad_solve = ms not in (highspy.HighsModelStatus.kOptimal, highspy.HighsModelStatus.kInfeasible, highspy.HighsModelStatus.kTimeLimit)
+        if info.primal_solution_status == 2:
+            xsol = np.array(h.getSolution().col_value)
+            if not validate(tm, f.paths_from(xsol), f.N):
+                seen_solutions.append(xsol)
+            elif ms == highspy.HighsModelStatus.kOptimal:
+                bad_solve = True  # "claims optimality, but with infeasibilities": distrust the solve
+        if bad_solve and retries < 2:
+            retries += 1
+            h.setOptionValue("presolve", "off")
+            iterations -= 1
+            continue
+        if ms == highspy.HighsModelStatus.kInfeasible:
+            if best["paths"] is None:
+                status = "infeasible"
+                message = feasibility(tm, f.N).reason or "the integer program is infeasible"
+            else:  # the incumbent is feasible, so the cuts cannot make the model infeasible
+                status, message = "error", "HiGHS reported the cut model infeasible although a feasible joint path is known"
+            break
+        mip_bound = float(info.mip_dual_bound)
+        if np.isfinite(mip_bound):
+            lower = max(lower, mip_bound)
+        for sol in seen_solutions:
+            P = f.paths_from(sol)
+            if validate(tm, P, f.N):
+                continue
+            consider(P)
+            if l2:
+                d = f.offsets[P].mean(axis=0)
+                for k in range(1, f.N + 1):
+                    tk = sol[f.t_col(k)]
+                    if float(d[k] @ d[k]) > tk + 1e-9 * max(1.0, abs(tk)):
+                        cuts.add(k, d[k])
+        if bad_solve:
+            status, message = "error", f"HiGHS: {h.modelStatusToString(ms)}"
+            break
+        ub = best["cost"]
+        if ms == highspy.HighsModelStatus.kOptimal and (not l2 or ub - lower <= max(opts["abs_gap"], opts["rel_gap"] * abs(ub))):
+            lower = min(lower, ub) if not l2 else lower
+            status = "optimal"
+            break
+        if ms == highspy.HighsModelStatus.kTimeLimit:
+            status = "time_limit"
+            break
+        if ms == highspy.HighsModelStatus.kOptimal and not cuts.pending:
+            # the MILP optimum is exact at its own centres, so it is the optimum
+            status = "optimal"
+            break
+        cuts.flush(h)
+    runtime = time.perf_counter() - t0
+    if status == "time_limit" and not message:
+        message = f"time limit {time_limit:g} s reached after {iterations} MILP solves"
+    if best["paths"] is not None and np.isfinite(lower):
+        lower = min(lower, best["cost"]) if status == "optimal" else lower
+    return {
+        "status": status,
+        "paths": best["paths"],
+        "cost": best["cost"],
+        "lower_bound": lower if np.isfinite(lower) else None,
+        "iterations": iterations,
+        "nodes": nodes,
+        "cuts": cuts.count,
+        "solver_time_s": runtime,
+        "message": message,
+        "retries": retries,
+    }
+
+
+def _scip_solve(f: Formulation, *, time_limit: float | None = None, verbose: bool = False) -> dict[str, Any]:
+    """Solve the cvxpy model with SCIP (a true MIQP solver); needs ``pyscipopt``."""
+    try:
+        import pyscipopt  # noqa: F401
+    except ImportError:
+        raise OptuavError('backend="scip" needs pyscipopt: pip install "optuav[scip]"') from None
+    import cvxpy as cp
+
+    t0 = time.perf_counter()
+    prob = f.problem
+    params = {}
+    if time_limit is not None:
+        params["limits/time"] = max(float(time_limit), 0.01)
+    try:
+        prob.solve(solver=cp.SCIP, verbose=verbose, scip_params=params)
+    except cp.error.SolverError as exc:
+        return {"status": "error", "paths": None, "cost": math.inf, "lower_bound": None, "iterations": 1, "nodes": 0, "cuts": 0, "solver_time_s": time.perf_counter() - t0, "message": f"SCIP: {exc}", "retries": 0}
+    stats = prob.solver_stats.extra_stats or {}
+    model = stats.get("model")
+    scip_status = stats.get("scip_status", "")
+    nodes = int(model.getNNodes()) if model is not None else 0
+    dual = float(model.getDualbound()) if model is not None else None
+    x = f.variables["x"].value
+    paths = None
+    cost = math.inf
+    if x is not None:
+        P = f.paths_from(x)
+        if not validate(f.map, P, f.N):
+            paths, cost = P, f.true_cost(P)
+    if scip_status == "optimal":
+        status = "optimal"
+    elif scip_status == "infeasible":
+        status = "infeasible"
+    elif scip_status == "timelimit":
+        status = "time_limit"
+    else:
+        status = "error" if paths is None else "time_limit"
+    lb = None
+    if model is not None and dual is not None and np.isfinite(dual):
+        lb = dual  # the cvxpy objective w @ t has no constant term
+    if status == "optimal" and paths is not None:
+        lb = min(lb, cost) if lb is not None else cost
+    return {
+        "status": status,
+        "paths": paths,
+        "cost": cost,
+        "lower_bound": lb,
+        "iterations": 1,
+        "nodes": nodes,
+        "cuts": 0,
+        "solver_time_s": time.perf_counter() - t0,
+        "message": "" if status == "optimal" else f"SCIP status {scip_status}",
+        "retries": 0,
+    }
+
+
+def solve_formulation(f: Formulation, *, backend: str = "highs", time_limit: float | None = None, warm_start: bool = True, **options) -> dict[str, Any]:
+    """Solve a built :class:`~optuav.formulation.model.Formulation` with the chosen backend."""
+    if backend not in BACKENDS:
+        raise OptuavError(f"backend must be one of {', '.join(BACKENDS)}, got {backend!r}")
+    t0 = time.perf_counter()
+    if backend == "scip":
+        return _scip_solve(f, time_limit=time_limit, verbose=bool(options.get("verbose", False)))
+    warm, rounds = (None, 0)
+    if warm_start:
+        warm, rounds = heuristic_paths(f.motion, f.weights, collision_free=f.collision_free, norm=f.objective)
+        if warm is not None and validate(f.map, warm, f.N):
+            warm = None
+    heur_time = time.perf_counter() - t0
+    left = None if time_limit is None else max(float(time_limit) - heur_time, 0.0)
+    out = outer_approximation(f, time_limit=left, warm_paths=warm, **options)
+    out["heuristic_time_s"] = heur_time
+    out["heuristic_cost"] = None if warm is None else f.true_cost(warm)
+    out["heuristic_rounds"] = rounds
+    return out
+
+
+def export_model(f: Formulation, path: str) -> str:
+    """Write the model as MPS (``.mps``) or LP (``.lp``) through HiGHS.
+
+    For "l2" the file holds the exact MIQP: the epigraph columns t are replaced by the
+    quadratic objective Σ_k w_k ||d[k]||² (a QUADOBJ section in MPS), which MIQP solvers read.
+    """
+    import highspy
+
+    p = str(path)
+    if not (p.endswith(".mps") or p.endswith(".lp")):
+        raise OptuavError(f"export: the file name must end in .mps or .lp, got {p!r}")
+    h = _highs_model(f, False)
+    names = _column_names(f)
+    for j, nm in enumerate(names):
+        h.passColName(j, nm)
+    for r, nm in enumerate(f.row_names):
+        h.passRowName(r, f"{nm}_{r}")
+    if f.objective == "l2":
+        # objective Σ w_k (d_x² + d_y²) + offset: Hessian diag 2 w_k on the d columns, t unused
+        cost = np.zeros(f.n_cols)
+        h.changeColsCost(f.n_cols, np.arange(f.n_cols, dtype=np.int32), cost)
+        t_cols = np.arange(f.t_offset, f.n_cols, dtype=np.int32)
+        h.changeColsBounds(len(t_cols), t_cols, np.zeros(len(t_cols)), np.zeros(len(t_cols)))
+        hess = highspy.HighsHessian()
+        hess.dim_ = f.n_cols
+        hess.format_ = highspy.HessianFormat.kTriangular
+        start = np.zeros(f.n_cols + 1, dtype=np.int32)
+        dcols = np.arange(f.d_offset, f.t_offset)
+        start[f.d_offset + 1 :] = np.minimum(np.arange(1, f.n_cols - f.d_offset + 1), 2 * f.N)
+        hess.start_ = start
+        hess.index_ = dcols.astype(np.int32)
+        hess.value_ = np.repeat(2.0 * f.weights[1:], 2)
+        h.passHessian(hess)
+    st = h.writeModel(p)
+    if st == highspy.HighsStatus.kError:
+        raise OptuavError(f"export: HiGHS could not write {p!r}")
+    return p
+
+
+def _column_names(f: Formulation) -> list[str]:
+    names = [f"x_{i}_{v}_{k}" for i, v, k in f.x_index]
+    names += [f"y_{i}_{k}_{u}_{v}" for i, k, u, v in f.y_index]
+    names += [f"d{'xy'[c]}_{k}" for k in range(1, f.N + 1) for c in (0, 1)]
+    names += [f"t_{k}" for k in range(1, f.N + 1)]
+    return names
+
+
+def solve_milp(
+    tm: ThreatMap,
+    *,
+    horizon: int,
+    seed: int | None = None,
+    time_limit: float | None = None,
+    objective: str = "l2",
+    export: str | None = None,
+    backend: str = "highs",
+    **options: Any,
+) -> PlanResult:
+    """Certified optimum of the mission by the integer program of MODEL.md section 8.
+
+    Parameters
+    ----------
+    tm : ThreatMap
+    horizon : int
+        N.
+    seed : int, optional
+        Unused (the solve is deterministic); recorded in the result.
+    time_limit : float, optional
+        Seconds for the whole solve (heuristic, MILP solves); status ``"time_limit"`` with the
+        best incumbent and bound when reached.
+    objective : {"l2", "l1", "linf"}
+        The paper's squared distance (default) or a linear variant.
+    export : str, optional
+        Also write the model to this ``.mps`` / ``.lp`` file.
+    backend : {"highs", "scip"}
+        HiGHS outer approximation (default) or cvxpy + SCIP (needs ``pyscipopt``).
+    **options
+        ``discount`` (override), ``warm_start`` (True), ``stage_bounds`` (True), ``ring`` (8
+        initial tangents per stage), ``callback_cuts`` (True), ``rel_gap`` (1e-6),
+        ``abs_gap``, ``max_iterations`` (200 MILP solves), ``threads``, ``verbose``.
+
+    Returns
+    -------
+    PlanResult
+        ``cost`` is the objective at the paths (J for "l2"; ``extras["team_cost"]`` is J for
+        every objective), ``lower_bound`` the proven bound, ``gap`` = (cost − LB)/cost,
+        ``iterations`` the MILP solves, ``extras`` the solver nodes, time and cut count.
+    """
+    t0 = time.perf_counter()
+    known = set(_DEFAULTS) | {"discount"}
+    ignored = {k: v for k, v in options.items() if k not in known}
+    unknown = [k for k in ignored if k not in ("equilibria", "iterations", "grid")]
+    if unknown:
+        raise OptuavError(f"milp: unknown option(s) {', '.join(sorted(unknown))}; known: {', '.join(sorted(known | {'time_limit', 'objective', 'export', 'backend'}))}")
+    if time_limit is not None and not (isinstance(time_limit, (int, float)) and time_limit >= 0):
+        raise OptuavError(f"milp: time_limit must be a non-negative number of seconds, got {time_limit!r}")
+    opts = {k: v for k, v in options.items() if k in known}
+    f = build_model(tm, horizon, objective=objective, discount=opts.pop("discount", None), stage_bounds=opts.pop("stage_bounds", True))
+    if export:
+        export_model(f, export)
+    left = None if time_limit is None else max(float(time_limit) - (time.perf_counter() - t0), 0.0)
+    out = solve_formulation(f, backend=backend, time_limit=left, warm_start=opts.pop("warm_start", True), **opts)
+    runtime = time.perf_counter() - t0
+    record = dict(options, objective=objective, backend=backend, horizon=horizon)
+    if time_limit is not None:
+        record["time_limit"] = time_limit
+    if export:
+        record["export"] = export
+    extras = {k: out.get(k) for k in ("nodes", "cuts", "solver_time_s", "retries", "heuristic_time_s", "heuristic_cost", "heuristic_rounds")}
+    extras.update(n_binaries=f.n_x, n_moves=f.n_y, n_rows=f.n_rows, backend=backend, objective=objective)
+    P = out["paths"]
+    if P is None:
+        st = out["status"] if out["status"] in ("infeasible", "error", "time_limit") else "error"
+        return PlanResult(
+            planner="milp",
+            scenario=tm.scenario.name,
+            horizon=horizon,
+            paths=np.zeros((tm.n_uavs, 0), dtype=int),
+            cost=float("nan"),
+            status=st,
+            iterations=out["iterations"],
+            runtime_s=runtime,
+            options=record,
+            seed=seed,
+            lower_bound=out["lower_bound"],
+            gap=None,
+            message=out["message"] or ("no joint path found within the time limit" if st == "time_limit" else ""),
+            extras=extras,
+        )
+    cost = float(out["cost"])
+    lb = out["lower_bound"]
+    gap = None if lb is None else max(cost - lb, 0.0) / max(abs(cost), 1e-12)
+    extras["team_cost"] = team_cost(tm, P, f.discount)
+    from ..cost import centre_trajectory
+
+    return PlanResult(
+        planner="milp",
+        scenario=tm.scenario.name,
+        horizon=horizon,
+        paths=P,
+        cost=cost,
+        status=out["status"],
+        iterations=out["iterations"],
+        runtime_s=runtime,
+        options=record,
+        seed=seed,
+        lower_bound=lb,
+        gap=gap,
+        centre=centre_trajectory(tm, P),
+        message=out["message"],
+        extras=extras,
+    )
