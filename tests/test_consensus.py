@@ -1,0 +1,82 @@
+import math
+import warnings
+
+import numpy as np
+import pytest
+
+from optuav import ConsensusError, ConsensusWarning
+from optuav.consensus import Grid, consensus_matrix, estimates, laplacian, noise_sigma
+from optuav.scenario import Region
+
+
+def test_laplacians_closed_form():
+    assert laplacian(3, "complete").tolist() == [[2, -1, -1], [-1, 2, -1], [-1, -1, 2]]
+    assert laplacian(4, "ring").diagonal().tolist() == [2, 2, 2, 2]
+    assert laplacian(4, "star").diagonal().tolist() == [3, 1, 1, 1]
+    for topo in ("complete", "ring", "line", "star"):
+        L = laplacian(5, topo)
+        assert np.allclose(L.sum(axis=1), 0) and np.allclose(L, L.T)
+        # connected: exactly one zero eigenvalue
+        assert np.sum(np.abs(np.linalg.eigvalsh(L)) < 1e-9) == 1
+
+
+def test_protocol_limits():
+    P = np.array([[0.0, 0.0], [10.0, 0.0], [5.0, 9.0], [1.0, 1.0]])
+    L = laplacian(4, "line")
+    assert np.allclose(estimates(P, consensus_matrix(L, 0.0)), P)  # T = 0: own position
+    W_inf = consensus_matrix(L, math.inf)
+    assert np.allclose(estimates(P, W_inf), P.mean(axis=0))  # T = inf: the true centre
+    assert np.allclose(estimates(P, consensus_matrix(L, 60.0)), P.mean(axis=0), atol=1e-8)
+    # finite T keeps the average (doubly stochastic) but the estimates disagree
+    W = consensus_matrix(L, 0.5)
+    a = estimates(P, W)
+    assert np.allclose(a.mean(axis=0), P.mean(axis=0))
+    assert np.ptp(a[:, 0]) > 0.1
+    # closed form for two UAVs: exp(-L T) = 1/2 [[1+e, 1-e], [1-e, 1+e]], e = exp(-2T)
+    e = math.exp(-2 * 0.3)
+    assert np.allclose(consensus_matrix(laplacian(2, "complete"), 0.3), 0.5 * np.array([[1 + e, 1 - e], [1 - e, 1 + e]]))
+
+
+def test_disconnected_graph_warns_and_averages_per_component():
+    with pytest.warns(ConsensusWarning, match="disconnected"):
+        L = laplacian(4, None, edges=[(0, 1), (2, 3)])
+    P = np.array([[0.0, 0.0], [2.0, 0.0], [10.0, 10.0], [12.0, 10.0]])
+    a = estimates(P, consensus_matrix(L, math.inf))
+    assert np.allclose(a, [[1, 0], [1, 0], [11, 10], [11, 10]])
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        laplacian(4, "ring")
+
+
+def test_bad_graphs():
+    with pytest.raises(ConsensusError, match=r"\[0, 7\]"):
+        laplacian(3, None, edges=[(0, 7)])
+    with pytest.raises(ConsensusError, match="topology"):
+        laplacian(3, "mesh")
+    with pytest.raises(ConsensusError, match="duration"):
+        consensus_matrix(laplacian(3), -1.0)
+
+
+def test_noise_matches_snr_definition():
+    P = np.array([[0.0, 0.0], [10.0, 0.0], [5.0, 9.0]])
+    target = np.array([4.0, 4.0])
+    snr = 10.0
+    Ps = np.mean((P - target) ** 2)
+    sigma = noise_sigma(P, target, snr)
+    assert sigma == pytest.approx(math.sqrt(Ps / 10.0))
+    W = consensus_matrix(laplacian(3), math.inf)
+    draws = np.array([estimates(P, W, target=target, snr=snr, rng=s) for s in range(4000)]) - P.mean(axis=0)
+    assert draws.std() == pytest.approx(sigma, rel=0.05)
+    assert np.allclose(estimates(P, W, target=target, snr=snr, rng=7), estimates(P, W, target=target, snr=snr, rng=7))
+    assert noise_sigma(P, target, None) == 0.0
+
+
+def test_grid_snapping():
+    g = Grid.over(Region(0, 10, 0, 5), 2.0)
+    assert (g.nx, g.ny) == (6, 4)
+    assert g.snap([[3.1, 0.9]]).tolist() == [[4.0, 0.0]]
+    assert g.snap([[100.0, -3.0]]).tolist() == [[10.0, 0.0]]
+    idx = g.index(np.array([[2.0, 2.0], [10.0, 6.0]]))
+    assert np.allclose(g.point(idx), [[2.0, 2.0], [10.0, 6.0]])
+    with pytest.raises(ConsensusError):
+        Grid.over(Region(0, 1, 0, 1), 0.0)

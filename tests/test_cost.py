@@ -1,0 +1,86 @@
+import numpy as np
+import pytest
+from oracle import brute_force, random_map, walks
+
+from optuav import PathError, build_map
+from optuav.cost import as_paths, centre_trajectory, stage_costs, team_cost, validate
+from optuav.motion import min_horizon
+from optuav.scenario import Mission, Region, Scenario, Threat, UAV
+
+SQUARE = (Threat(2, 5), Threat(8, 5), Threat(5, 2), Threat(5, 8))
+
+
+def square_map(**mission):
+    s = Scenario("sq", Region(0, 10, 0, 10), (5.0, 5.0), SQUARE, (UAV((0.0, 0.0)), UAV((10.0, 10.0))), Mission(**mission))
+    tm = build_map(s)
+    ids = {tuple(np.round(p, 6)): v for v, p in enumerate(tm.pos)}
+    return tm, ids
+
+
+def test_centre_and_cost_by_hand():
+    tm, ids = square_map(discount=0.5)
+    c00, c1010, c010 = ids[(0, 0)], ids[(10, 10)], ids[(0, 10)]
+    d1, d2 = ids[(3.5, 3.5)], ids[(6.5, 6.5)]
+    P = [[c00, d1], [c1010, d2]]
+    a = centre_trajectory(tm, P)
+    assert np.allclose(a, [[5, 5], [5, 5]])
+    assert team_cost(tm, P) == pytest.approx(0.0)
+    P2 = [[c00, c010, ids[(3.5, 6.5)]], [c1010, c010, d2]]
+    # a^0 = (5,5), a^1 = (0,10), a^2 = (5, 6.5): J = 1*0 + 0.5*50 + 2.25 (terminal undiscounted)
+    assert np.allclose(stage_costs(tm, P2), [0, 50, 2.25])
+    assert team_cost(tm, P2) == pytest.approx(0.5 * 50 + 2.25)
+    assert team_cost(tm, P2, discount=1.0) == pytest.approx(52.25)
+
+
+def test_validator_names_each_broken_rule():
+    tm, ids = square_map(collision_free=True)
+    c00, c1010, c010, c100 = ids[(0, 0)], ids[(10, 10)], ids[(0, 10)], ids[(10, 0)]
+    d = {k: ids[k] for k in [(3.5, 3.5), (3.5, 6.5), (6.5, 3.5), (6.5, 6.5)]}
+    ok = [[c00, c010, d[(3.5, 6.5)]], [c1010, c100, d[(6.5, 3.5)]]]
+    assert validate(tm, ok) == []
+    rules = lambda P, **kw: {v.rule for v in validate(tm, P, **kw)}  # noqa: E731
+    assert rules([[c010, c010, d[(3.5, 6.5)]], ok[1]]) == {"start", "move"}
+    assert rules([[c00, c010, c1010], ok[1]]) == {"final"}
+    assert rules([[c00, c010, d[(6.5, 6.5)]], [c1010, c100, d[(6.5, 6.5)]]]) >= {"direction"}
+    # entering D at stage 1 of 3 is forbidden
+    early = [[c00, d[(3.5, 3.5)], d[(3.5, 6.5)], d[(3.5, 3.5)]], [c1010, c010, c00, d[(6.5, 3.5)]]]
+    assert "move" in rules(early)
+    msgs = [v.message for v in validate(tm, early)]
+    assert any("enters the final domain" in m and "UAV 0 stage 1" in m for m in msgs)
+    # collision at an inner stage
+    col = [[c00, c010, c00, d[(3.5, 3.5)]], [c1010, c010, c1010, d[(6.5, 6.5)]]]
+    assert rules(col) == {"collision"}
+    # a chord move at the last stage is fine, a chord move earlier is not an edge
+    chord = [[c00, c100, d[(6.5, 3.5)], d[(3.5, 6.5)]], [c1010, c010, d[(3.5, 6.5)], d[(6.5, 3.5)]]]
+    assert validate(tm, chord) == []
+    assert rules(chord, horizon=4) == {"shape"}
+    assert rules([[c00, d[(3.5, 3.5)]]]) == {"shape"}
+
+
+def test_min_separation_rule():
+    tm, ids = square_map(direction="min_separation", min_separation_deg=120.0)
+    P = [[ids[(0, 0)], ids[(3.5, 3.5)]], [ids[(10, 10)], ids[(6.5, 6.5)]]]
+    assert validate(tm, P) == []  # opposite: 180 degrees
+    P = [[ids[(0, 0)], ids[(3.5, 3.5)]], [ids[(10, 10)], ids[(3.5, 6.5)]]]
+    # (10,10) is not adjacent to (3.5, 6.5): move and direction both fail
+    assert {v.rule for v in validate(tm, P)} == {"move", "direction"}
+
+
+def test_as_paths_errors():
+    tm, _ = square_map()
+    with pytest.raises(PathError, match="out of range"):
+        as_paths(tm, [[0, 99]])
+    with pytest.raises(PathError):
+        as_paths(tm, [[0, 1], [2]])
+    assert validate(tm, [[0, 1, 2], [3]])[0].rule == "shape"
+
+
+@pytest.mark.parametrize("seed", range(3))
+def test_brute_force_paths_validate_and_cost_is_minimum(seed):
+    tm = random_map(seed + 40, n_uavs=2, discount=0.8)
+    N = min_horizon(tm)
+    best, P, costs = brute_force(tm, N)
+    assert validate(tm, P, N) == []
+    assert best == pytest.approx(costs[0])
+    assert best == pytest.approx(team_cost(tm, P))
+    assert all(len(walks(tm, i, N)) >= 1 for i in range(tm.n_uavs))

@@ -1,0 +1,198 @@
+import math
+import warnings
+
+import networkx as nx
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from optuav import MapError, StartError, build_map, load_scenario
+from optuav.map import segment_point_distance
+from optuav.scenario import Region, Scenario, Threat, UAV
+
+SQUARE = (Threat(2, 5), Threat(8, 5), Threat(5, 2), Threat(5, 8))
+
+
+def scen(threats, uavs=((0.0, 0.0),), target=(5.0, 5.0), size=10.0, **kw):
+    return Scenario("t", Region(0, size, 0, size), target, tuple(threats), tuple(UAV(u) for u in uavs), **kw)
+
+
+def coords(tm):
+    return {tuple(np.round(p, 9)) for p in tm.pos}
+
+
+def test_square_of_four_threats_by_hand():
+    tm = build_map(scen(SQUARE, uavs=((0.0, 0.0), (10.0, 10.0))))
+    # the target's cell is the square [3.5, 6.5]^2; the other cells meet along the diagonals
+    assert coords(tm) == {(0, 0), (0, 10), (10, 0), (10, 10), (3.5, 3.5), (3.5, 6.5), (6.5, 3.5), (6.5, 6.5)}
+    assert len(tm.edges) == 12
+    assert tm.edge_kind.count("border") == 4
+    D = {tuple(np.round(tm.pos[v], 9)) for v in tm.final_domain}
+    assert D == {(3.5, 3.5), (3.5, 6.5), (6.5, 3.5), (6.5, 6.5)}
+    assert tm.chord.sum() == 12  # all 6 pairs, both ways
+    assert tm.max_degree == 3
+    assert [tuple(tm.pos[s]) for s in tm.starts] == [(0.0, 0.0), (10.0, 10.0)]
+    # networkx view
+    assert set(tm.graph.nodes) == set(range(8)) and tm.graph.number_of_edges() == 12
+    assert all("pos" in d for _, d in tm.graph.nodes(data=True))
+
+
+def test_node_ids_are_lexicographic():
+    tm = build_map(scen(SQUARE))
+    keys = [tuple(p) for p in tm.pos]
+    assert keys == sorted(keys)
+
+
+def test_threat_rule_removes_nodes_and_edges():
+    # the left threat's circle covers the vertices (3.5, 3.5) and (3.5, 6.5) of the target's cell
+    th = (Threat(2, 5, 2.2),) + SQUARE[1:]
+    tm = build_map(scen(th, uavs=((10.0, 10.0),)))
+    assert sorted(tuple(np.round(tm.pos[v], 9)) for v in tm.final_domain) == [(6.5, 3.5), (6.5, 6.5)]
+    thr = tm.threats
+    for v, p in enumerate(tm.pos):
+        assert np.all(np.linalg.norm(thr[:, :2] - p, axis=1) >= thr[:, 2] - 1e-9)
+    for u, v in tm.edges:
+        assert np.all(segment_point_distance(tm.pos[u], tm.pos[v], thr[:, :2]) >= thr[:, 2] - 1e-9)
+    assert tm.removed["threat_nodes"] == 2
+
+
+def test_no_threats_whole_region_is_the_target_cell():
+    with pytest.raises(StartError, match=r"uavs\[0\]\.start: the map has no node outside the final domain"):
+        build_map(scen(()))
+
+
+@pytest.mark.parametrize(
+    "threats",
+    [
+        (Threat(1, 5), Threat(3, 5), Threat(7, 5), Threat(9, 5)),  # collinear with the target
+        (Threat(2, 5), Threat(2, 5), Threat(8, 5), Threat(8, 5, 1.0)),  # duplicates
+        (Threat(0, 5), Threat(10, 5), Threat(5, 0)),  # on the border
+        (Threat(0, 0), Threat(10, 10), Threat(0, 10), Threat(10, 0)),  # corners, cocircular with the target
+        (Threat(5, 8),),  # one threat
+    ],
+)
+def test_degenerate_inputs_build(threats):
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        tm = build_map(scen(threats, uavs=((1.0, 9.5),)))
+    _check_map_properties(tm)
+
+
+def test_duplicate_threats_count_once():
+    a = build_map(scen(SQUARE))
+    b = build_map(scen(SQUARE + SQUARE))
+    assert np.allclose(a.pos, b.pos) and np.array_equal(a.edges, b.edges)
+
+
+def test_cut_off_start_names_the_uav():
+    # a threat next to the corner cuts both border edges at the corner, which survives as a node
+    th = SQUARE + (Threat(1.0, 1.0, 1.2),)
+    s = scen(th, uavs=((10.0, 10.0), (0.0, 0.0)))
+    with pytest.raises(StartError, match=r"uavs\[1\]\.start: .* UAV 1 cannot reach the target") as exc:
+        build_map(s)
+    assert exc.value.uav == 1
+
+
+def test_start_by_node_id_and_snap_record():
+    tm = build_map(scen(SQUARE, uavs=((0.2, 0.3),)))
+    snap = tm.start_snaps[0]
+    assert snap.snapped and snap.node == tm.starts[0] and snap.distance == pytest.approx(math.hypot(0.2, 0.3))
+    assert "snapped to node" in tm.summary()
+    corner = int(np.nonzero((tm.pos == [10.0, 10.0]).all(axis=1))[0][0])
+    tm2 = build_map(scen(SQUARE, uavs=(corner,)))
+    assert tm2.starts.tolist() == [corner] and not tm2.start_snaps[0].snapped
+    d = int(tm.final_domain[0])
+    with pytest.raises(StartError, match=rf"uavs\[0\]\.start: node {d} is in the final domain"):
+        build_map(scen(SQUARE, uavs=(d,)))
+    with pytest.raises(StartError, match=r"node id 99 out of range"):
+        build_map(scen(SQUARE, uavs=(99,)))
+
+
+def test_snaps_to_nearest_node_outside_D():
+    # (5, 4) lies next to the D vertex (3.5, 3.5)... but must go to a node outside D
+    tm = build_map(scen(SQUARE, uavs=((4.0, 4.0),)))
+    s = tm.starts[0]
+    assert not tm.in_domain[s]
+    outside = np.nonzero(~tm.in_domain)[0]
+    d = np.linalg.norm(tm.pos[outside] - [4.0, 4.0], axis=1)
+    assert np.isclose(np.linalg.norm(tm.pos[s] - [4.0, 4.0]), d.min())
+
+
+def test_empty_final_domain_is_a_map_error():
+    th = tuple(Threat(t.x, t.y, 2.5) for t in SQUARE)  # each covers two vertices of the square cell
+    with pytest.raises(MapError, match="final domain is empty"):
+        build_map(scen(th, target=(5.0, 5.0), uavs=((0.0, 0.0),)))
+
+
+def test_shipped_example1_facts():
+    tm = build_map(load_scenario("models/example1.toml"))
+    assert tm.n_uavs == 3 and len(tm.final_domain) == 5
+    _check_map_properties(tm)
+
+
+def _check_map_properties(tm):
+    gens = tm.generators
+    target = tm.target
+    r = tm.scenario.region
+    tol = 1e-7
+    threats_xy = gens[1:]
+    # every vertex of D is as far from the target as from its nearest threat (corners: nearer the target)
+    for v in tm.final_domain:
+        p = tm.pos[v]
+        dt = np.linalg.norm(p - target)
+        dn = np.min(np.linalg.norm(threats_xy - p, axis=1)) if len(threats_xy) else math.inf
+        corner = p[0] in (r.xmin, r.xmax) and p[1] in (r.ymin, r.ymax)
+        assert dt <= dn + tol
+        if not corner:
+            assert dt == pytest.approx(dn, abs=tol)
+    # every Voronoi edge's midpoint is equidistant from its two nearest generators (its cells)
+    for (u, v), kind, cells in zip(tm.edges, tm.edge_kind, tm.edge_cells):
+        mid = (tm.pos[u] + tm.pos[v]) / 2
+        d = np.linalg.norm(gens - mid, axis=1)
+        if kind == "voronoi":
+            two = np.sort(d)[:2]
+            assert two[0] == pytest.approx(two[1], abs=tol)
+            assert d[list(cells)].max() == pytest.approx(two[0], abs=tol)
+        else:
+            assert min(abs(mid[0] - r.xmin), abs(mid[0] - r.xmax), abs(mid[1] - r.ymin), abs(mid[1] - r.ymax)) <= tol
+    # no node strictly inside a threat circle, no edge cutting one
+    thr = tm.threats
+    for u, v in tm.edges:
+        if len(thr):
+            assert np.all(segment_point_distance(tm.pos[u], tm.pos[v], thr[:, :2]) >= thr[:, 2] - tol)
+    if len(thr):
+        dist = np.linalg.norm(tm.pos[:, None, :] - thr[None, :, :2], axis=2)
+        assert np.all(dist >= thr[None, :, 2] - tol)
+    # connected, counting the chords inside D
+    g = tm.graph.copy()
+    g.add_edges_from(zip(*np.nonzero(tm.chord)))
+    assert nx.is_connected(g)
+    # chords avoid threat circles
+    for a, b in zip(*np.nonzero(tm.chord)):
+        if len(thr):
+            assert np.all(segment_point_distance(tm.pos[a], tm.pos[b], thr[:, :2]) >= thr[:, 2] - tol)
+    # every node lies in the region
+    assert np.all((tm.pos[:, 0] >= r.xmin) & (tm.pos[:, 0] <= r.xmax) & (tm.pos[:, 1] >= r.ymin) & (tm.pos[:, 1] <= r.ymax))
+
+
+pt = st.tuples(st.floats(0, 100), st.floats(0, 100))
+
+
+@settings(max_examples=60, deadline=None)
+@given(
+    pts=st.lists(pt, min_size=0, max_size=25),
+    radii=st.lists(st.floats(0, 6), min_size=25, max_size=25),
+    grid=st.booleans(),
+)
+def test_random_threat_fields(pts, radii, grid):
+    if grid:  # snap to a coarse lattice: collinear and cocircular generators galore
+        pts = [(round(x / 20) * 20.0, round(y / 20) * 20.0) for x, y in pts]
+    target = (50.0, 50.0)
+    threats = tuple(Threat(x, y, r) for (x, y), r in zip(pts, radii) if math.hypot(x - 50, y - 50) > r and (x, y) != target)
+    s = Scenario("h", Region(0, 100, 0, 100), target, threats, (UAV((0.0, 0.0)),))
+    try:
+        tm = build_map(s)
+    except (StartError, MapError):
+        return  # a cut-off start or an empty D is a clear error, which is all we ask here
+    _check_map_properties(tm)

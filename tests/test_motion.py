@@ -1,0 +1,103 @@
+import numpy as np
+import pytest
+from oracle import joint_feasible, random_map, random_scenario, walks
+
+from optuav import InfeasibleMissionError, ScenarioError, build_map, load_scenario
+from optuav.motion import MotionModel, feasibility, min_horizon, resolve_horizon, terminal_compatible
+from optuav.scenario import Mission, Region, Scenario, Threat, UAV
+
+SQUARE = (Threat(2, 5), Threat(8, 5), Threat(5, 2), Threat(5, 8))
+
+
+@pytest.mark.parametrize("seed", range(6))
+@pytest.mark.parametrize(
+    "mission",
+    [
+        {},
+        {"direction": "min_separation", "min_separation_deg": 60.0},
+        {"loiter": True},
+        {"collision_free": True},
+    ],
+)
+def test_min_horizon_is_least_feasible_N_by_brute_force(seed, mission):
+    tm = random_map(seed * 7, n_uavs=3, **mission)
+    N = min_horizon(tm)
+    assert joint_feasible(tm, N)
+    for M in range(1, N):
+        assert not joint_feasible(tm, M), f"brute force finds N={M} < N*={N} feasible"
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_reachable_sets_match_walk_enumeration(seed):
+    tm = random_map(100 + seed, n_uavs=2, loiter=bool(seed % 2))
+    N = min_horizon(tm) + 2
+    mm = MotionModel(tm, N)
+    for i in range(tm.n_uavs):
+        W = np.array(walks(tm, i, N))
+        assert len(W) == mm.path_counts[i]
+        for k in range(N + 1):
+            assert set(W[:, k].tolist()) == set(mm.R(i, k).tolist())
+        got = {tuple(p) for p in mm.paths(i).tolist()}
+        assert got == {tuple(p) for p in W.tolist()}
+
+
+def test_stage_rules_by_hand():
+    # square map: corners 0,1,6,7 outside D; D = the square cell
+    s = Scenario("sq", Region(0, 10, 0, 10), (5.0, 5.0), SQUARE, (UAV((0.0, 0.0)), UAV((10.0, 10.0))))
+    tm = build_map(s)
+    assert min_horizon(tm) == 1  # each corner is joined to a vertex of D
+    mm = MotionModel(tm, 3)
+    # at N=3 a UAV must leave D alone for stage 1: corner -> corner -> (anything) -> D
+    for i in range(2):
+        for p in mm.paths(i):
+            assert not tm.in_domain[p[1]]
+            assert tm.in_domain[p[3]]
+
+
+def test_infeasible_too_few_final_vertices_and_fixed_horizon():
+    s = Scenario("sq", Region(0, 10, 0, 10), (5.0, 5.0), SQUARE, (UAV((0.0, 0.0)), UAV((10.0, 10.0))), Mission(horizon=1))
+    tm = build_map(s)
+    assert resolve_horizon(tm) == 1
+    with pytest.raises(ScenarioError, match="5 UAVs but the final domain has only 4"):
+        build_map(s.replace(uavs=tuple(UAV((x, 0.0)) for x in (0.0, 10.0, 2.0, 8.0, 5.0))))
+
+
+def test_fixed_horizon_below_min_is_infeasible_with_reason():
+    tm = build_map(load_scenario("models/example1.toml"))
+    assert min_horizon(tm) == 5
+    with pytest.raises(InfeasibleMissionError, match=r"mission.horizon=4 is infeasible: .*N\*=5"):
+        resolve_horizon(tm, 4)
+    f = feasibility(tm, 4)
+    assert not f.feasible and "cannot reach the final domain" in f.reason
+
+
+def test_min_separation_capacity_error():
+    s = Scenario(
+        "sep",
+        Region(0, 10, 0, 10),
+        (5.0, 5.0),
+        SQUARE,
+        (UAV((0.0, 0.0)), UAV((10.0, 10.0)), UAV((0.0, 10.0))),
+        Mission(direction="min_separation", min_separation_deg=100.0),
+    )
+    # the four vertices of D are 90 degrees apart: at most 2 can be pairwise 100 degrees apart
+    with pytest.raises(ScenarioError, match="at most 2 vertices of the final domain are pairwise 100 degrees apart"):
+        build_map(s)
+
+
+def test_terminal_compatibility_bearings():
+    s = Scenario("sq", Region(0, 10, 0, 10), (5.0, 5.0), SQUARE, (UAV((0.0, 0.0)),), Mission(direction="min_separation", min_separation_deg=90.0))
+    tm = build_map(s)
+    C = terminal_compatible(tm)
+    D = tm.final_domain
+    sub = C[np.ix_(D, D)]
+    assert not sub.diagonal().any()
+    assert sub.sum() == 12  # 90 degrees apart: adjacent and opposite vertices all qualify
+    C2 = terminal_compatible(tm, min_separation_deg=91.0)
+    assert C2[np.ix_(D, D)].sum() == 4  # only the opposite pairs (180 degrees)
+
+
+def test_bound_too_small_is_explained():
+    tm = build_map(load_scenario("models/example1.toml"))
+    with pytest.raises(InfeasibleMissionError, match=r"UAV 1 cannot reach the final domain at any N <= 3"):
+        min_horizon(tm, max_horizon=3)
