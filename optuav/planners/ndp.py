@@ -67,22 +67,23 @@ from dataclasses import dataclass, field
 
 import numpy as np
 from scipy import sparse
-from scipy.optimize import linear_sum_assignment
 from scipy.stats import norm, qmc
 
 from ..consensus import Grid, consensus_matrix, estimates, laplacian
 from ..cost import centre_trajectory, team_cost, validate
 from ..errors import OptuavError
 from ..map import ThreatMap
-from ..motion import MotionModel, feasibility, terminal_compatible
+from ..motion import MotionModel
 from ..result import PlanResult
+from .partial_information import assign_finals, reduced_dp
 
 __all__ = [
     "solve_ndp",
     "NDPPolicy",
     "NDPModel",
-    "assign_terminals",
     "build_model",
+    "improve_team",
+    "default_ndp_grid_step",
     "initial_psi",
     "policy_improvement",
     "simulate",
@@ -110,76 +111,30 @@ DEFAULTS = {
 
 @dataclass
 class NDPModel:
-    """The precomputed pieces every step uses (arrays with documented shapes).
+    """What every step of one run uses.
 
     Attributes
     ----------
     map : ThreatMap
-    N : int
-    finals : ndarray, shape (n, V), bool
-        The terminal sets F_i.
-    feasible : ndarray, shape (n, N+1, V), bool
-        Nodes of R_i^k from which F_i can still be reached at stage N.
-    nodes : list (n) of list (N+1) of ndarray
-        ``nodes[i][k]`` the sorted node ids of ``feasible[i, k]`` (the rows of the tables).
-    row : ndarray, shape (n, N+1, V), int
-        Node id -> row in ``nodes[i][k]`` (-1 when not feasible).
-    succ : list (n) of list (N) of ndarray, shape (|nodes[i][k]|, Δ), int
-        Feasible successors (node ids) at stage k+1 of each row, padded with -1.
-    succ_count : list (n) of list (N) of ndarray, shape (|nodes[i][k]|,)
+    mm : MotionModel
+        Moves and reachable sets R_i^k of horizon N.
     bpoints : ndarray, shape (Z, 2)
-        The points of the b-state space (the grid Z, or any points for tests).
+        The points of the b-state space: the grid Z (or any points, e.g. in tests).
     grid : Grid or None
         Maps estimates to indices of ``bpoints`` (None: nearest point of ``bpoints``).
     W : ndarray, shape (n, n)
-        The consensus matrix exp(−L T).
+        The consensus matrix exp(−L T) (eq. (3)).
     """
 
     map: ThreatMap
-    N: int
-    finals: np.ndarray
+    mm: MotionModel
     bpoints: np.ndarray
     grid: Grid | None
     W: np.ndarray
-    alpha: float
-    feasible: np.ndarray = field(init=False, repr=False)
-    nodes: list = field(init=False, repr=False)
-    row: np.ndarray = field(init=False, repr=False)
-    succ: list = field(init=False, repr=False)
-    succ_count: list = field(init=False, repr=False)
 
-    def __post_init__(self):
-        tm, N = self.map, self.N
-        mm = MotionModel(tm, N)
-        n, V = tm.n_uavs, tm.n_nodes
-        B = np.zeros((n, N + 1, V), dtype=bool)
-        B[:, N] = self.finals & mm.reachable[:, N]
-        for k in range(N, 0, -1):
-            B[:, k - 1] = (mm.moves[k] @ B[:, k].T.astype(np.int32)).T > 0
-        F = B & mm.reachable
-        self.feasible = F
-        self.row = np.full((n, N + 1, V), -1, dtype=np.int64)
-        self.nodes = [[np.nonzero(F[i, k])[0] for k in range(N + 1)] for i in range(n)]
-        for i in range(n):
-            for k in range(N + 1):
-                self.row[i, k, self.nodes[i][k]] = np.arange(len(self.nodes[i][k]))
-        self.succ, self.succ_count = [], []
-        for i in range(n):
-            s_i, c_i = [], []
-            for k in range(N):
-                M = mm.moves[k + 1]
-                lists = []
-                for v in self.nodes[i][k]:
-                    nxt = M.indices[M.indptr[v] : M.indptr[v + 1]]
-                    lists.append(np.sort(nxt[F[i, k + 1, nxt]]))
-                width = max([len(x) for x in lists] + [1])
-                S = np.full((len(lists), width), -1, dtype=np.int64)
-                for r, x in enumerate(lists):
-                    S[r, : len(x)] = x
-                s_i.append(S)
-                c_i.append(np.array([len(x) for x in lists], dtype=np.int64))
-            self.succ.append(s_i)
-            self.succ_count.append(c_i)
+    @property
+    def N(self) -> int:
+        return self.mm.N
 
     @property
     def n(self) -> int:
@@ -190,14 +145,14 @@ class NDPModel:
         """|Z|, the number of b-states."""
         return len(self.bpoints)
 
-    def b_index(self, b: np.ndarray) -> np.ndarray:
+    def b_index(self, b) -> np.ndarray:
         """Index of the b-state of each point (shape (..., 2) -> (...))."""
         if self.grid is not None:
             return self.grid.index(b)
-        d = np.sum((np.asarray(b)[..., None, :] - self.bpoints) ** 2, axis=-1)
+        d = np.sum((np.asarray(b, float)[..., None, :] - self.bpoints) ** 2, axis=-1)
         return np.argmin(d, axis=-1)
 
-    def features(self, positions: np.ndarray, a: np.ndarray) -> np.ndarray:
+    def features(self, positions, a) -> np.ndarray:
         """b_i = (n a_i − p(y_i))/(n − 1) from positions and centre estimates (shape (..., n, 2))."""
         n = self.n
         if n == 1:
@@ -205,75 +160,26 @@ class NDPModel:
         return (n * np.asarray(a, float) - np.asarray(positions, float)) / (n - 1)
 
 
-def assign_terminals(tm: ThreatMap, cost: np.ndarray) -> tuple[int, ...]:
-    """The terminal coordination step: one final vertex per UAV, pairwise compatible under
-    the direction rule, minimising Σ_i cost[i, v_i].
-
-    ``cost`` (n, V): UAV i's estimated cost-to-go when it must end at v (inf: it cannot).
-    Distinct vertices: a linear assignment (Hungarian); minimum separation: a depth-first
-    branch and bound.  Raises :class:`OptuavError` when no compatible choice exists.
-    """
-    n = tm.n_uavs
-    cost = np.asarray(cost, float)
-    m = tm.scenario.mission
-    C = terminal_compatible(tm)
-    D = np.asarray(tm.final_domain)
-    c = cost[:, D]
-    if not (m.direction == "min_separation" and m.min_separation_deg > 0):
-        if n <= len(D):
-            finite = np.isfinite(c)
-            big = 1e6 * (1.0 + np.abs(c[finite]).max(initial=0.0)) * (n + 1)
-            ri, ci = linear_sum_assignment(np.where(finite, c, big))
-            pick = D[ci[np.argsort(ri)]]
-            if all(np.isfinite(cost[i, pick[i]]) for i in range(n)):
-                return tuple(int(v) for v in pick)
-        raise OptuavError(f"ndp: no choice of distinct final vertices for the {n} UAVs at N")
-    order = sorted(range(n), key=lambda i: np.isfinite(c[i]).sum())
-    cand = [[int(D[j]) for j in np.argsort(c[i]) if np.isfinite(c[i, j])] for i in order]
-    rowmin = [float(cost[i, v[0]]) if v else math.inf for i, v in zip(order, cand)]
-    tail = np.concatenate([np.cumsum(rowmin[::-1])[::-1], [0.0]])
-    best = [math.inf, None]
-    chosen: list[int] = []
-
-    def rec(j, acc):
-        if acc + tail[j] >= best[0]:
-            return
-        if j == n:
-            best[0], best[1] = acc, list(chosen)
-            return
-        i = order[j]
-        for v in cand[j]:
-            if all(C[v, w] for w in chosen):
-                chosen.append(v)
-                rec(j + 1, acc + float(cost[i, v]))
-                chosen.pop()
-
-    rec(0, 0.0)
-    if best[1] is None:
-        raise OptuavError(f"ndp: no choice of final vertices {m.min_separation_deg:g} degrees apart for the {n} UAVs")
-    out = [0] * n
-    for j, i in enumerate(order):
-        out[i] = best[1][j]
-    return tuple(out)
-
-
-def build_model(tm: ThreatMap, N: int, h: float | None = None, bpoints: np.ndarray | None = None, finals: np.ndarray | None = None) -> NDPModel:
-    """An :class:`NDPModel` on the grid of step ``h`` (or on explicit ``bpoints``)."""
+def build_model(tm: ThreatMap, N: int, h: float | None = None, bpoints=None) -> NDPModel:
+    """An :class:`NDPModel` on the grid Z of step ``h`` (default :func:`default_ndp_grid_step`),
+    or on explicit ``bpoints`` (shape (Z, 2))."""
     sc = tm.scenario
-    if tm.scenario.mission.collision_free:
+    if sc.mission.collision_free:
         raise OptuavError("ndp: mission.collision_free is not supported by the NDP planner (its policies cannot see the others' nodes)")
-    if finals is None:
-        finals = MotionModel(tm, N).reachable[:, N] & tm.in_domain[None, :]
     grid = None
     if bpoints is None:
-        r = sc.region
-        if h is None:
-            h = max(r.xmax - r.xmin, r.ymax - r.ymin) / 40.0
-        grid = Grid.over(r, float(h))
+        grid = Grid.over(sc.region, float(default_ndp_grid_step(tm) if h is None else h))
         bpoints = grid.point(np.arange(grid.size))
     L = laplacian(tm.n_uavs, sc.consensus.topology, sc.consensus.edges)
     W = consensus_matrix(L, sc.consensus.duration)
-    return NDPModel(tm, N, np.asarray(finals, bool), np.asarray(bpoints, float), grid, W, float(sc.mission.discount))
+    return NDPModel(tm, MotionModel(tm, N), np.asarray(bpoints, float).reshape(-1, 2), grid, W)
+
+
+def default_ndp_grid_step(tm: ThreatMap) -> float:
+    """h = the longer side of the region / 40 (a 41 × 41 grid): coarse enough that the
+    simulations visit the rows of Ψ often enough to learn them."""
+    r = tm.scenario.region
+    return max(r.xmax - r.xmin, r.ymax - r.ymin) / 40.0
 
 
 # ============================================================================ predictor
@@ -316,19 +222,20 @@ def td_update(psi: sparse.csr_matrix, counts: sparse.spmatrix, step_size: float)
 class NDPPolicy:
     """UAV i's lookup tables μ_i^k over the reduced states (y, b).
 
-    ``nodes[k]`` (R_k,) are the node ids y of the rows, ``next[k]`` (R_k, Z) the node to fly
-    to from (y, b) at stage k (k = 0..N−1).
+    Attributes
+    ----------
+    next : list of N ndarray, shape (V, Z), int
+        ``next[k][y, b]``: the node to fly to from (y, b) at stage k (−1: y not feasible).
+    explore : list of N csr_matrix, shape (V, V), bool
+        The admissible moves at stage k → k+1 that keep the terminal vertex reachable (the
+        moves exploration samples from).
+    terminal : int
+        The final vertex the policy ends at.
     """
 
-    nodes: list
-    next: list
-    terminal: tuple = ()
-    explore: list = field(default_factory=list, repr=False)
-    explore_count: list = field(default_factory=list, repr=False)
-
-    def act(self, row_of: np.ndarray, k: int, y, b_idx):
-        """μ^k(y, b) for arrays of nodes y and b-state indices (``row_of``: node -> row)."""
-        return self.next[k][row_of[y], b_idx]
+    next: list = field(repr=False)
+    explore: list = field(repr=False)
+    terminal: int = -1
 
     def equals(self, other: "NDPPolicy | None") -> bool:
         return other is not None and all(np.array_equal(a, b) for a, b in zip(self.next, other.next))
@@ -340,49 +247,61 @@ class NDPPolicy:
         return int(sum(np.count_nonzero(a != b) for a, b in zip(self.next, other.next)))
 
 
-def _stage_cost(model: NDPModel, nodes: np.ndarray) -> np.ndarray:
-    """||a(y, b) − ω||² for rows y in ``nodes`` and every b-state, shape (len(nodes), Z)."""
-    n = model.n
-    a = (model.map.pos[nodes][:, None, :] + (n - 1) * model.bpoints[None, :, :]) / n
-    return np.sum((a - model.map.target) ** 2, axis=-1)
+def policy_improvement(model: NDPModel, i: int, psi: list, terminal: int):
+    """Step 2a-i for UAV i: the stochastic backward Bellman equation under its predictor
+    ``psi`` (N matrices (Z, Z)), ending at the final vertex ``terminal``.
 
-
-def policy_improvement(model: NDPModel, i: int, psi: list, terminal=None, *, keep_values: bool = False):
-    """The stochastic backward Bellman equation for UAV i under its predictor ``psi`` (list
-    of N (Z, Z) matrices), ending in the node ids ``terminal`` (default: every final vertex
-    UAV i can reach): returns ``(policy, J0, values)``.
-
-    ``J0`` (R_0, Z) is J̃_i^0 over the start rows (inf where the terminal set cannot be
-    reached); ``values`` is the list of J̃^k (R_k, Z) for k = 0..N when ``keep_values``.
+    The DP itself is :func:`optuav.planners.partial_information.reduced_dp` with
+    transitions Ψ_i^k over the b-states.  Returns ``(policy, J0)``, ``J0`` (V, Z) the
+    cost-to-go J̃_i^0 (inf where ``terminal`` cannot be reached).
     """
-    N, alpha = model.N, model.alpha
-    J = _stage_cost(model, model.nodes[i][N])
-    if terminal is not None:
-        keep = np.isin(model.nodes[i][N], np.asarray(list(terminal), dtype=np.int64))
-        J[~keep] = np.inf
-    terminal = tuple(int(v) for v in (model.nodes[i][N][np.isfinite(J[:, 0])] if len(J) else ()))
-    values = [None] * (N + 1)
-    if keep_values:
-        values[N] = J
-    nxt = [None] * N
-    exp_s, exp_c = [None] * N, [None] * N
-    for k in range(N - 1, -1, -1):
-        E = np.asarray((psi[k] @ J.T)).T if J.size else np.zeros((0, model.size))  # E[u, b] = Σ_b' Ψ(b, b') J(u, b')
-        Epad = np.vstack([E, np.full((1, model.size), np.inf)])
-        S = model.succ[i][k]
-        rows = np.where(S >= 0, model.row[i, k + 1, np.maximum(S, 0)], len(E))
-        Q = Epad[rows]  # (R_k, Δ, Z)
-        choice = np.argmin(Q, axis=1)
-        best = np.take_along_axis(Q, choice[:, None, :], axis=1)[:, 0, :]
-        nxt[k] = np.take_along_axis(S, choice, axis=1).astype(np.int32)
-        fin = np.isfinite(Epad[:, 0])[rows] & (S >= 0)  # successors that keep the terminal set reachable
-        order = np.argsort(~fin, axis=1, kind="stable")
-        exp_s[k] = np.where(np.take_along_axis(fin, order, axis=1), np.take_along_axis(S, order, axis=1), -1)
-        exp_c[k] = fin.sum(axis=1)
-        J = alpha**k * _stage_cost(model, model.nodes[i][k]) + best
-        if keep_values:
-            values[k] = J
-    return NDPPolicy(list(model.nodes[i]), nxt, terminal, exp_s, exp_c), J, (values if keep_values else None)
+    tm, mm = model.map, model.mm
+    mask = np.zeros(tm.n_nodes, dtype=bool)
+    mask[terminal] = True
+    dp = reduced_dp(tm, mm, i, [model.bpoints] * (model.N + 1), psi, final_mask=mask)
+    small = np.int16 if tm.n_nodes < 2**15 else np.int32
+    nxt = [p.astype(small) for p in dp.policy]
+    explore = []
+    for k in range(model.N):
+        ok = np.isfinite(dp.value[k + 1][:, 0]).astype(float)
+        M = (mm.moves[k + 1] @ sparse.diags(ok)).tocsr().astype(bool)
+        M.eliminate_zeros()
+        M.sort_indices()
+        explore.append(M)
+    return NDPPolicy(nxt, explore, int(terminal)), dp.value[0]
+
+
+def _start_features(model: NDPModel) -> np.ndarray:
+    """Each UAV's b-state index at stage 0 from the noise-free consensus, shape (n,)."""
+    P = model.map.pos[model.map.starts]
+    return model.b_index(model.features(P, estimates(P, model.W)))
+
+
+def improve_team(model: NDPModel, psi: list, b0=None):
+    """Step 2a-i for the team, with the terminal coordination of the module docstring.
+
+    For every UAV i and final vertex v it can reach, the DP ending at v gives
+    c[i, v] = J̃_i^0(x_i^0, b_i^0); :func:`~optuav.planners.partial_information.assign_finals`
+    picks compatible vertices (least Σ c for distinct vertices); each UAV keeps the policy
+    of its vertex.  Returns ``(policies, estimated costs (n,), vertices (n,), c (n, V))``.
+    """
+    tm, n, N = model.map, model.n, model.N
+    b0 = _start_features(model) if b0 is None else b0
+    c = np.full((n, tm.n_nodes), np.inf)
+    pols: dict = {}
+    for i in range(n):
+        s = int(tm.starts[i])
+        for v in np.nonzero(model.mm.reachable[i, N] & tm.in_domain)[0]:
+            pol, J0 = policy_improvement(model, i, psi[i], int(v))
+            if np.isfinite(J0[s, b0[i]]):
+                c[i, v] = float(J0[s, b0[i]])
+                pols[i, int(v)] = pol
+    assign = assign_finals(tm, c)
+    if assign is None:
+        raise OptuavError(f"ndp: no admissible choice of final vertices for the {n} UAVs at N={N}")
+    policies = [pols[i, int(assign[i])] for i in range(n)]
+    est = np.array([c[i, assign[i]] for i in range(n)])
+    return policies, est, [int(v) for v in assign], c
 
 
 # ============================================================================ simulation
@@ -423,14 +342,13 @@ def simulate(model: NDPModel, policies: list, *, runs: int = 1, snr=None, explor
             break
         for i in range(n):
             y = Y[:, i, k]
-            rows = model.row[i, k, y]
-            u = policies[i].next[k][rows, Bi[:, i, k]]
+            u = policies[i].next[k][y, Bi[:, i, k]].astype(np.int64)
             if exploration > 0 and uniforms is not None:
-                explore = uniforms[:, k, i, 0] < exploration
-                cnt = policies[i].explore_count[k][rows]
-                slot = np.clip((uniforms[:, k, i, 1] * cnt).astype(np.int64), 0, np.maximum(cnt - 1, 0))
-                rnd = policies[i].explore[k][rows, slot]
-                u = np.where(explore, rnd, u)
+                M = policies[i].explore[k]
+                cnt = M.indptr[y + 1] - M.indptr[y]
+                slot = np.minimum((uniforms[:, k, i, 1] * cnt).astype(np.int64), cnt - 1)
+                rnd = M.indices[M.indptr[y] + slot]
+                u = np.where(uniforms[:, k, i, 0] < exploration, rnd, u)
             Y[:, i, k + 1] = u
     return Y, Bi
 
@@ -442,39 +360,6 @@ def _count(model: NDPModel, Bi: np.ndarray, i: int, k: int) -> sparse.csr_matrix
 
 
 # ============================================================================ the algorithm
-
-
-def _start_features(model: NDPModel) -> np.ndarray:
-    """Each UAV's b-state index at stage 0 from the noise-free consensus, shape (n,)."""
-    P = model.map.pos[model.map.starts]
-    a = estimates(P, model.W)
-    return model.b_index(model.features(P, a))
-
-
-def _improve_team(model: NDPModel, psi: list, b0: np.ndarray):
-    """Step 2a-i for the team with the terminal coordination of the module docstring.
-
-    For every UAV i and final vertex v it can reach, the backward DP ending at v gives
-    c[i, v] = J̃_i^0(x_i^0, b_i^0); :func:`assign_terminals` picks the vertices; each UAV
-    keeps the policy of its vertex.  Returns (policies, estimated costs, vertices, c).
-    """
-    tm, n = model.map, model.n
-    V = tm.n_nodes
-    c = np.full((n, V), np.inf)
-    pols: dict = {}
-    for i in range(n):
-        r0 = model.row[i, 0, tm.starts[i]]
-        for v in model.nodes[i][model.N]:
-            if not model.finals[i, v]:
-                continue
-            pol, J0, _ = policy_improvement(model, i, psi[i], [int(v)])
-            if r0 >= 0 and np.isfinite(J0[r0, b0[i]]):
-                c[i, v] = float(J0[r0, b0[i]])
-                pols[i, int(v)] = pol
-    assign = assign_terminals(tm, c)
-    policies = [pols[i, assign[i]] for i in range(n)]
-    est = [float(c[i, assign[i]]) for i in range(n)]
-    return policies, est, assign, c
 
 
 def _check_options(opts: dict) -> None:
@@ -584,7 +469,7 @@ def solve_ndp(
     b0 = _start_features(model)
     for it in range(1, int(opts["iterations"]) + 1):
         # 2a-i policy improvement
-        policies, est, assign, tcost = _improve_team(model, psi, b0)
+        policies, est, assign, tcost = improve_team(model, psi, b0)
         greedy, _ = simulate(model, policies)
         paths = greedy[0]
         changes = sum(p.changes(q) for p, q in zip(policies, prev or [None] * n))
@@ -594,7 +479,7 @@ def solve_ndp(
         Ysim, Bsim = simulate(model, policies, runs=M, snr=snr, exploration=float(opts["exploration"]), normals=normals, uniforms=unif)
         row = {
             "iteration": it,
-            "estimated": est,
+            "estimated": est.tolist(),
             "cost": team_cost(tm, paths),
             "mean_cost_explore": float(np.mean([team_cost(tm, Y) for Y in Ysim])),
             "paths": paths.copy(),
@@ -643,5 +528,6 @@ def solve_ndp(
             "terminal_costs": tcost,
             "grid": model.grid,
             "b_size": model.size,
+            "model": model,
         },
     )
