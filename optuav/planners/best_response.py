@@ -38,7 +38,7 @@ from ..errors import PathError
 from ..map import ThreatMap
 from ..motion import MotionModel, terminal_compatible
 
-__all__ = ["successor_min", "stage_weights", "best_response", "regret"]
+__all__ = ["successor_min", "stage_weights", "deviation_masks", "best_response", "regret"]
 
 
 def stage_weights(N: int, discount: float) -> np.ndarray:
@@ -96,12 +96,23 @@ def successor_min(M: sparse.csr_matrix, values: np.ndarray) -> tuple[np.ndarray,
     return best, arg
 
 
-def _others_fixed_masks(tm: ThreatMap, P: np.ndarray, i: int):
-    """Finals UAV i may take, and per stage the nodes it must avoid, when the others keep P."""
+def deviation_masks(tm: ThreatMap, paths, i: int, C: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """What the others' paths forbid to UAV i when they keep them (``C``: a cached
+    ``terminal_compatible(tm)``).
+
+    Returns
+    -------
+    final_ok : ndarray, shape (V,), bool
+        Nodes of D that UAV i may end at: compatible (``terminal_compatible``) with every
+        other UAV's final vertex.
+    avoid : ndarray, shape (N+1, V), bool
+        With ``mission.collision_free``, the others' nodes at stages 1..N−1 (else all False).
+    """
+    P = np.asarray(paths, dtype=int)
     n, L = P.shape
     N = L - 1
     others = [j for j in range(n) if j != i]
-    C = terminal_compatible(tm)
+    C = terminal_compatible(tm) if C is None else C
     final_ok = tm.in_domain.copy()
     for j in others:
         final_ok &= C[:, P[j, N]]
@@ -154,7 +165,7 @@ def best_response(tm: ThreatMap, paths, i: int, *, mm: MotionModel | None = None
     w = stage_weights(N, alpha)
     others = [j for j in range(n) if j != i]
     S = tm.pos[P[others]].sum(axis=0) if others else np.zeros((N + 1, 2))  # (N+1, 2)
-    final_ok, avoid = _others_fixed_masks(tm, P, i)
+    final_ok, avoid = deviation_masks(tm, P, i)
     # stage costs c[k, v] = w_k ||(p(v) + S^k)/n − ω||², inf outside the allowed nodes
     centre = (tm.pos[None, :, :] + S[:, None, :]) / n  # (N+1, V, 2)
     c = w[:, None] * np.sum((centre - tm.target) ** 2, axis=2)
