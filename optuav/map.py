@@ -100,6 +100,7 @@ class ThreatMap:
     cells: list[np.ndarray]
     removed: dict[str, int] = field(default_factory=dict)
     tol: float = 1e-9
+    cut_segments: np.ndarray = field(default_factory=lambda: np.zeros((0, 2, 2)))
     adjacency: sparse.csr_matrix = field(init=False, repr=False)
     neighbors: list[np.ndarray] = field(init=False, repr=False)
     in_domain: np.ndarray = field(init=False, repr=False)
@@ -376,11 +377,14 @@ def build_map(scenario: Scenario) -> ThreatMap:
         node_ok = np.all(dist >= threats[None, :, 2] - tol, axis=1)
     keep_edges = {}
     n_threat_edges = 0
+    cut = []  # segments removed by the threat rule, kept for drawing
     for (u, v), cs in edge_cells.items():
         if not (node_ok[u] and node_ok[v]):
+            cut.append((pos[u], pos[v]))
             continue
         if not _segment_clear(pos[u], pos[v], threats, tol):
             n_threat_edges += 1
+            cut.append((pos[u], pos[v]))
             continue
         keep_edges[(u, v)] = cs
     target_cell = set(cell_nodes[0].tolist())
@@ -474,6 +478,7 @@ def build_map(scenario: Scenario) -> ThreatMap:
             "unreachable_nodes": int(node_ok.sum() - len(kept)),
         },
         tol=tol,
+        cut_segments=np.array(cut, dtype=float).reshape(-1, 2, 2),
     )
     _check_capacity(tm)
     return tm

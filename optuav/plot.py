@@ -27,15 +27,22 @@ UAV_COLOURS = plt.rcParams["axes.prop_cycle"].by_key()["color"]
 def plot_map(tm: ThreatMap, ax=None, *, node_ids: bool = True, show_starts: bool = True, title: str | None = None):
     """Threats as circles, the target as a diamond, the Voronoi edges, D and the starts."""
     if ax is None:
-        _, ax = plt.subplots(figsize=(7, 7))
+        _, ax = plt.subplots(figsize=(9, 7))
     r = tm.scenario.region
     for x, y, rad in tm.threats:
         if rad > 0:
             ax.add_patch(Circle((x, y), rad, facecolor="tab:blue", alpha=0.18, edgecolor="tab:blue", lw=1))
     if len(tm.threats):
         ax.plot(tm.threats[:, 0], tm.threats[:, 1], "o", color="tab:blue", ms=4, label="threat")
+    for k, (a, b) in enumerate(tm.cut_segments):
+        ax.plot([a[0], b[0]], [a[1], b[1]], ":", color="0.55", lw=0.9, zorder=1, label="edge cut by a threat" if k == 0 else None)
+    first = True
     for (u, v), kind in zip(tm.edges, tm.edge_kind):
-        ax.plot(*tm.pos[[u, v]].T, "-", color="tab:blue" if kind == "voronoi" else "0.6", lw=0.9, zorder=1)
+        if kind == "voronoi":
+            ax.plot(*tm.pos[[u, v]].T, "-", color="tab:blue", lw=1.0, zorder=1, label="Voronoi edge" if first else None)
+            first = False
+        else:
+            ax.plot(*tm.pos[[u, v]].T, "-", color="0.35", lw=2.2, alpha=0.5, zorder=1)
     D = tm.final_domain
     # the target's cell outline (chords between consecutive vertices of D drawn dashed)
     cell = tm.cells[0]
@@ -50,14 +57,20 @@ def plot_map(tm: ThreatMap, ax=None, *, node_ids: bool = True, show_starts: bool
     if node_ids and tm.n_nodes <= 120:
         for v, p in enumerate(tm.pos):
             ax.annotate(str(v), p, textcoords="offset points", xytext=(2, -9), fontsize=6, color="0.35")
-    ax.set_xlim(r.xmin, r.xmax)
-    ax.set_ylim(r.ymin, r.ymax)
+    ax.add_patch(plt.Rectangle((r.xmin, r.ymin), r.xmax - r.xmin, r.ymax - r.ymin, fill=False, ec="0.35", lw=1))
+    mx, my = 0.03 * (r.xmax - r.xmin), 0.03 * (r.ymax - r.ymin)
+    ax.set_xlim(r.xmin - mx, r.xmax + mx)
+    ax.set_ylim(r.ymin - my, r.ymax + my)
     ax.set_aspect("equal")
     ax.set_xlabel("x")
     ax.set_ylabel("y")
     ax.set_title(title or f"{tm.scenario.name}: Voronoi threat map ({tm.n_nodes} nodes, |D| = {len(D)})")
-    ax.legend(loc="upper right", fontsize=8, framealpha=0.9)
+    _legend(ax)
     return ax
+
+
+def _legend(ax):
+    ax.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize=8, framealpha=0.9, borderaxespad=0.0)
 
 
 def plot_paths(tm: ThreatMap, paths, ax=None, *, title: str | None = None, show_centre: bool = True):
@@ -71,7 +84,7 @@ def plot_paths(tm: ThreatMap, paths, ax=None, *, title: str | None = None, show_
     if show_centre and P.size:
         a = centre_trajectory(tm, P)
         ax.plot(a[:, 0], a[:, 1], "-o", color="magenta", mfc="none", ms=8, lw=1, zorder=7, label="formation centre $a^k$")
-    ax.legend(loc="upper right", fontsize=8, framealpha=0.9)
+    _legend(ax)
     return ax
 
 
@@ -82,14 +95,14 @@ def plot_result(tm: ThreatMap, result, path: str | Path | None = None):
         k = len(hist)
         cols = min(k, 2) if k <= 4 else 3
         rows = int(np.ceil(k / cols))
-        fig, axes = plt.subplots(rows, cols, figsize=(6 * cols, 6 * rows), squeeze=False)
+        fig, axes = plt.subplots(rows, cols, figsize=(7.5 * cols, 6 * rows), squeeze=False)
         for ax, h in zip(axes.flat, hist):
             plot_paths(tm, h["paths"], ax, title=f"iteration {h.get('iteration', '?')}: J = {h.get('cost', float('nan')):.4g}")
         for ax in list(axes.flat)[k:]:
             ax.axis("off")
         fig.suptitle(f"{tm.scenario.name}: {result.planner}, N = {result.horizon}")
     else:
-        fig, ax = plt.subplots(figsize=(7, 7))
+        fig, ax = plt.subplots(figsize=(9, 7))
         plot_paths(tm, result.paths, ax, title=f"{tm.scenario.name}: {result.planner}, N = {result.horizon}, J = {result.cost:.4g}")
     fig.tight_layout()
     if path is not None:
@@ -101,6 +114,6 @@ def save(fig, path: str | Path) -> Path:
     """Write a figure as PNG (creating the folder) and close it."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=130)
+    fig.savefig(path, dpi=130, bbox_inches="tight")
     plt.close(fig)
     return path
