@@ -135,7 +135,7 @@ def _check_map_properties(tm):
     gens = tm.generators
     target = tm.target
     r = tm.scenario.region
-    tol = 1e-7
+    tol = max(1e-7, 2 * tm.tol)  # the threat rule's tolerance is tm.tol (1e-9 of the diameter)
     threats_xy = gens[1:]
     # every vertex of D is as far from the target as from its nearest threat (corners: nearer the target)
     for v in tm.final_domain:
