@@ -1,0 +1,194 @@
+"""The partial-information planner against independent answers: the validator, the brute-force
+optimum and best deviation of tests/oracle.py, and the closed-form consensus limit."""
+
+import json
+import warnings
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from oracle import best_deviation, brute_force, random_map
+
+import optuav
+from optuav.cli import main
+from optuav.cost import centre_trajectory, team_cost, validate
+from optuav.errors import ConsensusWarning, OptuavError
+from optuav.map import build_map
+from optuav.motion import MotionModel, min_horizon
+from optuav.planners.best_response import deviation_masks
+from optuav.planners.partial_information import assign_finals, reduced_dp, solo_final_costs, solve_partial_information
+from optuav.scenario import Consensus, load_scenario
+
+MISSIONS = [
+    {},
+    {"collision_free": True},
+    {"direction": "min_separation", "min_separation_deg": 40.0},
+    {"discount": 0.8},
+]
+
+
+@pytest.fixture(scope="module")
+def ex1():
+    return build_map(load_scenario("models/example1.toml"))
+
+
+def _with_consensus(tm, **kw):
+    return build_map(tm.scenario.replace(consensus=Consensus(**kw)))
+
+
+@settings(max_examples=8, deadline=None)
+@given(seed=st.integers(0, 5000), mission=st.sampled_from(range(len(MISSIONS))), update=st.sampled_from(["sequential", "simultaneous"]))
+def test_random_instances_admissible_above_optimum_and_regret_exact(seed, mission, update):
+    tm = random_map(seed, n_threats=5, n_uavs=3, **MISSIONS[mission])
+    N = min_horizon(tm)
+    best, _, _ = brute_force(tm, N)
+    res = solve_partial_information(tm, horizon=N, seed=seed, update=update, iterations=6)
+    assert res.status in ("converged", "max_iterations")
+    assert len(res.history) == res.iterations
+    for h in res.history:
+        assert validate(tm, h["paths"], N) == []
+        assert h["cost"] == pytest.approx(team_cost(tm, h["paths"]))
+        assert h["cost"] >= best - 1e-9
+    P = res.paths
+    J = team_cost(tm, P)
+    expect = np.array([max(0.0, J - best_deviation(tm, P, i)[0]) for i in range(3)])
+    np.testing.assert_allclose(res.history[-1]["regret_per_uav"], expect, atol=1e-8)
+    assert res.extras["regret"] == pytest.approx(expect.max(), abs=1e-8)
+
+
+def test_reduced_dp_with_exact_features_is_the_best_response():
+    """The reduced DP with b = the others' exact centre (no grid) is UAV i's exact best deviation."""
+    tm = random_map(11, n_threats=5, n_uavs=3)
+    N = min_horizon(tm)
+    mm = MotionModel(tm, N)
+    _, P, _ = brute_force(tm, N)
+    P = P.copy()
+    P[0] = mm.paths(0)[-1]  # some other admissible path for UAV 0 (keeps others)
+    if validate(tm, P, N):
+        P[0] = brute_force(tm, N)[1][0]
+    for i in range(3):
+        others = [j for j in range(3) if j != i]
+        b = tm.pos[P[others]].mean(axis=0)  # (N+1, 2)
+        final_ok, avoid = deviation_masks(tm, P, i)
+        dp = reduced_dp(tm, mm, i, list(b[:, None, :]), final_mask=final_ok, avoid=avoid)
+        cost = dp.cost_to_go(0, int(tm.starts[i]))
+        assert cost == pytest.approx(best_deviation(tm, P, i)[0], rel=1e-12)
+        Q = P.copy()
+        Q[i] = dp.path(int(tm.starts[i]))
+        assert team_cost(tm, Q) == pytest.approx(cost, rel=1e-12)
+
+
+def test_reduced_dp_stochastic_predictor_takes_the_expectation(ex1):
+    """Two feature values at the final stage with probabilities (p, 1-p): the terminal value is
+    the mixture of the two deterministic DPs' terminal costs for the chosen final vertex."""
+    N = min_horizon(ex1)
+    mm = MotionModel(ex1, N)
+    lo, hi = np.array([40.0, 40.0]), np.array([60.0, 60.0])
+    feats = [np.array([ex1.target])] * N + [np.stack([lo, hi])]
+    T = [np.eye(1)] * (N - 1) + [np.array([[0.25, 0.75]])]
+    dp = reduced_dp(ex1, mm, 0, feats, T)
+    n = ex1.n_uavs
+    D = ex1.final_domain
+    # at stage N-1 from node y: min over finals u of 0.25 g(u, lo) + 0.75 g(u, hi)
+    g = lambda u, b: np.sum(((ex1.pos[u] + (n - 1) * b) / n - ex1.target) ** 2)  # noqa: E731
+    y = next(v for v in mm.R(0, N - 1))
+    succ = mm.successors(0, N - 1, y)
+    stage = np.sum(((ex1.pos[y] + (n - 1) * ex1.target) / n - ex1.target) ** 2)
+    expect = stage + min(0.25 * g(u, lo) + 0.75 * g(u, hi) for u in succ if u in D)
+    assert dp.cost_to_go(N - 1, y) == pytest.approx(expect)
+    with pytest.raises(OptuavError, match="transitions"):
+        reduced_dp(ex1, mm, 0, feats)
+    with pytest.raises(OptuavError, match="N\\+1"):
+        reduced_dp(ex1, mm, 0, feats[:-1])
+
+
+def test_complete_graph_infinite_duration_estimates_equal_true_centre(ex1):
+    for update in ("sequential", "simultaneous"):
+        res = solve_partial_information(ex1, horizon=5, seed=0, update=update, inertia=0.0)
+        hist = res.history
+        assert len(hist) >= 3
+        for prev, h in zip(hist[:-1], hist[1:]):
+            if h["local_search"] and h["local_search"]["accepted"]:
+                continue
+            if update == "simultaneous":
+                for i in range(ex1.n_uavs):
+                    np.testing.assert_allclose(h["centre_estimates"][i], centre_trajectory(ex1, prev["paths"]), atol=1e-9)
+            else:  # UAV 0 plans first, against the paths announced at the previous iteration
+                np.testing.assert_allclose(h["centre_estimates"][0], centre_trajectory(ex1, prev["paths"]), atol=1e-9)
+
+
+def test_example1_iteration_one_differs_and_it_converges(ex1):
+    N = min_horizon(ex1)
+    res = optuav.solve(ex1, "partial-info", seed=0)
+    assert res.status == "converged"
+    assert not np.array_equal(res.history[0]["paths"], res.paths)
+    np.testing.assert_array_equal(res.history[-1]["paths"], res.history[-2]["paths"])
+    assert "regret" in res.extras and res.extras["regret"] >= 0.0
+    # with exact estimates the fixed point is a Nash equilibrium of the path game
+    assert res.history[-1]["regret"] == 0.0
+    assert res.cost >= brute_force(ex1, N)[0] - 1e-9
+    # iteration 1: no communication, each UAV's own position stands for the centre
+    np.testing.assert_allclose(res.history[0]["centre_estimates"], ex1.pos[res.history[0]["paths"]])
+
+
+def test_finite_duration_and_disconnected_graph_still_run(ex1):
+    tm = _with_consensus(ex1, topology="line", duration=0.3, snr=15.0)
+    res = solve_partial_information(tm, horizon=5, seed=3, iterations=5)
+    est = res.history[1]["centre_estimates"]
+    assert np.ptp(est[:, 1:, :], axis=0).max() > 1e-3  # the UAVs disagree
+    for h in res.history:
+        assert validate(tm, h["paths"], 5) == []
+    tm2 = _with_consensus(ex1, edges=((0, 1),))
+    with pytest.warns(ConsensusWarning):
+        res2 = solve_partial_information(tm2, horizon=5, seed=0, iterations=5)
+    assert all(validate(tm2, h["paths"], 5) == [] for h in res2.history)
+    # UAV 2 is alone: its estimate of the centre is its own position
+    h = res2.history[1]
+    np.testing.assert_allclose(h["centre_estimates"][2], tm2.pos[res2.history[0]["paths"][2]])
+
+
+def test_seeded_runs_repeat(ex1):
+    tm = _with_consensus(ex1, topology="ring", duration=1.0, snr=10.0)
+    a = solve_partial_information(tm, horizon=5, seed=7, iterations=4)
+    b = solve_partial_information(tm, horizon=5, seed=7, iterations=4)
+    np.testing.assert_array_equal(a.paths, b.paths)
+    assert [h["cost"] for h in a.history] == [h["cost"] for h in b.history]
+
+
+def test_assignment_is_admissible_and_hungarian_optimal(ex1):
+    N = min_horizon(ex1)
+    mm = MotionModel(ex1, N)
+    pref = solo_final_costs(ex1, mm)
+    finals = assign_finals(ex1, pref)
+    assert len(set(finals)) == 3 and all(ex1.in_domain[f] for f in finals)
+    import itertools
+
+    D = ex1.final_domain
+    best = min(sum(pref[i, f] for i, f in enumerate(c)) for c in itertools.permutations(D, 3))
+    assert sum(pref[i, f] for i, f in enumerate(finals)) == pytest.approx(best)
+
+
+def test_bad_options(ex1):
+    with pytest.raises(OptuavError, match="update"):
+        solve_partial_information(ex1, horizon=5, update="random")
+    with pytest.raises(OptuavError, match="unknown option"):
+        solve_partial_information(ex1, horizon=5, colour="red")
+    with pytest.raises(OptuavError, match="iterations"):
+        solve_partial_information(ex1, horizon=5, iterations=0)
+    with pytest.raises(OptuavError, match="grid"):
+        solve_partial_information(ex1, horizon=5, grid=-1.0)
+    res = optuav.solve(ex1, "partial-info", horizon=3)
+    assert res.status == "infeasible" and res.message
+
+
+def test_cli_json_and_plot(ex1, tmp_path, capsys):
+    png = tmp_path / "fig4.png"
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        rc = main(["solve", "models/example1.toml", "--planner", "partial-info", "--json", "--iterations", "6", "--grid", "0.5", "--plot", str(png)])
+    assert rc == 0
+    out = json.loads(capsys.readouterr().out)
+    assert out["planner"] == "partial-info" and out["status"] in ("converged", "max_iterations")
+    assert out["options"]["grid"] == 0.5
+    assert png.exists() and png.stat().st_size > 0
