@@ -1,0 +1,107 @@
+"""Reproduce the paper's Example 3 (Sec. V): the NDP Algorithm from 3^3 = 27 initial states of
+Example 1, with noisy centre estimates (snr 20 and snr 10), iterations 1 to 5.
+
+Writes to ``--out`` (default comparisons/results/):
+
+* ``example3[_quick].csv`` and ``.md``: per snr, initial state and iteration, each UAV's
+  estimated cost-to-go J̃_i, the true global cost J of the greedy paths, the mean true cost
+  over the noisy simulations, and the certified optimum of that initial state beside it;
+* ``example3[_quick]_fig8.png``: costs against the initial state, one colour per iteration
+  (the paper's Fig. 8; black, red, blue, magenta, green for iterations 1..5);
+* ``example3[_quick]_fig7.png``: convergence under noise, the global cost against the
+  iteration per snr, mean over the initial states with the optimum's mean (the paper's Fig. 7).
+
+``--quick``: three initial states, 2 iterations, numbersim 16 (under a minute).
+Run headless: ``python comparisons/example3.py --quick``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+
+from optuav.experiments import example3, markdown_table  # noqa: E402
+
+ROOT = Path(__file__).resolve().parent.parent
+COLOURS = ["black", "red", "blue", "magenta", "green", "orange", "cyan"]
+
+
+def fig8(df, path: Path) -> None:
+    snrs = list(dict.fromkeys(df["snr"]))
+    ucols = [c for c in df.columns if c.startswith("J_")]
+    panels = ucols + ["global"]
+    fig, axes = plt.subplots(len(snrs), len(panels), figsize=(3.2 * len(panels), 2.8 * len(snrs)), squeeze=False, sharex=True)
+    for r, snr in enumerate(snrs):
+        d = df[df["snr"] == snr]
+        for c, col in enumerate(panels):
+            ax = axes[r, c]
+            for j, (it, g) in enumerate(d.groupby("iteration")):
+                ax.plot(g["state"], g[col], "*", color=COLOURS[j % len(COLOURS)], label=f"iteration {it}")
+            if col == "global":
+                o = d.drop_duplicates("state")
+                ax.plot(o["state"], o["optimum"], "k_", ms=10, label="certified optimum")
+            ax.set_title(f"{'UAV ' + col[2:] + ' (estimated)' if col != 'global' else 'global (true J)'}, snr {snr:g}", fontsize=9)
+            ax.set_xlabel("initial state")
+    axes[0, -1].legend(fontsize=7)
+    fig.suptitle("NDP: individual and global cost-to-go against the initial state (cf. paper Fig. 8)", fontsize=10)
+    fig.tight_layout()
+    fig.savefig(path, dpi=90)
+    plt.close(fig)
+
+
+def fig7(df, path: Path) -> None:
+    fig, ax = plt.subplots(figsize=(5, 3.5))
+    for j, (snr, d) in enumerate(df.groupby("snr", sort=False)):
+        m = d.groupby("iteration")[["global", "mean_noisy"]].mean()
+        ax.plot(m.index, m["global"], "o-", color=COLOURS[j + 1], label=f"greedy paths, snr {snr:g}")
+        ax.plot(m.index, m["mean_noisy"], "s--", color=COLOURS[j + 1], alpha=0.6, label=f"mean over noisy runs, snr {snr:g}")
+    opt = df.drop_duplicates("state")["optimum"].mean()
+    ax.axhline(opt, color="k", lw=0.8, label="certified optimum")
+    ax.set_xlabel("iteration")
+    ax.set_ylabel("team cost J (mean over initial states)")
+    ax.set_title("NDP convergence under noise (cf. paper Fig. 7)", fontsize=10)
+    ax.legend(fontsize=7)
+    fig.tight_layout()
+    fig.savefig(path, dpi=90)
+    plt.close(fig)
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--quick", action="store_true", help="3 initial states, 2 iterations, numbersim 16")
+    ap.add_argument("--out", type=Path, default=ROOT / "comparisons" / "results")
+    ap.add_argument("--scenario", default=str(ROOT / "models" / "example1.toml"))
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--numbersim", type=int, default=None)
+    ap.add_argument("--no-progress", action="store_true")
+    args = ap.parse_args(argv)
+    if args.quick:
+        kw = dict(states=[0, 13, 26], iterations=2, numbersim=args.numbersim or 16)
+    else:
+        kw = dict(iterations=5, numbersim=args.numbersim or 64)
+    df = example3(args.scenario, seed=args.seed, progress=not args.no_progress, **kw)
+    args.out.mkdir(parents=True, exist_ok=True)
+    stem = "example3_quick" if args.quick else "example3"
+    df.to_csv(args.out / f"{stem}.csv", index=False)
+    summary = df.groupby(["snr", "iteration"])[["global", "mean_noisy", "optimum", "gap"]].mean().reset_index()
+    text = f"# Example 3 (paper Sec. V){' — quick mode' if args.quick else ''}\n\n"
+    text += f"Optimum source: {', '.join(sorted(set(df['optimum_source'])))}; seed {args.seed}; numbersim {kw['numbersim']}.\n\n"
+    text += "## Mean over the initial states\n\n" + markdown_table(summary) + "\n## Per initial state and iteration\n\n"
+    cols = [c for c in df.columns if c not in ("runtime_s", "optimum_source")]
+    text += markdown_table(df[cols])
+    (args.out / f"{stem}.md").write_text(text)
+    fig8(df, args.out / f"{stem}_fig8.png")
+    fig7(df, args.out / f"{stem}_fig7.png")
+    print(markdown_table(summary))
+    print(f"written: {args.out / stem}.csv, .md, _fig8.png, _fig7.png")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
