@@ -185,22 +185,27 @@ def _stage_weights(N: int, alpha: float) -> np.ndarray:
     return w
 
 
-def _stage_cost(tm: ThreatMap, nodes: list[np.ndarray], weight: float) -> np.ndarray:
-    """weight · ||a − ω||² on the joint grid ``nodes[0] × ... × nodes[n-1]`` (shape (|R_1|, ..., |R_n|))."""
+def _stage_cost(tm: ThreatMap, nodes: list[np.ndarray], weight: float, out: np.ndarray | None = None) -> np.ndarray:
+    """weight · ||a − ω||² on the joint grid ``nodes[0] × ... × nodes[n-1]`` (shape (|R_1|, ..., |R_n|)).
+
+    The centre's coordinates are broadcast sums of per-axis vectors; the partial sums over
+    the first n-1 axes are small, so the full-size work is a few in-place passes.  With
+    ``out`` the cost is added to it in place.
+    """
     n = len(nodes)
-    cx = np.zeros([1] * n)
-    cy = np.zeros([1] * n)
-    for i, v in enumerate(nodes):
-        shape = [1] * n
-        shape[i] = len(v)
-        q = (tm.pos[v] - tm.target) / n
-        cx = cx + q[:, 0].reshape(shape)
-        cy = cy + q[:, 1].reshape(shape)
-    g = cx * cx
-    g += cy * cy
-    if weight != 1.0:
-        g *= weight
-    return g
+    shape = tuple(len(v) for v in nodes)
+    q = [(tm.pos[v] - tm.target) * (math.sqrt(weight) / n) for v in nodes]
+    if out is None:
+        out = np.zeros(shape)
+    tmp = np.empty(shape)
+    for c in range(2):
+        part = np.zeros([1] * n)
+        for i in range(n - 1):
+            part = part + q[i][:, c].reshape([-1 if j == i else 1 for j in range(n)])
+        np.add(part, q[n - 1][:, c].reshape([1] * (n - 1) + [-1]), out=tmp)
+        np.square(tmp, out=tmp)
+        out += tmp
+    return out
 
 
 def _pair_mask(nodes: list[np.ndarray], ok_pair) -> np.ndarray | None:
@@ -216,43 +221,48 @@ def _pair_mask(nodes: list[np.ndarray], ok_pair) -> np.ndarray | None:
     return mask
 
 
-def _successor_table(mm: MotionModel, i: int, k: int, local_next: np.ndarray) -> tuple[np.ndarray, list[np.ndarray]]:
-    """UAV i's moves from R_i^k into R_i^{k+1}, in local indices.
+def _successor_table(mm: MotionModel, i: int, k: int) -> tuple[np.ndarray, list[np.ndarray]]:
+    """UAV i's moves from R_i^k into R_i^{k+1}, in local indices (positions in R_i^k, R_i^{k+1}).
 
     Returns a padded (|R_i^k|, Δ) table (a short row repeats its first successor, which
-    leaves a minimum unchanged) and the unpadded lists.
+    leaves a minimum unchanged) and the unpadded, sorted lists.
     """
-    M = mm.moves[k + 1]
-    lists = []
-    for v in mm.R(i, k):
-        nxt = M.indices[M.indptr[v] : M.indptr[v + 1]]
-        nxt = np.sort(local_next[nxt[mm.reachable[i, k + 1, nxt]]])
-        lists.append(nxt)
-    width = max((len(s) for s in lists), default=0)
-    table = np.zeros((len(lists), max(width, 1)), dtype=np.intp)
-    for r, s in enumerate(lists):
-        if len(s) == 0:  # cannot happen with pruned reachable sets; keep +inf by pointing nowhere
-            raise AssertionError(f"UAV {i}: node {mm.R(i, k)[r]} in R^{k} has no successor in R^{k + 1}")
-        table[r, : len(s)] = s
-        table[r, len(s) :] = s[0]
+    rows, cols = mm.R(i, k), mm.R(i, k + 1)
+    sub = mm.moves[k + 1][rows][:, cols].tocsr()
+    sub.sort_indices()
+    counts = np.diff(sub.indptr)
+    if len(counts) and counts.min() == 0:  # cannot happen with pruned reachable sets
+        r = int(np.argmin(counts))
+        raise AssertionError(f"UAV {i}: node {rows[r]} in R^{k} has no successor in R^{k + 1}")
+    width = int(counts.max()) if len(counts) else 1
+    # position d of row r: its d-th successor, or its first one past the end of the row
+    pos = sub.indptr[:-1, None] + np.arange(width)[None, :]
+    pos = np.where(np.arange(width)[None, :] < counts[:, None], pos, sub.indptr[:-1, None])
+    table = sub.indices[pos].astype(np.intp)
+    lists = np.split(sub.indices.astype(np.intp), sub.indptr[1:-1])
     return table, lists
 
 
 def _contract(W: np.ndarray, axis: int, table: np.ndarray) -> np.ndarray:
-    """Min-plus contraction of one axis: out[..., u, ...] = min_d W[..., table[u, d], ...]."""
+    """Min-plus contraction of one axis: out[..., u, ...] = min_d W[..., table[u, d], ...].
+
+    W is viewed as (A, |R_i^{k+1}|, B) and gathered with fancy indexing (measured faster
+    than ``np.take(..., out=)`` here), the minimum accumulated in place.
+    """
     shape = W.shape
     A = int(np.prod(shape[:axis], dtype=np.int64))
     B = int(np.prod(shape[axis + 1 :], dtype=np.int64))
-    W3 = W.reshape(A, shape[axis], B)
-    r = table.shape[0]
-    out = np.take(W3, table[:, 0], axis=1)
-    if table.shape[1] > 1:
-        buf = np.empty_like(out)
+    if B == 1:
+        W2 = W.reshape(A, shape[axis])
+        out = W2[:, table[:, 0]]
         for d in range(1, table.shape[1]):
-            col = table[:, d]
-            np.take(W3, col, axis=1, out=buf)
-            np.minimum(out, buf, out=out)
-    return out.reshape(shape[:axis] + (r,) + shape[axis + 1 :])
+            np.minimum(out, W2[:, table[:, d]], out=out)
+    else:
+        W3 = W.reshape(A, shape[axis], B)
+        out = W3[:, table[:, 0], :]
+        for d in range(1, table.shape[1]):
+            np.minimum(out, W3[:, table[:, d], :], out=out)
+    return out.reshape(shape[:axis] + (table.shape[0],) + shape[axis + 1 :])
 
 
 @dataclass
@@ -368,10 +378,6 @@ def backward_dp(tm: ThreatMap, mm: MotionModel, *, discount: float | None = None
     N, n = mm.N, mm.n_uavs
     w = _stage_weights(N, alpha)
     nodes = [[mm.R(i, k) for i in range(n)] for k in range(N + 1)]
-    local = np.full((n, N + 1, tm.n_nodes), -1, dtype=np.intp)
-    for k in range(N + 1):
-        for i in range(n):
-            local[i, k, nodes[k][i]] = np.arange(len(nodes[k][i]))
     C = terminal_compatible(tm)
     values: list[np.ndarray] = [None] * (N + 1)  # type: ignore[list-item]
     succ: list[list[list[np.ndarray]]] = [None] * N  # type: ignore[list-item]
@@ -385,12 +391,12 @@ def backward_dp(tm: ThreatMap, mm: MotionModel, *, discount: float | None = None
     for k in range(N - 1, -1, -1):
         if deadline is not None and time.perf_counter() > deadline:
             return None
-        tabs, lists = zip(*[_successor_table(mm, i, k, local[i, k + 1]) for i in range(n)])
+        tabs, lists = zip(*[_successor_table(mm, i, k) for i in range(n)])
         tables[k], succ[k] = list(tabs), list(lists)
         W = values[k + 1]
         for i in range(n):
             W = _contract(W, i, tabs[i])
-        W += _stage_cost(tm, nodes[k], w[k])
+        _stage_cost(tm, nodes[k], w[k], out=W)
         if m.collision_free and k >= 1:
             apart = _pair_mask(nodes[k], lambda a, b: a[:, None] != b[None, :])
             if apart is not None:
