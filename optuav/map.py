@@ -223,6 +223,37 @@ def segment_point_distance(a: np.ndarray, b: np.ndarray, pts: np.ndarray) -> np.
     return np.linalg.norm(pts - proj, axis=1)
 
 
+def _pairs_near_segments(A: np.ndarray, B: np.ndarray, pts: np.ndarray, reach: float):
+    """Candidate (segment, point) pairs: points within half the segment's length plus ``reach``
+    of its midpoint (a KD-tree query), with their exact segment-point distances."""
+    from scipy.spatial import cKDTree
+
+    if len(A) == 0 or len(pts) == 0:
+        return np.zeros(0, int), np.zeros(0, int), np.zeros(0)
+    mid = (A + B) / 2
+    rad = np.linalg.norm(B - A, axis=1) / 2 + reach
+    hits = cKDTree(pts).query_ball_point(mid, rad)
+    seg = np.repeat(np.arange(len(A)), [len(h) for h in hits])
+    pt = np.fromiter((j for h in hits for j in h), dtype=int, count=len(seg))
+    a, b, q = A[seg], B[seg], pts[pt]
+    ab = b - a
+    L2 = np.einsum("ij,ij->i", ab, ab)
+    t = np.clip(np.einsum("ij,ij->i", q - a, ab) / np.where(L2 > 0, L2, 1.0), 0.0, 1.0)
+    d = np.linalg.norm(q - (a + t[:, None] * ab), axis=1)
+    return seg, pt, d
+
+
+def _segments_clear(A: np.ndarray, B: np.ndarray, threats: np.ndarray, tol: float) -> np.ndarray:
+    """Per segment [A_j, B_j]: does it stay at least each threat's radius (less tol) from its centre?"""
+    ok = np.ones(len(A), dtype=bool)
+    if len(threats) == 0 or len(A) == 0:
+        return ok
+    seg, pt, d = _pairs_near_segments(A, B, threats[:, :2], float(threats[:, 2].max()))
+    bad = d < threats[pt, 2] - tol
+    ok[seg[bad]] = False
+    return ok
+
+
 def _segment_clear(a, b, threats: np.ndarray, tol: float) -> bool:
     """True when the segment [a, b] comes no closer to any threat centre than its radius."""
     if len(threats) == 0:
@@ -378,15 +409,18 @@ def build_map(scenario: Scenario) -> ThreatMap:
     keep_edges = {}
     n_threat_edges = 0
     cut = []  # segments removed by the threat rule, kept for drawing
-    for (u, v), cs in edge_cells.items():
+    ekeys = list(edge_cells)
+    eu = np.array([u for u, _ in ekeys], dtype=int)
+    ev = np.array([v for _, v in ekeys], dtype=int)
+    clear = _segments_clear(pos[eu], pos[ev], threats, tol) if ekeys else np.zeros(0, bool)
+    for j, (u, v) in enumerate(ekeys):
         if not (node_ok[u] and node_ok[v]):
             cut.append((pos[u], pos[v]))
-            continue
-        if not _segment_clear(pos[u], pos[v], threats, tol):
+        elif not clear[j]:
             n_threat_edges += 1
             cut.append((pos[u], pos[v]))
-            continue
-        keep_edges[(u, v)] = cs
+        else:
+            keep_edges[(u, v)] = edge_cells[(u, v)]
     target_cell = set(cell_nodes[0].tolist())
     D0 = sorted(v for v in target_cell if node_ok[v])
     if not D0:
@@ -485,16 +519,27 @@ def build_map(scenario: Scenario) -> ThreatMap:
 
 
 def _split_t_junctions(edge_cells, pos, tol):
+    """Split every edge at the nodes that lie inside it (T-junctions left by merging)."""
+    keys = list(edge_cells)
+    A = pos[[u for u, _ in keys]]
+    B = pos[[v for _, v in keys]]
+    seg, pt, d = _pairs_near_segments(A, B, pos, 10 * tol)
+    inner: dict[int, list[int]] = {}
+    for j, w, dist in zip(seg.tolist(), pt.tolist(), d.tolist()):
+        u, v = keys[j]
+        if dist <= 10 * tol and w != u and w != v:
+            ab = pos[v] - pos[u]
+            t = float((pos[w] - pos[u]) @ ab / (ab @ ab))
+            if 1e-12 < t < 1 - 1e-12:
+                inner.setdefault(j, []).append(w)
     out: dict[tuple[int, int], set[int]] = {}
-    for (u, v), cs in edge_cells.items():
-        a, b = pos[u], pos[v]
-        ab = b - a
-        L2 = float(ab @ ab)
-        t = ((pos - a) @ ab) / L2
-        d = segment_point_distance(a, b, pos)
-        inner = np.nonzero((d <= 10 * tol) & (t > 1e-12) & (t < 1 - 1e-12))[0]
-        inner = [w for w in inner if w != u and w != v]
-        chain = [u] + sorted(inner, key=lambda w: t[w]) + [v]
+    for j, (u, v) in enumerate(keys):
+        cs = edge_cells[(u, v)]
+        if j not in inner:
+            out.setdefault((u, v), set()).update(cs)
+            continue
+        ab = pos[v] - pos[u]
+        chain = [u] + sorted(inner[j], key=lambda w: float((pos[w] - pos[u]) @ ab)) + [v]
         for p, q in zip(chain[:-1], chain[1:]):
             out.setdefault((min(p, q), max(p, q)), set()).update(cs)
     return out

@@ -196,3 +196,38 @@ def test_random_threat_fields(pts, radii, grid):
     except (StartError, MapError):
         return  # a cut-off start or an empty D is a clear error, which is all we ask here
     _check_map_properties(tm)
+
+
+def _qhull_nodes(gens, r):
+    """Independent answer: Qhull's Voronoi vertices of the generators mirrored across the four sides."""
+    from scipy.spatial import Voronoi
+
+    g = np.asarray(gens)
+    mirrored = [g]
+    for col, side in ((0, r.xmin), (0, r.xmax), (1, r.ymin), (1, r.ymax)):
+        m = g.copy()
+        m[:, col] = 2 * side - m[:, col]
+        mirrored.append(m)
+    vor = Voronoi(np.concatenate(mirrored))
+    v = vor.vertices
+    eps = 1e-7
+    inside = (v[:, 0] >= r.xmin - eps) & (v[:, 0] <= r.xmax + eps) & (v[:, 1] >= r.ymin - eps) & (v[:, 1] <= r.ymax + eps)
+    return v[inside]
+
+
+@settings(max_examples=40, deadline=None)
+@given(pts=st.lists(st.tuples(st.floats(1, 99), st.floats(1, 99)), min_size=3, max_size=30, unique=True))
+def test_nodes_equal_qhull_mirrored_voronoi(pts):
+    target = (50.0, 50.0)
+    pts = [p for p in pts if math.hypot(p[0] - 50, p[1] - 50) > 1.0]
+    # generic position only: Qhull merges nearly-degenerate vertices its own way
+    arr = np.array(pts + [target])
+    if len(arr) < 4 or np.min(np.linalg.norm(arr[:, None] - arr[None], axis=2) + np.eye(len(arr)) * 1e9) < 0.5:
+        return
+    s = Scenario("q", Region(0, 100, 0, 100), target, tuple(Threat(x, y) for x, y in pts), (UAV((0.0, 0.0)),))
+    tm = build_map(s)  # radius 0 everywhere: nothing removed, the map is the whole diagram
+    ref = _qhull_nodes(tm.generators, s.region)
+    # every Qhull vertex is a node, every node is a Qhull vertex (within 1e-6)
+    d1 = np.min(np.linalg.norm(ref[:, None] - tm.pos[None], axis=2), axis=1)
+    d2 = np.min(np.linalg.norm(tm.pos[:, None] - ref[None], axis=2), axis=1)
+    assert d1.max() < 1e-6 and d2.max() < 1e-6
