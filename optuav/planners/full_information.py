@@ -75,6 +75,7 @@ __all__ = [
 DEFAULT_BUDGET = 2**30
 
 _PLANNER = "full-info"
+_DENSE_NODES = 3000  # maps up to this many nodes slice the move matrices densely
 _OPTIONS = ("equilibria", "budget", "discount", "time_limit", "tol")
 
 
@@ -221,25 +222,27 @@ def _pair_mask(nodes: list[np.ndarray], ok_pair) -> np.ndarray | None:
     return mask
 
 
-def _successor_table(mm: MotionModel, i: int, k: int) -> tuple[np.ndarray, list[np.ndarray]]:
+def _successor_table(mm: MotionModel, i: int, k: int, dense: np.ndarray | None = None) -> tuple[np.ndarray, list[np.ndarray]]:
     """UAV i's moves from R_i^k into R_i^{k+1}, in local indices (positions in R_i^k, R_i^{k+1}).
 
     Returns a padded (|R_i^k|, Δ) table (a short row repeats its first successor, which
-    leaves a minimum unchanged) and the unpadded, sorted lists.
+    leaves a minimum unchanged) and the unpadded, sorted lists.  ``dense`` is
+    ``mm.moves[k+1]`` as a dense array, when the caller has it (faster than sparse slicing).
     """
     rows, cols = mm.R(i, k), mm.R(i, k + 1)
-    sub = mm.moves[k + 1][rows][:, cols].tocsr()
-    sub.sort_indices()
-    counts = np.diff(sub.indptr)
+    M = dense if dense is not None else mm.moves[k + 1]
+    sub = M[np.ix_(rows, cols)] if dense is not None else M[rows][:, cols].toarray()
+    r, c = np.nonzero(sub)  # row-major: grouped by row, columns sorted
+    counts = np.bincount(r, minlength=len(rows))
     if len(counts) and counts.min() == 0:  # cannot happen with pruned reachable sets
-        r = int(np.argmin(counts))
-        raise AssertionError(f"UAV {i}: node {rows[r]} in R^{k} has no successor in R^{k + 1}")
+        bad = int(np.argmin(counts))
+        raise AssertionError(f"UAV {i}: node {rows[bad]} in R^{k} has no successor in R^{k + 1}")
+    starts = np.concatenate([[0], np.cumsum(counts)[:-1]])
     width = int(counts.max()) if len(counts) else 1
-    # position d of row r: its d-th successor, or its first one past the end of the row
-    pos = sub.indptr[:-1, None] + np.arange(width)[None, :]
-    pos = np.where(np.arange(width)[None, :] < counts[:, None], pos, sub.indptr[:-1, None])
-    table = sub.indices[pos].astype(np.intp)
-    lists = np.split(sub.indices.astype(np.intp), sub.indptr[1:-1])
+    d = np.arange(width)[None, :]
+    pos = np.where(d < counts[:, None], starts[:, None] + d, starts[:, None])
+    table = c[pos].astype(np.intp)
+    lists = np.split(c.astype(np.intp), np.cumsum(counts)[:-1])
     return table, lists
 
 
@@ -391,7 +394,8 @@ def backward_dp(tm: ThreatMap, mm: MotionModel, *, discount: float | None = None
     for k in range(N - 1, -1, -1):
         if deadline is not None and time.perf_counter() > deadline:
             return None
-        tabs, lists = zip(*[_successor_table(mm, i, k) for i in range(n)])
+        dense = mm.moves[k + 1].toarray() if tm.n_nodes <= _DENSE_NODES else None
+        tabs, lists = zip(*[_successor_table(mm, i, k, dense) for i in range(n)])
         tables[k], succ[k] = list(tabs), list(lists)
         W = values[k + 1]
         for i in range(n):
