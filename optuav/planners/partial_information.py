@@ -74,9 +74,14 @@ So every iteration's joint path is admissible (``validate`` passes).
 
 The grid
 --------
-``grid`` (h) defaults to min(width, height)/100 of the region: integer coordinates on the
-paper's 100 × 100 region, as in the paper's discretisation of the centre.  Only the grid
-points in use are enumerated, so |Z_k| stays small and the run time does not depend on h.
+``grid`` (h) defaults to min(width, height)/(100 n): the paper's integer coordinates on its
+100 × 100 region, refined by the team size.  The reason: when UAV i changes its node the
+centre moves by |Δp|/n, and UAV i compares its options through 2 (a − ω)·Δp/n, so the
+error of the snapped b must stay well below |a − ω|, which shrinks as the team closes in.
+With h = 1 at n = 30 the snapping error made UAVs "improve" on ties and the paths never
+repeated (measured on the benchmark's ring maps; h = 1/30 converged in 9 iterations).  Only
+the grid points in use are enumerated, so |Z_k| stays small and the run time does not
+depend on h.
 """
 
 from __future__ import annotations
@@ -266,9 +271,9 @@ def reduced_dp(
 
 
 def default_grid_step(tm: ThreatMap) -> float:
-    """h = min(width, height) / 100 of the region (integer coordinates on a 100 × 100 region)."""
+    """h = min(width, height) / (100 n) of the region (see the module docstring, "The grid")."""
     r = tm.scenario.region
-    return min(r.xmax - r.xmin, r.ymax - r.ymin) / 100.0
+    return min(r.xmax - r.xmin, r.ymax - r.ymin) / (100.0 * max(1, tm.n_uavs))
 
 
 def solo_final_costs(tm: ThreatMap, mm: MotionModel, discount: float | None = None) -> np.ndarray:
@@ -602,7 +607,7 @@ def solve_partial_information(
     iterations : int
         Maximum number of iterations (iteration 1 is the no-communication plan).
     grid : float, optional
-        Step h of the grid Z; default :func:`default_grid_step` (region span / 100).
+        Step h of the grid Z; default :func:`default_grid_step` (region span / (100 n)).
     update : {"sequential", "simultaneous"}
         One UAV at a time (fresh protocol run before each) or all at once.
     local_search : bool
