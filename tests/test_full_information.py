@@ -293,3 +293,15 @@ def test_certified_optimum_equals_best_equilibrium(seed, mission):
     assert cert.cost == pytest.approx(r.cost, rel=1e-6, abs=1e-6)
     if cert.lower_bound is not None:
         assert cert.lower_bound <= r.cost * (1 + 1e-6) + 1e-6
+
+
+def test_plot_equilibria(tmp_path):
+    from optuav.planners.full_information import plot_equilibria
+
+    tm = build_map(load_scenario(EXAMPLE1))
+    r = solve_full_information(tm, horizon=5, equilibria="all")
+    fig = plot_equilibria(tm, r, tmp_path / "eq.png", max_panels=4)
+    assert (tmp_path / "eq.png").stat().st_size > 0
+    assert sum(ax.has_data() for ax in fig.axes) == min(4, r.extras["n_equilibria"])
+    plot_equilibria(tm, solve_full_information(tm, horizon=5), tmp_path / "one.png")
+    assert (tmp_path / "one.png").exists()
