@@ -1,0 +1,140 @@
+"""Run independent tasks of a sweep serially, on local processes, or on a Dask cluster.
+
+A sweep (:func:`optuav.compare.compare` over many scenarios and planners, the random suite,
+the initial states of the paper's Example 3) is a list of independent tasks ``fn(task)``.
+:func:`run_tasks` runs them
+
+* in this process (``jobs=1``, the default),
+* on ``jobs`` local worker processes (:class:`concurrent.futures.ProcessPoolExecutor`,
+  started with ``spawn`` so that no solver thread state is forked), or
+* on a Dask distributed cluster (``scheduler`` = an address such as
+  ``"tcp://10.0.0.5:8786"``, or a ``distributed.Client``), which needs the optional extra
+  ``pip install optuav[dask]``.  The workers must have optuav installed; the tasks and
+  their results travel pickled.
+
+Results come back in task order whatever the order of completion, so a parallel run gives
+the same list as a serial one.  A tqdm progress bar (on stderr) counts finished tasks.
+"""
+
+from __future__ import annotations
+
+import multiprocessing
+import os
+from concurrent.futures import ProcessPoolExecutor, as_completed
+from typing import Any, Callable, Iterable
+
+from .errors import OptuavError
+
+__all__ = ["run_tasks", "dask_client", "resolve_jobs"]
+
+
+def resolve_jobs(jobs: int | None) -> int:
+    """The number of local workers: ``jobs`` itself, or every CPU for ``None``/``0``/negative
+    (``-1`` = all CPUs, ``-2`` = all but one, as in joblib)."""
+    cpus = os.cpu_count() or 1
+    if jobs is None or jobs == 0:
+        return cpus
+    if not isinstance(jobs, int):
+        raise OptuavError(f"jobs must be an integer, got {jobs!r}")
+    if jobs < 0:
+        return max(1, cpus + 1 + jobs)
+    return jobs
+
+
+def dask_client(scheduler: Any):
+    """A ``distributed.Client`` for ``scheduler`` (an address string or a Client), and whether
+    the caller owns it (must close it).
+
+    Raises
+    ------
+    OptuavError
+        When dask.distributed is not installed or the scheduler cannot be reached.
+    """
+    try:
+        from distributed import Client
+    except ImportError:  # pragma: no cover - depends on the environment
+        raise OptuavError("--scheduler needs Dask: pip install 'optuav[dask]' (dask[distributed])") from None
+    if isinstance(scheduler, Client):
+        return scheduler, False
+    if hasattr(scheduler, "scheduler_address"):  # a LocalCluster or another cluster object
+        return Client(scheduler), True
+    try:
+        return Client(str(scheduler), timeout="10s"), True
+    except (OSError, TimeoutError) as exc:
+        raise OptuavError(f"scheduler {scheduler!r}: cannot connect ({exc})") from None
+
+
+def _bar(total: int, progress: bool, desc: str):
+    from tqdm import tqdm
+
+    return tqdm(total=total, desc=desc, disable=not progress, leave=False, dynamic_ncols=True)
+
+
+def run_tasks(
+    fn: Callable[[Any], Any],
+    tasks: Iterable[Any],
+    *,
+    jobs: int | None = 1,
+    scheduler: Any = None,
+    progress: bool = False,
+    desc: str = "tasks",
+) -> list[Any]:
+    """``[fn(t) for t in tasks]``, serially, on local processes or on a Dask cluster.
+
+    Parameters
+    ----------
+    fn : callable
+        A module-level function (it is pickled by reference for processes and Dask).
+    tasks : iterable
+        Picklable task arguments.
+    jobs : int, optional
+        Local worker processes (1: run here; None/0/-1: every CPU).  Ignored with ``scheduler``.
+    scheduler : str or distributed.Client, optional
+        Run on this Dask cluster instead.
+    progress : bool
+        Show a tqdm bar on stderr.
+    desc : str
+        The bar's label.
+
+    Returns
+    -------
+    list
+        The results, in the order of ``tasks``.
+
+    Examples
+    --------
+    >>> run_tasks(abs, [-1, 2, -3])
+    [1, 2, 3]
+    """
+    tasks = list(tasks)
+    out: list[Any] = [None] * len(tasks)
+    if scheduler is not None:
+        client, owned = dask_client(scheduler)
+        try:
+            from distributed import as_completed as dask_completed
+
+            futures = client.map(fn, tasks, pure=False)
+            index = {f.key: j for j, f in enumerate(futures)}
+            with _bar(len(tasks), progress, desc) as bar:
+                for fut in dask_completed(futures):
+                    out[index[fut.key]] = fut.result()
+                    bar.update(1)
+        finally:
+            if owned:
+                client.close()
+        return out
+    n = min(resolve_jobs(jobs), max(len(tasks), 1))
+    if n <= 1:
+        with _bar(len(tasks), progress, desc) as bar:
+            for j, t in enumerate(tasks):
+                out[j] = fn(t)
+                bar.update(1)
+        return out
+    ctx = multiprocessing.get_context("spawn")
+    with ProcessPoolExecutor(max_workers=n, mp_context=ctx) as pool, _bar(len(tasks), progress, desc) as bar:
+        futures = {pool.submit(fn, t): j for j, t in enumerate(tasks)}
+        for fut in as_completed(futures):
+            out[futures[fut]] = fut.result()
+            bar.update(1)
+    return out
+
