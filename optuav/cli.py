@@ -4,6 +4,9 @@
     optuav solve SCENARIO --planner {milp,full-info,partial-info,ndp} [--json] [--plot FILE.png]
                  [--horizon N] [--seed S] [--time-limit S] [--export FILE.mps]
                  [--equilibria {best,all}] [--iterations K] [--grid STEP] [-o KEY=VALUE ...]
+    optuav compare SCENARIO... [--planners P ...] [--out DIR] [--format {csv,md,json}]
+                 [--jobs K] [--scheduler ADDRESS] [--horizon N] [--seed S] [--time-limit S]
+                 [-o PLANNER.KEY=VALUE ...] [--no-progress]
 
 Exit status: 0 on success, 1 when the mission is infeasible, 2 on bad input (the message
 names the file and field at fault).
@@ -120,6 +123,40 @@ def _print_result(tm, res) -> None:
         print(f"  UAV {i}: {' -> '.join(map(str, p))}")
 
 
+def _cmd_compare(args) -> int:
+    """``optuav compare``: the table on stdout (and in --out), a progress bar on stderr."""
+    from .compare import compare, markdown, quiet_stdout, to_json, write_table
+
+    planners = [p for item in args.planners for p in item.split(",") if p]
+    per: dict[str, dict[str, Any]] = {}
+    for kv in args.option or []:
+        key, sep, val = kv.partition("=")
+        name, dot, opt = key.partition(".")
+        if not sep or not dot or not opt:
+            raise OptuavError(f"-o/--option: expected PLANNER.KEY=VALUE, got {kv!r}")
+        per.setdefault(name.strip(), {})[opt.strip().replace("-", "_")] = _parse_value(val)
+    horizon = args.horizon
+    if horizon is not None and horizon != "min":
+        try:
+            horizon = int(horizon)
+        except ValueError:
+            raise OptuavError(f'--horizon: must be "min" or an integer, got {horizon!r}') from None
+    with quiet_stdout():  # solvers may print banners on the C-level stdout: keep it for the table
+        df = compare(args.scenarios, planners, horizon=horizon, seed=args.seed, time_limit=args.time_limit,
+                     jobs=args.jobs, scheduler=args.scheduler, progress=not args.no_progress, planner_options=per)
+    if args.out:
+        stem = "compare" if len(set(df["scenario"])) != 1 else f"{df['scenario'].iloc[0]}_compare"
+        for path in write_table(df, args.out, stem, formats=("csv", "md", "json")):
+            print(f"written: {path}", file=sys.stderr)
+    if args.format == "json":
+        print(to_json(df))
+    elif args.format == "csv":
+        print(df.to_csv(index=False), end="")
+    else:
+        print(markdown(df), end="")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="optuav", description="Cooperative path planning of UAV teams with synchronised arrivals.")
     sub = p.add_subparsers(dest="command", required=True)
@@ -143,6 +180,21 @@ def build_parser() -> argparse.ArgumentParser:
     ps.add_argument("--grid", type=float, help="grid step h of Z (partial-info, ndp)")
     ps.add_argument("-o", "--option", action="append", metavar="KEY=VALUE", help="any planner option (JSON value)")
     ps.set_defaults(func=_cmd_solve)
+
+    pc = sub.add_parser("compare", help="every planner against the certified optimum: cost, gap, regret, validity")
+    pc.add_argument("scenarios", nargs="+", metavar="SCENARIO", help="scenario TOML files")
+    pc.add_argument("--planners", nargs="+", default=["full-info", "partial-info", "ndp", "milp"],
+                    help="planner names (space or comma separated; default all four)")
+    pc.add_argument("--out", metavar="DIR", help="also write the table as CSV, Markdown and JSON into DIR")
+    pc.add_argument("--format", choices=["csv", "md", "json"], default="md", help="table format on stdout (default md)")
+    pc.add_argument("--jobs", type=int, default=1, help="local worker processes (default 1; -1: every CPU)")
+    pc.add_argument("--scheduler", metavar="ADDRESS", help="run on this Dask scheduler (needs optuav[dask])")
+    pc.add_argument("--horizon", help='"min" (N*) or a fixed N; default: each scenario\'s')
+    pc.add_argument("--seed", type=int, default=0, help="seed of every random step (default 0)")
+    pc.add_argument("--time-limit", dest="time_limit", type=float, help="seconds per planner run")
+    pc.add_argument("-o", "--option", action="append", metavar="PLANNER.KEY=VALUE", help="a planner option, e.g. ndp.numbersim=20")
+    pc.add_argument("--no-progress", action="store_true", help="no progress bar")
+    pc.set_defaults(func=_cmd_compare)
     return p
 
 

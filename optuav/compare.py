@@ -27,8 +27,11 @@ figures.
 
 from __future__ import annotations
 
+import contextlib
 import json
 import math
+import os
+import sys
 import time
 import warnings
 from pathlib import Path
@@ -55,6 +58,11 @@ __all__ = [
     "write_table",
     "random_scenarios",
     "demo",
+    "markdown",
+    "to_json",
+    "quiet_stdout",
+    "figure_paths",
+    "figure_iterations",
 ]
 
 DEFAULT_PLANNERS = ("full-info", "partial-info", "ndp", "milp")
@@ -330,6 +338,25 @@ def summarize(df: pd.DataFrame) -> pd.DataFrame:
     return pd.DataFrame(rows)
 
 
+@contextlib.contextmanager
+def quiet_stdout(active: bool = True):
+    """Send everything written to stdout (C-level solver banners included) to stderr, so
+    that stdout carries only the table."""
+    if not active:
+        yield
+        return
+    sys.stdout.flush()
+    saved = os.dup(1)
+    try:
+        os.dup2(2, 1)
+        with contextlib.redirect_stdout(sys.stderr):
+            yield
+    finally:
+        sys.stdout.flush()
+        os.dup2(saved, 1)
+        os.close(saved)
+
+
 TABLE_COLUMNS = ["scenario", "planner", "n", "N", "cost", "optimum", "gap", "regret", "admissible", "status", "iterations", "runtime_s"]
 
 
@@ -338,7 +365,16 @@ def markdown(df: pd.DataFrame, columns: Sequence[str] | None = None) -> str:
     from .experiments import markdown_table
 
     cols = [c for c in (columns or TABLE_COLUMNS) if c in df.columns]
-    return markdown_table(df[cols])
+    view = df[cols].copy()
+    for c in ("gap", "gap_median", "gap_mean", "gap_max"):
+        if c in view:  # relative gaps as percentages, round-off shown as 0
+            view[c] = [("n/a" if not np.isfinite(g) else f"{0.0 if abs(g) < 1e-12 else 100 * g:.3g} %") for g in view[c].astype(float)]
+    for c in ("regret", "gap_abs", "regret_median", "regret_max"):
+        if c in view:
+            view[c] = [v if not np.isfinite(v) or abs(v) >= 1e-9 else 0.0 for v in view[c].astype(float)]
+    for c in [c for c in view.columns if c.startswith("runtime")]:
+        view[c] = view[c].astype(float).round(3)
+    return markdown_table(view, floatfmt=".6g")
 
 
 def write_table(df: pd.DataFrame, out_dir: str | Path, stem: str, formats: Sequence[str] = ("csv", "md"), title: str | None = None) -> list[Path]:
@@ -361,8 +397,13 @@ def write_table(df: pd.DataFrame, out_dir: str | Path, stem: str, formats: Seque
 
 
 def to_json(df: pd.DataFrame) -> str:
-    """The ``--format json`` text: a list of row objects (NaN as null), every :data:`COLUMNS` key."""
-    return df.to_json(orient="records", double_precision=15)
+    """The ``--format json`` text: a list of row objects (NaN as null), every :data:`COLUMNS` key,
+    ``paths`` as a nested list."""
+    records = json.loads(df.to_json(orient="records", double_precision=15))
+    for rec in records:
+        if isinstance(rec.get("paths"), str):
+            rec["paths"] = json.loads(rec["paths"]) if rec["paths"] else []
+    return json.dumps(records)
 
 
 # ----------------------------------------------------------------------------- random scenarios
@@ -443,7 +484,7 @@ def demo(out_dir: str | Path = "out", scenario: str | Path = "models/example1.to
     pandas.DataFrame
         The comparison table.
     """
-    from .plot import plot_map, plot_result, save
+    from .plot import plot_map, save
 
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
@@ -454,30 +495,74 @@ def demo(out_dir: str | Path = "out", scenario: str | Path = "models/example1.to
     stem = sc.name
     save(plot_map(tm).figure, out / f"{stem}_map.png")
     rows, results = [], {}
-    for p in DEFAULT_PLANNERS:
-        row, res = evaluate(tm, p, seed=seed, options={"ndp": {"numbersim": 32}}.get(p, {}))
-        row["case"] = 0
-        rows.append(row)
-        results[p] = res
+    with quiet_stdout():
+        for p in DEFAULT_PLANNERS:
+            row, res = evaluate(tm, p, seed=seed, options={"ndp": {"numbersim": 32}}.get(p, {}))
+            row["case"] = 0
+            rows.append(row)
+            results[p] = res
     df = _optimum_columns(pd.DataFrame(rows))[list(COLUMNS)].astype(COLUMNS)
     write_table(df, out, f"{stem}_compare", title=f"{stem}: every planner against the certified optimum")
-    figures = {"full-info": "fig3", "partial-info": "fig4", "ndp": "ndp", "milp": "milp"}
     written = [out / f"{stem}_map.png"]
-    for p, tag in figures.items():
+    titles = {
+        "full-info": ("fig3", "Nash equilibrium paths, full information (cf. paper Fig. 3)"),
+        "milp": ("milp", "certified optimum (integer program)"),
+        "ndp": ("ndp", "NDP policies' greedy paths (paper Sec. V)"),
+    }
+    for p, (tag, what) in titles.items():
         res = results.get(p)
-        if res is None or not np.asarray(res.paths).size:
-            continue
-        if p == "ndp":  # NDP history panels are per iteration too; the final paths read best
-            res = _without_history(res)
-        plot_result(tm, res, out / f"{stem}_{tag}.png")
-        written.append(out / f"{stem}_{tag}.png")
+        if res is not None and np.asarray(res.paths).size:
+            written.append(figure_paths(tm, res, out / f"{stem}_{tag}.png", f"{stem}: {what}, N = {res.horizon}, J = {res.cost:.5g}"))
+    res = results.get("partial-info")
+    if res is not None and res.history:
+        written.append(figure_iterations(tm, res, out / f"{stem}_fig4.png",
+                                         f"{stem}: partial-information iterations (cf. paper Fig. 4), N = {res.horizon}"))
     if not quiet:
         print(markdown(df))
         print("written: " + ", ".join(str(p) for p in [out / f"{stem}_compare.csv", out / f"{stem}_compare.md", *written]))
     return df
 
 
-def _without_history(res: PlanResult) -> PlanResult:
-    import dataclasses
+def figure_paths(tm: ThreatMap, res: PlanResult, path: str | Path, title: str) -> Path:
+    """One panel: the joint path and the formation-centre trajectory (paper Fig. 3)."""
+    import matplotlib.pyplot as plt
 
-    return dataclasses.replace(res, history=[])
+    from .plot import plot_paths, save
+
+    fig, ax = plt.subplots(figsize=(9, 7))
+    plot_paths(tm, res.paths, ax, title=title)
+    fig.tight_layout()
+    return save(fig, path)
+
+
+def figure_iterations(tm: ThreatMap, res: PlanResult, path: str | Path, title: str, max_panels: int = 6) -> Path:
+    """One panel per iteration of ``res.history`` (paper Fig. 4), titled with the iteration,
+    the true cost J and the exact regret where known, and one legend for the figure."""
+    import matplotlib.pyplot as plt
+
+    from .plot import plot_paths, save
+
+    hist = [h for h in res.history if "paths" in h][:max_panels]
+    k = max(len(hist), 1)
+    cols = min(k, 3)
+    rows = int(math.ceil(k / cols))
+    fig, axes = plt.subplots(rows, cols, figsize=(5.2 * cols, 5.0 * rows + 0.9), squeeze=False)
+    for ax, h in zip(axes.flat, hist):
+        label = f"iteration {h.get('iteration', '?')}: J = {h.get('cost', math.nan):.5g}"
+        if h.get("regret") is not None:
+            label += f", regret {h['regret']:.3g}"
+        plot_paths(tm, h["paths"], ax, title=label)
+        ax.title.set_fontsize(10)
+        ax.get_legend().remove()
+        for t in ax.texts:  # the UAV labels crowd small panels
+            t.set_fontsize(7)
+    for j, ax in enumerate(axes.flat):
+        if j >= len(hist):
+            ax.axis("off")
+        elif j < len(hist) - cols:  # x labels only under the lowest panel of each column
+            ax.set_xlabel("")
+    handles, labels = axes.flat[0].get_legend_handles_labels()
+    fig.legend(handles, labels, loc="lower center", ncol=min(len(labels), 5), fontsize=9, frameon=False)
+    fig.suptitle(title, fontsize=12)
+    fig.tight_layout(rect=(0, 0.07 if rows == 1 else 0.04, 1, 0.97), h_pad=2.0)
+    return save(fig, path)
