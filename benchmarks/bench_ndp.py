@@ -11,7 +11,9 @@ Tables (Markdown, written to benchmarks/results/bench_ndp[_quick].md):
    partial-info's gap.
 
 Medians over repeats; the machine (platform, CPU count) is printed at the top.
-``--quick``: fewer repeats and instances, under a minute.
+``--quick``: example1 and two Example 3 states only, one repeat (about a minute on an idle
+2-core machine; the full mode takes tens of minutes: many_threats costs about 30 s per
+iteration).
 """
 
 from __future__ import annotations
@@ -65,7 +67,7 @@ def main(argv=None) -> int:
     text += "## Time per iteration against the grid (example1, n = 3)\n\n" + markdown_table(pd.DataFrame(rows))
 
     rows = []
-    for name in ["example1", "many_threats"] + ([] if args.quick else ["team6"]):
+    for name in ["example1"] + ([] if args.quick else ["many_threats", "team6"]):
         tm = as_map(ROOT / "models" / f"{name}.toml")
         t, res = _per_iteration(tm, reps, iterations=2, numbersim=ns, snr=20.0)
         t0 = time.perf_counter()
@@ -74,9 +76,9 @@ def main(argv=None) -> int:
         rows.append({"scenario": name, "n": tm.n_uavs, "N": res.horizon, "V": tm.n_nodes, "ndp s/iteration": t, "partial-info s/iteration": tp, "ratio": t / tp})
     text += "\n## Time per iteration against n\n\n" + markdown_table(pd.DataFrame(rows))
 
-    insts = [(n, as_map(ROOT / "models" / f"{n}.toml")) for n in ("example1", "many_threats", "border_target")]
+    insts = [(n, as_map(ROOT / "models" / f"{n}.toml")) for n in (("example1",) if args.quick else ("example1", "many_threats", "border_target"))]
     states = example3_states(load_scenario(ROOT / "models" / "example1.toml"))
-    pick = [4, 13, 22] if args.quick else list(range(0, 27, 3))
+    pick = [4, 22] if args.quick else list(range(0, 27, 3))
     insts += [(f"example3 state {s}", build_map(states[s][1])) for s in pick]
     rows = []
     for name, tm in insts:
@@ -85,7 +87,7 @@ def main(argv=None) -> int:
             continue
         row = {"instance": name, "J*": opt.cost}
         for snr in (None, 10.0):
-            r = optuav.solve(tm, "ndp", seed=0, snr=snr, iterations=5, numbersim=ns)
+            r = optuav.solve(tm, "ndp", seed=0, snr=snr, iterations=3 if args.quick else 5, numbersim=ns)
             row[f"ndp gap snr={snr}"] = (r.cost - opt.cost) / opt.cost
         pi = optuav.solve(tm, "partial-info", seed=0)
         row["partial-info gap"] = (pi.cost - opt.cost) / opt.cost
