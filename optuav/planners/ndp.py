@@ -43,19 +43,24 @@ How Ψ starts (``init``): ``"target"`` (default): the others' centre glides stra
 target, arriving at stage N, Ψ^k(b, ·) = δ(snap(b + (ω − b)/(N − k))); ``"identity"``: the
 others' centre stays where it is.
 
-Terminal direction rules.  A lookup table over (y, b) cannot see the others' final
-vertices, so the direction rule is enforced by *terminal sets*: before planning, every UAV
-gets a set F_i ⊆ D of final vertices such that any choice of one vertex from each F_i
-satisfies the rule (distinct vertices / minimum separation).  Anchors: one vertex per UAV
-by a linear assignment minimising the summed Euclidean distance start → vertex among the
-vertices each UAV can reach at stage N (falling back to the feasibility check's assignment
-when the anchors break a minimum separation); then every other vertex of D, nearest UAV
-first, joins a UAV's set when it is compatible with every vertex of every other UAV's set.
-The DP only ends in F_i, so every simulated joint path is admissible.
-``collision_free`` missions are not supported (an error).
+Terminal direction rules (the team's mechanism, as in the partial-information planner:
+final vertices assigned at the team level, then each UAV ends at its own).  A lookup table
+over (y, b) cannot see the others' final vertices, so at each policy improvement every UAV
+i solves the backward DP once per final vertex v it can reach (ending only at v) and
+reports c[i, v] = J̃_i^0(x_i^0, b_i^0), its estimated cost-to-go from its start; the team
+assigns the vertices with :func:`~optuav.planners.partial_information.assign_finals`
+(least Σ_i c[i, v_i] over distinct vertices by the Hungarian method; under
+``min_separation`` the first compatible assignment in order of preference), and each UAV
+keeps the policy of its vertex.  Every simulated joint path is therefore admissible, and
+the assignment is re-learned with Ψ at every iteration.  ``collision_free`` missions are not
+supported (an error).
 
-Complexity (Lemma 5.1): per iteration and UAV, O(N |R| Δ nnz(Ψ^k)) for the expectations
-plus O(N |R| Δ |Z|) for the minimisation, and O(numbersim n N) for the simulations.
+The Bellman step is :func:`optuav.planners.partial_information.reduced_dp` (the reduced-state
+DP shared with the partial-information planner), given the learned Ψ as its transitions.
+
+Complexity (Lemma 5.1): per iteration, |D| DPs per UAV, each O(N V nnz(Ψ^k)) for the
+expectations plus O(N |E| |Z|) for the minimisation, and O(numbersim n N) for the
+simulations: polynomial in n.
 """
 
 from __future__ import annotations
