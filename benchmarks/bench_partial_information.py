@@ -1,6 +1,7 @@
 """Benchmark of the partial-information planner (paper Sec. IV.B, Lemma 4.1).
 
-Two tables, written to ``benchmarks/results/partial_information.{md,json}``:
+Two tables, written to ``benchmarks/results/partial_information.{md,json}`` (``--quick``:
+``partial_information.quick.{md,json}``):
 
 1. Time per iteration against the team size n on seeded maps (a ring of threats around the
    target so that the final domain has at least n vertices; 100 threats from n = 12 on), beside
@@ -31,7 +32,8 @@ import numpy as np
 import optuav
 from optuav.errors import OptuavError, SizeLimitError
 from optuav.map import build_map
-from optuav.motion import min_horizon
+from optuav.motion import MotionModel, min_horizon
+from optuav.planners.full_information import DEFAULT_BUDGET, dp_size
 from optuav.scenario import UAV, Mission, Region, Scenario, Threat
 
 OUT = Path(__file__).parent / "results"
@@ -91,7 +93,10 @@ def time_table(ns, fi_cap: float, seed: int = 1):
     for n in ns:
         m = 100 if n >= 12 else 40
         tm, N = ring_map(n, m, seed)
-        res = optuav.solve(tm, "partial-info", horizon=N, seed=seed, iterations=8)
+        res = optuav.solve(tm, "partial-info", horizon=N, seed=seed)
+        mm = MotionModel(tm, N)
+        R = mm.reachable.sum(axis=2)  # (n, N+1) |R_i^k|
+        fi_size = dp_size(mm)
         per = [h["time_s"] for h in res.history]
         row = {
             "n": n,
@@ -105,10 +110,14 @@ def time_table(ns, fi_cap: float, seed: int = 1):
             "pi_median_s": statistics.median(per),
             "pi_max_s": max(per),
             "pi_sweep_median_s": statistics.median([h["time_s"] for h in res.history if not h["local_search"]] or per),
+            "pi_work": float(R.sum() * tm.max_degree),
+            "fi_work": float(fi_size.work),
             "fi_s": None,
             "fi_note": "",
         }
-        if not fi_dead:
+        if fi_size.bytes > DEFAULT_BUDGET:
+            row["fi_note"] = f"not run: the DP would need {fi_size.bytes / 2**30:.3g} GiB"
+        elif not fi_dead:
             t0 = time.perf_counter()
             try:
                 fr = optuav.solve(tm, "full-info", horizon=N, time_limit=fi_cap)
@@ -123,7 +132,7 @@ def time_table(ns, fi_cap: float, seed: int = 1):
             except SizeLimitError as exc:
                 row["fi_note"], fi_dead = "size limit: " + str(exc).split(";")[0][:80], True
         else:
-            row["fi_note"] = "skipped (smaller n already past the cap)"
+            row["fi_note"] = "skipped (a smaller n already hit the time cap)"
         rows.append(row)
         print(f"n={n:3d} V={tm.n_nodes} N={N}: partial-info median {row['pi_median_s']:.3f} s/iteration "
               f"(max {row['pi_max_s']:.3f}), full-info {row['fi_s'] if row['fi_s'] is None else round(row['fi_s'], 3)} {row['fi_note']}", flush=True)
@@ -163,12 +172,14 @@ def markdown(time_rows, gap_rows, mach, quick):
            "Seeded ring maps (`ring_scenario`: the target's cell has max(n+2, 6) vertices; 40 threats below n = 12, 100 from n = 12). "
            "partial-info: median / max planning time of one iteration (protocol runs, n reduced DPs, local search when it stalls; "
            "the exact regret of the history is not counted); `sweep` = median over iterations without local search. full-info: one whole solve.", "",
-           "| n | threats | nodes | Δ | |D| | N | iterations | status | PI median s/it | PI max s/it | PI sweep s | FI s | note |",
-           "|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
+           "Work columns (operation counts, no timing): PI = Σ_i Σ_k |R_i^k|·Δ (one sweep of reduced DPs, "
+           "|Z_k| = 1 here); FI = `full_information.dp_size(mm).work` (the joint DP over Π_i |R_i^k| states).", "",
+           "| n | threats | nodes | Δ | |D| | N | iterations | status | PI median s/it | PI max s/it | PI sweep s | PI work | FI work | FI s | note |",
+           "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for r in time_rows:
         fi = "" if r["fi_s"] is None else f"{r['fi_s']:.3f}"
         out.append(f"| {r['n']} | {r['threats']} | {r['nodes']} | {r['max_degree']} | {r['|D|']} | {r['N']} | {r['pi_iterations']} | {r['pi_status']} | "
-                   f"{r['pi_median_s']:.4f} | {r['pi_max_s']:.4f} | {r['pi_sweep_median_s']:.4f} | {fi} | {r['fi_note']} |")
+                   f"{r['pi_median_s']:.4f} | {r['pi_max_s']:.4f} | {r['pi_sweep_median_s']:.4f} | {r['pi_work']:.3g} | {r['fi_work']:.3g} | {fi} | {r['fi_note']} |")
     if len(time_rows) >= 2:
         a, b = time_rows[0], time_rows[-1]
         out += ["", f"From n = {a['n']} to n = {b['n']}: partial-info median time per iteration × {b['pi_median_s'] / a['pi_median_s']:.1f} "
@@ -184,7 +195,7 @@ def markdown(time_rows, gap_rows, mach, quick):
                 f"{sum(x < 1e-9 for x in g)} of {len(g)} at the optimum.", "",
                 "| seed | n | N | J* (milp) | J partial-info | gap % | status | iterations | regret | PI s | MILP s |", "|---|---|---|---|---|---|---|---|---|---|---|"]
         for r in gap_rows:
-            out.append(f"| {r['seed']} | {r['n']} | {r['N']} | {r['opt']:.5g} | {r['pi']:.5g} | {100 * r['gap']:.2f} | {r['status']} | {r['iterations']} | {r['regret']:.3g} | {r['pi_s']:.3f} | {r['milp_s']:.3f} |")
+            out.append(f"| {r['seed']} | {r['n']} | {r['N']} | {r['opt']:.5g} | {r['pi']:.5g} | {100 * max(r['gap'], 0.0) if abs(r['gap']) < 1e-9 else 100 * r['gap']:.2f} | {r['status']} | {r['iterations']} | {r['regret']:.3g} | {r['pi_s']:.3f} | {r['milp_s']:.3f} |")
     return "\n".join(out) + "\n"
 
 
@@ -201,7 +212,7 @@ def main(argv=None):
     t_rows = time_table(ns, fi_cap)
     g_rows = gap_table(seeds, gap_ns, milp_cap)
     OUT.mkdir(parents=True, exist_ok=True)
-    suffix = "_quick" if args.quick else ""
+    suffix = ".quick" if args.quick else ""
     (OUT / f"partial_information{suffix}.md").write_text(markdown(t_rows, g_rows, mach, args.quick))
     (OUT / f"partial_information{suffix}.json").write_text(json.dumps({"machine": mach, "time": t_rows, "gap": g_rows}, indent=1, default=float))
     print(f"wrote {OUT / f'partial_information{suffix}.md'}")

@@ -45,7 +45,7 @@ The algorithm
   path (seeded choice) is perturbed on a stretch x^k..x^{k+Δ} (Δ = ``stretch``, end points
   kept), the others then re-plan in turn; the perturbation is kept when the team's estimated
   cost (the mean over UAVs of Σ_k w_k ||â_i^k − ω||², a consensus quantity) falls.  Up to
-  ``local_search_tries`` perturbations per stall.
+  ``local_search_tries`` perturbations per stall (default min(max(6, 2n), 20)).
 * Stop when an iteration returns the paths of the previous one ("converged"), or after
   ``iterations`` iterations ("max_iterations"), or at ``time_limit`` ("time_limit").
 
@@ -613,7 +613,7 @@ def solve_partial_information(
     local_search : bool
         Step 2a-iii when an iteration changes nothing.
     **options
-        ``local_search_tries`` (max(6, 2n) perturbations per stall), ``stretch`` Δ (3, at
+        ``local_search_tries`` (min(max(6, 2n), 20) perturbations per stall), ``stretch`` Δ (3, at
         least 2), ``tol`` (1e-9, relative improvement a UAV needs to change its path),
         ``inertia`` (0.5: in the simultaneous update, the probability that a UAV holds back
         an improving proposal, which breaks the two-cycles of pure Jacobi updates),
@@ -652,7 +652,7 @@ def solve_partial_information(
         raise OptuavError(f"partial-info: update must be one of {', '.join(UPDATES)}, got {update!r}")
     h = float(opts["grid"]) if opts.get("grid") is not None else default_grid_step(tm)
     grid_z = Grid.over(tm.scenario.region, h)
-    tries = int(opts.get("local_search_tries", max(6, 2 * tm.n_uavs)))
+    tries = int(opts.get("local_search_tries", min(max(6, 2 * tm.n_uavs), 20)))
     inertia = float(opts.get("inertia", 0.5))
     if not 0.0 <= inertia < 1.0:
         raise OptuavError(f"partial-info: inertia must be in [0, 1), got {inertia}")
