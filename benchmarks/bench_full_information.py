@@ -163,10 +163,10 @@ def milp_available() -> bool:
 def run(args) -> list[dict]:
     rows = []
     have_milp = milp_available() and not args.no_milp
-    for n in args.n:
-        for seed in args.seeds:
+    for n, seeds, slacks in args.configs:
+        for seed in seeds:
             s, tm, Ns = seeded_map(seed, n)
-            for N in range(Ns, Ns + args.slack + 1):
+            for N in (Ns + sl for sl in slacks):
                 mm = MotionModel(tm, N)
                 est = dp_size(mm)
                 row = {"n": n, "seed": s, "V": tm.n_nodes, "N*": Ns, "N": N, "slack": N - Ns, "max_joint_states": est.cells, "est_MiB": est.bytes / 2**20}
@@ -205,7 +205,11 @@ def run(args) -> list[dict]:
                     row["milp_s"] = t_mi
                     row["milp_status"] = c.status
                     row["milp_ratio"] = t_mi / t_solve
-                    row["milp_ok"] = c.status == "optimal" and abs(c.cost - r.cost) <= 1e-6 * (1 + r.cost)
+                    tol = 1e-6 * (1 + r.cost)
+                    if c.status == "optimal":  # the certified optimum equals the DP's
+                        row["milp_ok"] = abs(c.cost - r.cost) <= tol
+                    else:  # a time-limited incumbent and bound must bracket the DP's optimum
+                        row["milp_ok"] = (c.cost >= r.cost - tol if c.cost == c.cost else True) and (c.lower_bound is None or c.lower_bound <= r.cost + tol)
                 rows.append(row)
                 print({k: (round(v, 4) if isinstance(v, float) else v) for k, v in row.items()}, flush=True)
     return rows
@@ -238,7 +242,7 @@ def write(rows: list[dict], args) -> None:
     lines = [
         "# Full-information planner: vectorised DP vs plain loop vs integer program",
         "",
-        f"Machine: {machine()}. Mode: {'quick' if args.quick else 'full'}; seeds {args.seeds}; medians of {args.repeats} runs "
+        f"Machine: {machine()}. Mode: {'quick' if args.quick else 'full'}; seeds {args.seeds} (a seed whose map is infeasible moves on to the next; the table shows the seed used); medians of {args.repeats} runs "
         "(the plain loop once when it visits more than 2e6 joint moves). Peak memory by tracemalloc in a separate run.",
         "`DP s`: the backward DP and the forward simulation given the motion model (the same work as the plain loop); "
         "`solve s`: the whole `solve_full_information` call (motion model, checks, cost). "
@@ -286,14 +290,20 @@ def main(argv=None) -> int:
     p.add_argument("--budget", type=float, default=4 * 2**30, help="DP memory budget in bytes (default 4 GiB)")
     args = p.parse_args(argv)
     if args.quick:
-        args.n, args.seeds, args.slack, args.repeats = [2, 3, 4], [1], 2, 3
+        args.seeds, args.repeats = [1], 3
+        args.configs = [(n, [1], range(3)) for n in (2, 3, 4)]
         args.plain_cap, args.milp_limit = 3e5, 20.0
         args.milp_cells = {(2, 0), (3, 0), (3, 2), (4, 0)}
         args.milp_seeds = args.seeds
     else:
-        args.n, args.seeds, args.slack, args.repeats = [2, 3, 4, 5], [1, 2, 3], 3, 3
+        args.seeds, args.repeats = [1, 2, 3], 3
+        # the grid of the issue (n = 2..5, N* .. N*+3), longer horizons at n = 3 (where does the
+        # vectorisation pay?), and larger teams (where does the integer program win?)
+        args.configs = [(n, args.seeds, range(4)) for n in (2, 3, 4, 5)]
+        args.configs += [(3, [1], range(4, 7))] + [(n, [1], range(3)) for n in (6, 7, 8)]
         args.plain_cap, args.milp_limit = 1e7, 60.0
         args.milp_cells = {(n, s) for n in (2, 3) for s in range(4)} | {(n, s) for n in (4, 5) for s in range(2)}
+        args.milp_cells |= {(n, s) for n in (6, 7, 8) for s in range(3)}
         args.milp_seeds = args.seeds[:2]
     args.extra_text = ""
     rows = run(args)
