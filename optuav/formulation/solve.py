@@ -40,7 +40,7 @@ __all__ = ["solve_milp", "solve_formulation", "outer_approximation", "export_mod
 
 BACKENDS = ("highs", "scip")
 
-_DEFAULTS = dict(rel_gap=1e-6, abs_gap=1e-9, warm_start=True, ring=8, callback_cuts=True, stage_bounds=True, max_iterations=200, threads=None, verbose=False)
+_DEFAULTS = dict(rel_gap=1e-6, cutoff=True, abs_gap=1e-9, warm_start=True, ring=8, callback_cuts=True, radii=(1.0,), stage_bounds=True, max_iterations=200, threads=None, highs_options=None, verbose=False)
 
 
 def _highs_model(f: Formulation, verbose: bool):
@@ -126,6 +126,9 @@ def outer_approximation(f: Formulation, *, time_limit: float | None = None, warm
     h = _highs_model(f, opts["verbose"])
     h.setOptionValue("mip_rel_gap", min(1e-4, opts["rel_gap"] / 10))
     h.setOptionValue("mip_abs_gap", opts["abs_gap"])
+    for key, val in (opts["highs_options"] or {}).items():
+        if h.setOptionValue(str(key), val) == highspy.HighsStatus.kError:
+            raise OptuavError(f"milp: HiGHS rejected the option {key}={val!r}")
     if opts["threads"]:
         h.resetGlobalScheduler(True)
         h.setOptionValue("threads", int(opts["threads"]))
@@ -156,9 +159,10 @@ def outer_approximation(f: Formulation, *, time_limit: float | None = None, warm
                 lo = np.nan_to_num(f.col_lo[f.d_col(k, 0) : f.d_col(k, 1) + 1], neginf=-scale)
                 hi = np.nan_to_num(f.col_hi[f.d_col(k, 0) : f.d_col(k, 1) + 1], posinf=scale)
                 r = 0.25 * float(np.hypot(*(hi - lo)))
-            for j in range(ring):
-                ang = 2 * math.pi * j / max(ring, 1)
-                cuts.add(k, r * np.array([math.cos(ang), math.sin(ang)]))
+            for rho in opts["radii"]:
+                for j in range(ring):
+                    ang = 2 * math.pi * (j + 0.5 * (rho != 1.0)) / max(ring, 1)
+                    cuts.add(k, rho * r * np.array([math.cos(ang), math.sin(ang)]))
         cuts.flush(h)
     if opts["callback_cuts"]:
 
@@ -169,7 +173,7 @@ def outer_approximation(f: Formulation, *, time_limit: float | None = None, warm
 
         h.cbMipImprovingSolution.subscribe(on_solution)
     iterations = nodes = retries = 0
-    lower = -math.inf
+    lower = float(f.offset + f.cost @ np.where(np.isfinite(f.col_lo), f.col_lo, 0.0))  # the stage-bound box
     status, message = "error", ""
     while True:
         remaining = deadline - time.perf_counter()
@@ -180,7 +184,13 @@ def outer_approximation(f: Formulation, *, time_limit: float | None = None, warm
             status, message = "time_limit", f"stopped after max_iterations={opts['max_iterations']} MILP solves"
             break
         h.setOptionValue("time_limit", float(min(remaining, 1e9)))
-        if best["paths"] is not None:
+        ub = best["cost"]
+        use_cutoff = bool(opts["cutoff"]) and l2 and np.isfinite(ub)
+        cutoff = ub - max(opts["abs_gap"], 0.1 * opts["rel_gap"] * abs(ub)) if use_cutoff else math.inf
+        if use_cutoff:
+            # only solutions whose MILP objective beats the incumbent matter: prune the rest
+            h.setOptionValue("objective_bound", float(cutoff))
+        elif best["paths"] is not None:
             z = f.column_vector(best["paths"])
             sol = highspy.HighsSolution()
             sol.col_value = list(z)
@@ -205,7 +215,10 @@ def outer_approximation(f: Formulation, *, time_limit: float | None = None, warm
             iterations -= 1
             continue
         if ms == highspy.HighsModelStatus.kInfeasible:
-            if best["paths"] is None:
+            if use_cutoff:  # no joint path has a MILP objective (<= J) below the cutoff
+                lower = max(lower, cutoff)
+                status = "optimal"
+            elif best["paths"] is None:
                 status = "infeasible"
                 message = feasibility(tm, f.N).reason or "the integer program is infeasible"
             else:  # the incumbent is feasible, so the cuts cannot make the model infeasible
@@ -213,7 +226,7 @@ def outer_approximation(f: Formulation, *, time_limit: float | None = None, warm
             break
         mip_bound = float(info.mip_dual_bound)
         if np.isfinite(mip_bound):
-            lower = max(lower, mip_bound)
+            lower = max(lower, min(mip_bound, cutoff))
         for sol in seen_solutions:
             P = f.paths_from(sol)
             if validate(tm, P, f.N):

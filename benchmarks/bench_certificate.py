@@ -1,0 +1,197 @@
+"""Benchmark of the certificate (MODEL.md section 8): time to a certified optimum of J by
+optuav's HiGHS outer approximation (``optuav.solve(tm, "milp")``) against cvxpy + SCIP on the
+*same* cvxpy model (``backend="scip"``), side by side in one run.
+
+Instances: seeded random maps in a 100 x 100 box, target at the centre, 40 or 100 threats.
+So that n UAVs can end on distinct vertices of the target's Voronoi cell, ``n + 3`` of the
+threats (radius 1.5-2.5) stand on a jittered ring around the target (radius
+R = max(16, 7 (n + 3) / 2π) ± 2, so that the passages between them stay flyable) (the cell
+then has about n + 3 vertices); the rest are uniform in the box (radius 1-4, kept R + 6 clear of the target).  The UAVs start at points evenly spread on the border (far from the target).
+n in {3, 5, 8, 12, 20}; horizons N* and N*+2.
+
+Per instance: each solver's wall time to a certified optimum (or its time limit), status,
+cost and bound; the costs are cross-checked; ratio = SCIP time / optuav time (> 1: optuav
+faster).  Instances where a solver hit the limit count with the limit as their time (so the
+ratio is a bound, marked ``>=`` or ``<=``).
+
+    .venv/bin/python benchmarks/bench_certificate.py [--quick] [--time-limit S] [--ablation]
+
+writes benchmarks/results/certificate.md and .csv (``--quick``: certificate.quick.*).
+``--ablation`` also times optuav's solve with each tightening switched off (warm start,
+incumbent cutoff, callback cuts, stage bounds) on the same instances.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import math
+import os
+import platform
+import statistics
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+from optuav.errors import OptuavError
+from optuav.map import build_map
+from optuav.motion import min_horizon
+from optuav.formulation import solve_milp
+from optuav.scenario import UAV, Mission, Region, Scenario, Threat
+
+OUT = Path(__file__).resolve().parent / "results"
+
+
+def make_scenario(seed: int, n_threats: int, n_uavs: int, size: float = 100.0) -> Scenario:
+    """A seeded random benchmark scenario (see the module docstring)."""
+    rng = np.random.default_rng([seed, n_threats, n_uavs])
+    c = size / 2
+    threats = []
+    n_ring = min(n_uavs + 3, n_threats)
+    phase = rng.uniform(0, 2 * math.pi)
+    R = max(16.0, n_ring * 7.0 / (2 * math.pi))  # ring threats >= 7 apart: the passages between them stay flyable
+    for j in range(n_ring):
+        ang = phase + 2 * math.pi * j / n_ring + rng.uniform(-0.15, 0.15) * 2 * math.pi / n_ring
+        r = rng.uniform(R - 2, R + 2)
+        threats.append(Threat(round(c + r * math.cos(ang), 3), round(c + r * math.sin(ang), 3), round(rng.uniform(1.5, 2.5), 3)))
+    while len(threats) < n_threats:
+        x, y = rng.uniform(1, size - 1, 2)
+        rad = rng.uniform(1.0, 4.0)
+        if math.hypot(x - c, y - c) > R + 6 + rad:
+            threats.append(Threat(round(float(x), 3), round(float(y), 3), round(float(rad), 3)))
+    uavs = []
+    for j in range(n_uavs):
+        t = (j + rng.uniform(0, 0.5)) / n_uavs * 4 * size  # a point on the border, by perimeter length
+        side, s = divmod(t, size)
+        pt = [(s, 0.0), (size, s), (size - s, size), (0.0, size - s)][int(side) % 4]
+        uavs.append(UAV((round(float(pt[0]), 3), round(float(pt[1]), 3))))
+    return Scenario(f"bench_m{n_threats}_n{n_uavs}_s{seed}", Region(0.0, size, 0.0, size), (c, c), tuple(threats), tuple(uavs), Mission())
+
+
+def instance(seed: int, m: int, n: int):
+    """(map, N*) of the first seed from ``seed`` whose map builds and is feasible."""
+    for s in range(seed, seed + 50):
+        try:
+            tm = build_map(make_scenario(s, m, n))
+            return tm, min_horizon(tm), s
+        except OptuavError:
+            continue
+    raise RuntimeError(f"no feasible benchmark map for m={m}, n={n}")
+
+
+def run_one(tm, N, backend, time_limit, **opts):
+    t0 = time.perf_counter()
+    r = solve_milp(tm, horizon=N, time_limit=time_limit, backend=backend, **opts)
+    return r, time.perf_counter() - t0
+
+
+def machine() -> str:
+    return f"{platform.platform()}, Python {platform.python_version()}, {os.cpu_count()} CPUs ({platform.processor() or platform.machine()})"
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--quick", action="store_true", help="a small subset (under a minute)")
+    ap.add_argument("--time-limit", type=float, default=None, help="per solve, seconds (default 60; quick 10)")
+    ap.add_argument("--ablation", action="store_true", help="also time optuav with each tightening off")
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--budget", type=float, default=None, help="stop starting new instances after this many seconds")
+    args = ap.parse_args(argv)
+    try:
+        import pyscipopt  # noqa: F401
+
+        have_scip = True
+    except ImportError:
+        have_scip = False
+    if args.quick:
+        grid = [(40, 3, 0), (40, 3, 2), (40, 5, 0), (100, 5, 0), (40, 8, 0)]
+        tl = args.time_limit or 10.0
+    else:
+        grid = [(m, n, dN) for m in (40, 100) for n in (3, 5, 8, 12, 20) for dN in (0, 2)]
+        tl = args.time_limit or 60.0
+    variants = {}
+    if args.ablation:
+        variants = {"no_warm_start": dict(warm_start=False), "no_cutoff": dict(cutoff=False), "no_callback_cuts": dict(callback_cuts=False), "no_stage_bounds": dict(stage_bounds=False)}
+    rows = []
+    t_start = time.perf_counter()
+    for m, n, dN in grid:
+        if args.budget and time.perf_counter() - t_start > args.budget:
+            print(f"budget {args.budget:g} s used up: skipping m={m} n={n} N*+{dN}", flush=True)
+            continue
+        tm, Nstar, s = instance(args.seed, m, n)
+        N = Nstar + dN
+        r, t_o = run_one(tm, N, "highs", tl)
+        row = dict(threats=m, n=n, N=N, horizon=f"N*+{dN}" if dN else "N*", seed=s, nodes_map=tm.n_nodes, D=len(tm.final_domain),
+                   binaries=r.extras["n_binaries"], rows=r.extras["n_rows"], optuav_s=round(t_o, 3), optuav_status=r.status,
+                   optuav_cost=r.cost, optuav_lb=r.lower_bound, optuav_iters=r.iterations, optuav_nodes=r.extras["nodes"],
+                   optuav_cuts=r.extras["cuts"])
+        if have_scip:
+            q, t_s = run_one(tm, N, "scip", tl)
+            row.update(scip_s=round(t_s, 3), scip_status=q.status, scip_cost=q.cost, scip_lb=q.lower_bound, scip_nodes=q.extras["nodes"])
+            both = r.status == "optimal" and q.status == "optimal"
+            row["agree"] = (abs(r.cost - q.cost) <= 1e-5 * max(1.0, abs(r.cost))) if both else None
+            ratio = t_s / max(t_o, 1e-9)
+            mark = ""
+            if r.status != "optimal" and q.status == "optimal":
+                mark = "<="
+            elif q.status != "optimal" and r.status == "optimal":
+                mark = ">="
+            elif r.status != "optimal" and q.status != "optimal":
+                mark = "?"
+            row["ratio"] = round(ratio, 3)
+            row["ratio_mark"] = mark
+        for name, o in variants.items():
+            v, t_v = run_one(tm, N, "highs", tl, **o)
+            row[f"{name}_s"] = round(t_v, 3)
+            row[f"{name}_status"] = v.status
+        rows.append(row)
+        print(" ".join(f"{k}={v}" for k, v in row.items()), flush=True)
+    write(rows, args, tl, have_scip, variants)
+    return 0
+
+
+def _fmt(x, nd=3):
+    if x is None:
+        return "-"
+    if isinstance(x, float):
+        return "nan" if math.isnan(x) else f"{x:.{nd}f}"
+    return str(x)
+
+
+def write(rows, args, tl, have_scip, variants):
+    stem = "certificate.quick" if args.quick else "certificate"
+    OUT.mkdir(parents=True, exist_ok=True)
+    keys = sorted({k for r in rows for k in r}, key=lambda k: list(rows[0]).index(k) if k in rows[0] else 999) if rows else []
+    with open(OUT / f"{stem}.csv", "w", newline="") as fh:
+        w = csv.DictWriter(fh, fieldnames=keys)
+        w.writeheader()
+        w.writerows(rows)
+    lines = [f"# Certificate benchmark{' (quick)' if args.quick else ''}", "",
+             f"Machine: {machine()}. Per-solve time limit {tl:g} s. Times are wall seconds of one run per",
+             "solver per instance (other jobs shared the machine: treat them as orders of size).", "",
+             "| threats | n | N | binaries | optuav (s) | status | SCIP (s) | status | SCIP/optuav | costs agree | optuav iters / cuts |",
+             "|---|---|---|---|---|---|---|---|---|---|---|"]
+    for r in rows:
+        lines.append(f"| {r['threats']} | {r['n']} | {r['N']} ({r['horizon']}) | {r['binaries']} | {_fmt(r['optuav_s'], 2)} | {r['optuav_status']} | "
+                     f"{_fmt(r.get('scip_s'), 2)} | {r.get('scip_status', '-')} | {r.get('ratio_mark', '')}{_fmt(r.get('ratio'), 2)} | {_fmt(r.get('agree'))} | {r['optuav_iters']} / {r['optuav_cuts']} |")
+    if have_scip and rows:
+        ratios = [r["ratio"] for r in rows if "ratio" in r]
+        both = [r["ratio"] for r in rows if r.get("ratio_mark") == ""]
+        lines += ["", f"Median ratio SCIP/optuav over all {len(ratios)} instances: {statistics.median(ratios):.2f} "
+                  f"(over the {len(both)} both certified: {statistics.median(both) if both else float('nan'):.2f}).",
+                  f"optuav certified {sum(r['optuav_status'] == 'optimal' for r in rows)}/{len(rows)}, SCIP {sum(r.get('scip_status') == 'optimal' for r in rows)}/{len(rows)}.",
+                  f"Median time optuav {statistics.median(r['optuav_s'] for r in rows):.2f} s, SCIP {statistics.median(r['scip_s'] for r in rows):.2f} s."]
+    if variants and rows:
+        lines += ["", "## Ablation (optuav time with one tightening off; median ratio to the default)", "", "| variant | median time ratio | certified |", "|---|---|---|"]
+        for name in variants:
+            rs = [r[f"{name}_s"] / max(r["optuav_s"], 1e-9) for r in rows]
+            ok = sum(r[f"{name}_status"] == "optimal" for r in rows)
+            lines.append(f"| {name} | {statistics.median(rs):.2f} | {ok}/{len(rows)} |")
+    (OUT / f"{stem}.md").write_text("\n".join(lines) + "\n")
+    print(f"wrote {OUT / (stem + '.md')} and .csv")
+
+
+if __name__ == "__main__":
+    sys.exit(main())
