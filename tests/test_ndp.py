@@ -20,7 +20,9 @@ from optuav.cost import team_cost, validate
 from optuav.errors import OptuavError
 from optuav.map import build_map
 from optuav.motion import min_horizon
-from optuav.planners.ndp import build_model, initial_psi, policy_improvement, simulate, solve_ndp, td_update
+from optuav.planners.ndp import Predictor, build_model, improve_team, policy_improvement, simulate, solve_ndp, td_update
+from optuav.planners.partial_information import assign_finals
+from optuav.motion import terminal_compatible
 from optuav.scenario import load_scenario
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -74,10 +76,30 @@ def test_history_rows_and_extras(ex1, ex1_runs):
 
 
 def test_psi_rows_are_distributions(ex1_runs):
-    for psi_i in ex1_runs[10.0].extras["psi"]:
-        for P in psi_i:
+    for pred in ex1_runs[10.0].extras["predictors"]:
+        assert any(len(kk) for kk in pred.keys)  # some rows were learned
+        for k in range(len(pred.keys)):
+            P = pred.full(k)
             assert P.min() >= 0
             np.testing.assert_allclose(np.asarray(P.sum(axis=1)).ravel(), 1.0, atol=1e-12)
+
+
+def test_predictor_update_is_the_td_rule(ex1):
+    """Predictor.update on counted transitions equals (1 − γ) Ψ + γ F computed densely."""
+    model = build_model(ex1, min_horizon(ex1), h=25.0)
+    pred = Predictor(model, "identity")
+    Z = model.size
+    src, dst = np.array([0, 0, 3, 3, 3]), np.array([1, 2, 3, 4, 4])
+    pred.update(0, src, dst, 0.25)
+    pred.update(0, np.array([0]), np.array([2]), 0.5)
+    D = np.eye(Z)
+    F = np.zeros((Z, Z))
+    np.add.at(F, (src, dst), 1.0)
+    for b in (0, 3):
+        D[b] = 0.75 * D[b] + 0.25 * F[b] / F[b].sum()
+    D[0] = 0.5 * D[0] + 0.5 * np.eye(Z)[2]
+    np.testing.assert_allclose(pred.full(0).toarray(), D, atol=1e-12)
+    np.testing.assert_allclose(pred.full(1).toarray(), np.eye(Z))  # untouched stage: the initial rule
 
 
 def test_td_update_moves_toward_counts():
@@ -94,9 +116,9 @@ def test_reproducible_and_seed_dependent(ex1, ex1_runs):
     np.testing.assert_array_equal(again.paths, first.paths)
     for a, b in zip(again.history, first.history):
         assert a["estimated"] == b["estimated"] and a["mean_cost_noisy"] == b["mean_cost_noisy"]
-    for pa, pb in zip(again.extras["psi"], first.extras["psi"]):
-        for A, B in zip(pa, pb):
-            assert (A != B).nnz == 0
+    for pa, pb in zip(again.extras["predictors"], first.extras["predictors"]):
+        for k in range(N):
+            assert (pa.full(k) != pb.full(k)).nnz == 0
     other = solve_ndp(ex1, horizon=N, seed=99, snr=10.0, **FAST)
     assert [h["mean_cost_explore"] for h in other.history] != [h["mean_cost_explore"] for h in first.history]
 
@@ -144,6 +166,16 @@ def _plain_bellman(tm, N, i, bpoints, psi, terminal):
     return np.array([J(0, int(tm.starts[i]), b) for b in range(Z)])
 
 
+class _FixedPsi:
+    """A predictor with given dense matrices (for the plain-loop checks)."""
+
+    def __init__(self, mats):
+        self.mats = [sparse.csr_matrix(m) for m in mats]
+
+    def matrix(self, k, states):
+        return self.mats[k][np.asarray(states)]
+
+
 def test_bellman_step_matches_plain_loop():
     tm = random_map(2, n_threats=4, n_uavs=2)
     N = min_horizon(tm)
@@ -154,12 +186,52 @@ def test_bellman_step_matches_plain_loop():
     for _ in range(N):
         M = rng.uniform(size=(4, 4)) * (rng.uniform(size=(4, 4)) < 0.6)
         M[np.arange(4), rng.integers(0, 4, 4)] += 0.1
-        psi.append(sparse.csr_matrix(M / M.sum(axis=1, keepdims=True)))
+        psi.append(M / M.sum(axis=1, keepdims=True))
     i = 0
-    for terminal in tm.final_domain[model.mm.reachable[i, N, tm.final_domain]][:2]:
-        _, J0 = policy_improvement(model, i, psi, int(terminal))
-        plain = _plain_bellman(tm, N, i, bpoints, psi, int(terminal))
-        np.testing.assert_allclose(J0[tm.starts[i]], plain, rtol=1e-10)
+    s = int(tm.starts[i])
+    dp = policy_improvement(model, i, _FixedPsi(psi), 0, support=[np.arange(4)] * (N + 1))
+    for terminal in tm.final_domain[model.mm.reachable[i, N, tm.final_domain]][:3]:
+        plain = _plain_bellman(tm, N, i, bpoints, [sparse.csr_matrix(p) for p in psi], int(terminal))
+        j = int(np.searchsorted(dp.finals, terminal))
+        got = np.array([dp.cost(s, b)[j] for b in range(4)])
+        np.testing.assert_allclose(got, plain, rtol=1e-10)
+
+
+def test_sparse_support_equals_full_support(ex1):
+    """The DP on the support grown through Ψ gives the same J̃^0 at b^0 as on all of Z."""
+    N = min_horizon(ex1)
+    model = build_model(ex1, N, h=20.0)
+    rng = np.random.default_rng(1)
+    pred = Predictor(model)
+    Z = model.size
+    for k in range(N):
+        src = rng.integers(0, Z, 60)
+        pred.update(k, src, rng.integers(0, Z, 60), 0.5)
+    b0 = int(rng.integers(0, Z))
+    s = int(ex1.starts[1])
+    sparse_dp = policy_improvement(model, 1, pred, b0)
+    full_dp = policy_improvement(model, 1, pred, b0, support=[np.arange(Z)] * (N + 1))
+    np.testing.assert_allclose(sparse_dp.cost(s, b0), full_dp.cost(s, b0), rtol=1e-12)
+    assert all(len(S) <= Z for S in sparse_dp.states)
+
+
+def test_min_separation_assignment_is_the_best():
+    """assign_finals(exhaustive=True) under min_separation: the least-cost compatible
+    assignment, checked against enumeration of all assignments."""
+    tm = build_map(load_scenario(ROOT / "models" / "border_target.toml"))
+    C = terminal_compatible(tm)
+    D = list(tm.final_domain)
+    rng = np.random.default_rng(2)
+    for _ in range(5):
+        pref = np.full((tm.n_uavs, tm.n_nodes), np.inf)
+        pref[:, D] = rng.uniform(1, 10, size=(tm.n_uavs, len(D)))
+        best = math.inf
+        for combo in itertools.permutations(D, tm.n_uavs):
+            if all(C[u, v] for u, v in itertools.combinations(combo, 2)):
+                best = min(best, sum(pref[i, v] for i, v in enumerate(combo)))
+        got = assign_finals(tm, pref, exhaustive=True)
+        assert all(C[u, v] for u, v in itertools.combinations(got, 2))
+        assert sum(pref[i, v] for i, v in enumerate(got)) == pytest.approx(best)
 
 
 @pytest.mark.parametrize("seed", [0, 5])
@@ -179,43 +251,41 @@ def test_exact_predictor_gives_the_best_response(seed):
         cols = np.where(rows == k, k + 1, rows)
         psi.append(sparse.csr_matrix((np.ones(Z), (rows, cols)), shape=(Z, Z)))
     s = int(tm.starts[0])
-    best, best_v = math.inf, None
-    for v in tm.final_domain:
-        if v == other[-1] or not model.mm.reachable[0, N, v]:
-            continue
-        pol, J0 = policy_improvement(model, 0, psi, int(v))
-        if J0[s, 0] < best:
-            best, best_v = float(J0[s, 0]), pol
+    dp = policy_improvement(model, 0, _FixedPsi(psi), 0, support=[np.arange(Z)] * (N + 1))
+    c = dp.cost(s, 0).copy()
+    c[dp.finals == other[-1]] = np.inf
+    j = int(np.argmin(c))
+    pol = dp.policy_for(model, int(dp.finals[j]))
     path = [s]
     for k in range(N):  # roll the policy forward along the true b-states 0..N
-        path.append(int(best_v.next[k][path[-1], k]))
+        path.append(int(pol.move(model, k, np.array([path[-1]]), np.array([k]))[0]))
     P = np.array([path, other])
     oracle_cost, _ = best_deviation(tm, np.array([walks(tm, 0, N)[0], other]), 0)
     assert validate(tm, P, N) == []
     assert team_cost(tm, P) == pytest.approx(oracle_cost, rel=1e-9)
-    assert best == pytest.approx(oracle_cost, rel=1e-9)
+    assert c[j] == pytest.approx(oracle_cost, rel=1e-9)
 
 
 def test_simulation_counts_and_exploration_stay_admissible(ex1):
     N = min_horizon(ex1)
     model = build_model(ex1, N)
-    psi = initial_psi(model)
-    from optuav.planners.ndp import improve_team
-
-    policies, _, _, _ = improve_team(model, psi)
+    preds = [Predictor(model) for _ in range(ex1.n_uavs)]
+    policies, _, _, _ = improve_team(model, preds)
     rng = np.random.default_rng(0)
-    unif = rng.uniform(size=(20, N, ex1.n_uavs, 2))
+    unif = rng.uniform(size=(20, N, 2))
     normals = rng.standard_normal((20, N + 1, ex1.n_uavs, 2))
-    Y, B = simulate(model, policies, runs=20, snr=10.0, exploration=0.9, normals=normals, uniforms=unif)
+    explorer = np.arange(20) % ex1.n_uavs
+    Y, Be, Bt, explored = simulate(model, policies, runs=20, snr=10.0, exploration=0.9, normals=normals, uniforms=unif, explorer=explorer)
     assert len({tuple(y.ravel()) for y in Y}) > 1  # exploration spreads the runs
     for y in Y:
         assert validate(ex1, y, N) == []
-    assert B.min() >= 0 and B.max() < model.size
+    assert Be.min() >= 0 and Be.max() < model.size and (Be != Bt).any()
+    assert explored.any()
 
 
 def test_bad_options(ex1):
     N = min_horizon(ex1)
-    for kw, name in [({"numbersim": 0}, "numbersim"), ({"exploration": 1.5}, "exploration"), ({"step_size": 0}, "step_size"), ({"iterations": 0}, "iterations"), ({"grid": -1.0}, "grid"), ({"init": "x"}, "init"), ({"bogus": 1}, "bogus")]:
+    for kw, name in [({"numbersim": 0}, "numbersim"), ({"exploration": 1.5}, "exploration"), ({"step_size": 0}, "step_size"), ({"iterations": 0}, "iterations"), ({"grid": -1.0}, "grid"), ({"init": "x"}, "init"), ({"patience": 0}, "patience"), ({"bogus": 1}, "bogus")]:
         with pytest.raises(OptuavError, match=name):
             solve_ndp(ex1, horizon=N, **kw)
 

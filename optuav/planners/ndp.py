@@ -6,61 +6,71 @@ centre of the *other* UAVs,
     b_i = (n a_i − p(y_i)) / (n − 1),                                   (MODEL.md section 7)
 
 where a_i is its consensus estimate of the formation centre (eq. (3), with noise of the
-given SNR, :func:`optuav.consensus.estimates`), snapped to the grid Z of step h (the
-paper's φ).  With n = 1 there are no others and b_i = a_i (it carries no weight).
+given SNR, :func:`optuav.consensus.estimates`), put on the grid Z of step h (the paper's φ).
+With n = 1 there are no others and b_i = a_i (it carries no weight).
 
 Linear architecture (Sec. V.B).  Per UAV i and stage k = 0..N−1 a sparse row-stochastic
 matrix Ψ_i^k over Z (the weights r) predicts b^{k+1} from b^k; the centre the UAV expects
-after moving to u is a^{k+1} = (p(u) + (n − 1) b^{k+1}) / n.
+after moving to u is a^{k+1} = (p(u) + (n − 1) b^{k+1}) / n.  Ψ is stored by rows
+(:class:`Predictor`): the rows learned so far, and the initial rule for every other row.
+
+How Ψ starts (``init``): ``"target"`` (default): the others' centre glides straight to the
+target, arriving at stage N, Ψ^k(b, ·) = δ(φ(b + (ω − b)/(N − k))); ``"identity"``: the
+others' centre stays where it is.
 
 Each iteration of Step 2 of the NDP Algorithm:
 
 1. *Policy improvement* (2a-i): the stochastic backward Bellman equation over (y, b),
    stage N to 0, with stage cost (5) on the predicted centre and the discount of eq. (4)::
 
-       J̃^N(y, b)  = ||a(y, b) − ω||²                         (y in UAV i's terminal set)
-       J̃^k(y, b)  = α^k ||a(y, b) − ω||² + min_u Σ_b' Ψ_i^k(b, b') J̃^{k+1}(u, b')
-       μ_i^k(y, b) = the minimising u  (ties: the smallest node id)
+       J̃^N(y, b; f)  = ||a(y, b) − ω||²                     (y = f, the final vertex)
+       J̃^k(y, b; f)  = α^k ||a(y, b) − ω||² + min_u Σ_b' Ψ_i^k(b, b') J̃^{k+1}(u, b'; f)
+       μ_i^k(y, b; f) = the minimising u  (ties: the smallest node id)
 
-   over the admissible moves u of MODEL.md section 2 that keep the terminal set reachable.
-2. *Value iteration* (2a-ii): ``numbersim`` forward simulations of the whole team under
-   the current policies.  Quasi-Monte Carlo: one scrambled Sobol point (scipy.stats.qmc,
-   seeded from ``seed``) per run gives every random number of the run: the standard
-   normal noise of every UAV's estimate at every stage (by the inverse normal CDF) and the
-   exploration draws.  Active exploration: at every stage each UAV, with probability
-   ``exploration``, takes a uniformly random admissible move (that keeps its terminal set
-   reachable) instead of μ_i^k, so that the runs spread over the reachable states and the
-   others' centres they produce.  The consensus protocol with noise runs at every stage;
-   the transitions b_i^k → b_i^{k+1} of every UAV are counted.
-3. *Temporal difference* (2a-iii): every row of Ψ_i^k that was visited moves toward the
-   counted frequencies F, Ψ ← (1 − γ) Ψ + γ F (γ = ``step_size``); rows not visited stay.
+   over the admissible moves u of MODEL.md section 2.  *One* backward pass per UAV computes
+   every final vertex f at once (the terminal value is a vector over the UAV's reachable
+   final vertices), on a *sparse support*: y ranges over the reachable set R_i^k and b over
+   S_i^k, grown forward from b_i^0 through the rows of Ψ (S^{k+1} ⊇ supp Ψ^k(S^k, ·)) and
+   holding every state the simulations have visited.  The expectation is one sparse matrix
+   product per stage.  A UAV whose estimate falls outside S_i^k uses the nearest state of
+   S_i^k (the table's φ).
+2. *Value iteration* (2a-ii): ``numbersim`` forward simulations of the whole team under the
+   current policies.  Quasi-Monte Carlo: one scrambled Sobol point (scipy.stats.qmc, seeded
+   from ``seed``) per run gives every random number of the run: the standard normal noise
+   of every UAV's estimate at every stage (inverse normal CDF), the choice of the run's
+   explorer and its exploration draws.  *Active exploration*: in every run one UAV (the
+   explorer, picked by the Sobol point so the runs share the role out evenly) takes, at each
+   stage with probability ``exploration``, a uniformly random admissible move that keeps its
+   final vertex reachable, instead of μ; so the runs spread over the states (y, b) while the
+   others' moves stay on-policy.  The noisy consensus protocol runs at every stage and every
+   UAV acts on its noisy estimate.  Counting: for UAV i, the transition b_i^k → b_i^{k+1} of
+   the noise-free consensus feature (what the simulator knows; the policy's input is the
+   noisy one) is counted when no *other* UAV explored at stage k.  Why: an estimate error in
+   the conditioning state smears the counts over the neighbouring rows and leaves the rows
+   of the states the team really passes through unlearned (at snr 10 the greedy paths did
+   not move for three iterations), and the others' exploration moves are not their policy.
+3. *Temporal difference* (2a-iii): every row of Ψ_i^k that was counted moves toward the
+   counted frequencies F, Ψ ← (1 − γ) Ψ + γ F (γ = ``step_size``); rows not counted stay.
    Rows remain probability distributions.
 
-The loop stops when the policies stop changing (every table entry equal to the previous
-iteration's: status ``"converged"``) or after ``iterations`` (``"max_iterations"``).
+Terminal direction rules (the team's mechanism, as in the partial-information planner):
+every UAV reports c[i, f] = J̃_i^0(x_i^0, b_i^0; f) for the final vertices f it can reach
+(from the single backward pass); the team assigns the vertices with
+:func:`~optuav.planners.partial_information.assign_finals` (least Σ_i c[i, f_i]: the Hungarian
+method for distinct vertices, a branch and bound under ``min_separation``), and each UAV keeps
+the policy of its vertex.  Every simulated joint path is therefore admissible.
+``collision_free`` missions are not supported (an error).
 
-How Ψ starts (``init``): ``"target"`` (default): the others' centre glides straight to the
-target, arriving at stage N, Ψ^k(b, ·) = δ(snap(b + (ω − b)/(N − k))); ``"identity"``: the
-others' centre stays where it is.
+Stopping rule.  ``"converged"``: the team's greedy paths (noise-free, no exploration) and
+the final assignment were the same for ``patience`` consecutive iterations (default 1: the
+iteration repeated the previous one), i.e. the policies did not change on the states the
+greedy run visits.  Under noise the tables of the states only noisy runs visit keep moving
+(``policy_changes`` in the history counts them); they do not count against convergence.
+Otherwise ``"max_iterations"`` (or ``"time_limit"``).
 
-Terminal direction rules (the team's mechanism, as in the partial-information planner:
-final vertices assigned at the team level, then each UAV ends at its own).  A lookup table
-over (y, b) cannot see the others' final vertices, so at each policy improvement every UAV
-i solves the backward DP once per final vertex v it can reach (ending only at v) and
-reports c[i, v] = J̃_i^0(x_i^0, b_i^0), its estimated cost-to-go from its start; the team
-assigns the vertices with :func:`~optuav.planners.partial_information.assign_finals`
-(least Σ_i c[i, v_i] over distinct vertices by the Hungarian method; under
-``min_separation`` the first compatible assignment in order of preference), and each UAV
-keeps the policy of its vertex.  Every simulated joint path is therefore admissible, and
-the assignment is re-learned with Ψ at every iteration.  ``collision_free`` missions are not
-supported (an error).
-
-The Bellman step is :func:`optuav.planners.partial_information.reduced_dp` (the reduced-state
-DP shared with the partial-information planner), given the learned Ψ as its transitions.
-
-Complexity (Lemma 5.1): per iteration, |D| DPs per UAV, each O(N V nnz(Ψ^k)) for the
-expectations plus O(N |E| |Z|) for the minimisation, and O(numbersim n N) for the
-simulations: polynomial in n.
+Complexity (Lemma 5.1): per iteration and UAV one DP of O(N |R| |S| |D| Δ) for the
+minimisation plus O(N nnz(Ψ^k(S^k, ·)) |R| |D|) for the expectations, and O(numbersim n N)
+for the simulations: polynomial in n.
 """
 
 from __future__ import annotations
@@ -74,22 +84,24 @@ import numpy as np
 from scipy import sparse
 from scipy.stats import norm, qmc
 
-from ..consensus import Grid, consensus_matrix, estimates, laplacian
+from ..consensus import Grid, consensus_matrix, laplacian, noise_sigma
 from ..cost import centre_trajectory, team_cost, validate
 from ..errors import OptuavError
 from ..map import ThreatMap
 from ..motion import MotionModel
 from ..result import PlanResult
-from .partial_information import assign_finals, reduced_dp
+from .best_response import stage_weights, successor_min
+from .partial_information import assign_finals
 
 __all__ = [
     "solve_ndp",
     "NDPPolicy",
     "NDPModel",
+    "Predictor",
+    "TeamDP",
     "build_model",
     "improve_team",
     "default_ndp_grid_step",
-    "initial_psi",
     "policy_improvement",
     "simulate",
     "td_update",
@@ -107,6 +119,7 @@ DEFAULTS = {
     "step_size": 0.5,
     "init": "target",
     "evaluate": True,
+    "patience": 1,
     "time_limit": None,
 }
 
@@ -123,17 +136,17 @@ class NDPModel:
     map : ThreatMap
     mm : MotionModel
         Moves and reachable sets R_i^k of horizon N.
-    bpoints : ndarray, shape (Z, 2)
-        The points of the b-state space: the grid Z (or any points, e.g. in tests).
+    bpoints : ndarray, shape (Z, 2), or None
+        Explicit points of the b-state space (e.g. in tests); None: the grid Z.
     grid : Grid or None
-        Maps estimates to indices of ``bpoints`` (None: nearest point of ``bpoints``).
+        The grid Z (None when ``bpoints`` are explicit).
     W : ndarray, shape (n, n)
         The consensus matrix exp(−L T) (eq. (3)).
     """
 
     map: ThreatMap
     mm: MotionModel
-    bpoints: np.ndarray
+    bpoints: np.ndarray | None
     grid: Grid | None
     W: np.ndarray
 
@@ -148,7 +161,13 @@ class NDPModel:
     @property
     def size(self) -> int:
         """|Z|, the number of b-states."""
-        return len(self.bpoints)
+        return self.grid.size if self.grid is not None else len(self.bpoints)
+
+    def point(self, idx) -> np.ndarray:
+        """Coordinates of b-states by index, shape (..., 2)."""
+        if self.grid is not None:
+            return self.grid.point(idx)
+        return self.bpoints[np.asarray(idx, dtype=np.int64)]
 
     def b_index(self, b) -> np.ndarray:
         """Index of the b-state of each point (shape (..., 2) -> (...))."""
@@ -174,10 +193,11 @@ def build_model(tm: ThreatMap, N: int, h: float | None = None, bpoints=None) -> 
     grid = None
     if bpoints is None:
         grid = Grid.over(sc.region, float(default_ndp_grid_step(tm) if h is None else h))
-        bpoints = grid.point(np.arange(grid.size))
+    else:
+        bpoints = np.asarray(bpoints, float).reshape(-1, 2)
     L = laplacian(tm.n_uavs, sc.consensus.topology, sc.consensus.edges)
     W = consensus_matrix(L, sc.consensus.duration)
-    return NDPModel(tm, MotionModel(tm, N), np.asarray(bpoints, float).reshape(-1, 2), grid, W)
+    return NDPModel(tm, MotionModel(tm, N), bpoints, grid, W)
 
 
 def default_ndp_grid_step(tm: ThreatMap) -> float:
@@ -190,20 +210,74 @@ def default_ndp_grid_step(tm: ThreatMap) -> float:
 # ============================================================================ predictor
 
 
-def initial_psi(model: NDPModel, init: str = "target") -> list[list[sparse.csr_matrix]]:
-    """Ψ_i^k for every UAV i and stage k = 0..N−1 before any training (shape (Z, Z) each)."""
-    Z, N = model.size, model.N
-    if init == "identity":
-        P = [sparse.identity(Z, format="csr") for _ in range(N)]
-    elif init == "target":
-        w = np.asarray(model.map.target, float)
-        P = []
-        for k in range(N):
-            nxt = model.b_index(model.bpoints + (w - model.bpoints) / (N - k))
-            P.append(sparse.csr_matrix((np.ones(Z), (np.arange(Z), nxt)), shape=(Z, Z)))
-    else:
-        raise OptuavError(f"ndp option init: must be 'target' or 'identity', got {init!r}")
-    return [[p.copy() for p in P] for _ in range(model.n)]
+class Predictor:
+    """Ψ_i^k, k = 0..N−1, of one UAV: the learned rows and the initial rule for the rest.
+
+    ``keys[k]`` (sorted b-state indices) are the rows learned so far at stage k and
+    ``learned[k]`` (csr, shape (len(keys[k]), Z)) their distributions.  A row not in
+    ``keys[k]`` is the initial rule ``init`` (module docstring).
+    """
+
+    def __init__(self, model: NDPModel, init: str = "target"):
+        if init not in ("target", "identity"):
+            raise OptuavError(f"ndp option init: must be 'target' or 'identity', got {init!r}")
+        self.model, self.init = model, init
+        Z = model.size
+        self.keys = [np.zeros(0, dtype=np.int64) for _ in range(model.N)]
+        self.learned = [sparse.csr_matrix((0, Z)) for _ in range(model.N)]
+
+    def initial(self, k: int, b: np.ndarray) -> np.ndarray:
+        """The initial rule's (deterministic) successor of each b-state index at stage k."""
+        b = np.asarray(b, dtype=np.int64)
+        if self.init == "identity":
+            return b
+        p = self.model.point(b)
+        w = np.asarray(self.model.map.target, float)
+        return np.asarray(self.model.b_index(p + (w - p) / (self.model.N - k)), dtype=np.int64)
+
+    def matrix(self, k: int, states: np.ndarray) -> sparse.csr_matrix:
+        """Rows ``states`` of Ψ^k, shape (len(states), Z)."""
+        states = np.asarray(states, dtype=np.int64)
+        Z, keys = self.model.size, self.keys[k]
+        pos = np.minimum(np.searchsorted(keys, states), max(len(keys) - 1, 0))
+        hit = (keys[pos] == states) if len(keys) else np.zeros(len(states), dtype=bool)
+        r_init = np.nonzero(~hit)[0]
+        rows, cols, vals = [r_init], [self.initial(k, states[r_init])], [np.ones(len(r_init))]
+        if hit.any():
+            sub = self.learned[k][pos[hit]].tocoo()
+            rows.append(np.nonzero(hit)[0][sub.row])
+            cols.append(sub.col.astype(np.int64))
+            vals.append(sub.data)
+        out = sparse.csr_matrix((np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))), shape=(len(states), Z))
+        out.sort_indices()
+        return out
+
+    def full(self, k: int) -> sparse.csr_matrix:
+        """The whole Ψ^k, shape (Z, Z) (for small Z: tests, inspection)."""
+        return self.matrix(k, np.arange(self.model.size))
+
+    def update(self, k: int, src: np.ndarray, dst: np.ndarray, step_size: float) -> int:
+        """Temporal difference on the rows counted in the transitions ``src -> dst``
+        (Ψ ← (1 − γ) Ψ + γ F on those rows); returns the number of rows updated."""
+        if not len(src):
+            return 0
+        Z = self.model.size
+        src, dst = np.asarray(src, np.int64), np.asarray(dst, np.int64)
+        seen, r = np.unique(src, return_inverse=True)
+        tot = np.bincount(r, minlength=len(seen)).astype(float)
+        old = self.matrix(k, seen).tocoo()
+        rows = np.concatenate([old.row, r])
+        cols = np.concatenate([old.col, dst])
+        vals = np.concatenate([(1.0 - step_size) * old.data, step_size / tot[r]])
+        new = sparse.csr_matrix((vals, (rows, cols)), shape=(len(seen), Z))
+        new.sum_duplicates()
+        keys = self.keys[k]
+        keep = ~np.isin(keys, seen)
+        allkeys = np.concatenate([keys[keep], seen])
+        order = np.argsort(allkeys, kind="stable")
+        self.keys[k] = allkeys[order]
+        self.learned[k] = sparse.vstack([self.learned[k][np.nonzero(keep)[0]], new], format="csr")[order]
+        return len(seen)
 
 
 def td_update(psi: sparse.csr_matrix, counts: sparse.spmatrix, step_size: float) -> sparse.csr_matrix:
@@ -217,6 +291,7 @@ def td_update(psi: sparse.csr_matrix, counts: sparse.spmatrix, step_size: float)
     g = sparse.diags(np.where(seen, step_size, 0.0))
     out = (psi - g @ psi + g @ Fr).tocsr()
     out.eliminate_zeros()
+    out.sort_indices()
     return out
 
 
@@ -225,86 +300,215 @@ def td_update(psi: sparse.csr_matrix, counts: sparse.spmatrix, step_size: float)
 
 @dataclass
 class NDPPolicy:
-    """UAV i's lookup tables μ_i^k over the reduced states (y, b).
+    """UAV i's lookup tables μ_i^k over the reduced states (y, b), for its final vertex.
 
     Attributes
     ----------
-    next : list of N ndarray, shape (V, Z), int
-        ``next[k][y, b]``: the node to fly to from (y, b) at stage k (−1: y not feasible).
+    nodes : list of N+1 ndarray
+        ``nodes[k]``: the nodes y of the table at stage k (R_i^k, sorted).
+    states : list of N+1 ndarray
+        ``states[k]``: the b-state indices of the table at stage k (S_i^k, sorted).
+    next : list of N ndarray, shape (len(nodes[k]), len(states[k])), int
+        ``next[k][y, b]``: the node to fly to (−1: the final vertex cannot be reached).
     explore : list of N csr_matrix, shape (V, V), bool
-        The admissible moves at stage k → k+1 that keep the terminal vertex reachable (the
+        The admissible moves at stage k → k+1 that keep the final vertex reachable (the
         moves exploration samples from).
     terminal : int
         The final vertex the policy ends at.
     """
 
+    nodes: list = field(repr=False)
+    states: list = field(repr=False)
     next: list = field(repr=False)
     explore: list = field(repr=False)
     terminal: int = -1
+    _points: list = field(default=None, repr=False)
 
-    def equals(self, other: "NDPPolicy | None") -> bool:
-        return other is not None and all(np.array_equal(a, b) for a, b in zip(self.next, other.next))
+    def state_slot(self, model: NDPModel, k: int, b: np.ndarray) -> np.ndarray:
+        """The column of the table for b-state indices ``b`` at stage k: the state itself when
+        it is in S^k, else the nearest state of S^k."""
+        S = self.states[k]
+        b = np.asarray(b, dtype=np.int64)
+        pos = np.minimum(np.searchsorted(S, b), len(S) - 1)
+        miss = S[pos] != b
+        if miss.any():
+            if self._points is None:
+                self._points = [None] * len(self.states)
+            if self._points[k] is None:
+                self._points[k] = model.point(S)
+            q = model.point(b[miss])
+            pos[miss] = np.argmin(np.sum((q[:, None, :] - self._points[k][None]) ** 2, axis=2), axis=1)
+        return pos
 
-    def changes(self, other: "NDPPolicy | None") -> int:
-        """How many table entries differ from ``other``'s."""
-        if other is None:
-            return int(sum(t.size for t in self.next))
-        return int(sum(np.count_nonzero(a != b) for a, b in zip(self.next, other.next)))
+    def move(self, model: NDPModel, k: int, y: np.ndarray, b: np.ndarray) -> np.ndarray:
+        """μ^k(y, b) for arrays of nodes and b-state indices."""
+        yi = np.searchsorted(self.nodes[k], y)
+        return self.next[k][yi, self.state_slot(model, k, b)].astype(np.int64)
+
+    def actions(self, k: int) -> dict:
+        """{(y, b): u} of the table at stage k (for comparisons)."""
+        return {(int(y), int(b)): int(u) for yi, y in enumerate(self.nodes[k]) for bi, b in enumerate(self.states[k]) for u in [self.next[k][yi, bi]]}
+
+    def changes(self, other: "NDPPolicy | None", model: NDPModel, visited=None) -> int:
+        """How many entries differ from ``other``'s on the (y, b) pairs ``visited`` (a list
+        over stages of (y array, b array)); default: on this table's entries."""
+        total = 0
+        for k in range(len(self.next)):
+            if visited is None:
+                yy, bb = np.meshgrid(self.nodes[k], self.states[k], indexing="ij")
+                yy, bb = yy.ravel(), bb.ravel()
+            else:
+                yy, bb = visited[k]
+            if other is None:
+                total += len(yy)
+                continue
+            ok = np.isin(yy, other.nodes[k]) & np.isin(yy, self.nodes[k])
+            a = self.move(model, k, yy[ok], bb[ok])
+            c = other.move(model, k, yy[ok], bb[ok])
+            total += int(np.count_nonzero(a != c)) + int(np.count_nonzero(~ok))
+        return total
 
 
-def policy_improvement(model: NDPModel, i: int, psi: list, terminal: int):
-    """Step 2a-i for UAV i: the stochastic backward Bellman equation under its predictor
-    ``psi`` (N matrices (Z, Z)), ending at the final vertex ``terminal``.
+@dataclass
+class TeamDP:
+    """One UAV's backward pass over (y, b) for all its final vertices at once.
 
-    The DP itself is :func:`optuav.planners.partial_information.reduced_dp` with
-    transitions Ψ_i^k over the b-states.  Returns ``(policy, J0)``, ``J0`` (V, Z) the
-    cost-to-go J̃_i^0 (inf where ``terminal`` cannot be reached).
+    Attributes
+    ----------
+    nodes, states : list of N+1 ndarray
+        R_i^k and S_i^k (sorted node ids and b-state indices).
+    finals : ndarray
+        The final vertices f (= ``nodes[N]``).
+    value : list of N+1 ndarray, shape (len(nodes[k]), len(states[k]), len(finals))
+        J̃^k(y, b; f) (inf: f cannot be reached from y).
+    policy : list of N ndarray, same shapes, int
+        μ^k(y, b; f) (−1 where the value is inf).
     """
-    tm, mm = model.map, model.mm
-    mask = np.zeros(tm.n_nodes, dtype=bool)
-    mask[terminal] = True
-    dp = reduced_dp(tm, mm, i, [model.bpoints] * (model.N + 1), psi, final_mask=mask)
-    small = np.int16 if tm.n_nodes < 2**15 else np.int32
-    nxt = [p.astype(small) for p in dp.policy]
-    explore = []
-    for k in range(model.N):
-        ok = np.isfinite(dp.value[k + 1][:, 0]).astype(float)
-        M = (mm.moves[k + 1] @ sparse.diags(ok)).tocsr().astype(bool)
-        M.eliminate_zeros()
+
+    nodes: list = field(repr=False)
+    states: list = field(repr=False)
+    finals: np.ndarray
+    value: list = field(repr=False)
+    policy: list = field(repr=False)
+
+    def cost(self, y: int, b: int, k: int = 0) -> np.ndarray:
+        """J̃^k(y, b; ·) over the finals (inf where a final cannot be reached)."""
+        yi = np.searchsorted(self.nodes[k], y)
+        bi = np.searchsorted(self.states[k], b)
+        if yi >= len(self.nodes[k]) or self.nodes[k][yi] != y or bi >= len(self.states[k]) or self.states[k][bi] != b:
+            return np.full(len(self.finals), np.inf)
+        return self.value[k][yi, bi]
+
+    def policy_for(self, model: NDPModel, f: int) -> NDPPolicy:
+        """UAV i's lookup tables for final vertex ``f``."""
+        j = int(np.searchsorted(self.finals, f))
+        small = np.int16 if model.map.n_nodes < 2**15 else np.int32
+        nxt = [p[:, :, j].astype(small) for p in self.policy]
+        V = model.map.n_nodes
+        explore = []
+        for k in range(model.N):
+            ok = np.zeros(V)
+            ok[self.nodes[k + 1][np.isfinite(self.value[k + 1][:, 0, j])]] = 1.0
+            M = (model.mm.moves[k + 1] @ sparse.diags(ok)).tocsr().astype(bool)
+            M.eliminate_zeros()
+            M.sort_indices()
+            explore.append(M)
+        return NDPPolicy(self.nodes, self.states, nxt, explore, int(f))
+
+
+def policy_improvement(model: NDPModel, i: int, predictor: Predictor, b0, visited=None, support=None) -> TeamDP:
+    """Step 2a-i for UAV i: the stochastic backward Bellman equation under its predictor,
+    for every final vertex it can reach in one pass (module docstring).
+
+    Parameters
+    ----------
+    b0 : int or array of int
+        The b-state indices the support S^0 starts from (UAV i's b_i^0).
+    visited : list of N+1 arrays, optional
+        b-state indices the simulations visited at each stage (added to S^k).
+    support : list of N+1 arrays, optional
+        Give S^k explicitly (then only the columns of Ψ inside S^{k+1} are used, renormalised).
+    """
+    tm, mm, N, n = model.map, model.mm, model.N, model.n
+    alpha = tm.scenario.mission.discount
+    w = stage_weights(N, alpha)
+    nodes = [np.nonzero(mm.reachable[i, k])[0] for k in range(N + 1)]
+    finals = nodes[N]
+    # the support S^k and the transitions restricted to it
+    states, T = [], []
+    if support is not None:
+        states = [np.unique(np.asarray(s, dtype=np.int64)) for s in support]
+        for k in range(N):
+            P = predictor.matrix(k, states[k])[:, states[k + 1]].tocsr()
+            tot = np.asarray(P.sum(axis=1)).ravel()
+            if np.any(tot <= 0):
+                raise OptuavError(f"ndp: the given support of stage {k + 1} misses every successor of a state of stage {k}")
+            T.append(sparse.diags(1.0 / tot) @ P)
+    else:
+        S = np.unique(np.atleast_1d(np.asarray(b0, dtype=np.int64)))
+        if visited is not None:
+            S = np.union1d(S, visited[0])
+        states.append(S)
+        for k in range(N):
+            P = predictor.matrix(k, states[k])
+            nxt = np.unique(P.indices)
+            if visited is not None:
+                nxt = np.union1d(nxt, visited[k + 1])
+            states.append(nxt.astype(np.int64))
+            T.append(P[:, nxt].tocsr())
+    s = 1.0 / n
+    F = len(finals)
+    value = [None] * (N + 1)
+    policy = [None] * N
+    pts = [model.point(S) for S in states]
+
+    def g(k):  # (|R_k|, |S_k|) stage cost w_k ||a(y, b) − ω||²
+        a = s * tm.pos[nodes[k]][:, None, :] + (1.0 - s) * pts[k][None, :, :]
+        return w[k] * np.sum((a - tm.target) ** 2, axis=2)
+
+    vN = np.full((F, len(states[N]), F), np.inf)
+    gN = g(N)
+    vN[np.arange(F), :, np.arange(F)] = gN
+    value[N] = vN
+    for k in range(N - 1, -1, -1):
+        nxt = value[k + 1]  # (R1, S1, F)
+        R1, S1, _ = nxt.shape
+        E = T[k] @ nxt.transpose(1, 0, 2).reshape(S1, R1 * F)  # (S0, R1 F)
+        S0 = E.shape[0]
+        E = np.asarray(E).reshape(S0, R1, F).transpose(1, 0, 2).reshape(R1, S0 * F)
+        M = mm.moves[k + 1][nodes[k]][:, nodes[k + 1]].tocsr()
         M.sort_indices()
-        explore.append(M)
-    return NDPPolicy(nxt, explore, int(terminal)), dp.value[0]
+        best, arg = successor_min(M, E)
+        value[k] = g(k)[:, :, None] + best.reshape(len(nodes[k]), S0, F)
+        pol = np.where(arg >= 0, nodes[k + 1][np.maximum(arg, 0)], -1)
+        policy[k] = pol.reshape(len(nodes[k]), S0, F)
+    return TeamDP(nodes, states, finals, value, policy)
 
 
 def _start_features(model: NDPModel) -> np.ndarray:
-    """Each UAV's b-state index at stage 0 from the noise-free consensus, shape (n,)."""
+    """Each UAV's noise-free b-state index at stage 0, shape (n,)."""
     P = model.map.pos[model.map.starts]
-    return model.b_index(model.features(P, estimates(P, model.W)))
+    return model.b_index(model.features(P, model.W @ P))
 
 
-def improve_team(model: NDPModel, psi: list, b0=None):
+def improve_team(model: NDPModel, predictors: list, b0=None, visited=None):
     """Step 2a-i for the team, with the terminal coordination of the module docstring.
 
-    For every UAV i and final vertex v it can reach, the DP ending at v gives
-    c[i, v] = J̃_i^0(x_i^0, b_i^0); :func:`~optuav.planners.partial_information.assign_finals`
-    picks compatible vertices (least Σ c for distinct vertices); each UAV keeps the policy
-    of its vertex.  Returns ``(policies, estimated costs (n,), vertices (n,), c (n, V))``.
+    Returns ``(policies, estimated costs (n,), vertices (n,), c (n, V))``: c[i, f] =
+    J̃_i^0(x_i^0, b_i^0; f) (inf where UAV i cannot end at f).
     """
-    tm, n, N = model.map, model.n, model.N
+    tm, n = model.map, model.n
     b0 = _start_features(model) if b0 is None else b0
     c = np.full((n, tm.n_nodes), np.inf)
-    pols: dict = {}
+    dps = []
     for i in range(n):
-        s = int(tm.starts[i])
-        for v in np.nonzero(model.mm.reachable[i, N] & tm.in_domain)[0]:
-            pol, J0 = policy_improvement(model, i, psi[i], int(v))
-            if np.isfinite(J0[s, b0[i]]):
-                c[i, v] = float(J0[s, b0[i]])
-                pols[i, int(v)] = pol
-    assign = assign_finals(tm, c)
+        dp = policy_improvement(model, i, predictors[i], b0[i], None if visited is None else visited[i])
+        c[i, dp.finals] = dp.cost(int(tm.starts[i]), int(b0[i]))
+        dps.append(dp)
+    assign = assign_finals(tm, c, exhaustive=True)
     if assign is None:
-        raise OptuavError(f"ndp: no admissible choice of final vertices for the {n} UAVs at N={N}")
-    policies = [pols[i, int(assign[i])] for i in range(n)]
+        raise OptuavError(f"ndp: no admissible choice of final vertices for the {n} UAVs at N={model.N}")
+    policies = [dps[i].policy_for(model, int(assign[i])) for i in range(n)]
     est = np.array([c[i, assign[i]] for i in range(n)])
     return policies, est, [int(v) for v in assign], c
 
@@ -312,56 +516,76 @@ def improve_team(model: NDPModel, psi: list, b0=None):
 # ============================================================================ simulation
 
 
-def _qmc_normals_uniforms(model: NDPModel, runs: int, rng: np.random.Generator):
-    """Per run: normals (runs, N+1, n, 2) and uniforms (runs, N, n, 2) from one scrambled Sobol point."""
+def _qmc_draws(model: NDPModel, runs: int, rng: np.random.Generator):
+    """Per run, from one scrambled Sobol point: normals (runs, N+1, n, 2), exploration
+    uniforms (runs, N, 2) and the explorer's uniform (runs,)."""
     n, N = model.n, model.N
-    d_norm, d_unif = (N + 1) * n * 2, N * n * 2
-    eng = qmc.Sobol(d_norm + d_unif, scramble=True, seed=rng)
+    d_norm, d_unif = (N + 1) * n * 2, N * 2
+    eng = qmc.Sobol(d_norm + d_unif + 1, scramble=True, seed=rng)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", UserWarning)  # balance warning when runs is not a power of 2
         U = eng.random(runs)
     U = np.clip(U, 1e-12, 1 - 1e-12)
     normals = norm.ppf(U[:, :d_norm]).reshape(runs, N + 1, n, 2)
-    unif = U[:, d_norm:].reshape(runs, N, n, 2)
-    return normals, unif
+    unif = U[:, d_norm : d_norm + d_unif].reshape(runs, N, 2)
+    return normals, unif, U[:, -1]
 
 
-def simulate(model: NDPModel, policies: list, *, runs: int = 1, snr=None, exploration: float = 0.0, normals=None, uniforms=None):
+def simulate(model: NDPModel, policies: list, *, runs: int = 1, snr=None, exploration: float = 0.0, normals=None, uniforms=None, explorer=None):
     """Forward simulations of the whole team under ``policies``.
 
-    Returns ``(paths (runs, n, N+1), b_idx (runs, n, N+1))``.  ``normals`` (runs, N+1, n, 2)
-    feed the estimate noise (used when ``snr`` is not None); ``uniforms`` (runs, N, n, 2)
-    feed the exploration (column 0 decides whether to explore, column 1 picks the move).
+    Parameters
+    ----------
+    normals : ndarray (runs, N+1, n, 2), optional
+        Standard normal draws of the estimate noise (used when ``snr`` is not None).
+    uniforms : ndarray (runs, N, 2), optional
+        Exploration draws: column 0 decides whether the explorer explores at stage k,
+        column 1 picks its move.
+    explorer : ndarray (runs,) of int, optional
+        The UAV that explores in each run (default: UAV 0).
+
+    Returns
+    -------
+    paths : ndarray (runs, n, N+1)
+    b_est : ndarray (runs, n, N+1)
+        The b-state of every UAV's (noisy) estimate, the policies' input.
+    b_true : ndarray (runs, n, N+1)
+        The b-state of the noise-free consensus feature.
+    explored : ndarray (runs, N) bool
+        Whether the run's explorer explored at stage k.
     """
     tm, n, N = model.map, model.n, model.N
     Y = np.zeros((runs, n, N + 1), dtype=np.int64)
-    Bi = np.zeros((runs, n, N + 1), dtype=np.int64)
+    Be = np.zeros((runs, n, N + 1), dtype=np.int64)
+    Bt = np.zeros((runs, n, N + 1), dtype=np.int64)
+    explored = np.zeros((runs, N), dtype=bool)
     Y[:, :, 0] = tm.starts
+    ex = np.zeros(runs, dtype=np.int64) if explorer is None else np.asarray(explorer, dtype=np.int64)
     for k in range(N + 1):
         P = tm.pos[Y[:, :, k]]  # (runs, n, 2)
-        a = np.empty_like(P)
-        for r in range(runs):
-            a[r] = estimates(P[r], model.W, target=tm.target, snr=snr, normal=None if normals is None else normals[r, k])
-        Bi[:, :, k] = model.b_index(model.features(P, a))
+        a0 = np.einsum("ij,rjd->rid", model.W, P)
+        Bt[:, :, k] = model.b_index(model.features(P, a0))
+        if snr is not None and normals is not None:
+            sig = np.array([noise_sigma(P[r], tm.target, snr) for r in range(runs)])
+            Be[:, :, k] = model.b_index(model.features(P, a0 + sig[:, None, None] * normals[:, k]))
+        else:
+            Be[:, :, k] = Bt[:, :, k]
         if k == N:
             break
+        if exploration > 0 and uniforms is not None:
+            explored[:, k] = uniforms[:, k, 0] < exploration
         for i in range(n):
             y = Y[:, i, k]
-            u = policies[i].next[k][y, Bi[:, i, k]].astype(np.int64)
-            if exploration > 0 and uniforms is not None:
+            u = policies[i].move(model, k, y, Be[:, i, k])
+            sel = explored[:, k] & (ex == i)
+            if sel.any():
                 M = policies[i].explore[k]
-                cnt = M.indptr[y + 1] - M.indptr[y]
-                slot = np.minimum((uniforms[:, k, i, 1] * cnt).astype(np.int64), cnt - 1)
-                rnd = M.indices[M.indptr[y] + slot]
-                u = np.where(uniforms[:, k, i, 0] < exploration, rnd, u)
+                ys = y[sel]
+                cnt = M.indptr[ys + 1] - M.indptr[ys]
+                slot = np.minimum((uniforms[sel, k, 1] * cnt).astype(np.int64), cnt - 1)
+                u[sel] = M.indices[M.indptr[ys] + slot]
             Y[:, i, k + 1] = u
-    return Y, Bi
-
-
-def _count(model: NDPModel, Bi: np.ndarray, i: int, k: int) -> sparse.csr_matrix:
-    Z = model.size
-    r = len(Bi)
-    return sparse.csr_matrix((np.ones(r), (Bi[:, i, k], Bi[:, i, k + 1])), shape=(Z, Z))
+    return Y, Be, Bt, explored
 
 
 # ============================================================================ the algorithm
@@ -371,10 +595,9 @@ def _check_options(opts: dict) -> None:
     def bad(key, what):
         raise OptuavError(f"ndp option {key}: {what}, got {opts[key]!r}")
 
-    if not (isinstance(opts["iterations"], (int, np.integer)) and opts["iterations"] >= 1):
-        bad("iterations", "must be an integer >= 1")
-    if not (isinstance(opts["numbersim"], (int, np.integer)) and opts["numbersim"] >= 1):
-        bad("numbersim", "must be an integer >= 1")
+    for key in ("iterations", "numbersim", "patience"):
+        if not (isinstance(opts[key], (int, np.integer)) and opts[key] >= 1):
+            bad(key, "must be an integer >= 1")
     e = opts["exploration"]
     if not (isinstance(e, (int, float)) and 0 <= e <= 1):
         bad("exploration", "must be a probability in [0, 1]")
@@ -390,6 +613,8 @@ def _check_options(opts: dict) -> None:
     tl = opts["time_limit"]
     if tl is not None and not (isinstance(tl, (int, float)) and tl > 0):
         bad("time_limit", "must be a positive number of seconds")
+    if opts["init"] not in ("target", "identity"):
+        bad("init", "must be 'target' or 'identity'")
 
 
 def solve_ndp(
@@ -423,24 +648,28 @@ def solve_ndp(
     snr : float or None, default the scenario's ``consensus.snr``
         Signal-to-noise ratio (dB) of the centre estimates in the simulations; None: no noise.
     exploration : float, default 0.2
-        Probability that a UAV takes a random admissible move at a stage of a simulation.
+        Probability that a run's explorer takes a random admissible move at a stage.
     step_size : float, default 0.5
         Temporal-difference step γ.
     **options
         ``init`` ("target" or "identity": how Ψ starts), ``evaluate`` (also simulate the
-        pure policies under noise each iteration, default True), ``time_limit`` (seconds).
-        Defaults come from the scenario's ``[planners.ndp]`` table, then :data:`DEFAULTS`.
+        pure policies under noise each iteration, default True), ``patience`` (iterations
+        the greedy paths must repeat to stop as converged, default 1), ``time_limit``
+        (seconds).  Defaults come from the scenario's ``[planners.ndp]`` table, then
+        :data:`DEFAULTS`.
 
     Returns
     -------
     PlanResult
         ``paths``: the team's greedy (noise-free, no exploration) paths under the final
-        policies, ``cost`` their true cost J; ``history`` one dict per iteration with
+        policies, ``cost`` their true J; ``history`` one dict per iteration with
         ``estimated`` (each UAV's J̃_i at its start), ``cost`` (true J of the greedy paths),
         ``mean_cost_noisy`` (mean true J over ``numbersim`` noisy runs of the pure policies),
         ``mean_cost_explore`` (mean true J of the value-iteration runs), ``paths``,
-        ``policy_changes``; ``extras``: ``policies`` (list of :class:`NDPPolicy`), ``psi``,
-        ``cost_to_go`` (n,), ``terminal_sets``, ``grid``.
+        ``policy_changes`` (table entries changed on the states the runs visited),
+        ``support`` (mean |S_i^k|), ``time_s``; ``extras``: ``policies`` (list of
+        :class:`NDPPolicy`), ``predictors`` (list of :class:`Predictor`), ``cost_to_go``
+        (n,), ``terminal``, ``terminal_costs``, ``grid``, ``b_size``.
 
     Raises
     ------
@@ -451,11 +680,11 @@ def solve_ndp(
     file_opts = dict(tm.scenario.planners.get("ndp", {}) or {})
     given = {"iterations": iterations, "numbersim": numbersim, "grid": grid, "exploration": exploration, "step_size": step_size}
     opts = dict(DEFAULTS)
-    opts.update(file_opts)
-    opts.update({k: v for k, v in given.items() if v is not None})
-    unknown = set(options) - set(DEFAULTS)
+    unknown = (set(options) | set(file_opts)) - set(DEFAULTS) - {"snr"}
     if unknown:
         raise OptuavError(f"ndp: unknown option(s) {', '.join(sorted(unknown))}; known: {', '.join(sorted(set(DEFAULTS) | {'snr'}))}")
+    opts.update({k: v for k, v in file_opts.items() if k != "snr"})
+    opts.update({k: v for k, v in given.items() if v is not None})
     opts.update(options)
     if snr is _SCENARIO:
         snr = file_opts.get("snr", tm.scenario.consensus.snr)
@@ -464,51 +693,79 @@ def solve_ndp(
     N = int(horizon)
     model = build_model(tm, N, opts["grid"])
     rng = np.random.default_rng(seed)
-    psi = initial_psi(model, opts["init"])
     n = tm.n_uavs
+    preds = [Predictor(model, opts["init"]) for _ in range(n)]
+    visited = [[np.zeros(0, dtype=np.int64) for _ in range(N + 1)] for _ in range(n)]
     history: list[dict] = []
-    prev = None
+    prev_pol = None
     status = "max_iterations"
-    policies = None
+    message = ""
     it = 0
+    repeats = 0
     b0 = _start_features(model)
+    M = int(opts["numbersim"])
     for it in range(1, int(opts["iterations"]) + 1):
-        # 2a-i policy improvement
-        policies, est, assign, tcost = improve_team(model, psi, b0)
-        greedy, _ = simulate(model, policies)
+        ti = time.perf_counter()
+        # 2a-i policy improvement (one backward pass per UAV, all finals)
+        policies, est, assign, tcost = improve_team(model, preds, b0, visited)
+        greedy, _, _, _ = simulate(model, policies)
         paths = greedy[0]
-        changes = sum(p.changes(q) for p, q in zip(policies, prev or [None] * n))
-        # 2a-ii value iteration (QMC, exploration, noisy consensus)
-        M = int(opts["numbersim"])
-        normals, unif = _qmc_normals_uniforms(model, M, rng)
-        Ysim, Bsim = simulate(model, policies, runs=M, snr=snr, exploration=float(opts["exploration"]), normals=normals, uniforms=unif)
+        # 2a-ii value iteration (QMC, one explorer per run, noisy consensus)
+        normals, unif, ue = _qmc_draws(model, M, rng)
+        explorer = np.minimum((ue * n).astype(np.int64), n - 1)
+        Ysim, Be, Bt, explored = simulate(model, policies, runs=M, snr=snr, exploration=float(opts["exploration"]), normals=normals, uniforms=unif, explorer=explorer)
         row = {
             "iteration": it,
             "estimated": est.tolist(),
             "cost": team_cost(tm, paths),
             "mean_cost_explore": float(np.mean([team_cost(tm, Y) for Y in Ysim])),
             "paths": paths.copy(),
-            "policy_changes": int(changes),
             "terminal": list(assign),
+            "support": float(np.mean([len(S) for p in policies for S in p.states])),
         }
         if opts["evaluate"]:
-            Yev, _ = simulate(model, policies, runs=M, snr=snr, normals=normals)
+            Yev, _, _, _ = simulate(model, policies, runs=M, snr=snr, normals=normals)
             row["mean_cost_noisy"] = float(np.mean([team_cost(tm, Y) for Y in Yev]))
-        # 2a-iii temporal difference
+        # policy changes on the (y, b) the runs visited
+        if prev_pol is None:
+            row["policy_changes"] = -1
+        else:
+            ch = 0
+            for i in range(n):
+                vis = [(Ysim[:, i, k], Be[:, i, k]) for k in range(N)]
+                ch += policies[i].changes(prev_pol[i], model, vis) if policies[i].terminal == prev_pol[i].terminal else M * N
+            row["policy_changes"] = int(ch)
+        # 2a-iii temporal difference on the on-policy transitions of the noise-free feature
         for i in range(n):
             for k in range(N):
-                psi[i][k] = td_update(psi[i][k], _count(model, Bsim, i, k), float(opts["step_size"]))
+                keep = ~explored[:, k] | (explorer == i)
+                src, dst = Bt[keep, i, k], Bt[keep, i, k + 1]
+                noisy = keep & (Be[:, i, k] != Bt[:, i, k])
+                if noisy.any():  # the noisy estimate as the conditioning state, too
+                    src = np.concatenate([src, Be[noisy, i, k]])
+                    dst = np.concatenate([dst, Bt[noisy, i, k + 1]])
+                preds[i].update(k, src, dst, float(opts["step_size"]))
+            for k in range(N + 1):  # the support of the next DP: the states of these runs
+                visited[i][k] = np.union1d(Bt[:, i, k], Be[:, i, k])
+        row["time_s"] = time.perf_counter() - ti
         row["runtime_s"] = time.perf_counter() - t0
         history.append(row)
-        if prev is not None and all(p.equals(q) for p, q in zip(policies, prev)):
+        if it > 1 and np.array_equal(paths, history[-2]["paths"]) and assign == history[-2]["terminal"]:
+            repeats += 1
+        else:
+            repeats = 0
+        prev_pol = policies
+        if repeats >= int(opts["patience"]):
             status = "converged"
+            message = f"the greedy paths repeated for {repeats} iteration(s)"
             break
-        prev = policies
         if opts["time_limit"] is not None and time.perf_counter() - t0 > opts["time_limit"]:
             status = "time_limit"
+            message = f"stopped after iteration {it} at the time limit of {float(opts['time_limit']):g} s"
             break
+    if status == "max_iterations":
+        message = f"the greedy paths still changed at iteration {it} (iterations={opts['iterations']})"
     viol = validate(tm, paths, N)
-    message = ""
     if viol:  # pragma: no cover - the terminal sets make this impossible
         status, message = "error", "; ".join(map(str, viol))
     return PlanResult(
@@ -527,12 +784,13 @@ def solve_ndp(
         history=history,
         extras={
             "policies": policies,
-            "psi": psi,
+            "predictors": preds,
             "cost_to_go": np.array(history[-1]["estimated"]),
             "terminal": list(assign),
             "terminal_costs": tcost,
             "grid": model.grid,
             "b_size": model.size,
             "model": model,
+            "time_per_iteration": [h["time_s"] for h in history],
         },
     )

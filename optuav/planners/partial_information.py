@@ -296,7 +296,7 @@ def solo_final_costs(tm: ThreatMap, mm: MotionModel, discount: float | None = No
     return out
 
 
-def assign_finals(tm: ThreatMap, pref: np.ndarray) -> list[int] | None:
+def assign_finals(tm: ThreatMap, pref: np.ndarray, *, exhaustive: bool = False, max_nodes: int = 200_000) -> list[int] | None:
     """A team assignment of final vertices that satisfies the direction rule.
 
     Parameters
@@ -309,8 +309,11 @@ def assign_finals(tm: ThreatMap, pref: np.ndarray) -> list[int] | None:
     list of int or None
         ``distinct_vertices``: the assignment of least total cost (Hungarian method);
         ``min_separation``: the first pairwise-compatible assignment found by backtracking,
-        UAVs with fewest options first, each trying its vertices in order of cost.  None when
-        no assignment exists.
+        UAVs with fewest options first, each trying its vertices in order of cost; with
+        ``exhaustive=True`` the same search continues as a branch and bound (bound: the
+        cost so far plus each remaining UAV's cheapest vertex compatible with the choices
+        so far) and returns the compatible assignment of least total cost (the best found
+        within ``max_nodes`` search nodes).  None when no assignment exists.
     """
     m = tm.scenario.mission
     D = np.asarray(tm.final_domain)
@@ -329,6 +332,8 @@ def assign_finals(tm: ThreatMap, pref: np.ndarray) -> list[int] | None:
     cands = [[int(D[c]) for c in np.argsort(sub[i], kind="stable") if np.isfinite(sub[i, c])] for i in range(n)]
     order = sorted(range(n), key=lambda i: len(cands[i]))
     chosen: dict[int, int] = {}
+    if exhaustive:
+        return _assign_branch_and_bound(C, pref, cands, order, max_nodes)
 
     def rec(j):
         if j == n:
@@ -343,6 +348,46 @@ def assign_finals(tm: ThreatMap, pref: np.ndarray) -> list[int] | None:
         return False
 
     return [chosen[i] for i in range(n)] if rec(0) else None
+
+
+def _assign_branch_and_bound(C, pref, cands, order, max_nodes):
+    """Least-cost pairwise-compatible assignment (depth-first branch and bound)."""
+    n = len(order)
+    best = [math.inf, None]
+    chosen: list[int] = []
+    nodes = [0]
+
+    def bound(j, cost):
+        lb = cost
+        for m in order[j:]:
+            c = min((pref[m, v] for v in cands[m] if all(C[v, u] for u in chosen)), default=math.inf)
+            lb += c
+            if lb >= best[0]:
+                break
+        return lb
+
+    def rec(j, cost):
+        nodes[0] += 1
+        if j == n:
+            if cost < best[0]:
+                best[0], best[1] = cost, list(chosen)
+            return
+        if nodes[0] > max_nodes or bound(j, cost) >= best[0]:
+            return
+        i = order[j]
+        for v in cands[i]:
+            if all(C[v, u] for u in chosen):
+                chosen.append(v)
+                rec(j + 1, cost + pref[i, v])
+                chosen.pop()
+
+    rec(0, 0.0)
+    if best[1] is None:
+        return None
+    out = [0] * n
+    for j, i in enumerate(order):
+        out[i] = int(best[1][j])
+    return out
 
 
 def protocol_estimates(tm: ThreatMap, paths, W: np.ndarray, *, snr: float | None = None, rng=None) -> np.ndarray:
