@@ -1,19 +1,22 @@
-"""Benchmark of the NDP planner (paper Sec. V, Lemma 5.1), side by side with the
-partial-information planner as the baseline, in the same run.
+"""Benchmark of the NDP planner (paper Sec. V, Lemma 5.1), side by side in the same run with
+a baseline: the partial-information planner, and the NDP as first built (commit b280b27: one
+DP per final vertex over the full grid Z), loaded from git.
 
-Tables (Markdown, written to benchmarks/results/bench_ndp[_quick].md):
+Tables (Markdown, written to benchmarks/results/ndp[_quick].md):
 
-1. time per NDP iteration against the grid step h (|Z|) on models/example1.toml;
-2. time per NDP iteration against n on the shipped scenarios (example1 n=3, many_threats n=4,
-   team6 n=6), with the partial-information planner's time on the same instance;
-3. the optimality gap (J − J*)/J* against the integer program's certified optimum J* over the
-   shipped scenarios and Example 3's initial states, without noise and at snr 10, beside
-   partial-info's gap.
+1. before/after: time per NDP iteration of the first build and of this one on the shipped
+   scenarios (the same options, the same run);
+2. time per iteration against n (3 to 30) on the seeded ring maps of
+   bench_partial_information.py (100 threats from n = 12), numbersim 100, snr 10, beside
+   partial-info's time per iteration; with the work of Lemma 5.1 (Σ_i Σ_k |R_i^k| |S_i^k| |F_i|,
+   the table cells of one policy improvement);
+3. time per iteration against the grid step h (|Z|) on one ring map;
+4. the optimality gap (J − J*)/J* against the integer program's certified optimum J* over
+   the seeded random suite of bench_partial_information.py, without noise and at snr 10,
+   beside partial-info's gap.
 
-Medians over repeats; the machine (platform, CPU count) is printed at the top.
-``--quick``: example1 and two Example 3 states only, one repeat (about a minute on an idle
-2-core machine; the full mode takes tens of minutes: many_threats costs about 30 s per
-iteration).
+Medians; the machine (platform, CPU count) is printed at the top.  ``--quick``: small sizes
+only (under a minute).
 """
 
 from __future__ import annotations
@@ -22,7 +25,10 @@ import argparse
 import os
 import platform
 import statistics
+import subprocess
+import sys
 import time
+import types
 import warnings
 from pathlib import Path
 
@@ -30,20 +36,108 @@ import numpy as np
 
 import optuav
 from optuav.api import as_map
-from optuav.experiments import example3_states, markdown_table
+from optuav.errors import OptuavError
+from optuav.experiments import markdown_table
 from optuav.map import build_map
-from optuav.scenario import load_scenario
+from optuav.motion import min_horizon
 
 ROOT = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from bench_partial_information import random_scenario, ring_map  # noqa: E402
+
+BEFORE = "b280b27"
 
 
-def _per_iteration(tm, reps, **kw):
-    ts = []
-    for r in range(reps):
+def _before_module():
+    """The NDP module of commit BEFORE, imported inside the optuav.planners package."""
+    src = subprocess.run(["git", "show", f"{BEFORE}:optuav/planners/ndp.py"], cwd=ROOT, capture_output=True, text=True, check=True).stdout
+    mod = types.ModuleType("optuav.planners._ndp_before")
+    mod.__package__ = "optuav.planners"
+    sys.modules[mod.__name__] = mod
+    exec(compile(src, f"{BEFORE}:optuav/planners/ndp.py", "exec"), mod.__dict__)
+    return mod
+
+
+def per_iteration(res) -> float:
+    t = res.extras.get("time_per_iteration")
+    if t:
+        return statistics.median(t)
+    return res.runtime_s / max(res.iterations, 1)
+
+
+def work(res) -> float:
+    """Σ_i Σ_k |R_i^k| |S_i^k| |F_i| of the last policy improvement."""
+    tot = 0.0
+    for p in res.extras["policies"]:
+        nodes_f = len(p.nodes[-1])
+        tot += sum(len(a) * len(b) for a, b in zip(p.nodes, p.states)) * max(nodes_f, 1)
+    return tot
+
+
+def before_after(quick):
+    old = _before_module()
+    rows = []
+    for name in ["example1"] + ([] if quick else ["many_threats", "team6"]):
+        tm = as_map(ROOT / "models" / f"{name}.toml")
+        N = min_horizon(tm)
+        kw = dict(seed=0, snr=10.0, iterations=2, numbersim=32)
         t0 = time.perf_counter()
-        res = optuav.solve(tm, "ndp", seed=r, **kw)
-        ts.append((time.perf_counter() - t0) / max(res.iterations, 1))
-    return statistics.median(ts), res
+        rb = old.solve_ndp(tm, horizon=N, **kw)
+        tb = (time.perf_counter() - t0) / rb.iterations
+        ra = optuav.solve(tm, "ndp", horizon=N, **kw)
+        ta = per_iteration(ra)
+        rows.append({"scenario": name, "n": tm.n_uavs, "N": N, "V": tm.n_nodes, "|D|": len(tm.final_domain), "before s/it": tb, "after s/it": ta, "speed-up": tb / ta, "J before": rb.cost, "J after": ra.cost})
+        print(rows[-1], flush=True)
+    return rows
+
+
+def time_vs_n(ns, ns_sim):
+    rows = []
+    for n in ns:
+        m = 100 if n >= 12 else 40
+        tm, N = ring_map(n, m, 1)
+        r = optuav.solve(tm, "ndp", horizon=N, seed=0, snr=10.0, iterations=3, numbersim=ns_sim)
+        pi = optuav.solve(tm, "partial-info", horizon=N, seed=0)
+        tp = statistics.median([h["time_s"] for h in pi.history])
+        t = per_iteration(r)
+        rows.append({"n": n, "threats": m, "V": tm.n_nodes, "|D|": len(tm.final_domain), "N": N, "mean |S|": r.history[-1]["support"], "work": work(r), "ndp s/it (median)": t, "ndp s/it (max)": max(r.extras["time_per_iteration"]), "partial-info s/it": tp, "ndp J": r.cost, "partial-info J": pi.cost})
+        print(rows[-1], flush=True)
+    return rows
+
+
+def time_vs_grid(hs, n, ns_sim):
+    tm, N = ring_map(n, 40, 1)
+    rows = []
+    for h in hs:
+        r = optuav.solve(tm, "ndp", horizon=N, seed=0, snr=10.0, iterations=3, numbersim=ns_sim, grid=h)
+        rows.append({"h": h, "|Z|": r.extras["b_size"], "mean |S|": r.history[-1]["support"], "work": work(r), "ndp s/it": per_iteration(r), "J": r.cost})
+        print(rows[-1], flush=True)
+    return rows, tm, N
+
+
+def gap_suite(seeds, ns, ns_sim):
+    rows = []
+    for seed in seeds:
+        for n in ns:
+            try:
+                tm = build_map(random_scenario(seed, n))
+                N = min_horizon(tm)
+            except OptuavError:
+                continue
+            ex = optuav.solve(tm, "milp", horizon=N, time_limit=60)
+            if ex.status != "optimal":
+                continue
+            row = {"seed": seed, "n": n, "N": N, "J*": ex.cost}
+            for snr in (None, 10.0):
+                r = optuav.solve(tm, "ndp", horizon=N, seed=seed, snr=snr, iterations=5, numbersim=ns_sim)
+                key = "none" if snr is None else f"{snr:g}"
+                row[f"ndp gap snr={key}"] = (r.cost - ex.cost) / ex.cost
+                row[f"ndp it snr={key}"] = f"{r.iterations} {r.status[:4]}"
+            pi = optuav.solve(tm, "partial-info", horizon=N, seed=seed)
+            row["partial-info gap"] = (pi.cost - ex.cost) / ex.cost
+            rows.append(row)
+            print(rows[-1], flush=True)
+    return rows
 
 
 def main(argv=None) -> int:
@@ -54,50 +148,41 @@ def main(argv=None) -> int:
     ap.add_argument("--out", type=Path, default=ROOT / "benchmarks" / "results")
     args = ap.parse_args(argv)
     warnings.simplefilter("ignore")
-    reps = 1 if args.quick else 3
-    ns = 16 if args.quick else 64
+    q = args.quick
     machine = f"{platform.platform()}, {platform.processor() or platform.machine()}, {os.cpu_count()} CPUs, Python {platform.python_version()}"
-    text = f"# NDP benchmark{' (quick)' if args.quick else ''}\n\nMachine: {machine}. numbersim {ns}, medians of {reps} run(s).\n\n"
+    text = f"# NDP benchmark{' (quick)' if q else ''}\n\nMachine: {machine}. Other jobs shared the machine: read ratios and medians, not absolutes.\n\n"
+    t_start = time.perf_counter()
 
-    ex1 = as_map(ROOT / "models" / "example1.toml")
-    rows = []
-    for h in ([5.0, 2.5] if args.quick else [10.0, 5.0, 2.5, 1.25]):
-        t, res = _per_iteration(ex1, reps, grid=h, iterations=2, numbersim=ns, snr=20.0)
-        rows.append({"h": h, "|Z|": res.extras["b_size"], "s per iteration": t, "J": res.cost})
-    text += "## Time per iteration against the grid (example1, n = 3)\n\n" + markdown_table(pd.DataFrame(rows))
+    ba = pd.DataFrame(before_after(q))
+    text += f"## Before / after (commit {BEFORE} vs this one), snr 10, numbersim 32, 2 iterations\n\n" + markdown_table(ba)
+    text += f"\nMedian speed-up × {ba['speed-up'].median():.3g}.\n"
 
-    rows = []
-    for name in ["example1"] + ([] if args.quick else ["many_threats", "team6"]):
-        tm = as_map(ROOT / "models" / f"{name}.toml")
-        t, res = _per_iteration(tm, reps, iterations=2, numbersim=ns, snr=20.0)
-        t0 = time.perf_counter()
-        pi = optuav.solve(tm, "partial-info", seed=0)
-        tp = (time.perf_counter() - t0) / max(pi.iterations, 1)
-        rows.append({"scenario": name, "n": tm.n_uavs, "N": res.horizon, "V": tm.n_nodes, "ndp s/iteration": t, "partial-info s/iteration": tp, "ratio": t / tp})
-    text += "\n## Time per iteration against n\n\n" + markdown_table(pd.DataFrame(rows))
+    ns = [3, 4, 6] if q else [3, 4, 6, 8, 12, 16, 20, 25, 30]
+    ns_sim = 32 if q else 100
+    tn = pd.DataFrame(time_vs_n(ns, ns_sim))
+    text += f"\n## Time per iteration against n (ring maps, snr 10, numbersim {ns_sim}, 3 iterations)\n\n"
+    text += "work = Σ_i Σ_k |R_i^k|·|S_i^k|·|F_i| (table cells of one policy improvement, Lemma 5.1 with |Z| replaced by the support |S|). partial-info s/it: median over its iterations.\n\n"
+    text += markdown_table(tn)
+    a, b = tn.iloc[0], tn.iloc[-1]
+    text += f"\nFrom n = {a['n']} to n = {b['n']}: ndp time per iteration × {b['ndp s/it (median)'] / a['ndp s/it (median)']:.3g}, work × {b['work'] / a['work']:.3g} (n × {b['n'] / a['n']:.3g}).\n"
 
-    insts = [(n, as_map(ROOT / "models" / f"{n}.toml")) for n in (("example1",) if args.quick else ("example1", "many_threats", "border_target"))]
-    states = example3_states(load_scenario(ROOT / "models" / "example1.toml"))
-    pick = [4, 22] if args.quick else list(range(0, 27, 3))
-    insts += [(f"example3 state {s}", build_map(states[s][1])) for s in pick]
-    rows = []
-    for name, tm in insts:
-        opt = optuav.solve(tm, "milp")
-        if opt.status != "optimal":
-            continue
-        row = {"instance": name, "J*": opt.cost}
-        for snr in (None, 10.0):
-            r = optuav.solve(tm, "ndp", seed=0, snr=snr, iterations=3 if args.quick else 5, numbersim=ns)
-            row[f"ndp gap snr={snr}"] = (r.cost - opt.cost) / opt.cost
-        pi = optuav.solve(tm, "partial-info", seed=0)
-        row["partial-info gap"] = (pi.cost - opt.cost) / opt.cost
-        rows.append(row)
-    df = pd.DataFrame(rows)
-    med = {c: float(np.median(df[c])) for c in df.columns if "gap" in c}
-    text += "\n## Optimality gap against the certified optimum\n\n" + markdown_table(df)
-    text += "\nMedian gaps: " + ", ".join(f"{k} {v:.2%}" for k, v in med.items()) + "\n"
+    hs = [10.0, 5.0, 2.5] if q else [10.0, 5.0, 2.5, 1.25, 0.625, 0.3125]
+    tg, _, _ = time_vs_grid(hs, 4 if q else 8, ns_sim)
+    tg = pd.DataFrame(tg)
+    text += f"\n## Time per iteration against the grid step h (ring map n = {4 if q else 8}, snr 10)\n\n" + markdown_table(tg)
+    text += "\n|Z| grows as 1/h²; the DP runs on the support S (the states Ψ can reach from b^0 and the simulated runs visited), which is bounded by numbersim · (N + 1) per UAV, so the time follows |S|, not |Z|.\n"
+
+    seeds = [0, 1] if q else list(range(6))
+    gs = pd.DataFrame(gap_suite(seeds, [3] if q else [3, 4, 5], 32 if q else 64))
+    gap_cols = [c for c in gs.columns if "gap" in c]
+    text += f"\n## Optimality gap against the certified optimum (random suite of bench_partial_information.py, 25 threats, N*, 5 iterations, numbersim {32 if q else 64})\n\n"
+    text += markdown_table(gs)
+    text += "\n| | median | mean | max | at the optimum (< 1e-9) |\n|---|---|---|---|---|\n"
+    for c in gap_cols:
+        text += f"| {c} | {gs[c].median():.2%} | {gs[c].mean():.2%} | {gs[c].max():.2%} | {int((gs[c] < 1e-9).sum())} of {len(gs)} |\n"
+    text += f"\nTotal benchmark time {time.perf_counter() - t_start:.0f} s.\n"
     args.out.mkdir(parents=True, exist_ok=True)
-    path = args.out / f"bench_ndp{'_quick' if args.quick else ''}.md"
+    path = args.out / f"ndp{'_quick' if q else ''}.md"
     path.write_text(text)
     print(text)
     return 0

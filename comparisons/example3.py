@@ -33,39 +33,58 @@ COLOURS = ["black", "red", "blue", "magenta", "green", "orange", "cyan"]
 
 
 def fig8(df, path: Path) -> None:
+    """Costs against the initial state, one colour per iteration (cf. the paper's Fig. 8):
+    one row per snr, one panel per UAV's estimated cost-to-go and one for the true global J
+    with the certified optimum; markers of successive iterations are offset slightly so
+    that later iterations do not hide earlier ones; one legend for the figure."""
     snrs = list(dict.fromkeys(df["snr"]))
     ucols = [c for c in df.columns if c.startswith("J_")]
     panels = ucols + ["global"]
-    fig, axes = plt.subplots(len(snrs), len(panels), figsize=(3.2 * len(panels), 2.8 * len(snrs)), squeeze=False, sharex=True)
+    its = sorted(set(df["iteration"]))
+    off = {it: 0.5 * (j - (len(its) - 1) / 2) / max(len(its), 1) for j, it in enumerate(its)}
+    fig, axes = plt.subplots(len(snrs), len(panels), figsize=(3.3 * len(panels), 2.9 * len(snrs) + 0.7), squeeze=False, sharex=True)
+    handles = {}
     for r, snr in enumerate(snrs):
         d = df[df["snr"] == snr]
         for c, col in enumerate(panels):
             ax = axes[r, c]
-            for j, (it, g) in enumerate(d.groupby("iteration")):
-                ax.plot(g["state"], g[col], "*", color=COLOURS[j % len(COLOURS)], label=f"iteration {it}")
+            for j, it in enumerate(its):
+                g = d[d["iteration"] == it]
+                (h,) = ax.plot(g["state"] + off[it], g[col], "*", ms=6, color=COLOURS[j % len(COLOURS)], label=f"iteration {it}")
+                handles.setdefault(f"iteration {it}", h)
             if col == "global":
                 o = d.drop_duplicates("state")
-                ax.plot(o["state"], o["optimum"], "k_", ms=10, label="certified optimum")
-            ax.set_title(f"{'UAV ' + col[2:] + ' (estimated)' if col != 'global' else 'global (true J)'}, snr {snr:g}", fontsize=9)
-            ax.set_xlabel("initial state")
-    axes[0, -1].legend(fontsize=7)
-    fig.suptitle("NDP: individual and global cost-to-go against the initial state (cf. paper Fig. 8)", fontsize=10)
-    fig.tight_layout()
+                (h,) = ax.plot(o["state"], o["optimum"], "_", color="grey", ms=12, mew=2, label="certified optimum (milp)")
+                handles.setdefault("certified optimum (milp)", h)
+            title = f"UAV {col[2:]}: estimated J̃" if col != "global" else "team: true J of the greedy paths"
+            ax.set_title(f"{title}, snr {snr:g} dB", fontsize=9)
+            ax.grid(alpha=0.3)
+            if c == 0:
+                ax.set_ylabel("cost")
+            if r == len(snrs) - 1:
+                ax.set_xlabel("initial state (0..26)")
+    fig.legend(list(handles.values()), list(handles.keys()), loc="lower center", ncol=len(handles), fontsize=8, frameon=False)
+    fig.suptitle("Example 3, NDP: individual and global costs against the initial state (cf. paper Fig. 8)", fontsize=10)
+    fig.tight_layout(rect=(0, 0.06, 1, 1))
     fig.savefig(path, dpi=90)
     plt.close(fig)
 
 
 def fig7(df, path: Path) -> None:
-    fig, ax = plt.subplots(figsize=(5, 3.5))
+    """Convergence under noise (cf. the paper's Fig. 7): the mean over the initial states
+    of the global cost against the iteration, per snr, with the certified optimum's mean."""
+    fig, ax = plt.subplots(figsize=(5.5, 3.8))
     for j, (snr, d) in enumerate(df.groupby("snr", sort=False)):
         m = d.groupby("iteration")[["global", "mean_noisy"]].mean()
-        ax.plot(m.index, m["global"], "o-", color=COLOURS[j + 1], label=f"greedy paths, snr {snr:g}")
-        ax.plot(m.index, m["mean_noisy"], "s--", color=COLOURS[j + 1], alpha=0.6, label=f"mean over noisy runs, snr {snr:g}")
+        ax.plot(m.index, m["global"], "o-", color=COLOURS[j + 1], label=f"greedy paths (no noise), trained at snr {snr:g} dB")
+        ax.plot(m.index, m["mean_noisy"], "s--", color=COLOURS[j + 1], alpha=0.6, label=f"mean over noisy runs, snr {snr:g} dB")
     opt = df.drop_duplicates("state")["optimum"].mean()
-    ax.axhline(opt, color="k", lw=0.8, label="certified optimum")
+    ax.axhline(opt, color="k", lw=0.8, label="certified optimum (milp)")
+    ax.set_xticks(sorted(set(df["iteration"])))
     ax.set_xlabel("iteration")
-    ax.set_ylabel("team cost J (mean over initial states)")
-    ax.set_title("NDP convergence under noise (cf. paper Fig. 7)", fontsize=10)
+    ax.set_ylabel(f"team cost J (mean over {df['state'].nunique()} initial states)")
+    ax.set_title("Example 3, NDP: convergence under noise (cf. paper Fig. 7)", fontsize=10)
+    ax.grid(alpha=0.3)
     ax.legend(fontsize=7)
     fig.tight_layout()
     fig.savefig(path, dpi=90)

@@ -31,7 +31,7 @@ Each iteration of Step 2 of the NDP Algorithm:
    every final vertex f at once (the terminal value is a vector over the UAV's reachable
    final vertices), on a *sparse support*: y ranges over the reachable set R_i^k and b over
    S_i^k, grown forward from b_i^0 through the rows of Ψ (S^{k+1} ⊇ supp Ψ^k(S^k, ·)) and
-   holding every state the simulations have visited.  The expectation is one sparse matrix
+   holding the states (noise-free and noisy) the previous iteration's simulations visited.  The expectation is one sparse matrix
    product per stage.  A UAV whose estimate falls outside S_i^k uses the nearest state of
    S_i^k (the table's φ).
 2. *Value iteration* (2a-ii): ``numbersim`` forward simulations of the whole team under the
@@ -43,32 +43,40 @@ Each iteration of Step 2 of the NDP Algorithm:
    stage with probability ``exploration``, a uniformly random admissible move that keeps its
    final vertex reachable, instead of μ; so the runs spread over the states (y, b) while the
    others' moves stay on-policy.  The noisy consensus protocol runs at every stage and every
-   UAV acts on its noisy estimate.  Counting: for UAV i, the transition b_i^k → b_i^{k+1} of
-   the noise-free consensus feature (what the simulator knows; the policy's input is the
-   noisy one) is counted when no *other* UAV explored at stage k.  Why: an estimate error in
-   the conditioning state smears the counts over the neighbouring rows and leaves the rows
-   of the states the team really passes through unlearned (at snr 10 the greedy paths did
-   not move for three iterations), and the others' exploration moves are not their policy.
+   UAV acts on its noisy estimate.  Counting: for UAV i, at the stages where no *other* UAV
+   explored, the transition from its b-state at stage k to the b-state of the noise-free
+   consensus feature at k+1 (what the simulator knows; the policy's input is the noisy
+   estimate) is counted, from the noise-free b_i^k and from the noisy estimate's b̃_i^k.  Why:
+   counting noisy → noisy (the first build) smeared the counts over the neighbouring rows and
+   left the rows of the states the team really passes through unlearned (Example 1 at snr 10:
+   the greedy paths did not move for three iterations, 23% gap at iteration 5); and the
+   others' exploration moves are not their policy.
 3. *Temporal difference* (2a-iii): every row of Ψ_i^k that was counted moves toward the
-   counted frequencies F, Ψ ← (1 − γ) Ψ + γ F (γ = ``step_size``); rows not counted stay.
-   Rows remain probability distributions.
+   counted frequencies F, Ψ ← (1 − γ) Ψ + γ F; rows not counted stay.  Rows remain
+   probability distributions.  ``step_rule="constant"`` (default): γ = ``step_size``;
+   ``"replace_first"``: γ = 1 at iteration 1 (the first counts replace the initial rule),
+   then ``step_size``.
 
 Terminal direction rules (the team's mechanism, as in the partial-information planner):
-every UAV reports c[i, f] = J̃_i^0(x_i^0, b_i^0; f) for the final vertices f it can reach
-(from the single backward pass); the team assigns the vertices with
+every UAV reports c[i, f] = J̃_i^0(x_i^0, b_i^0; f) for its candidate final vertices f (from
+the single backward pass; the candidates are its ``max_finals`` cheapest vertices by solo
+cost, :func:`~optuav.planners.partial_information.solo_final_costs`, plus its current one;
+when they admit no compatible assignment the pass is redone over all its vertices); the team assigns the vertices with
 :func:`~optuav.planners.partial_information.assign_finals` (least Σ_i c[i, f_i]: the Hungarian
 method for distinct vertices, a branch and bound under ``min_separation``), and each UAV keeps
 the policy of its vertex.  Every simulated joint path is therefore admissible.
 ``collision_free`` missions are not supported (an error).
 
 Stopping rule.  ``"converged"``: the team's greedy paths (noise-free, no exploration) and
-the final assignment were the same for ``patience`` consecutive iterations (default 1: the
-iteration repeated the previous one), i.e. the policies did not change on the states the
-greedy run visits.  Under noise the tables of the states only noisy runs visit keep moving
+the final assignment were the same for ``patience`` consecutive iterations (default 2: the
+paths of three iterations in a row), i.e. the policies did not change on the states the
+greedy run visits (one repeat stopped some runs at a worse plan that a further iteration
+left: on the random suite the mean gap fell from 6.0% to 2.8% with patience 2).  Under noise the tables of the states only noisy runs visit keep moving
 (``policy_changes`` in the history counts them); they do not count against convergence.
 Otherwise ``"max_iterations"`` (or ``"time_limit"``).
 
-Complexity (Lemma 5.1): per iteration and UAV one DP of O(N |R| |S| |D| Δ) for the
+Complexity (Lemma 5.1): per iteration and UAV one DP of O(N |R| |S| |F| Δ) (|F| <=
+``max_finals`` + 1 candidate finals) for the
 minimisation plus O(N nnz(Ψ^k(S^k, ·)) |R| |D|) for the expectations, and O(numbersim n N)
 for the simulations: polynomial in n.
 """
@@ -91,7 +99,7 @@ from ..map import ThreatMap
 from ..motion import MotionModel
 from ..result import PlanResult
 from .best_response import stage_weights, successor_min
-from .partial_information import assign_finals
+from .partial_information import assign_finals, solo_final_costs
 
 __all__ = [
     "solve_ndp",
@@ -119,7 +127,9 @@ DEFAULTS = {
     "step_size": 0.5,
     "init": "target",
     "evaluate": True,
-    "patience": 1,
+    "patience": 2,
+    "step_rule": "constant",
+    "max_finals": 8,
     "time_limit": None,
 }
 
@@ -271,6 +281,8 @@ class Predictor:
         vals = np.concatenate([(1.0 - step_size) * old.data, step_size / tot[r]])
         new = sparse.csr_matrix((vals, (rows, cols)), shape=(len(seen), Z))
         new.sum_duplicates()
+        new.data[new.data < 1e-15] = 0.0  # (γ = 1 zeroes the old row: no explicit zeros, 0 · inf is nan)
+        new.eliminate_zeros()
         keys = self.keys[k]
         keep = ~np.isin(keys, seen)
         allkeys = np.concatenate([keys[keep], seen])
@@ -416,7 +428,7 @@ class TeamDP:
         return NDPPolicy(self.nodes, self.states, nxt, explore, int(f))
 
 
-def policy_improvement(model: NDPModel, i: int, predictor: Predictor, b0, visited=None, support=None) -> TeamDP:
+def policy_improvement(model: NDPModel, i: int, predictor: Predictor, b0, visited=None, support=None, finals=None) -> TeamDP:
     """Step 2a-i for UAV i: the stochastic backward Bellman equation under its predictor,
     for every final vertex it can reach in one pass (module docstring).
 
@@ -428,11 +440,20 @@ def policy_improvement(model: NDPModel, i: int, predictor: Predictor, b0, visite
         b-state indices the simulations visited at each stage (added to S^k).
     support : list of N+1 arrays, optional
         Give S^k explicitly (then only the columns of Ψ inside S^{k+1} are used, renormalised).
+    finals : array of int, optional
+        The final vertices to compute (default: every one UAV i can reach).
     """
     tm, mm, N, n = model.map, model.mm, model.N, model.n
     alpha = tm.scenario.mission.discount
     w = stage_weights(N, alpha)
-    nodes = [np.nonzero(mm.reachable[i, k])[0] for k in range(N + 1)]
+    allowed = mm.reachable[i].copy()
+    if finals is not None:
+        keep = np.zeros(tm.n_nodes, dtype=bool)
+        keep[np.asarray(finals, dtype=np.int64)] = True
+        allowed[N] &= keep
+        for k in range(N - 1, -1, -1):  # prune the nodes that cannot reach the kept finals
+            allowed[k] &= (mm.moves[k + 1] @ allowed[k + 1].astype(float)) > 0
+    nodes = [np.nonzero(allowed[k])[0] for k in range(N + 1)]
     finals = nodes[N]
     # the support S^k and the transitions restricted to it
     states, T = [], []
@@ -491,21 +512,29 @@ def _start_features(model: NDPModel) -> np.ndarray:
     return model.b_index(model.features(P, model.W @ P))
 
 
-def improve_team(model: NDPModel, predictors: list, b0=None, visited=None):
+def improve_team(model: NDPModel, predictors: list, b0=None, visited=None, candidates=None):
     """Step 2a-i for the team, with the terminal coordination of the module docstring.
 
-    Returns ``(policies, estimated costs (n,), vertices (n,), c (n, V))``: c[i, f] =
-    J̃_i^0(x_i^0, b_i^0; f) (inf where UAV i cannot end at f).
+    ``candidates`` (list of n arrays, optional): the final vertices each UAV's DP covers
+    (default all it can reach); when they admit no compatible assignment, the DPs are
+    redone over all final vertices.  Returns ``(policies, estimated costs (n,), vertices (n,),
+    c (n, V))``: c[i, f] = J̃_i^0(x_i^0, b_i^0; f) (inf where not computed or unreachable).
     """
     tm, n = model.map, model.n
     b0 = _start_features(model) if b0 is None else b0
-    c = np.full((n, tm.n_nodes), np.inf)
-    dps = []
-    for i in range(n):
-        dp = policy_improvement(model, i, predictors[i], b0[i], None if visited is None else visited[i])
-        c[i, dp.finals] = dp.cost(int(tm.starts[i]), int(b0[i]))
-        dps.append(dp)
-    assign = assign_finals(tm, c, exhaustive=True)
+
+    def run(cands):
+        c = np.full((n, tm.n_nodes), np.inf)
+        dps = []
+        for i in range(n):
+            dp = policy_improvement(model, i, predictors[i], b0[i], None if visited is None else visited[i], finals=None if cands is None else cands[i])
+            c[i, dp.finals] = dp.cost(int(tm.starts[i]), int(b0[i]))
+            dps.append(dp)
+        return c, dps, assign_finals(tm, c, exhaustive=True)
+
+    c, dps, assign = run(candidates)
+    if assign is None and candidates is not None:
+        c, dps, assign = run(None)
     if assign is None:
         raise OptuavError(f"ndp: no admissible choice of final vertices for the {n} UAVs at N={model.N}")
     policies = [dps[i].policy_for(model, int(assign[i])) for i in range(n)]
@@ -595,7 +624,7 @@ def _check_options(opts: dict) -> None:
     def bad(key, what):
         raise OptuavError(f"ndp option {key}: {what}, got {opts[key]!r}")
 
-    for key in ("iterations", "numbersim", "patience"):
+    for key in ("iterations", "numbersim", "patience", "max_finals"):
         if not (isinstance(opts[key], (int, np.integer)) and opts[key] >= 1):
             bad(key, "must be an integer >= 1")
     e = opts["exploration"]
@@ -613,6 +642,8 @@ def _check_options(opts: dict) -> None:
     tl = opts["time_limit"]
     if tl is not None and not (isinstance(tl, (int, float)) and tl > 0):
         bad("time_limit", "must be a positive number of seconds")
+    if opts["step_rule"] not in ("constant", "replace_first"):
+        bad("step_rule", "must be 'constant' or 'replace_first'")
     if opts["init"] not in ("target", "identity"):
         bad("init", "must be 'target' or 'identity'")
 
@@ -654,8 +685,9 @@ def solve_ndp(
     **options
         ``init`` ("target" or "identity": how Ψ starts), ``evaluate`` (also simulate the
         pure policies under noise each iteration, default True), ``patience`` (iterations
-        the greedy paths must repeat to stop as converged, default 1), ``time_limit``
-        (seconds).  Defaults come from the scenario's ``[planners.ndp]`` table, then
+        the greedy paths must repeat to stop as converged, default 2), ``step_rule``
+        ("constant" or "replace_first"), ``max_finals`` (candidate final vertices per UAV in the
+        policy improvement, default 8), ``time_limit`` (seconds).  Defaults come from the scenario's ``[planners.ndp]`` table, then
         :data:`DEFAULTS`.
 
     Returns
@@ -704,10 +736,15 @@ def solve_ndp(
     repeats = 0
     b0 = _start_features(model)
     M = int(opts["numbersim"])
+    solo = solo_final_costs(tm, model.mm)
+    K = int(opts["max_finals"])
+    base_cands = [np.argsort(solo[i], kind="stable")[: min(K, int(np.isfinite(solo[i]).sum()))] for i in range(n)]
+    assign = None
     for it in range(1, int(opts["iterations"]) + 1):
         ti = time.perf_counter()
         # 2a-i policy improvement (one backward pass per UAV, all finals)
-        policies, est, assign, tcost = improve_team(model, preds, b0, visited)
+        cands = [np.union1d(base_cands[i], [] if assign is None else [assign[i]]).astype(np.int64) for i in range(n)]
+        policies, est, assign, tcost = improve_team(model, preds, b0, visited, cands)
         greedy, _, _, _ = simulate(model, policies)
         paths = greedy[0]
         # 2a-ii value iteration (QMC, one explorer per run, noisy consensus)
@@ -736,6 +773,7 @@ def solve_ndp(
                 ch += policies[i].changes(prev_pol[i], model, vis) if policies[i].terminal == prev_pol[i].terminal else M * N
             row["policy_changes"] = int(ch)
         # 2a-iii temporal difference on the on-policy transitions of the noise-free feature
+        gamma = 1.0 if (opts["step_rule"] == "replace_first" and it == 1) else float(opts["step_size"])
         for i in range(n):
             for k in range(N):
                 keep = ~explored[:, k] | (explorer == i)
@@ -744,7 +782,7 @@ def solve_ndp(
                 if noisy.any():  # the noisy estimate as the conditioning state, too
                     src = np.concatenate([src, Be[noisy, i, k]])
                     dst = np.concatenate([dst, Bt[noisy, i, k + 1]])
-                preds[i].update(k, src, dst, float(opts["step_size"]))
+                preds[i].update(k, src, dst, gamma)
             for k in range(N + 1):  # the support of the next DP: the states of these runs
                 visited[i][k] = np.union1d(Bt[:, i, k], Be[:, i, k])
         row["time_s"] = time.perf_counter() - ti
