@@ -305,3 +305,19 @@ def test_plot_equilibria(tmp_path):
     assert sum(ax.has_data() for ax in fig.axes) == min(4, r.extras["n_equilibria"])
     plot_equilibria(tm, solve_full_information(tm, horizon=5), tmp_path / "one.png")
     assert (tmp_path / "one.png").exists()
+
+
+def test_explicit_options_override_the_scenario_table():
+    sc = dataclasses.replace(load_scenario(EXAMPLE1), planners={"full-info": {"equilibria": "all"}})
+    assert "equilibria" in optuav.solve(sc, "full-info").extras
+    assert "equilibria" not in optuav.solve(sc, "full-info", equilibria="best").extras
+
+
+def test_single_uav_is_its_shortest_cost_path():
+    tm = random_map(3, n_threats=5, n_uavs=1)
+    N = min_horizon(tm) + 1
+    r = solve_full_information(tm, horizon=N, equilibria="all")
+    _check_result(tm, r, N)
+    costs = [team_cost(tm, [w]) for w in walks(tm, 0, N)]
+    assert r.cost == pytest.approx(min(costs))
+    assert r.extras["n_equilibria"] == sum(abs(c - min(costs)) <= 1e-9 * (1 + min(costs)) for c in costs)

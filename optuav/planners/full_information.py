@@ -523,7 +523,7 @@ def _options(tm: ThreatMap, options: dict[str, Any]) -> dict[str, Any]:
     return opts
 
 
-def solve_full_information(tm: ThreatMap, *, horizon: int, seed: int | None = None, equilibria: str = "best", budget: float = DEFAULT_BUDGET, **options: Any) -> PlanResult:
+def solve_full_information(tm: ThreatMap, *, horizon: int, seed: int | None = None, equilibria: str | None = None, budget: float | None = None, **options: Any) -> PlanResult:
     """Plan with full information: the best Nash equilibrium (the team optimum) by backward DP.
 
     Parameters
@@ -533,11 +533,11 @@ def solve_full_information(tm: ThreatMap, *, horizon: int, seed: int | None = No
         N, the time over target (a feasible one; :func:`optuav.solve` resolves ``"min"``).
     seed : int, optional
         Recorded only: the algorithm is deterministic (ties go to the smallest node index).
-    equilibria : {"best", "all"}
-        ``"all"`` also lists every pure Nash equilibrium of the path game (see
+    equilibria : {"best", "all"}, optional
+        Default ``"best"`` (or the scenario's ``[planners.full-info]`` setting); ``"all"`` also lists every pure Nash equilibrium of the path game (see
         :func:`all_equilibria`).
-    budget : float
-        Memory budget in bytes (default :data:`DEFAULT_BUDGET`, 1 GiB).  The DP and the
+    budget : float, optional
+        Memory budget in bytes (default :data:`DEFAULT_BUDGET`, 1 GiB, or the scenario's setting).  The DP and the
         equilibrium tensor are sized before allocation and refused past it.
     **options
         ``discount`` (override α), ``time_limit`` (seconds; checked between DP stages),
@@ -572,9 +572,9 @@ def solve_full_information(tm: ThreatMap, *, horizon: int, seed: int | None = No
     """
     t0 = time.perf_counter()
     explicit = dict(options)
-    if equilibria != "best":
+    if equilibria is not None:
         explicit["equilibria"] = equilibria
-    if budget != DEFAULT_BUDGET:
+    if budget is not None:
         explicit["budget"] = budget
     opts = _options(tm, explicit)
     mode = opts.get("equilibria", "best")
