@@ -18,7 +18,8 @@ ratio is a bound, marked ``>=`` or ``<=``).
 
 writes benchmarks/results/certificate.md and .csv (``--quick``: certificate.quick.*).
 ``--ablation`` also times optuav's solve with each tightening switched off (warm start,
-incumbent cutoff, callback cuts, stage bounds) on the same instances.
+incumbent cutoff, callback cuts, stage bounds; "sparse_cuts": 8 initial tangents per stage at
+one radius and none spread around new cut points) on the same instances.
 """
 
 from __future__ import annotations
@@ -98,7 +99,10 @@ def main(argv=None) -> int:
     ap.add_argument("--ablation", action="store_true", help="also time optuav with each tightening off")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--budget", type=float, default=None, help="stop starting new instances after this many seconds")
+    ap.add_argument("--render", action="store_true", help="only rewrite the .md table from the existing .csv")
     args = ap.parse_args(argv)
+    if args.render:
+        return render(args)
     try:
         import pyscipopt  # noqa: F401
 
@@ -113,7 +117,8 @@ def main(argv=None) -> int:
         tl = args.time_limit or 60.0
     variants = {}
     if args.ablation:
-        variants = {"no_warm_start": dict(warm_start=False), "no_cutoff": dict(cutoff=False), "no_callback_cuts": dict(callback_cuts=False), "no_stage_bounds": dict(stage_bounds=False)}
+        variants = {"no_warm_start": dict(warm_start=False), "no_cutoff": dict(cutoff=False), "no_callback_cuts": dict(callback_cuts=False), "no_stage_bounds": dict(stage_bounds=False),
+                    "sparse_cuts": dict(ring=8, radii=(1.0,), cut_spread=0.0)}
     rows = []
     t_start = time.perf_counter()
     for m, n, dN in grid:
@@ -152,6 +157,30 @@ def main(argv=None) -> int:
     return 0
 
 
+def render(args) -> int:
+    """Rewrite the markdown table from the CSV of an earlier run."""
+    stem = "certificate.quick" if args.quick else "certificate"
+    with open(OUT / f"{stem}.csv") as fh:
+        rows = [{k: _parse(v) for k, v in r.items()} for r in csv.DictReader(fh)]
+    have_scip = bool(rows) and "scip_s" in rows[0]
+    names = [k[: -len("_status")] for k in (rows[0] if rows else {}) if k.startswith("no_") and k.endswith("_status")]
+    write(rows, args, args.time_limit or (10.0 if args.quick else 60.0), have_scip, dict.fromkeys(names))
+    return 0
+
+
+def _parse(v):
+    if v in ("", "None"):
+        return None
+    if v in ("True", "False"):
+        return v == "True"
+    for cast in (int, float):
+        try:
+            return cast(v)
+        except ValueError:
+            pass
+    return v
+
+
 def _fmt(x, nd=3):
     if x is None:
         return "-"
@@ -171,18 +200,22 @@ def write(rows, args, tl, have_scip, variants):
     lines = [f"# Certificate benchmark{' (quick)' if args.quick else ''}", "",
              f"Machine: {machine()}. Per-solve time limit {tl:g} s. Times are wall seconds of one run per",
              "solver per instance (other jobs shared the machine: treat them as orders of size).", "",
-             "| threats | n | N | binaries | optuav (s) | status | SCIP (s) | status | SCIP/optuav | costs agree | optuav iters / cuts |",
-             "|---|---|---|---|---|---|---|---|---|---|---|"]
+             "Cost / LB: the incumbent's J and the proven lower bound at the end (equal when certified).", "",
+             "| threats | n | N | binaries | optuav (s) | status | cost / LB | SCIP (s) | status | cost / LB | SCIP/optuav | costs agree | optuav iters / cuts |",
+             "|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for r in rows:
         lines.append(f"| {r['threats']} | {r['n']} | {r['N']} ({r['horizon']}) | {r['binaries']} | {_fmt(r['optuav_s'], 2)} | {r['optuav_status']} | "
-                     f"{_fmt(r.get('scip_s'), 2)} | {r.get('scip_status', '-')} | {r.get('ratio_mark', '')}{_fmt(r.get('ratio'), 2)} | {_fmt(r.get('agree'))} | {r['optuav_iters']} / {r['optuav_cuts']} |")
+                     f"{_fmt(r['optuav_cost'], 2)} / {_fmt(r['optuav_lb'], 2)} | "
+                     f"{_fmt(r.get('scip_s'), 2)} | {r.get('scip_status', '-')} | {_fmt(r.get('scip_cost'), 2)} / {_fmt(r.get('scip_lb'), 2)} | "
+                     f"{r.get('ratio_mark', '')}{_fmt(r.get('ratio'), 2)} | {_fmt(r.get('agree'))} | {r['optuav_iters']} / {r['optuav_cuts']} |")
     if have_scip and rows:
         ratios = [r["ratio"] for r in rows if "ratio" in r]
         both = [r["ratio"] for r in rows if r.get("ratio_mark") == ""]
         lines += ["", f"Median ratio SCIP/optuav over all {len(ratios)} instances: {statistics.median(ratios):.2f} "
                   f"(over the {len(both)} both certified: {statistics.median(both) if both else float('nan'):.2f}).",
                   f"optuav certified {sum(r['optuav_status'] == 'optimal' for r in rows)}/{len(rows)}, SCIP {sum(r.get('scip_status') == 'optimal' for r in rows)}/{len(rows)}.",
-                  f"Median time optuav {statistics.median(r['optuav_s'] for r in rows):.2f} s, SCIP {statistics.median(r['scip_s'] for r in rows):.2f} s."]
+                  f"Median time optuav {statistics.median(r['optuav_s'] for r in rows):.2f} s, SCIP {statistics.median(r['scip_s'] for r in rows):.2f} s.",
+                  f"Where both stopped at the limit, optuav's incumbent was the cheaper in {sum(1 for r in rows if r.get('ratio_mark') == '?' and (r.get('scip_cost') is None or r['optuav_cost'] < r['scip_cost'] - 1e-9))} of {sum(1 for r in rows if r.get('ratio_mark') == '?')} instances."]
     if variants and rows:
         lines += ["", "## Ablation (optuav time with one tightening off; median ratio to the default)", "", "| variant | median time ratio | certified |", "|---|---|---|"]
         for name in variants:

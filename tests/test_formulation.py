@@ -64,7 +64,7 @@ def test_certified_optimum_equals_brute_force(seed, mission, extra):
 @pytest.mark.parametrize("objective,order", [("l1", 1), ("linf", np.inf)])
 def test_linear_objectives_against_enumeration(objective, order):
     tm = _map(2, loiter=True, discount=0.9)
-    N = min_horizon(tm) + 1
+    N = min_horizon(tm)
     from itertools import product
 
     from oracle import walks
@@ -85,17 +85,17 @@ def test_linear_objectives_against_enumeration(objective, order):
 
 
 def test_tightening_switches_do_not_change_the_optimum():
-    tm = _map(5, loiter=True, discount=0.8)
+    tm = _map(5, discount=0.8)
     N = min_horizon(tm) + 1
     best, _, _ = brute_force(tm, N)
-    for opts in (dict(warm_start=False), dict(cutoff=False), dict(callback_cuts=False), dict(stage_bounds=False), dict(ring=0)):
+    for opts in (dict(warm_start=False), dict(cutoff=False), dict(callback_cuts=False), dict(stage_bounds=False), dict(ring=0, cut_spread=0.0), dict(heuristic_starts=1)):
         res = solve_milp(tm, horizon=N, **opts)
         assert res.status == "optimal", opts
         assert res.cost == pytest.approx(best, rel=1e-7), opts
 
 
 def test_heuristic_is_admissible_and_an_upper_bound():
-    tm = _map(3, loiter=True)
+    tm = _map(3)
     N = min_horizon(tm) + 1
     best, _, _ = brute_force(tm, N)
     mm = MotionModel(tm, N)

@@ -69,14 +69,12 @@ def best_response_path(
         vals = value[M.indices]
         nxt = np.full(tm.n_nodes, -1, dtype=np.int64)
         best = np.full(tm.n_nodes, np.inf)
-        nnz_rows = np.nonzero(np.diff(M.indptr))[0]
-        if len(nnz_rows):
-            mins = np.minimum.reduceat(vals, M.indptr[nnz_rows])
-            # argmin within each row
-            for u, lo_, hi_ in zip(nnz_rows, M.indptr[nnz_rows], M.indptr[nnz_rows + 1]):
-                j = lo_ + int(np.argmin(vals[lo_:hi_]))
-                nxt[u] = M.indices[j]
-            best[nnz_rows] = mins
+        rows_of = np.repeat(np.arange(tm.n_nodes), np.diff(M.indptr))
+        if len(vals):
+            order = np.lexsort((vals, rows_of))  # by row, then by value: the first per row is its argmin
+            first = order[np.r_[True, rows_of[order][1:] != rows_of[order][:-1]]]
+            nxt[rows_of[first]] = M.indices[first]
+            best[rows_of[first]] = vals[first]
         g = weights[k] * stage_norm((off + others_sum[k]) / n, norm)
         value = np.where(ok[k] & np.isfinite(best), g + best, np.inf)
         choice[k] = nxt
@@ -89,8 +87,11 @@ def best_response_path(
     return np.array(path, dtype=int), float(value[s])
 
 
-def heuristic_paths(mm: MotionModel, weights: np.ndarray, *, collision_free: bool = False, norm: str = "l2", max_rounds: int = 50):
+def heuristic_paths(mm: MotionModel, weights: np.ndarray, *, collision_free: bool = False, norm: str = "l2", max_rounds: int = 50, starts: int = 1, seed=None):
     """A feasible joint path by sequential planning and best-response rounds (None if none found).
+
+    ``starts`` > 1 repeats it from other planning orders (the reverse order, then random
+    orders drawn with ``seed``) and keeps the cheapest result.
 
     Returns
     -------
@@ -99,12 +100,27 @@ def heuristic_paths(mm: MotionModel, weights: np.ndarray, *, collision_free: boo
         Best-response rounds run.
     """
     tm, N = mm.map, mm.N
+    base = np.argsort(mm.reachable[:, N, :].sum(axis=1), kind="stable")
+    rng = np.random.default_rng(seed)
+    best_p, best_c, best_r = None, np.inf, 0
+    off = tm.pos - tm.target
+    for s in range(max(int(starts), 1)):
+        order = base if s == 0 else base[::-1] if s == 1 else rng.permutation(tm.n_uavs)
+        P, rounds = _one_start(mm, weights, order, collision_free, norm, max_rounds)
+        if P is not None:
+            c = float(weights @ _stage(off[P].mean(axis=0), norm))
+            if c < best_c - 1e-12 * max(1.0, abs(c)):
+                best_p, best_c, best_r = P, c, rounds
+    return best_p, best_r
+
+
+def _one_start(mm, weights, order, collision_free, norm, max_rounds):
+    tm, N = mm.map, mm.N
     n, V = tm.n_uavs, tm.n_nodes
     off = tm.pos - tm.target
     C = terminal_compatible(tm)
     P = np.zeros((n, N + 1), dtype=int)
     planned: list[int] = []
-    order = np.argsort(mm.reachable[:, N, :].sum(axis=1), kind="stable")
 
     def constraints(i, members):
         allowed = np.ones(V, dtype=bool)

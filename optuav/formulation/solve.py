@@ -40,7 +40,7 @@ __all__ = ["solve_milp", "solve_formulation", "outer_approximation", "export_mod
 
 BACKENDS = ("highs", "scip")
 
-_DEFAULTS = dict(rel_gap=1e-6, cutoff=True, abs_gap=1e-9, warm_start=True, ring=8, callback_cuts=True, radii=(1.0,), stage_bounds=True, max_iterations=200, threads=None, highs_options=None, verbose=False)
+_DEFAULTS = dict(heuristic_starts=4, rel_gap=1e-6, cutoff=True, abs_gap=1e-9, warm_start=True, ring=16, callback_cuts=True, radii=(0.7, 1.0, 1.4), cut_spread=0.15, stage_bounds=True, max_iterations=200, threads=None, highs_options=None, verbose=False)
 
 
 def _highs_model(f: Formulation, verbose: bool):
@@ -238,6 +238,8 @@ def outer_approximation(f: Formulation, *, time_limit: float | None = None, warm
                     tk = sol[f.t_col(k)]
                     if float(d[k] @ d[k]) > tk + 1e-9 * max(1.0, abs(tk)):
                         cuts.add(k, d[k])
+                        if opts["cut_spread"]:
+                            _spread(cuts, k, d[k], float(opts["cut_spread"]))
         if bad_solve:
             status, message = "error", f"HiGHS: {h.modelStatusToString(ms)}"
             break
@@ -271,6 +273,13 @@ def outer_approximation(f: Formulation, *, time_limit: float | None = None, warm
         "message": message,
         "retries": retries,
     }
+
+
+def _spread(cuts: "_Cuts", k: int, q: np.ndarray, s: float) -> None:
+    """Extra tangents around q: scaled by 1 ± s and rotated by ± s radians."""
+    for scale, ang in ((1 + s, 0.0), (1 - s, 0.0), (1.0, s), (1.0, -s)):
+        c, sn = math.cos(ang), math.sin(ang)
+        cuts.add(k, scale * np.array([c * q[0] - sn * q[1], sn * q[0] + c * q[1]]))
 
 
 def _scip_solve(f: Formulation, *, time_limit: float | None = None, verbose: bool = False) -> dict[str, Any]:
@@ -338,7 +347,7 @@ def solve_formulation(f: Formulation, *, backend: str = "highs", time_limit: flo
         return _scip_solve(f, time_limit=time_limit, verbose=bool(options.get("verbose", False)))
     warm, rounds = (None, 0)
     if warm_start:
-        warm, rounds = heuristic_paths(f.motion, f.weights, collision_free=f.collision_free, norm=f.objective)
+        warm, rounds = heuristic_paths(f.motion, f.weights, collision_free=f.collision_free, norm=f.objective, starts=options.pop("heuristic_starts", _DEFAULTS["heuristic_starts"]), seed=options.pop("seed", 0))
         if warm is not None and validate(f.map, warm, f.N):
             warm = None
     heur_time = time.perf_counter() - t0
@@ -416,7 +425,8 @@ def solve_milp(
     horizon : int
         N.
     seed : int, optional
-        Unused (the solve is deterministic); recorded in the result.
+        Seed of the random planning orders of the warm-start heuristic (0 when None); the
+        solve is otherwise deterministic.
     time_limit : float, optional
         Seconds for the whole solve (heuristic, MILP solves); status ``"time_limit"`` with the
         best incumbent and bound when reached.
@@ -427,9 +437,14 @@ def solve_milp(
     backend : {"highs", "scip"}
         HiGHS outer approximation (default) or cvxpy + SCIP (needs ``pyscipopt``).
     **options
-        ``discount`` (override), ``warm_start`` (True), ``stage_bounds`` (True), ``ring`` (8
-        initial tangents per stage), ``callback_cuts`` (True), ``rel_gap`` (1e-6),
-        ``abs_gap``, ``max_iterations`` (200 MILP solves), ``threads``, ``verbose``.
+        ``discount`` (override), ``warm_start`` (True), ``heuristic_starts`` (4 planning
+        orders for the warm start), ``cutoff`` (True: prune MILP nodes at the incumbent),
+        ``stage_bounds`` (True), ``callback_cuts`` (True), ``rel_gap`` (1e-6),
+        ``abs_gap``, ``max_iterations`` (200 MILP solves), ``ring`` (16) and ``radii``
+        ((0.7, 1.0, 1.4)): rings of initial tangents per stage, as multiples of the warm
+        start's centre distance, ``cut_spread`` (0.15: four more tangents around every new cut
+        point, scaled by 1 ± s and rotated by ± s rad), ``highs_options`` (a dict
+        passed to HiGHS), ``threads``, ``verbose``.
 
     Returns
     -------
@@ -451,7 +466,7 @@ def solve_milp(
     if export:
         export_model(f, export)
     left = None if time_limit is None else max(float(time_limit) - (time.perf_counter() - t0), 0.0)
-    out = solve_formulation(f, backend=backend, time_limit=left, warm_start=opts.pop("warm_start", True), **opts)
+    out = solve_formulation(f, backend=backend, time_limit=left, warm_start=opts.pop("warm_start", True), seed=0 if seed is None else seed, **opts)
     runtime = time.perf_counter() - t0
     record = dict(options, objective=objective, backend=backend, horizon=horizon)
     if time_limit is not None:
