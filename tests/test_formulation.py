@@ -226,3 +226,17 @@ def test_cli_json_contract(capsys):
     assert out["lower_bound"] <= out["cost"] + 1e-9 and out["gap"] <= 1e-6
     tm = build_map(load_scenario("models/example1.toml"))
     assert validate(tm, out["paths"], 5) == []
+
+
+def test_cli_json_stdout_is_pure_json():
+    import subprocess
+    import sys
+
+    out = subprocess.run(
+        [sys.executable, "-m", "optuav.cli", "solve", "models/example1.toml", "--planner", "milp", "--json"],
+        capture_output=True,
+        text=True,
+        check=True,
+    ).stdout
+    data = json.loads(out)  # no solver banner before the object
+    assert data["status"] == "optimal" and data["planner"] == "milp"

@@ -22,7 +22,10 @@ MIQP solver) instead, when ``pyscipopt`` is installed (``pip install optuav[scip
 
 from __future__ import annotations
 
+import ctypes
 import math
+import os
+import sys
 import time
 from typing import Any
 
@@ -43,10 +46,45 @@ BACKENDS = ("highs", "scip")
 _DEFAULTS = dict(heuristic_starts=4, rel_gap=1e-6, cutoff=True, abs_gap=1e-9, warm_start=True, ring=16, callback_cuts=True, radii=(0.7, 1.0, 1.4), cut_spread=0.15, stage_bounds=True, max_iterations=200, threads=None, highs_options=None, verbose=False)
 
 
+_BANNER_SHOWN = False
+
+
+def new_highs():
+    """A ``highspy.Highs`` instance; the first one's licence banner (which HiGHS prints to the
+    C-level stdout on construction, ahead of any ``output_flag``) is kept out of stdout so that
+    ``optuav solve --json`` prints pure JSON."""
+    global _BANNER_SHOWN
+    import highspy
+
+    if _BANNER_SHOWN:
+        return highspy.Highs()
+    sys.stdout.flush()
+    saved = None
+    try:
+        saved = os.dup(1)
+        with open(os.devnull, "w") as sink:
+            os.dup2(sink.fileno(), 1)
+            try:
+                h = highspy.Highs()
+            finally:
+                try:
+                    ctypes.CDLL(None).fflush(None)
+                except (OSError, AttributeError):  # pragma: no cover - non-POSIX libc
+                    pass
+    except OSError:  # pragma: no cover - no usable file descriptor 1
+        h = highspy.Highs()
+    finally:
+        if saved is not None:
+            os.dup2(saved, 1)
+            os.close(saved)
+    _BANNER_SHOWN = True
+    return h
+
+
 def _highs_model(f: Formulation, verbose: bool):
     import highspy
 
-    h = highspy.Highs()
+    h = new_highs()
     h.setOptionValue("output_flag", bool(verbose))
     lp = highspy.HighsLp()
     lp.num_col_ = f.n_cols
