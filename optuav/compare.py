@@ -44,6 +44,7 @@ from .api import PLANNERS, solve
 from .cost import validate
 from .errors import OptuavError, SizeLimitError
 from .map import ThreatMap, build_map
+from .motion import resolve_horizon
 from .parallel import run_tasks
 from .result import PlanResult
 from .scenario import UAV, Mission, Region, Scenario, Threat, load_scenario
@@ -146,10 +147,13 @@ def evaluate(
     res = None
     tm = None
     try:
+        sc = problem.scenario if isinstance(problem, ThreatMap) else _as_scenario(problem)
+        row.update(scenario=sc.name, n=sc.n_uavs)
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
-            tm = problem if isinstance(problem, ThreatMap) else build_map(_as_scenario(problem))
-            row.update(scenario=tm.scenario.name, n=int(tm.n_uavs))
+            tm = problem if isinstance(problem, ThreatMap) else build_map(sc)
+            with contextlib.suppress(OptuavError):  # N of the rows of planners that refuse the instance
+                row["N"] = int(resolve_horizon(tm, horizon))
             res = solve(tm, planner, horizon=horizon, seed=seed, **opts)
     except SizeLimitError as exc:
         row.update(status="size_limit", message=str(exc))
@@ -176,7 +180,10 @@ def evaluate(
         if row["admissible"] and regret:
             from .planners.best_response import regret as exact_regret
 
-            row["regret"] = float(exact_regret(tm, P)[0])
+            try:
+                row["regret"] = float(exact_regret(tm, P)[0])
+            except OptuavError as exc:  # pragma: no cover - admissible paths always have a regret
+                row["message"] = (row["message"] + "; " if row["message"] else "") + f"regret: {exc}"
     return row, res
 
 

@@ -93,6 +93,7 @@ def test_size_guard_error_and_time_limit_rows():
                  planner_options={"partial-info": {"no_such_option": 1}})
     fi = df[df["planner"] == "full-info"].iloc[0]
     assert fi["status"] == "size_limit" and fi["message"] and not fi["admissible"] and math.isnan(fi["cost"])
+    assert fi["N"] == 5 and fi["n"] == 3 and fi["scenario"] == "example1"
     pi = df[df["planner"] == "partial-info"].iloc[0]
     assert pi["status"] == "error" and "no_such_option" in pi["message"]
     # milp still certified the optimum although neither planner produced a path
