@@ -174,42 +174,43 @@ def run(args) -> list[dict]:
                 row["joint_moves"] = jm
                 if est.bytes > args.budget:
                     row["note"] = f"DP refused by the size guard (about {est.bytes / 2**30:.3g} GiB)"
-                    rows.append(row)
-                    print(row, flush=True)
-                    continue
-                x0 = tm.starts
-
-                def core():
-                    pol = backward_dp(tm, mm)
-                    return pol.value(0, x0), pol.simulate(x0)
-
-                t_dp, (c_dp, _) = timed(core, args.repeats)
-                t_solve, r = timed(lambda: solve_full_information(tm, horizon=N, budget=args.budget), args.repeats)
-                row["dp_s"] = t_dp
-                row["solve_s"] = t_solve
-                row["dp_MiB"] = peak_mib(core)
-                row["cost"] = r.cost
-                assert abs(c_dp - r.cost) <= 1e-9 * (1 + r.cost)
-                if jm <= args.plain_cap:
-                    t_pl, (c_pl, _) = timed(lambda: plain_dp(tm, mm), 1 if jm > 2e6 else args.repeats)
-                    row["plain_s"] = t_pl
-                    row["plain_ratio"] = t_pl / t_dp
-                    row["plain_ok"] = abs(c_pl - r.cost) <= 1e-9 * (1 + r.cost)
-                    row["plain_MiB"] = peak_mib(lambda: plain_dp(tm, mm)) if jm <= 2e6 else None
                 else:
-                    row["note"] = f"plain loop skipped ({jm:.3g} joint moves > cap {args.plain_cap:.3g})"
+                    x0 = tm.starts
+
+                    def core():
+                        pol = backward_dp(tm, mm)
+                        return pol.value(0, x0), pol.simulate(x0)
+
+                    t_dp, (c_dp, _) = timed(core, args.repeats)
+                    t_solve, r = timed(lambda: solve_full_information(tm, horizon=N, budget=args.budget), args.repeats)
+                    row["dp_s"] = t_dp
+                    row["solve_s"] = t_solve
+                    row["dp_MiB"] = peak_mib(core)
+                    row["cost"] = r.cost
+                    assert abs(c_dp - r.cost) <= 1e-9 * (1 + r.cost)
+                    if jm <= args.plain_cap:
+                        t_pl, (c_pl, _) = timed(lambda: plain_dp(tm, mm), 1 if jm > 2e6 else args.repeats)
+                        row["plain_s"] = t_pl
+                        row["plain_ratio"] = t_pl / t_dp
+                        row["plain_ok"] = abs(c_pl - r.cost) <= 1e-9 * (1 + r.cost)
+                        row["plain_MiB"] = peak_mib(lambda: plain_dp(tm, mm)) if jm <= 2e6 else None
+                    else:
+                        row["note"] = f"plain loop skipped ({jm:.3g} joint moves > cap {args.plain_cap:.3g})"
                 if have_milp and (n, N - Ns) in args.milp_cells and seed in args.milp_seeds:
                     import optuav
 
                     t_mi, c = timed(lambda: optuav.solve(tm, "milp", horizon=N, time_limit=args.milp_limit), 1)
                     row["milp_s"] = t_mi
                     row["milp_status"] = c.status
-                    row["milp_ratio"] = t_mi / t_solve
-                    tol = 1e-6 * (1 + r.cost)
-                    if c.status == "optimal":  # the certified optimum equals the DP's
-                        row["milp_ok"] = abs(c.cost - r.cost) <= tol
+                    row["milp_ratio"] = t_mi / row["solve_s"] if "solve_s" in row else None
+                    ref = row.get("cost")
+                    tol = 1e-6 * (1 + (ref or 0.0))
+                    if ref is None:  # the DP was refused: nothing to compare with
+                        row["milp_cost"], row["milp_lb"] = c.cost, c.lower_bound
+                    elif c.status == "optimal":  # the certified optimum equals the DP's
+                        row["milp_ok"] = abs(c.cost - ref) <= tol
                     else:  # a time-limited incumbent and bound must bracket the DP's optimum
-                        row["milp_ok"] = (c.cost >= r.cost - tol if c.cost == c.cost else True) and (c.lower_bound is None or c.lower_bound <= r.cost + tol)
+                        row["milp_ok"] = (c.cost >= ref - tol if c.cost == c.cost else True) and (c.lower_bound is None or c.lower_bound <= ref + tol)
                 rows.append(row)
                 print({k: (round(v, 4) if isinstance(v, float) else v) for k, v in row.items()}, flush=True)
     return rows
@@ -274,9 +275,23 @@ def write(rows: list[dict], args) -> None:
     goal = [r for r in rows if r["n"] == 4 and r["slack"] == 2 and r.get("dp_s") is not None]
     if goal:
         lines.append(f"- goal n = 4 at N*+2 on a 40-threat map: full solve {', '.join(fmt(r['solve_s']) + ' s' for r in goal)} (goal: within 10 s)")
-    g3 = [r["plain_ratio"] for r in rows if r["n"] == 3 and "plain_ratio" in r]
+    g3 = [r for r in rows if r["n"] == 3 and "plain_ratio" in r and r["slack"] <= 3]
     if g3:
-        lines.append(f"- goal DP >= 20x faster than the plain loop at n = 3: median ratio {statistics.median(g3):.1f}x, min {min(g3):.1f}x")
+        rat = [r["plain_ratio"] for r in g3]
+        big = [r["plain_ratio"] for r in g3 if r["joint_moves"] >= 2e5]
+        lines.append(
+            f"- goal DP >= 20x faster than the plain loop at n = 3 (N* .. N*+3): median ratio {statistics.median(rat):.1f}x, "
+            f"min {min(rat):.1f}x, max {max(rat):.1f}x; on the instances with >= 2e5 joint moves: {', '.join(f'{x:.0f}x' for x in big) or 'none'}"
+        )
+    xs = sorted((r["joint_moves"], r["plain_ratio"]) for r in rows if "plain_ratio" in r)
+    wins = [jm for jm, q in xs if q < 1]
+    if xs:
+        lines.append(
+            f"- crossover plain loop vs DP: the plain loop is faster on {len(wins)} instances, all with <= {max(wins) if wins else 0:.3g} joint moves; "
+            f"the DP is >= 20x faster on every instance with >= {min((jm for jm, q in xs if jm >= 2e5), default=float('nan')):.3g} joint moves"
+            if all(q >= 20 for jm, q in xs if jm >= 2e5)
+            else f"- crossover plain loop vs DP: the plain loop is faster on {len(wins)} instances (<= {max(wins) if wins else 0:.3g} joint moves)"
+        )
     lines.append("")
     stem = "full_information.quick" if args.quick else "full_information"
     (RESULTS / f"{stem}.md").write_text("\n".join(lines) + "\n" + (args.extra_text or ""))
@@ -287,6 +302,7 @@ def main(argv=None) -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--quick", action="store_true", help="a small run (under a minute)")
     p.add_argument("--no-milp", action="store_true", help="skip the integer program")
+    p.add_argument("--from-json", metavar="FILE", help="only re-render the tables from a saved results JSON")
     p.add_argument("--budget", type=float, default=4 * 2**30, help="DP memory budget in bytes (default 4 GiB)")
     args = p.parse_args(argv)
     if args.quick:
@@ -306,7 +322,10 @@ def main(argv=None) -> int:
         args.milp_cells |= {(n, s) for n in (6, 7, 8) for s in range(3)}
         args.milp_seeds = args.seeds[:2]
     args.extra_text = ""
-    rows = run(args)
+    if args.from_json:
+        rows = json.loads(Path(args.from_json).read_text())["rows"]
+    else:
+        rows = run(args)
     write(rows, args)
     print(f"wrote {RESULTS / ('full_information.quick.md' if args.quick else 'full_information.md')}")
     return 0
