@@ -315,3 +315,21 @@ def test_example3_quick_script(tmp_path):
     # the paper's claim: the mean global cost does not rise from the first to the last iteration
     m = df.groupby("iteration")["global"].mean()
     assert m.iloc[-1] <= m.iloc[0] + 1e-9
+
+
+def test_simulated_coordination_never_worse_at_iteration_one(ex1):
+    """With the same Ψ (iteration 1, the initial rule), choosing among the assignment's
+    neighbours by a simulated run cannot give greedy paths of higher true J (team_cost)."""
+    N = min_horizon(ex1)
+    a = solve_ndp(ex1, horizon=N, seed=0, snr=None, iterations=1, numbersim=4, coordinate=0)
+    b = solve_ndp(ex1, horizon=N, seed=0, snr=None, iterations=1, numbersim=4, coordinate=64)
+    assert validate(ex1, b.paths, N) == []
+    assert team_cost(ex1, b.paths) <= team_cost(ex1, a.paths) + 1e-9
+
+
+def test_converged_means_greedy_paths_repeated(ex1):
+    N = min_horizon(ex1)
+    r = solve_ndp(ex1, horizon=N, seed=0, snr=None, iterations=8, numbersim=16, patience=2)
+    if r.status == "converged":
+        last = [h["paths"] for h in r.history[-3:]]
+        assert len(last) == 3 and all(np.array_equal(last[0], p) for p in last)

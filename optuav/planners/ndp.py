@@ -63,8 +63,12 @@ the single backward pass; the candidates are its ``max_finals`` cheapest vertice
 cost, :func:`~optuav.planners.partial_information.solo_final_costs`, plus its current one;
 when they admit no compatible assignment the pass is redone over all its vertices); the team assigns the vertices with
 :func:`~optuav.planners.partial_information.assign_finals` (least Σ_i c[i, f_i]: the Hungarian
-method for distinct vertices, a branch and bound under ``min_separation``), and each UAV keeps
-the policy of its vertex.  Every simulated joint path is therefore admissible.
+method for distinct vertices, a branch and bound under ``min_separation``); then (``coordinate``
+= 64 candidates) that assignment and its one-swap / one-move neighbours are each simulated once,
+noise-free and greedy, and the one of least true J is kept: the sum of the UAVs' estimates is
+not the team's cost, and choosing among assignments by simulation moved Example 3 off
+equilibria with the wrong finals (mean gap at iteration 5: 11% -> 7%).  Each UAV keeps the
+policy of its vertex.  Every simulated joint path is therefore admissible.
 ``collision_free`` missions are not supported (an error).
 
 Stopping rule.  ``"converged"``: the team's greedy paths (noise-free, no exploration) and
@@ -130,6 +134,7 @@ DEFAULTS = {
     "patience": 2,
     "step_rule": "constant",
     "max_finals": 8,
+    "coordinate": 64,
     "time_limit": None,
 }
 
@@ -411,21 +416,22 @@ class TeamDP:
             return np.full(len(self.finals), np.inf)
         return self.value[k][yi, bi]
 
-    def policy_for(self, model: NDPModel, f: int) -> NDPPolicy:
-        """UAV i's lookup tables for final vertex ``f``."""
+    def policy_for(self, model: NDPModel, f: int, explore: bool = True) -> NDPPolicy:
+        """UAV i's lookup tables for final vertex ``f`` (``explore=False``: without the
+        exploration move sets, for greedy evaluation only)."""
         j = int(np.searchsorted(self.finals, f))
         small = np.int16 if model.map.n_nodes < 2**15 else np.int32
         nxt = [p[:, :, j].astype(small) for p in self.policy]
         V = model.map.n_nodes
-        explore = []
-        for k in range(model.N):
+        moves = []
+        for k in range(model.N if explore else 0):
             ok = np.zeros(V)
             ok[self.nodes[k + 1][np.isfinite(self.value[k + 1][:, 0, j])]] = 1.0
             M = (model.mm.moves[k + 1] @ sparse.diags(ok)).tocsr().astype(bool)
             M.eliminate_zeros()
             M.sort_indices()
-            explore.append(M)
-        return NDPPolicy(self.nodes, self.states, nxt, explore, int(f))
+            moves.append(M)
+        return NDPPolicy(self.nodes, self.states, nxt, moves, int(f))
 
 
 def policy_improvement(model: NDPModel, i: int, predictor: Predictor, b0, visited=None, support=None, finals=None) -> TeamDP:
@@ -512,13 +518,66 @@ def _start_features(model: NDPModel) -> np.ndarray:
     return model.b_index(model.features(P, model.W @ P))
 
 
-def improve_team(model: NDPModel, predictors: list, b0=None, visited=None, candidates=None):
+def _neighbour_assignments(tm: ThreatMap, assign: list, c: np.ndarray, limit: int) -> list:
+    """The assignment, then its one-swap and one-move neighbours (compatible, finite c)."""
+    from ..motion import terminal_compatible
+
+    C = terminal_compatible(tm)
+    n = len(assign)
+    out = [list(assign)]
+    seen = {tuple(assign)}
+
+    def ok(a):
+        return all(np.isfinite(c[i, a[i]]) for i in range(n)) and all(C[a[i], a[j]] for i in range(n) for j in range(i + 1, n))
+
+    for i in range(n):
+        for j in range(i + 1, n):
+            a = list(assign)
+            a[i], a[j] = a[j], a[i]
+            if tuple(a) not in seen and ok(a):
+                seen.add(tuple(a))
+                out.append(a)
+    for i in range(n):
+        for f in np.nonzero(np.isfinite(c[i]))[0]:
+            a = list(assign)
+            a[i] = int(f)
+            if tuple(a) not in seen and ok(a):
+                seen.add(tuple(a))
+                out.append(a)
+    return out[:limit]
+
+
+def _greedy_costs(model: NDPModel, dps: list, assignments: list):
+    """True J of the noise-free greedy run of every candidate assignment, and its paths."""
+    tm, n, N = model.map, model.n, model.N
+    R = len(assignments)
+    A = np.asarray(assignments, dtype=np.int64)  # (R, n)
+    pols = {}
+    for i in range(n):
+        for f in np.unique(A[:, i]).tolist():
+            pols[i, f] = dps[i].policy_for(model, f, explore=False)
+    Y = np.zeros((R, n, N + 1), dtype=np.int64)
+    Y[:, :, 0] = tm.starts
+    for k in range(N):
+        P = tm.pos[Y[:, :, k]]
+        B = model.b_index(model.features(P, np.einsum("ij,rjd->rid", model.W, P)))
+        for i in range(n):
+            for f in np.unique(A[:, i]).tolist():
+                sel = A[:, i] == f
+                Y[sel, i, k + 1] = pols[i, f].move(model, k, Y[sel, i, k], B[sel, i])
+    return np.array([team_cost(tm, Y[r]) for r in range(R)]), Y
+
+
+def improve_team(model: NDPModel, predictors: list, b0=None, visited=None, candidates=None, coordinate: int = 0):
     """Step 2a-i for the team, with the terminal coordination of the module docstring.
 
     ``candidates`` (list of n arrays, optional): the final vertices each UAV's DP covers
     (default all it can reach); when they admit no compatible assignment, the DPs are
-    redone over all final vertices.  Returns ``(policies, estimated costs (n,), vertices (n,),
-    c (n, V))``: c[i, f] = J̃_i^0(x_i^0, b_i^0; f) (inf where not computed or unreachable).
+    redone over all final vertices.  ``coordinate`` > 0: the assignment of least Σ c and up
+    to ``coordinate`` − 1 of its one-swap / one-move neighbours are each simulated once
+    (noise-free, greedy) and the one of least true J is kept (ties: the first).  Returns
+    ``(policies, estimated costs (n,), vertices (n,), c (n, V))``: c[i, f] =
+    J̃_i^0(x_i^0, b_i^0; f) (inf where not computed or unreachable).
     """
     tm, n = model.map, model.n
     b0 = _start_features(model) if b0 is None else b0
@@ -537,6 +596,11 @@ def improve_team(model: NDPModel, predictors: list, b0=None, visited=None, candi
         c, dps, assign = run(None)
     if assign is None:
         raise OptuavError(f"ndp: no admissible choice of final vertices for the {n} UAVs at N={model.N}")
+    if coordinate > 1:
+        cands = _neighbour_assignments(tm, assign, c, int(coordinate))
+        if len(cands) > 1:
+            J, _ = _greedy_costs(model, dps, cands)
+            assign = cands[int(np.argmin(J))]
     policies = [dps[i].policy_for(model, int(assign[i])) for i in range(n)]
     est = np.array([c[i, assign[i]] for i in range(n)])
     return policies, est, [int(v) for v in assign], c
@@ -627,6 +691,8 @@ def _check_options(opts: dict) -> None:
     for key in ("iterations", "numbersim", "patience", "max_finals"):
         if not (isinstance(opts[key], (int, np.integer)) and opts[key] >= 1):
             bad(key, "must be an integer >= 1")
+    if not (isinstance(opts["coordinate"], (int, np.integer)) and opts["coordinate"] >= 0):
+        bad("coordinate", "must be an integer >= 0 (0 or 1: no simulated coordination)")
     e = opts["exploration"]
     if not (isinstance(e, (int, float)) and 0 <= e <= 1):
         bad("exploration", "must be a probability in [0, 1]")
@@ -687,7 +753,8 @@ def solve_ndp(
         pure policies under noise each iteration, default True), ``patience`` (iterations
         the greedy paths must repeat to stop as converged, default 2), ``step_rule``
         ("constant" or "replace_first"), ``max_finals`` (candidate final vertices per UAV in the
-        policy improvement, default 8), ``time_limit`` (seconds).  Defaults come from the scenario's ``[planners.ndp]`` table, then
+        policy improvement, default 8), ``coordinate`` (assignments compared by a simulated
+        greedy run, default 64; 0: the least Σ c only), ``time_limit`` (seconds).  Defaults come from the scenario's ``[planners.ndp]`` table, then
         :data:`DEFAULTS`.
 
     Returns
@@ -698,7 +765,7 @@ def solve_ndp(
         ``estimated`` (each UAV's J̃_i at its start), ``cost`` (true J of the greedy paths),
         ``mean_cost_noisy`` (mean true J over ``numbersim`` noisy runs of the pure policies),
         ``mean_cost_explore`` (mean true J of the value-iteration runs), ``paths``,
-        ``policy_changes`` (table entries changed on the states the runs visited),
+        ``policy_changes`` (table entries changed on the states the runs visited; −1 at iteration 1),
         ``support`` (mean |S_i^k|), ``time_s``; ``extras``: ``policies`` (list of
         :class:`NDPPolicy`), ``predictors`` (list of :class:`Predictor`), ``cost_to_go``
         (n,), ``terminal``, ``terminal_costs``, ``grid``, ``b_size``.
@@ -744,7 +811,7 @@ def solve_ndp(
         ti = time.perf_counter()
         # 2a-i policy improvement (one backward pass per UAV, all finals)
         cands = [np.union1d(base_cands[i], [] if assign is None else [assign[i]]).astype(np.int64) for i in range(n)]
-        policies, est, assign, tcost = improve_team(model, preds, b0, visited, cands)
+        policies, est, assign, tcost = improve_team(model, preds, b0, visited, cands, int(opts["coordinate"]))
         greedy, _, _, _ = simulate(model, policies)
         paths = greedy[0]
         # 2a-ii value iteration (QMC, one explorer per run, noisy consensus)
