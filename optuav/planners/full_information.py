@@ -610,6 +610,9 @@ def solve_full_information(tm: ThreatMap, *, horizon: int, seed: int | None = No
         return result("infeasible", empty, float("nan"), f"{bad} cannot reach the final domain at stage N={N}")
     est = dp_size(mm)
     est.check(budget)
+    if mode == "all":  # the DP tables stay alive while the joint-path tensor is built: both must fit
+        eq = equilibria_size(mm)
+        SizeEstimate(eq.what, eq.bytes + est.bytes, eq.work + est.work, eq.cells, eq.detail + f", plus {_fmt_bytes(est.bytes)} for the DP").check(budget)
     deadline = None if time_limit is None else t0 + time_limit
     policy = backward_dp(tm, mm, discount=alpha, deadline=deadline)  # step 2
     if policy is None:
