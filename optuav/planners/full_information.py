@@ -223,28 +223,22 @@ def _pair_mask(nodes: list[np.ndarray], ok_pair) -> np.ndarray | None:
     return mask
 
 
-def _successor_table(mm: MotionModel, i: int, k: int, dense: np.ndarray | None = None) -> tuple[np.ndarray, list[np.ndarray]]:
-    """UAV i's moves from R_i^k into R_i^{k+1}, in local indices (positions in R_i^k, R_i^{k+1}).
+def _successor_table(rows: np.ndarray, cols: np.ndarray, moves) -> tuple[np.ndarray, np.ndarray]:
+    """One UAV's moves from R_i^k (``rows``) into R_i^{k+1} (``cols``), in local indices.
 
+    ``moves`` is the stage's move matrix M_{k+1}, dense (faster to slice) or sparse.
     Returns a padded (|R_i^k|, Δ) table (a short row repeats its first successor, which
-    leaves a minimum unchanged) and the unpadded, sorted lists.  ``dense`` is
-    ``mm.moves[k+1]`` as a dense array, when the caller has it (faster than sparse slicing).
+    leaves a minimum unchanged) and the number of true successors of each row.
     """
-    rows, cols = mm.R(i, k), mm.R(i, k + 1)
-    M = dense if dense is not None else mm.moves[k + 1]
-    sub = M[np.ix_(rows, cols)] if dense is not None else M[rows][:, cols].toarray()
+    sub = moves[np.ix_(rows, cols)] if isinstance(moves, np.ndarray) else moves[rows][:, cols].toarray()
     r, c = np.nonzero(sub)  # row-major: grouped by row, columns sorted
     counts = np.bincount(r, minlength=len(rows))
     if len(counts) and counts.min() == 0:  # cannot happen with pruned reachable sets
-        bad = int(np.argmin(counts))
-        raise AssertionError(f"UAV {i}: node {rows[bad]} in R^{k} has no successor in R^{k + 1}")
-    starts = np.concatenate([[0], np.cumsum(counts)[:-1]])
-    width = int(counts.max()) if len(counts) else 1
-    d = np.arange(width)[None, :]
-    pos = np.where(d < counts[:, None], starts[:, None] + d, starts[:, None])
-    table = c[pos].astype(np.intp)
-    lists = np.split(c.astype(np.intp), np.cumsum(counts)[:-1])
-    return table, lists
+        raise AssertionError(f"node {rows[int(np.argmin(counts))]} of a reachable set has no successor in the next one")
+    starts = np.cumsum(counts) - counts
+    d = np.arange(int(counts.max()) if len(counts) else 1)
+    pos = np.where(d[None, :] < counts[:, None], starts[:, None] + d[None, :], starts[:, None])
+    return c[pos].astype(np.intp), counts
 
 
 def _contract(W: np.ndarray, axis: int, table: np.ndarray) -> np.ndarray:
@@ -286,15 +280,20 @@ class JointPolicy:
         ``values[k]``, shape (|R_1^k|, ..., |R_n^k|): the optimal cost-to-go from stage k,
         stage k's own (discounted) cost included; +inf where no admissible continuation.
         ``values[0][start]`` is the optimal J.
-    successors : list of list of list of ndarray
-        ``successors[k][i][r]``: local indices (into ``nodes[k+1][i]``) of the moves of UAV
-        i from its r-th node of R_i^k, k = 0..N-1.
+    tables : list of list of ndarray
+        ``tables[k][i]``, shape (|R_i^k|, Δ): local indices (into ``nodes[k+1][i]``) of the
+        moves of UAV i from each node of R_i^k, k = 0..N-1, a short row padded with its
+        first entry; ``counts[k][i]`` holds the true number of moves of each row.
     """
 
     nodes: list[list[np.ndarray]]
     values: list[np.ndarray]
-    successors: list[list[list[np.ndarray]]] = field(repr=False)
-    tables: list[list[np.ndarray]] = field(repr=False, default_factory=list)
+    tables: list[list[np.ndarray]] = field(repr=False)
+    counts: list[list[np.ndarray]] = field(repr=False)
+
+    def successors(self, k: int, i: int, r: int) -> np.ndarray:
+        """Local indices (into ``nodes[k+1][i]``) of UAV i's moves from its r-th node of R_i^k."""
+        return self.tables[k][i][r, : self.counts[k][i][r]]
 
     @property
     def N(self) -> int:
@@ -319,7 +318,7 @@ class JointPolicy:
         if not 0 <= k < self.N:
             raise OptuavError(f"policy stage k={k} outside 0..N-1={self.N - 1}")
         loc = self._local(k, x)
-        succ = [self.successors[k][i][r] for i, r in enumerate(loc)]
+        succ = [self.successors(k, i, r) for i, r in enumerate(loc)]
         sub = self.values[k + 1][np.ix_(*succ)]
         if not np.isfinite(sub).any():
             raise OptuavError(f"no admissible continuation from joint node {np.asarray(x).tolist()} at stage {k}")
@@ -384,7 +383,7 @@ def backward_dp(tm: ThreatMap, mm: MotionModel, *, discount: float | None = None
     nodes = [[mm.R(i, k) for i in range(n)] for k in range(N + 1)]
     C = terminal_compatible(tm)
     values: list[np.ndarray] = [None] * (N + 1)  # type: ignore[list-item]
-    succ: list[list[list[np.ndarray]]] = [None] * N  # type: ignore[list-item]
+    counts: list[list[np.ndarray]] = [None] * N  # type: ignore[list-item]
     tables: list[list[np.ndarray]] = [None] * N  # type: ignore[list-item]
 
     V = _stage_cost(tm, nodes[N], w[N])
@@ -395,9 +394,9 @@ def backward_dp(tm: ThreatMap, mm: MotionModel, *, discount: float | None = None
     for k in range(N - 1, -1, -1):
         if deadline is not None and time.perf_counter() > deadline:
             return None
-        dense = mm.moves[k + 1].toarray() if tm.n_nodes <= _DENSE_NODES else None
-        tabs, lists = zip(*[_successor_table(mm, i, k, dense) for i in range(n)])
-        tables[k], succ[k] = list(tabs), list(lists)
+        moves = mm.moves[k + 1].toarray() if tm.n_nodes <= _DENSE_NODES else mm.moves[k + 1]
+        tabs, cnts = zip(*[_successor_table(nodes[k][i], nodes[k + 1][i], moves) for i in range(n)])
+        tables[k], counts[k] = list(tabs), list(cnts)
         W = values[k + 1]
         for i in range(n):
             W = _contract(W, i, tabs[i])
@@ -407,7 +406,7 @@ def backward_dp(tm: ThreatMap, mm: MotionModel, *, discount: float | None = None
             if apart is not None:
                 W[~apart] = np.inf
         values[k] = W
-    return JointPolicy(nodes, values, succ, tables)
+    return JointPolicy(nodes, values, tables, counts)
 
 
 # ============================================================================ all equilibria
