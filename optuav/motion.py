@@ -46,6 +46,7 @@ __all__ = [
     "feasibility",
     "resolve_horizon",
     "count_paths",
+    "feasible_joint_path",
 ]
 
 
@@ -253,6 +254,11 @@ def _assign_finals(finals: list[np.ndarray], C: np.ndarray, distinct_only: bool)
 
 def _collision_free_feasible(mm: MotionModel, C: np.ndarray) -> bool:
     """Exact feasibility of the joint constraints with collision_free, by a small MILP (HiGHS via SciPy)."""
+    return _collision_free_paths(mm, C) is not None
+
+
+def _collision_free_paths(mm: MotionModel, C: np.ndarray) -> np.ndarray | None:
+    """A collision-free admissible joint path (n, N+1), or None when there is none (MILP feasibility)."""
     from scipy.optimize import Bounds, LinearConstraint, milp
 
     tm, N, n = mm.map, mm.N, mm.n_uavs
@@ -266,7 +272,7 @@ def _collision_free_feasible(mm: MotionModel, C: np.ndarray) -> bool:
                 var_index[(i, k, int(u), int(v))] = len(var_index)
     nv = len(var_index)
     if nv == 0:
-        return False
+        return None
     rows, cols, vals, lo, hi = [], [], [], [], []
     r = 0
 
@@ -308,7 +314,43 @@ def _collision_free_feasible(mm: MotionModel, C: np.ndarray) -> bool:
                     add(ent, 0, 1)
     A = sparse.csr_matrix((vals, (rows, cols)), shape=(r, nv))
     res = milp(np.zeros(nv), constraints=LinearConstraint(A, lo, hi), integrality=np.ones(nv), bounds=Bounds(0, 1))
-    return res.status == 0
+    if res.status != 0:
+        return None
+    P = np.empty((n, N + 1), dtype=int)
+    P[:, 0] = tm.starts
+    for (i, k, u, v), c in var_index.items():
+        if res.x[c] > 0.5:
+            P[i, k] = v
+    return P
+
+
+def _path_to(mm: MotionModel, i: int, final: int) -> np.ndarray:
+    """One admissible path of UAV i ending at ``final`` (which must be in R_i^N)."""
+    N = mm.N
+    B = np.zeros((N + 1, mm.map.n_nodes), dtype=bool)
+    B[N, final] = True
+    for k in range(N, 0, -1):
+        B[k - 1] = ((mm.moves[k] @ B[k].astype(np.int32)) > 0) & mm.reachable[i, k - 1]
+    path = [int(mm.map.starts[i])]
+    for k in range(1, N + 1):
+        nxt = mm.successors(i, k - 1, path[-1])
+        path.append(int(nxt[B[k, nxt]][0]))
+    return np.array(path, dtype=int)
+
+
+def feasible_joint_path(tm: ThreatMap, N: int, mm: MotionModel | None = None) -> np.ndarray | None:
+    """Some admissible joint path at horizon N (shape (n, N+1)), or None when N is infeasible.
+
+    No optimisation: a matching of final vertices and one path to each (a small MILP when
+    the mission is collision-free).  Planners use it as a fallback starting plan.
+    """
+    mm = mm if mm is not None else MotionModel(tm, N)
+    f = feasibility(tm, N, mm)
+    if not f.feasible:
+        return None
+    if tm.scenario.mission.collision_free:
+        return _collision_free_paths(mm, terminal_compatible(tm))
+    return np.array([_path_to(mm, i, v) for i, v in enumerate(f.finals)], dtype=int)
 
 
 @dataclass(frozen=True)

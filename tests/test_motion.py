@@ -101,3 +101,17 @@ def test_bound_too_small_is_explained():
     tm = build_map(load_scenario("models/example1.toml"))
     with pytest.raises(InfeasibleMissionError, match=r"UAV 1 cannot reach the final domain at any N <= 3"):
         min_horizon(tm, max_horizon=3)
+
+
+@pytest.mark.parametrize("seed", range(4))
+@pytest.mark.parametrize("mission", [{}, {"collision_free": True}, {"direction": "min_separation", "min_separation_deg": 60.0}])
+def test_feasible_joint_path_validates(seed, mission):
+    from optuav.cost import validate
+    from optuav.motion import feasible_joint_path
+
+    tm = random_map(200 + seed, n_uavs=3, **mission)
+    N = min_horizon(tm)
+    P = feasible_joint_path(tm, N)
+    assert P is not None and validate(tm, P, N) == []
+    if N > 1:
+        assert feasible_joint_path(tm, N - 1) is None

@@ -594,7 +594,12 @@ class _Team:
 
 
 def _iteration_one(team: _Team, assigned: list[int]):
-    """No communication: each UAV plans alone to its assigned final vertex (own position = centre)."""
+    """No communication: each UAV plans alone to its assigned final vertex (own position = centre).
+
+    With ``collision_free`` the UAVs plan in index order, each avoiding the nodes of those
+    before it; when that greedy repair leaves a UAV without a path, the team starts instead
+    from a feasible collision-free joint plan (:func:`optuav.motion.feasible_joint_path`, the
+    higher level's answer), and each UAV's solo estimate is that of its path."""
     tm, mm, N = team.tm, team.mm, team.N
     n = tm.n_uavs
     P = np.empty((n, N + 1), dtype=int)
@@ -608,13 +613,25 @@ def _iteration_one(team: _Team, assigned: list[int]):
         dp = reduced_dp(tm, mm, i, zero, self_weight=1.0, final_mask=mask, avoid=avoid if cf else None)
         path = dp.path(int(tm.starts[i]))
         if path is None:
-            raise OptuavError(f"UAV {i}: no path avoiding the UAVs before it (collision_free) to its assigned final vertex {assigned[i]}")
+            return _iteration_one_fallback(team)
         P[i] = path
         costs[i] = dp.cost_to_go(0, int(tm.starts[i]))
         if cf:  # the repair in index order: later UAVs avoid this one
             avoid[np.arange(1, N), path[1:N]] = True
     est = tm.pos[P].astype(float)  # own positions stand for the centre
     return P, costs, est
+
+
+def _iteration_one_fallback(team: _Team):
+    from ..motion import feasible_joint_path
+
+    tm, mm, N = team.tm, team.mm, team.N
+    P = feasible_joint_path(tm, N, mm)
+    if P is None:  # cannot happen for a horizon that resolve_horizon accepted
+        raise OptuavError(f"{tm.scenario.name}: no collision-free joint path at N={N}")
+    zero = [np.zeros((1, 2))] * (N + 1)
+    costs = np.array([reduced_dp(tm, mm, i, zero, self_weight=1.0).path_cost(P[i]) for i in range(tm.n_uavs)])
+    return P, costs, tm.pos[P].astype(float)
 
 
 _KNOWN = {"time_limit", "local_search_tries", "stretch", "tol", "inertia"}
