@@ -6,7 +6,8 @@ per iteration, polynomial in n.  This script measures the four planners side by 
 one map per sweep:
 
 * against n: the first n UAVs of models/team6.toml (n = 2..6) at a fixed horizon N
-  (default N* + 3 = 8, where each UAV has tens to hundreds of admissible paths);
+  (default N* + 5 = 10, where each UAV has hundreds to thousands of admissible paths and
+  the full-information DP grows about 20-fold per UAV: its size estimate is tabulated);
 * against N: the three UAVs of models/example1.toml at N = N*..N*+6.
 
 Every run has a time limit; a planner that hits it, or the full-information size guard,
@@ -95,7 +96,7 @@ def main(argv=None) -> int:
     ap = parser(__doc__)
     ap.add_argument("--repeats", type=int, default=None, help="runs per point, the median is reported (default 3; quick 1)")
     ap.add_argument("--time-limit", type=float, default=None, help="seconds per run (default 60; quick 3)")
-    ap.add_argument("--slack", type=int, default=3, help="the n sweep's horizon N* + slack (default 3)")
+    ap.add_argument("--slack", type=int, default=5, help="the n sweep's horizon N* + slack (default 5; quick 1)")
     ap.add_argument("--planners", nargs="+", default=list(DEFAULT_PLANNERS))
     args = ap.parse_args(argv)
     q = args.quick
@@ -131,6 +132,14 @@ def main(argv=None) -> int:
     if "milp" in wide.columns:
         for p in wide.columns.drop("milp"):
             table[f"{p} / milp"] = (wide[p] / wide["milp"]).round(3).to_numpy()
+    from optuav.motion import MotionModel
+    from optuav.planners.full_information import dp_size
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        est = [float(dp_size(MotionModel(build_map(sc), int(med.loc[(med["sweep"] == sw) & (med["x"] == x), "N"].iloc[0]))).bytes)
+               for sw, x, sc in cases]
+    table.insert(2, "full-info DP size (bytes)", [f"{b:.3g}" for b in est])
     lines = [
         f"# Scaling{' (quick mode)' if q else ''}\n",
         f"Median runtime (s) over {repeats} run(s) per point; time limit {tl:g} s; NDP {ndp}; seed {args.seed}. "
