@@ -111,4 +111,7 @@ class PlanResult:
         }
         if self.centre is not None:
             out["centre"] = np.asarray(self.centre).tolist()
+        scalars = {k: _jsonable(v) for k, v in self.extras.items() if isinstance(v, (bool, int, float, str, np.integer, np.floating))}
+        if scalars:
+            out["extras"] = scalars
         return out
