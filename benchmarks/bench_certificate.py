@@ -16,7 +16,8 @@ ratio is a bound, marked ``>=`` or ``<=``).
 
     .venv/bin/python benchmarks/bench_certificate.py [--quick] [--time-limit S] [--ablation]
 
-writes benchmarks/results/certificate.md and .csv (``--quick``: certificate.quick.*).
+writes benchmarks/results/certificate.md and .csv (``--quick``: certificate.quick.*;
+``--ablation``: certificate.ablation[.quick].*).
 ``--ablation`` also times optuav's solve with each tightening switched off (warm start,
 incumbent cutoff, callback cuts, stage bounds; "sparse_cuts": 8 initial tangents per stage at
 one radius and none spread around new cut points) on the same instances.
@@ -95,7 +96,7 @@ def machine() -> str:
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="a small subset (under a minute)")
-    ap.add_argument("--time-limit", type=float, default=None, help="per solve, seconds (default 60; quick 10)")
+    ap.add_argument("--time-limit", type=float, default=None, help="per solve, seconds (default 60; quick 8)")
     ap.add_argument("--ablation", action="store_true", help="also time optuav with each tightening off")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--budget", type=float, default=None, help="stop starting new instances after this many seconds")
@@ -110,8 +111,8 @@ def main(argv=None) -> int:
     except ImportError:
         have_scip = False
     if args.quick:
-        grid = [(40, 3, 0), (40, 3, 2), (40, 5, 0), (100, 5, 0), (40, 8, 0)]
-        tl = args.time_limit or 10.0
+        grid = [(40, 3, 0), (40, 3, 2), (100, 3, 0)]
+        tl = args.time_limit or 8.0
     else:
         grid = [(m, n, dN) for m in (40, 100) for n in (3, 5, 8, 12, 20) for dN in (0, 2)]
         tl = args.time_limit or 60.0
@@ -159,13 +160,17 @@ def main(argv=None) -> int:
 
 def render(args) -> int:
     """Rewrite the markdown table from the CSV of an earlier run."""
-    stem = "certificate.quick" if args.quick else "certificate"
+    stem = _stem(args)
     with open(OUT / f"{stem}.csv") as fh:
         rows = [{k: _parse(v) for k, v in r.items()} for r in csv.DictReader(fh)]
     have_scip = bool(rows) and "scip_s" in rows[0]
-    names = [k[: -len("_status")] for k in (rows[0] if rows else {}) if k.startswith("no_") and k.endswith("_status")]
-    write(rows, args, args.time_limit or (10.0 if args.quick else 60.0), have_scip, dict.fromkeys(names))
+    names = [k[: -len("_status")] for k in (rows[0] if rows else {}) if k.endswith("_status") and k not in ("optuav_status", "scip_status")]
+    write(rows, args, args.time_limit or (8.0 if args.quick else 60.0), have_scip, dict.fromkeys(names))
     return 0
+
+
+def _stem(args) -> str:
+    return "certificate" + (".ablation" if args.ablation else "") + (".quick" if args.quick else "")
 
 
 def _parse(v):
@@ -190,7 +195,7 @@ def _fmt(x, nd=3):
 
 
 def write(rows, args, tl, have_scip, variants):
-    stem = "certificate.quick" if args.quick else "certificate"
+    stem = _stem(args)
     OUT.mkdir(parents=True, exist_ok=True)
     keys = sorted({k for r in rows for k in r}, key=lambda k: list(rows[0]).index(k) if k in rows[0] else 999) if rows else []
     with open(OUT / f"{stem}.csv", "w", newline="") as fh:
@@ -207,10 +212,10 @@ def write(rows, args, tl, have_scip, variants):
         lines.append(f"| {r['threats']} | {r['n']} | {r['N']} ({r['horizon']}) | {r['binaries']} | {_fmt(r['optuav_s'], 2)} | {r['optuav_status']} | "
                      f"{_fmt(r['optuav_cost'], 2)} / {_fmt(r['optuav_lb'], 2)} | "
                      f"{_fmt(r.get('scip_s'), 2)} | {r.get('scip_status', '-')} | {_fmt(r.get('scip_cost'), 2)} / {_fmt(r.get('scip_lb'), 2)} | "
-                     f"{r.get('ratio_mark', '')}{_fmt(r.get('ratio'), 2)} | {_fmt(r.get('agree'))} | {r['optuav_iters']} / {r['optuav_cuts']} |")
+                     f"{r.get('ratio_mark') or ''}{_fmt(r.get('ratio'), 2)} | {_fmt(r.get('agree'))} | {r['optuav_iters']} / {r['optuav_cuts']} |")
     if have_scip and rows:
         ratios = [r["ratio"] for r in rows if "ratio" in r]
-        both = [r["ratio"] for r in rows if r.get("ratio_mark") == ""]
+        both = [r["ratio"] for r in rows if not r.get("ratio_mark")]
         lines += ["", f"Median ratio SCIP/optuav over all {len(ratios)} instances: {statistics.median(ratios):.2f} "
                   f"(over the {len(both)} both certified: {statistics.median(both) if both else float('nan'):.2f}).",
                   f"optuav certified {sum(r['optuav_status'] == 'optimal' for r in rows)}/{len(rows)}, SCIP {sum(r.get('scip_status') == 'optimal' for r in rows)}/{len(rows)}.",
@@ -222,6 +227,12 @@ def write(rows, args, tl, have_scip, variants):
             rs = [r[f"{name}_s"] / max(r["optuav_s"], 1e-9) for r in rows]
             ok = sum(r[f"{name}_status"] == "optimal" for r in rows)
             lines.append(f"| {name} | {statistics.median(rs):.2f} | {ok}/{len(rows)} |")
+        lines += ["", "Per instance (seconds; * = stopped at the time limit):", "",
+                  "| threats | n | N | default | " + " | ".join(variants) + " |", "|---" * (4 + len(variants)) + "|"]
+        for r in rows:
+            cells = [f"{r['optuav_s']:.2f}{'' if r['optuav_status'] == 'optimal' else '*'}"]
+            cells += [f"{r[f'{nm}_s']:.2f}{'' if r[f'{nm}_status'] == 'optimal' else '*'}" for nm in variants]
+            lines.append(f"| {r['threats']} | {r['n']} | {r['N']} | " + " | ".join(cells) + " |")
     (OUT / f"{stem}.md").write_text("\n".join(lines) + "\n")
     print(f"wrote {OUT / (stem + '.md')} and .csv")
 
