@@ -27,6 +27,7 @@ from __future__ import annotations
 import sys
 import time
 import warnings
+from pathlib import Path
 
 import _common  # noqa: F401  (sets the Agg backend)
 import numpy as np
@@ -40,6 +41,12 @@ from optuav.plot import save
 
 MARKERS = {"full-info": "o", "partial-info": "s", "ndp": "^", "milp": "D"}
 OK = ("optimal", "converged", "max_iterations", "feasible")
+
+
+def _worst(statuses: pd.Series) -> str:
+    """A point's status over its repeats: the first that did not finish, else the first."""
+    bad = [st for st in statuses if st not in OK]
+    return bad[0] if bad else statuses.iloc[0]
 
 
 def instances(quick: bool, horizon_slack: int):
@@ -76,10 +83,11 @@ def plot(df: pd.DataFrame, path, N_fixed: int, n_base: int) -> None:
             ok = g[g["status"].isin(OK)]
             ax.plot(ok["x"], ok["runtime_s"], "-" + MARKERS.get(planner, "o"), color=c, label=planner)
             bad = g[~g["status"].isin(OK)]
-            for _, r in bad.iterrows():  # time limit / size guard: open marker at the time spent, with the status
-                y = r["runtime_s"] if np.isfinite(r["runtime_s"]) and r["runtime_s"] > 0 else top
+            for _, r in bad.iterrows():  # time limit: open marker at the time spent; size guard: at the top
+                y = r["runtime_s"] if r["status"] != "size_limit" and np.isfinite(r["runtime_s"]) and r["runtime_s"] > 0 else top
                 ax.plot(r["x"], max(y, 1e-3), MARKERS.get(planner, "o"), mfc="none", mec=c, ms=10, mew=1.5)
-                ax.annotate(r["status"].replace("_", " "), (r["x"], max(y, 1e-3)), textcoords="offset points", xytext=(5, 4), fontsize=7, color=c)
+                text = "refused by the size guard" if r["status"] == "size_limit" else r["status"].replace("_", " ")
+                ax.annotate(text, (r["x"], max(y, 1e-3)), ha="right" if r["status"] == "size_limit" else "left", textcoords="offset points", xytext=(-6 if r["status"] == "size_limit" else 5, 4), fontsize=7, color=c)
         ax.set_yscale("log")
         ax.set_xlabel(xlabel)
         ax.set_title(title, fontsize=10)
@@ -98,6 +106,7 @@ def main(argv=None) -> int:
     ap.add_argument("--time-limit", type=float, default=None, help="seconds per run (default 60; quick 3)")
     ap.add_argument("--slack", type=int, default=5, help="the n sweep's horizon N* + slack (default 5; quick 1)")
     ap.add_argument("--planners", nargs="+", default=list(DEFAULT_PLANNERS))
+    ap.add_argument("--replot", metavar="CSV", help="no runs: rebuild the table and figure from this scaling CSV")
     args = ap.parse_args(argv)
     q = args.quick
     repeats = args.repeats or (1 if q else 3)
@@ -105,22 +114,27 @@ def main(argv=None) -> int:
     ndp = {"numbersim": 8, "iterations": 2} if q else {"numbersim": 64, "iterations": 5}
     cases, N_fixed = instances(q, args.slack)
     t0 = time.perf_counter()
-    runs = []
-    with quiet_stdout():
-        for rep in range(repeats):
-            df = compare([sc for _, _, sc in cases], args.planners, seed=args.seed, time_limit=tl, ndp=ndp,
-                         jobs=args.jobs, scheduler=args.scheduler, progress=not args.no_progress, regret=False)
-            df["repeat"] = rep
-            runs.append(df)
-    df = pd.concat(runs, ignore_index=True)
-    df.insert(1, "sweep", [cases[c][0] for c in df["case"]])
-    df.insert(2, "x", [cases[c][1] for c in df["case"]])
+    if args.replot:  # rebuild the table and the figure from an earlier run's CSV
+        df = pd.read_csv(args.replot)
+        repeats = int(df["repeat"].max()) + 1
+    else:
+        runs = []
+        with quiet_stdout():
+            for rep in range(repeats):
+                df = compare([sc for _, _, sc in cases], args.planners, seed=args.seed, time_limit=tl, ndp=ndp,
+                             jobs=args.jobs, scheduler=args.scheduler, progress=not args.no_progress, regret=False)
+                df["repeat"] = rep
+                runs.append(df)
+        df = pd.concat(runs, ignore_index=True)
+        df.insert(1, "sweep", [cases[c][0] for c in df["case"]])
+        df.insert(2, "x", [cases[c][1] for c in df["case"]])
     out = args.out
     out.mkdir(parents=True, exist_ok=True)
     s = stem("scaling", q)
-    df.drop(columns=["paths"]).to_csv(out / f"{s}.csv", index=False)
+    if not args.replot:
+        df.drop(columns=["paths"]).to_csv(out / f"{s}.csv", index=False)
     med = (df.groupby(["sweep", "x", "planner"], sort=False)
-           .agg(n=("n", "first"), N=("N", "first"), runtime_s=("runtime_s", "median"), status=("status", "first"), gap=("gap", "first"))
+           .agg(n=("n", "first"), N=("N", "first"), runtime_s=("runtime_s", "median"), status=("status", _worst), gap=("gap", "max"))
            .reset_index())
     plot(med, out / f"{s}.png", N_fixed, int(med.loc[med["sweep"] == "N", "n"].iloc[0]))
     wide = med.pivot_table(index=["sweep", "x"], columns="planner", values="runtime_s", sort=False)
@@ -129,9 +143,10 @@ def main(argv=None) -> int:
     table = wide.reset_index()
     for p in wide.columns:
         table[p] = [f"{v:.3g}" + ("" if st in OK else f" ({st})") for v, st in zip(wide[p], status[p])]
-    if "milp" in wide.columns:
+    if "milp" in wide.columns:  # ratios where both runs finished
         for p in wide.columns.drop("milp"):
-            table[f"{p} / milp"] = (wide[p] / wide["milp"]).round(3).to_numpy()
+            both = status[p].isin(OK) & status["milp"].isin(OK)
+            table[f"{p} / milp"] = [f"{v:.3g}" if b else "" for v, b in zip(wide[p] / wide["milp"], both)]
     from optuav.motion import MotionModel
     from optuav.planners.full_information import dp_size
 
@@ -142,8 +157,8 @@ def main(argv=None) -> int:
     table.insert(2, "full-info DP size (bytes)", [f"{b:.3g}" for b in est])
     lines = [
         f"# Scaling{' (quick mode)' if q else ''}\n",
-        f"Median runtime (s) over {repeats} run(s) per point; time limit {tl:g} s; NDP {ndp}; seed {args.seed}. "
-        f"Machine: {machine()}. Wall time {time.perf_counter() - t0:.1f} s.\n",
+        f"Median runtime (s) over {repeats} run(s) per point (a status in brackets: some run did not finish); time limit {tl:g} s; NDP {ndp}; seed {args.seed}. "
+        f"Machine: {machine()}. " + (f"Rebuilt from {Path(args.replot).name}.\n" if args.replot else f"Wall time {time.perf_counter() - t0:.1f} s.\n"),
         f"Sweep n: the first n UAVs of models/team6.toml at N = {N_fixed}. Sweep N: models/example1.toml (n = 3).\n",
         markdown_table(table),
     ]
