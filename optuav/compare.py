@@ -589,7 +589,7 @@ def figure_iterations(tm: ThreatMap, res: PlanResult, path: str | Path, title: s
     the true cost J and the exact regret where known, and one legend for the figure."""
     import matplotlib.pyplot as plt
 
-    from .plot import plot_paths, save
+    from .plot import plot_paths
 
     hist = [h for h in res.history if "paths" in h][:max_panels]
     k = max(len(hist), 1)
@@ -614,4 +614,8 @@ def figure_iterations(tm: ThreatMap, res: PlanResult, path: str | Path, title: s
     fig.legend(handles, labels, loc="lower center", ncol=min(len(labels), 5), fontsize=9, frameon=False)
     fig.suptitle(title, fontsize=12)
     fig.tight_layout(rect=(0, 0.07 if rows == 1 else 0.04, 1, 0.97), h_pad=2.0)
-    return save(fig, path)
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=90, bbox_inches="tight")  # many panels: a lighter file than plot.save's 130 dpi
+    plt.close(fig)
+    return path
