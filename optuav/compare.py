@@ -219,6 +219,9 @@ def _optimum_columns(df: pd.DataFrame) -> pd.DataFrame:
         if len(exact):
             j = exact["cost"].idxmin()
             opt, src = float(exact.at[j, "cost"]), str(exact.at[j, "planner"])
+            ties = exact[exact["cost"] <= opt + 1e-9 * max(abs(opt), 1.0)]
+            if "milp" in set(ties["planner"]):  # the certificate names the optimum when it agrees
+                src = "milp"
             lb = float(lbs.max()) if len(lbs) else opt
             lb = min(lb, opt)
             df.loc[idx, "optimum"] = opt
