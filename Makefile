@@ -11,14 +11,15 @@ $(BIN)/python:
 	$(BIN)/python -m pip install --quiet --upgrade pip
 
 $(STAMP): pyproject.toml | $(BIN)/python
-	$(BIN)/python -m pip install --quiet -e '.[test]'
+	$(BIN)/python -m pip install --quiet -e '.[test,dask]'
 	touch $(STAMP)
 
 install: $(STAMP)
 
 demo: $(STAMP)
 	@mkdir -p out
-	$(BIN)/optuav map models/example1.toml --plot out/example1_map.png
+	$(BIN)/optuav map models/example1.toml
+	$(BIN)/python comparisons/paper_examples.py --demo --out out
 
 test: $(STAMP)
 	$(BIN)/python -m pytest tests optuav

@@ -73,3 +73,7 @@ def certify(problem, paths, **options):
 
 
 __all__.append("certify")
+
+from .compare import compare  # noqa: E402  (the function; the module stays importable as optuav.compare's home)
+
+__all__.append("compare")

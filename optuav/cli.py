@@ -3,7 +3,9 @@
     optuav map SCENARIO [--json] [--plot FILE.png]
     optuav solve SCENARIO --planner {milp,full-info,partial-info,ndp} [--json] [--plot FILE.png]
                  [--horizon N] [--seed S] [--time-limit S] [--export FILE.mps]
-                 [--equilibria {best,all}] [--iterations K] [--grid STEP] [-o KEY=VALUE ...]
+                 [--equilibria {best,all}] [--iterations K] [--grid STEP] [--snr DB] [--numbersim M]
+                 [-o KEY=VALUE ...]
+    optuav compare SCENARIO... [--planners ...] [--out DIR] [--format csv|md|json] [--jobs K] [--scheduler ADDR]
     optuav compare SCENARIO... [--planners P ...] [--out DIR] [--format {csv,md,json}]
                  [--jobs K] [--scheduler ADDRESS] [--horizon N] [--seed S] [--time-limit S]
                  [-o PLANNER.KEY=VALUE ...] [--no-progress]
@@ -82,7 +84,7 @@ def _cmd_solve(args) -> int:
 
     tm = as_map(args.scenario)
     options: dict[str, Any] = {}
-    for key in ("time_limit", "export", "equilibria", "iterations", "grid"):
+    for key in ("time_limit", "export", "equilibria", "iterations", "grid", "snr", "numbersim"):
         val = getattr(args, key)
         if val is not None:
             options[key] = val
@@ -99,9 +101,14 @@ def _cmd_solve(args) -> int:
             raise OptuavError(f'--horizon: must be "min" or an integer, got {horizon!r}') from None
     res = solve(tm, args.planner, horizon=horizon, seed=args.seed, **options)
     if args.plot and res.status != "infeasible":
-        from .plot import plot_result
+        if res.extras.get("equilibrium_paths") is not None and len(res.extras["equilibrium_paths"]) > 1:
+            from .planners.full_information import plot_equilibria
 
-        plot_result(tm, res, args.plot)
+            plot_equilibria(tm, res, args.plot)  # one Fig. 3 panel per equilibrium
+        else:
+            from .plot import plot_result
+
+            plot_result(tm, res, args.plot)
     if args.json:
         print(json.dumps(res.to_json()))
     else:
@@ -178,6 +185,8 @@ def build_parser() -> argparse.ArgumentParser:
     ps.add_argument("--equilibria", choices=["best", "all"], help="full-info: the best equilibrium or all of them")
     ps.add_argument("--iterations", type=int, help="maximum iterations (partial-info, ndp)")
     ps.add_argument("--grid", type=float, help="grid step h of Z (partial-info, ndp)")
+    ps.add_argument("--snr", type=float, help="ndp: noise of the centre estimates, dB (default: the scenario's consensus.snr; -o snr=null for none)")
+    ps.add_argument("--numbersim", type=int, help="ndp: simulated runs per iteration")
     ps.add_argument("-o", "--option", action="append", metavar="KEY=VALUE", help="any planner option (JSON value)")
     ps.set_defaults(func=_cmd_solve)
 
@@ -203,6 +212,11 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     try:
         return int(args.func(args) or 0)
+    except BrokenPipeError:  # output piped into `head` and the like
+        import os
+
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        return 0
     except InfeasibleMissionError as exc:
         print(f"optuav: infeasible: {exc}", file=sys.stderr)
         return 1
