@@ -53,6 +53,15 @@ def _parse_value(text: str) -> Any:
         return text
 
 
+def _parse_horizon(text: str | None) -> int | str | None:
+    if text is None or text == "min":
+        return text
+    try:
+        return int(text)
+    except ValueError:
+        raise OptuavError(f'--horizon: must be "min" or an integer, got {text!r}') from None
+
+
 def _cmd_map(args) -> int:
     from .api import as_map
     from .motion import MotionModel
@@ -93,12 +102,7 @@ def _cmd_solve(args) -> int:
             raise OptuavError(f"-o/--option: expected KEY=VALUE, got {kv!r}")
         k, v = kv.split("=", 1)
         options[k.strip().replace("-", "_")] = _parse_value(v)
-    horizon = args.horizon
-    if horizon is not None and horizon != "min":
-        try:
-            horizon = int(horizon)
-        except ValueError:
-            raise OptuavError(f'--horizon: must be "min" or an integer, got {horizon!r}') from None
+    horizon = _parse_horizon(args.horizon)
     res = solve(tm, args.planner, horizon=horizon, seed=args.seed, **options)
     if args.plot and res.status != "infeasible":
         if res.extras.get("equilibrium_paths") is not None and len(res.extras["equilibrium_paths"]) > 1:
@@ -142,12 +146,7 @@ def _cmd_compare(args) -> int:
         if not sep or not dot or not opt:
             raise OptuavError(f"-o/--option: expected PLANNER.KEY=VALUE, got {kv!r}")
         per.setdefault(name.strip(), {})[opt.strip().replace("-", "_")] = _parse_value(val)
-    horizon = args.horizon
-    if horizon is not None and horizon != "min":
-        try:
-            horizon = int(horizon)
-        except ValueError:
-            raise OptuavError(f'--horizon: must be "min" or an integer, got {horizon!r}') from None
+    horizon = _parse_horizon(args.horizon)
     with quiet_stdout():  # solvers may print banners on the C-level stdout: keep it for the table
         df = compare(args.scenarios, planners, horizon=horizon, seed=args.seed, time_limit=args.time_limit,
                      jobs=args.jobs, scheduler=args.scheduler, progress=not args.no_progress, planner_options=per)

@@ -47,6 +47,7 @@ __all__ = [
     "resolve_horizon",
     "count_paths",
     "feasible_joint_path",
+    "compatible_assignment",
 ]
 
 
@@ -234,14 +235,22 @@ def _assign_finals(finals: list[np.ndarray], C: np.ndarray, distinct_only: bool)
         if all(("u", i) in match for i in range(n)):
             return [match[("u", i)][1] for i in range(n)]
         return None
-    order = sorted(range(n), key=lambda i: len(finals[i]))
+    return compatible_assignment([[int(v) for v in f] for f in finals], C)
+
+
+def compatible_assignment(cands: list[list[int]], C: np.ndarray) -> list[int] | None:
+    """One vertex per UAV from its candidates (tried in the order given), pairwise compatible
+    under ``C`` (:func:`terminal_compatible`); backtracking, UAVs with fewest candidates first.
+    None when no such assignment exists."""
+    n = len(cands)
+    order = sorted(range(n), key=lambda i: len(cands[i]))
     chosen: dict[int, int] = {}
 
     def rec(j):
         if j == n:
             return True
         i = order[j]
-        for v in finals[i]:
+        for v in cands[i]:
             if all(C[v, w] for w in chosen.values()):
                 chosen[i] = int(v)
                 if rec(j + 1):

@@ -99,7 +99,7 @@ from ..consensus import Grid, consensus_matrix, estimates, laplacian
 from ..cost import centre_trajectory, team_cost, validate
 from ..errors import OptuavError
 from ..map import ThreatMap
-from ..motion import MotionModel, feasibility, terminal_compatible
+from ..motion import MotionModel, compatible_assignment, feasibility, terminal_compatible
 from ..result import PlanResult
 from .best_response import deviation_masks, regret, stage_weights, successor_min
 
@@ -330,24 +330,10 @@ def assign_finals(tm: ThreatMap, pref: np.ndarray, *, exhaustive: bool = False, 
         return out
     C = terminal_compatible(tm)
     cands = [[int(D[c]) for c in np.argsort(sub[i], kind="stable") if np.isfinite(sub[i, c])] for i in range(n)]
-    order = sorted(range(n), key=lambda i: len(cands[i]))
-    chosen: dict[int, int] = {}
     if exhaustive:
+        order = sorted(range(n), key=lambda i: len(cands[i]))
         return _assign_branch_and_bound(C, pref, cands, order, max_nodes)
-
-    def rec(j):
-        if j == n:
-            return True
-        i = order[j]
-        for v in cands[i]:
-            if all(C[v, u] for u in chosen.values()):
-                chosen[i] = v
-                if rec(j + 1):
-                    return True
-                del chosen[i]
-        return False
-
-    return [chosen[i] for i in range(n)] if rec(0) else None
+    return compatible_assignment(cands, C)
 
 
 def _assign_branch_and_bound(C, pref, cands, order, max_nodes):
