@@ -27,10 +27,12 @@ from __future__ import annotations
 
 import argparse
 import csv
+import json
 import math
 import os
 import platform
 import statistics
+import subprocess
 import sys
 import time
 from pathlib import Path
@@ -89,6 +91,51 @@ def run_one(tm, N, backend, time_limit, **opts):
     return r, time.perf_counter() - t0
 
 
+class _Crashed:
+    """Stand-in result of a solve whose process died (a native abort) or hung past its limit."""
+
+    def __init__(self, message: str):
+        self.status = "crashed"
+        self.cost = None
+        self.lower_bound = None
+        self.message = message
+        self.extras = {"nodes": None}
+
+
+def run_isolated(seed, m, n, dN, backend, time_limit, **opts):
+    """``run_one`` in a child process: a native crash of the solver (SCIP aborted with
+    "malloc(): invalid size (unsorted)" on 100 threats, n = 12, N*+2, then hung) costs that one
+    solve, not the whole run.  The child is killed 60 s after its time limit."""
+    cmd = [sys.executable, __file__, "--child", json.dumps(dict(seed=seed, m=m, n=n, dN=dN, backend=backend, time_limit=time_limit, opts=opts))]
+    try:
+        p = subprocess.run(cmd, capture_output=True, text=True, timeout=time_limit + 60)
+    except subprocess.TimeoutExpired:
+        return _Crashed(f"{backend}: no answer {time_limit + 60:g} s after the start (hung)"), float(time_limit)
+    if p.returncode != 0 or not p.stdout.strip():
+        tail = (p.stderr.strip().splitlines() or ["?"])[-1]
+        return _Crashed(f"{backend}: process died (return code {p.returncode}): {tail}"), float(time_limit)
+    d = json.loads(p.stdout.strip().splitlines()[-1])
+
+    class _R:
+        pass
+
+    r = _R()
+    r.status, r.cost, r.lower_bound, r.message = d["status"], d["cost"], d["lower_bound"], d["message"]
+    r.extras = d["extras"]
+    r.iterations = d["iterations"]
+    return r, d["wall"]
+
+
+def _child(spec: str) -> int:
+    d = json.loads(spec)
+    tm, Nstar, _ = instance(d["seed"], d["m"], d["n"])
+    r, wall = run_one(tm, Nstar + d["dN"], d["backend"], d["time_limit"], **d["opts"])
+    cost = None if r.cost is None or (isinstance(r.cost, float) and math.isnan(r.cost)) else float(r.cost)
+    extras = {k: (v if isinstance(v, (int, float, str, bool, type(None))) else str(v)) for k, v in r.extras.items()}
+    print(json.dumps(dict(status=r.status, cost=cost, lower_bound=r.lower_bound, message=r.message, extras=extras, iterations=r.iterations, wall=wall)))
+    return 0
+
+
 def machine() -> str:
     return f"{platform.platform()}, Python {platform.python_version()}, {os.cpu_count()} CPUs ({platform.processor() or platform.machine()})"
 
@@ -101,7 +148,11 @@ def main(argv=None) -> int:
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--budget", type=float, default=None, help="stop starting new instances after this many seconds")
     ap.add_argument("--render", action="store_true", help="only rewrite the .md table from the existing .csv")
+    ap.add_argument("--in-process", action="store_true", help="run SCIP in this process (default: a child process per solve, see run_isolated)")
+    ap.add_argument("--child", default=None, help=argparse.SUPPRESS)
     args = ap.parse_args(argv)
+    if args.child:
+        return _child(args.child)
     if args.render:
         return render(args)
     try:
@@ -134,8 +185,11 @@ def main(argv=None) -> int:
                    optuav_cost=r.cost, optuav_lb=r.lower_bound, optuav_iters=r.iterations, optuav_nodes=r.extras["nodes"],
                    optuav_cuts=r.extras["cuts"])
         if have_scip:
-            q, t_s = run_one(tm, N, "scip", tl)
+            q, t_s = run_one(tm, N, "scip", tl) if args.in_process else run_isolated(args.seed, m, n, dN, "scip", tl)
             row.update(scip_s=round(t_s, 3), scip_status=q.status, scip_cost=q.cost, scip_lb=q.lower_bound, scip_nodes=q.extras["nodes"])
+            if q.status == "crashed":
+                row["scip_message"] = q.message
+                print(f"SCIP crashed: {q.message}", flush=True)
             both = r.status == "optimal" and q.status == "optimal"
             row["agree"] = (abs(r.cost - q.cost) <= 1e-5 * max(1.0, abs(r.cost))) if both else None
             ratio = t_s / max(t_o, 1e-9)

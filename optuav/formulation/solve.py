@@ -30,6 +30,7 @@ import time
 from typing import Any
 
 import numpy as np
+from scipy.sparse import csc_matrix as sparse_csc
 
 from ..cost import team_cost, validate
 from ..errors import OptuavError
@@ -39,11 +40,11 @@ from ..result import PlanResult
 from .heuristic import heuristic_paths
 from .model import Formulation, build_model
 
-__all__ = ["solve_milp", "solve_formulation", "outer_approximation", "export_model", "BACKENDS"]
+__all__ = ["solve_milp", "solve_formulation", "outer_approximation", "export_model", "integer_stage_bounds", "BACKENDS"]
 
 BACKENDS = ("highs", "scip")
 
-_DEFAULTS = dict(heuristic_starts=4, rel_gap=1e-6, cutoff=True, abs_gap=1e-9, warm_start=True, ring=16, callback_cuts=True, radii=(0.7, 1.0, 1.4), cut_spread=0.15, stage_bounds=True, max_iterations=200, threads=None, highs_options=None, verbose=False)
+_DEFAULTS = dict(heuristic_starts=4, rel_gap=1e-6, cutoff=True, abs_gap=1e-9, warm_start=True, ring=16, callback_cuts=True, radii=(0.7, 1.0, 1.4), cut_spread=0.15, stage_bounds=True, stage_lb=True, stage_lb_time=0.25, max_iterations=200, threads=None, highs_options=None, verbose=False)
 
 
 _BANNER_SHOWN = False
@@ -106,6 +107,97 @@ def _highs_model(f: Formulation, verbose: bool):
     lp.col_upper_ = np.where(np.isfinite(f.col_hi), f.col_hi, inf)
     h.passModel(lp)
     return h
+
+
+def integer_stage_bounds(f: Formulation, *, directions: int = 32, time_per_stage: float = 0.25, budget: float = 3.0, stop_below: float = 1e-3) -> np.ndarray:
+    """Per-stage integer lower bounds LB_k <= min ||a^k − ω||² over one node per UAV in R_i^k.
+
+    For each stage k a small MILP picks one reachable node per UAV (and, at k = N, at most one
+    UAV per terminal conflict clique) to minimise r >= u_j·d over ``directions`` unit vectors
+    u_j: max_j u_j·d <= ||d||, so (HiGHS's proven dual bound on r)², clipped at 0, is a valid
+    bound on the stage cost of every joint path (the collision-free rows are left out: a
+    relaxation).  The paths' coupling between stages is ignored, so the bound is positive only
+    where the reachable sets keep the centre off ω (the first stages out of the start, the
+    terminal one).  Stages are bounded from k = 1 upwards and from k = N downwards, each
+    direction stopping at the first stage whose bound is below ``stop_below`` times the stage-0
+    cost scale; ``time_per_stage`` and ``budget`` (seconds) cap the MILPs.
+
+    Returns
+    -------
+    numpy.ndarray
+        (N,) bounds for k = 1..N (0 where not computed).
+    """
+    import highspy
+
+    tm, N = f.map, f.N
+    n = tm.n_uavs
+    R = f.motion.reachable
+    off = f.offsets
+    lbs = np.zeros(N)
+    if f.objective != "l2" or N < 1:
+        return lbs
+    ang = 2 * math.pi * np.arange(directions) / directions
+    U = np.stack([np.cos(ang), np.sin(ang)], axis=1)
+    scale = max(float(np.max(np.sum(off[tm.starts] ** 2, axis=1))), 1e-12)
+    t_end = time.perf_counter() + budget
+    clique_sets = [set(map(int, q)) for q in f.cliques]
+
+    def bound(k: int) -> float:
+        ii, vv = np.nonzero(R[:, k, :])
+        nz = len(ii)
+        h = new_highs()
+        h.setOptionValue("output_flag", False)
+        h.setOptionValue("time_limit", float(max(min(time_per_stage, t_end - time.perf_counter()), 0.01)))
+        inf = highspy.kHighsInf
+        rows_i, cols_i, vals = [ii], [np.arange(nz)], [np.ones(nz)]
+        lo, hi = [np.ones(n)], [np.ones(n)]
+        proj = off[vv] @ U.T / n  # (nz, directions)
+        r0 = n
+        rows_i += [np.repeat(r0 + np.arange(directions), nz), np.arange(r0, r0 + directions)]
+        cols_i += [np.tile(np.arange(nz), directions), np.full(directions, nz)]
+        vals += [-proj.T.ravel(), np.ones(directions)]
+        lo.append(np.zeros(directions))
+        hi.append(np.full(directions, inf))
+        nrow = r0 + directions
+        if k == N:
+            for q in clique_sets:
+                js = np.nonzero(np.isin(vv, list(q)))[0]
+                if len(js) > 1:
+                    rows_i.append(np.full(len(js), nrow))
+                    cols_i.append(js)
+                    vals.append(np.ones(len(js)))
+                    lo.append([-inf])
+                    hi.append([1.0])
+                    nrow += 1
+        A = sparse_csc((np.concatenate(vals), (np.concatenate(rows_i), np.concatenate(cols_i))), shape=(nrow, nz + 1))
+        lp = highspy.HighsLp()
+        lp.num_col_, lp.num_row_ = nz + 1, nrow
+        lp.col_cost_ = np.concatenate([np.zeros(nz), [1.0]])
+        lp.col_lower_ = np.concatenate([np.zeros(nz), [-inf]])
+        lp.col_upper_ = np.concatenate([np.ones(nz), [inf]])
+        lp.row_lower_ = np.concatenate([np.asarray(a, dtype=float) for a in lo])
+        lp.row_upper_ = np.concatenate([np.asarray(a, dtype=float) for a in hi])
+        lp.a_matrix_.format_ = highspy.MatrixFormat.kColwise
+        lp.a_matrix_.start_ = A.indptr
+        lp.a_matrix_.index_ = A.indices
+        lp.a_matrix_.value_ = A.data
+        lp.integrality_ = [highspy.HighsVarType.kInteger] * nz + [highspy.HighsVarType.kContinuous]
+        h.passModel(lp)
+        h.run()
+        ms = h.getModelStatus()
+        if ms not in (highspy.HighsModelStatus.kOptimal, highspy.HighsModelStatus.kTimeLimit):
+            return 0.0
+        b = float(h.getInfo().mip_dual_bound)
+        return max(b, 0.0) ** 2 * (1 - 1e-9) if np.isfinite(b) else 0.0
+
+    for order in (range(1, N + 1), range(N, 0, -1)):
+        for k in order:
+            if lbs[k - 1] > 0 or time.perf_counter() >= t_end:
+                break
+            lbs[k - 1] = bound(k)
+            if lbs[k - 1] < stop_below * scale:
+                break
+    return lbs
 
 
 class _Cuts:
@@ -210,8 +302,19 @@ def outer_approximation(f: Formulation, *, time_limit: float | None = None, warm
                 seen_solutions.append(sol[: f.n_cols].copy())
 
         h.cbMipImprovingSolution.subscribe(on_solution)
+    col_lo = np.where(np.isfinite(f.col_lo), f.col_lo, 0.0)
+    stage_lb_s = 0.0
+    if l2 and opts["stage_lb"]:
+        t1 = time.perf_counter()
+        budget = min(3.0, 0.1 * (deadline - t1)) if np.isfinite(deadline) else 3.0
+        lbs = integer_stage_bounds(f, time_per_stage=float(opts["stage_lb_time"]), budget=budget)
+        tcols = np.arange(f.t_offset, f.n_cols, dtype=np.int32)
+        col_lo = col_lo.copy()
+        col_lo[tcols] = np.maximum(col_lo[tcols], lbs)
+        h.changeColsBounds(len(tcols), tcols, col_lo[tcols], np.full(len(tcols), highspy.kHighsInf))
+        stage_lb_s = time.perf_counter() - t1
     iterations = nodes = retries = 0
-    lower = float(f.offset + f.cost @ np.where(np.isfinite(f.col_lo), f.col_lo, 0.0))  # the stage-bound box
+    lower = float(f.offset + f.cost @ col_lo)  # the stage bounds (box, integer per-stage)
     status, message = "error", ""
     while True:
         remaining = deadline - time.perf_counter()
@@ -310,6 +413,7 @@ def outer_approximation(f: Formulation, *, time_limit: float | None = None, warm
         "solver_time_s": runtime,
         "message": message,
         "retries": retries,
+        "stage_lb_time_s": stage_lb_s,
     }
 
 
@@ -511,7 +615,7 @@ def solve_milp(
         record["time_limit"] = time_limit
     if export:
         record["export"] = export
-    extras = {k: out.get(k) for k in ("nodes", "cuts", "solver_time_s", "retries", "heuristic_time_s", "heuristic_cost", "heuristic_rounds")}
+    extras = {k: out.get(k) for k in ("nodes", "cuts", "solver_time_s", "retries", "stage_lb_time_s", "heuristic_time_s", "heuristic_cost", "heuristic_rounds")}
     extras.update(n_binaries=f.n_x, n_moves=f.n_y, n_rows=f.n_rows, backend=backend, objective=objective)
     P = out["paths"]
     if P is None:
