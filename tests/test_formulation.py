@@ -88,10 +88,50 @@ def test_tightening_switches_do_not_change_the_optimum():
     tm = _map(5, discount=0.8)
     N = min_horizon(tm) + 1
     best, _, _ = brute_force(tm, N)
-    for opts in (dict(warm_start=False), dict(cutoff=False), dict(callback_cuts=False), dict(stage_bounds=False), dict(ring=0, cut_spread=0.0), dict(heuristic_starts=1)):
+    for opts in (dict(warm_start=False), dict(cutoff=False), dict(callback_cuts=False), dict(stage_bounds=False), dict(stage_lb=False), dict(highs_options={'mip_allow_restart': False}), dict(ring=0, cut_spread=0.0), dict(heuristic_starts=1)):
         res = solve_milp(tm, horizon=N, **opts)
         assert res.status == "optimal", opts
         assert res.cost == pytest.approx(best, rel=1e-7), opts
+
+
+@pytest.mark.parametrize("seed,mission", [(0, dict()), (3, dict(direction="min_separation", min_separation_deg=40.0)), (5, dict(loiter=True, discount=0.8))])
+def test_integer_stage_bounds_are_valid_and_tight(seed, mission):
+    """LB_k never exceeds the stage cost of the brute-force optimum, and for k < N it is within
+    the 32-gon factor cos²(π/32) of the exact minimum over one reachable node per UAV."""
+    import itertools
+
+    from optuav.formulation.solve import integer_stage_bounds
+
+    tm = _map(seed, **mission)
+    N = min_horizon(tm) + 1
+    best, best_p, _ = brute_force(tm, N)
+    f = build_model(tm, N)
+    lbs = integer_stage_bounds(f, budget=30.0, time_per_stage=10.0, stop_below=-1.0)
+    off = tm.pos - tm.target
+    d_best = off[np.asarray(best_p)].mean(axis=0)
+    R = MotionModel(tm, N).reachable
+    for k in range(1, N + 1):
+        assert lbs[k - 1] <= float(d_best[k] @ d_best[k]) + 1e-9
+        if k < N:
+            sets = [np.nonzero(R[i, k])[0] for i in range(tm.n_uavs)]
+            exact = min(float(np.sum(off[list(c)].mean(axis=0) ** 2)) for c in itertools.product(*sets))
+            assert exact * math.cos(math.pi / 32) ** 2 * (1 - 1e-6) - 1e-9 <= lbs[k - 1] <= exact + 1e-9
+
+
+@pytest.mark.parametrize("seed,mission", [(0, dict()), (3, dict(loiter=True, discount=0.8)), (1, dict(direction="min_separation", min_separation_deg=40.0))])
+def test_twin_starts_symmetry_breaking_keeps_the_optimum(seed, mission):
+    import dataclasses
+
+    sc = random_scenario(seed, n_threats=6, n_uavs=3, **mission)
+    tm = build_map(dataclasses.replace(sc, uavs=(sc.uavs[0], sc.uavs[0], sc.uavs[1])))
+    assert tm.starts[0] == tm.starts[1]
+    N = min_horizon(tm) + 1
+    best, _, _ = brute_force(tm, N)
+    res = solve_milp(tm, horizon=N, symmetry=True)
+    assert res.status == "optimal"
+    assert validate(tm, res.paths, N) == []
+    assert res.cost == pytest.approx(best, rel=1e-7, abs=1e-9)
+    assert res.paths[0, -1] < res.paths[1, -1]
 
 
 def test_heuristic_is_admissible_and_an_upper_bound():

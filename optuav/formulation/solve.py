@@ -44,7 +44,7 @@ __all__ = ["solve_milp", "solve_formulation", "outer_approximation", "export_mod
 
 BACKENDS = ("highs", "scip")
 
-_DEFAULTS = dict(heuristic_starts=4, rel_gap=1e-6, cutoff=True, abs_gap=1e-9, warm_start=True, ring=16, callback_cuts=True, radii=(0.7, 1.0, 1.4), cut_spread=0.15, stage_bounds=True, stage_lb=True, stage_lb_time=0.25, max_iterations=200, threads=None, highs_options=None, verbose=False)
+_DEFAULTS = dict(heuristic_starts=4, rel_gap=1e-6, cutoff=True, abs_gap=1e-9, warm_start=True, ring=16, callback_cuts=True, radii=(0.7, 1.0, 1.4), cut_spread=0.15, stage_bounds=True, stage_lb=True, stage_lb_time=0.25, symmetry=True, max_iterations=200, threads=None, highs_options=None, verbose=False)
 
 
 _BANNER_SHOWN = False
@@ -200,6 +200,42 @@ def integer_stage_bounds(f: Formulation, *, directions: int = 32, time_per_stage
     return lbs
 
 
+def _twin_groups(tm: ThreatMap) -> list[np.ndarray]:
+    """Groups (of size >= 2) of UAVs with the same start: their paths are interchangeable."""
+    starts = np.asarray(tm.starts)
+    return [np.nonzero(starts == s)[0] for s in np.unique(starts) if np.count_nonzero(starts == s) > 1]
+
+
+def _add_symmetry_rows(h, f: Formulation, groups) -> None:
+    """Symmetry breaking for UAVs with identical starts: final(i) < final(j) for i < j in a group.
+
+    Twins have the same reachable sets and moves, so swapping their paths keeps every
+    constraint and the cost; both direction rules force distinct final vertices (a vertex
+    conflicts with itself), so each orbit keeps exactly one member with increasing finals:
+    Σ_v v x[j, v, N] − Σ_v v x[i, v, N] >= 1 for consecutive twins i, j.
+    """
+    import highspy
+
+    N = f.N
+    look = f.x_lookup
+    for g in groups:
+        for i, j in zip(g[:-1], g[1:]):
+            idx, val = [], []
+            for (u, v, k), col in look.items():
+                if k == N and u in (i, j):
+                    idx.append(col)
+                    val.append(float(v) if u == j else -float(v))
+            h.addRow(1.0, highspy.kHighsInf, len(idx), np.array(idx, dtype=np.int32), np.array(val))
+
+
+def _canonical(paths: np.ndarray, groups) -> np.ndarray:
+    """The joint path with each twin group's paths sorted by final vertex (same cost)."""
+    for g in groups:
+        order = g[np.argsort(paths[g, -1], kind="stable")]
+        paths[g] = paths[order]
+    return paths
+
+
 class _Cuts:
     """Tangent cuts t[k] >= 2 q·d[k] − ||q||², deduplicated, tiny coefficients zeroed."""
 
@@ -268,10 +304,14 @@ def outer_approximation(f: Formulation, *, time_limit: float | None = None, warm
     best = {"paths": None, "cost": math.inf}
     seen_solutions: list = []
 
+    groups = _twin_groups(tm) if opts["symmetry"] else []
+    if groups:
+        _add_symmetry_rows(h, f, groups)
+
     def consider(paths) -> None:
         c = f.true_cost(paths)
         if c < best["cost"] - 1e-12 * max(1.0, abs(c)):
-            best["cost"], best["paths"] = c, np.array(paths)
+            best["cost"], best["paths"] = c, _canonical(np.array(paths), groups)
 
     if warm_paths is not None:
         consider(warm_paths)
