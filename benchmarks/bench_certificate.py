@@ -145,6 +145,8 @@ def main(argv=None) -> int:
     ap.add_argument("--quick", action="store_true", help="a small subset (under a minute)")
     ap.add_argument("--time-limit", type=float, default=None, help="per solve, seconds (default 60; quick 8)")
     ap.add_argument("--ablation", action="store_true", help="also time optuav with each tightening off")
+    ap.add_argument("--ab", action="store_true", help="also time optuav's earlier defaults ('before': no integer stage bounds, no symmetry rows), HiGHS restarts off, and method='auto' (the exact joint DP where it fits)")
+    ap.add_argument("--grid", choices=("quick", "harder", "goal", "full"), default=None, help="instance set (default: full, or quick with --quick); 'harder': 40/5/N*, 40/5/N*+2, 100/3/N*+2, 40/8/N*; 'goal': 100/20/N*+2")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--budget", type=float, default=None, help="stop starting new instances after this many seconds")
     ap.add_argument("--render", action="store_true", help="only rewrite the .md table from the existing .csv")
@@ -161,16 +163,22 @@ def main(argv=None) -> int:
         have_scip = True
     except ImportError:
         have_scip = False
-    if args.quick:
+    which = args.grid or ("quick" if args.quick else "full")
+    if which == "quick":
         grid = [(40, 3, 0), (40, 3, 2), (100, 3, 0)]
-        tl = args.time_limit or 8.0
+    elif which == "goal":
+        grid = [(100, 20, 2)]
+    elif which == "harder":
+        grid = [(40, 5, 0), (40, 5, 2), (100, 3, 2), (40, 8, 0)]
     else:
         grid = [(m, n, dN) for m in (40, 100) for n in (3, 5, 8, 12, 20) for dN in (0, 2)]
-        tl = args.time_limit or 60.0
+    tl = args.time_limit or (8.0 if args.quick else 60.0)
     variants = {}
     if args.ablation:
         variants = {"no_warm_start": dict(warm_start=False), "no_cutoff": dict(cutoff=False), "no_callback_cuts": dict(callback_cuts=False), "no_stage_bounds": dict(stage_bounds=False),
                     "sparse_cuts": dict(ring=8, radii=(1.0,), cut_spread=0.0)}
+    if args.ab:
+        variants = {"before": dict(stage_lb=False, symmetry=False), "no_restart": dict(highs_options={"mip_allow_restart": False}), "auto_dp": dict(method="auto")}
     rows = []
     t_start = time.perf_counter()
     for m, n, dN in grid:
@@ -206,6 +214,8 @@ def main(argv=None) -> int:
             v, t_v = run_one(tm, N, "highs", tl, **o)
             row[f"{name}_s"] = round(t_v, 3)
             row[f"{name}_status"] = v.status
+            row[f"{name}_cost"] = v.cost
+            row[f"{name}_lb"] = v.lower_bound
         rows.append(row)
         print(" ".join(f"{k}={v}" for k, v in row.items()), flush=True)
     write(rows, args, tl, have_scip, variants)
@@ -224,7 +234,8 @@ def render(args) -> int:
 
 
 def _stem(args) -> str:
-    return "certificate" + (".ablation" if args.ablation else "") + (".quick" if args.quick else "")
+    grid = f".{args.grid}" if args.grid and args.grid != ("quick" if args.quick else "full") else ""
+    return "certificate" + (".ablation" if args.ablation else "") + (".ab" if args.ab else "") + grid + (".quick" if args.quick else "")
 
 
 def _parse(v):
@@ -276,11 +287,13 @@ def write(rows, args, tl, have_scip, variants):
                   f"Median time optuav {statistics.median(r['optuav_s'] for r in rows):.2f} s, SCIP {statistics.median(r['scip_s'] for r in rows):.2f} s.",
                   f"Where both stopped at the limit, optuav's incumbent was the cheaper in {sum(1 for r in rows if r.get('ratio_mark') == '?' and (r.get('scip_cost') is None or r['optuav_cost'] < r['scip_cost'] - 1e-9))} of {sum(1 for r in rows if r.get('ratio_mark') == '?')} instances."]
     if variants and rows:
-        lines += ["", "## Ablation (optuav time with one tightening off; median ratio to the default)", "", "| variant | median time ratio | certified |", "|---|---|---|"]
+        lines += ["", "## Variants (optuav time with other settings, same instances, same run; median ratio to the default)", "",
+                  "| variant | median time ratio (variant / default) | certified | median SCIP / variant |", "|---|---|---|---|"]
         for name in variants:
             rs = [r[f"{name}_s"] / max(r["optuav_s"], 1e-9) for r in rows]
             ok = sum(r[f"{name}_status"] == "optimal" for r in rows)
-            lines.append(f"| {name} | {statistics.median(rs):.2f} | {ok}/{len(rows)} |")
+            sv = [r["scip_s"] / max(r[f"{name}_s"], 1e-9) for r in rows if r.get("scip_s") is not None]
+            lines.append(f"| {name} | {statistics.median(rs):.2f} | {ok}/{len(rows)} | {statistics.median(sv) if sv else float('nan'):.2f} |")
         lines += ["", "Per instance (seconds; * = stopped at the time limit):", "",
                   "| threats | n | N | default | " + " | ".join(variants) + " |", "|---" * (4 + len(variants)) + "|"]
         for r in rows:

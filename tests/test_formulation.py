@@ -134,6 +134,24 @@ def test_twin_starts_symmetry_breaking_keeps_the_optimum(seed, mission):
     assert res.paths[0, -1] < res.paths[1, -1]
 
 
+@pytest.mark.parametrize("seed,mission", [(0, dict()), (7, dict(loiter=True, discount=0.7, direction="min_separation", min_separation_deg=30.0)), (1, dict(collision_free=True, loiter=True))])
+def test_method_auto_joint_dp_against_brute_force(seed, mission):
+    tm = _map(seed, **mission)
+    N = min_horizon(tm) + 1
+    best, _, _ = brute_force(tm, N)
+    res = solve_milp(tm, horizon=N, method="auto")
+    assert res.extras["method"] == "dp"
+    assert res.status == "optimal"
+    assert validate(tm, res.paths, N) == []
+    assert res.cost == pytest.approx(best, rel=1e-9, abs=1e-12)
+    assert res.lower_bound == pytest.approx(res.cost)
+    # too small a table budget falls back to the outer approximation, same optimum
+    res2 = solve_milp(tm, horizon=N, method="auto", dp_budget=1.0)
+    assert res2.extras["method"] == "oa" and res2.cost == pytest.approx(best, rel=1e-7)
+    with pytest.raises(OptuavError, match="method"):
+        solve_milp(tm, horizon=N, method="bogus")
+
+
 def test_heuristic_is_admissible_and_an_upper_bound():
     tm = _map(3)
     N = min_horizon(tm) + 1

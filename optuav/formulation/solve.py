@@ -16,7 +16,9 @@ Finite convergence: a binary solution cut once can never again be under-estimate
 centres, and there are finitely many.  The initial cut set is a ring of tangents per stage
 around the warm start's centre distance plus the warm start's own centres (the heuristic of
 :mod:`optuav.formulation.heuristic`).  The linear variants "l1" and "linf" are exact MILPs
-and solve in one HiGHS run.  ``backend="scip"`` solves the cvxpy model with SCIP (a true
+and solve in one HiGHS run.  Tightenings: box bounds and per-stage integer lower bounds
+on each t[k] (:func:`integer_stage_bounds`: one reachable node per UAV, 32-gon norm bound),
+and symmetry-breaking rows for UAVs with identical starts.  ``backend="scip"`` solves the cvxpy model with SCIP (a true
 MIQP solver) instead, when ``pyscipopt`` is installed (``pip install optuav[scip]``).
 """
 
@@ -43,8 +45,11 @@ from .model import Formulation, build_model
 __all__ = ["solve_milp", "solve_formulation", "outer_approximation", "export_model", "integer_stage_bounds", "BACKENDS"]
 
 BACKENDS = ("highs", "scip")
+#: "oa": the outer approximation (independent of the planners); "auto": the exact joint DP
+#: of the full-info planner when its tables fit in ``dp_budget`` bytes, else "oa"
+METHODS = ("oa", "auto")
 
-_DEFAULTS = dict(heuristic_starts=4, rel_gap=1e-6, cutoff=True, abs_gap=1e-9, warm_start=True, ring=16, callback_cuts=True, radii=(0.7, 1.0, 1.4), cut_spread=0.15, stage_bounds=True, stage_lb=True, stage_lb_time=0.25, symmetry=True, max_iterations=200, threads=None, highs_options=None, verbose=False)
+_DEFAULTS = dict(heuristic_starts=4, rel_gap=1e-6, cutoff=True, abs_gap=1e-9, warm_start=True, ring=16, callback_cuts=True, radii=(0.7, 1.0, 1.4), cut_spread=0.15, stage_bounds=True, stage_lb=True, stage_lb_time=0.25, symmetry=True, method="oa", dp_budget=2.0e8, max_iterations=200, threads=None, highs_options=None, verbose=False)
 
 
 _BANNER_SHOWN = False
@@ -527,6 +532,14 @@ def solve_formulation(f: Formulation, *, backend: str = "highs", time_limit: flo
     t0 = time.perf_counter()
     if backend == "scip":
         return _scip_solve(f, time_limit=time_limit, verbose=bool(options.get("verbose", False)))
+    method = options.pop("method", _DEFAULTS["method"])
+    dp_budget = float(options.pop("dp_budget", _DEFAULTS["dp_budget"]))
+    if method not in METHODS:
+        raise OptuavError(f"milp: method must be one of {', '.join(METHODS)}, got {method!r}")
+    if method == "auto" and f.objective == "l2":
+        out = _joint_dp(f, time_limit=time_limit, budget=dp_budget)
+        if out is not None:
+            return out
     warm, rounds = (None, 0)
     if warm_start:
         warm, rounds = heuristic_paths(f.motion, f.weights, collision_free=f.collision_free, norm=f.objective, starts=options.pop("heuristic_starts", _DEFAULTS["heuristic_starts"]), seed=options.pop("seed", 0))
@@ -538,7 +551,32 @@ def solve_formulation(f: Formulation, *, backend: str = "highs", time_limit: flo
     out["heuristic_time_s"] = heur_time
     out["heuristic_cost"] = None if warm is None else f.true_cost(warm)
     out["heuristic_rounds"] = rounds
+    out["method"] = "oa"
     return out
+
+
+def _joint_dp(f: Formulation, *, time_limit: float | None, budget: float) -> dict[str, Any] | None:
+    """``method="auto"``: the exact joint-state DP of the full-information planner
+    (:func:`optuav.planners.full_information.backward_dp`) when its tables fit in ``budget``
+    bytes; None (fall back to the outer approximation) when they do not or the DP runs out
+    of time.  Its optimum is exact (the joint state carries the whole cost), so the bound is
+    the cost; it is *not* independent of the full-info planner, hence not the default."""
+    from ..planners.full_information import backward_dp, dp_size
+
+    t0 = time.perf_counter()
+    mm = f.motion
+    if dp_size(mm).bytes > budget:
+        return None
+    deadline = None if time_limit is None else t0 + float(time_limit)
+    pol = backward_dp(f.map, mm, discount=f.discount, deadline=deadline)
+    if pol is None:
+        return None
+    P = pol.simulate(f.map.starts)
+    base = {"iterations": 0, "nodes": 0, "cuts": 0, "retries": 0, "solver_time_s": time.perf_counter() - t0, "method": "dp"}
+    if validate(f.map, P, f.N):
+        return {**base, "status": "infeasible", "paths": None, "cost": math.inf, "lower_bound": None, "message": feasibility(f.map, f.N).reason or "no admissible joint path"}
+    c = f.true_cost(P)
+    return {**base, "status": "optimal", "paths": P, "cost": c, "lower_bound": c, "message": "exact joint-state DP"}
 
 
 def export_model(f: Formulation, path: str) -> str:
@@ -626,7 +664,12 @@ def solve_milp(
         ((0.7, 1.0, 1.4)): rings of initial tangents per stage, as multiples of the warm
         start's centre distance, ``cut_spread`` (0.15: four more tangents around every new cut
         point, scaled by 1 ± s and rotated by ± s rad), ``highs_options`` (a dict
-        passed to HiGHS), ``threads``, ``verbose``.
+        passed to HiGHS), ``threads``, ``verbose``; ``stage_lb`` (True: per-stage integer
+        lower bounds on t[k], :func:`integer_stage_bounds`, ``stage_lb_time`` seconds per
+        stage), ``symmetry`` (True: ordered final vertices for UAVs with identical starts),
+        ``method`` ("oa": the outer approximation; "auto": the exact joint-state DP of the
+        full-info planner when its tables fit in ``dp_budget`` bytes (2e8), else "oa"; "auto"
+        is not independent of that planner, so it is not the default).
 
     Returns
     -------
@@ -655,7 +698,7 @@ def solve_milp(
         record["time_limit"] = time_limit
     if export:
         record["export"] = export
-    extras = {k: out.get(k) for k in ("nodes", "cuts", "solver_time_s", "retries", "stage_lb_time_s", "heuristic_time_s", "heuristic_cost", "heuristic_rounds")}
+    extras = {k: out.get(k) for k in ("nodes", "cuts", "solver_time_s", "retries", "stage_lb_time_s", "method", "heuristic_time_s", "heuristic_cost", "heuristic_rounds")}
     extras.update(n_binaries=f.n_x, n_moves=f.n_y, n_rows=f.n_rows, backend=backend, objective=objective)
     P = out["paths"]
     if P is None:
