@@ -145,7 +145,7 @@ def main(argv=None) -> int:
     ap.add_argument("--quick", action="store_true", help="a small subset (under a minute)")
     ap.add_argument("--time-limit", type=float, default=None, help="per solve, seconds (default 60; quick 8)")
     ap.add_argument("--ablation", action="store_true", help="also time optuav with each tightening off")
-    ap.add_argument("--ab", action="store_true", help="also time optuav's earlier defaults ('before': no integer stage bounds, no symmetry rows), HiGHS restarts off, and method='auto' (the exact joint DP where it fits)")
+    ap.add_argument("--ab", action="store_true", help="also time optuav's earlier defaults ('before': no integer stage bounds, no symmetry rows, HiGHS restarts on), restarts on alone, and method='auto' (the exact joint DP where it fits)")
     ap.add_argument("--grid", choices=("quick", "harder", "goal", "full"), default=None, help="instance set (default: full, or quick with --quick); 'harder': 40/5/N*, 40/5/N*+2, 100/3/N*+2, 40/8/N*; 'goal': 100/20/N*+2")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--budget", type=float, default=None, help="stop starting new instances after this many seconds")
@@ -178,7 +178,7 @@ def main(argv=None) -> int:
         variants = {"no_warm_start": dict(warm_start=False), "no_cutoff": dict(cutoff=False), "no_callback_cuts": dict(callback_cuts=False), "no_stage_bounds": dict(stage_bounds=False),
                     "sparse_cuts": dict(ring=8, radii=(1.0,), cut_spread=0.0)}
     if args.ab:
-        variants = {"before": dict(stage_lb=False, symmetry=False), "no_restart": dict(highs_options={"mip_allow_restart": False}), "auto_dp": dict(method="auto")}
+        variants = {"before": dict(stage_lb=False, symmetry=False, restarts=True), "restarts": dict(restarts=True), "auto_dp": dict(method="auto")}
     rows = []
     t_start = time.perf_counter()
     for m, n, dN in grid:

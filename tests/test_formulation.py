@@ -88,7 +88,7 @@ def test_tightening_switches_do_not_change_the_optimum():
     tm = _map(5, discount=0.8)
     N = min_horizon(tm) + 1
     best, _, _ = brute_force(tm, N)
-    for opts in (dict(warm_start=False), dict(cutoff=False), dict(callback_cuts=False), dict(stage_bounds=False), dict(stage_lb=False), dict(highs_options={'mip_allow_restart': False}), dict(ring=0, cut_spread=0.0), dict(heuristic_starts=1)):
+    for opts in (dict(warm_start=False), dict(cutoff=False), dict(callback_cuts=False), dict(stage_bounds=False), dict(stage_lb=False), dict(restarts=True), dict(ring=0, cut_spread=0.0), dict(heuristic_starts=1)):
         res = solve_milp(tm, horizon=N, **opts)
         assert res.status == "optimal", opts
         assert res.cost == pytest.approx(best, rel=1e-7), opts

@@ -49,7 +49,7 @@ BACKENDS = ("highs", "scip")
 #: of the full-info planner when its tables fit in ``dp_budget`` bytes, else "oa"
 METHODS = ("oa", "auto")
 
-_DEFAULTS = dict(heuristic_starts=4, rel_gap=1e-6, cutoff=True, abs_gap=1e-9, warm_start=True, ring=16, callback_cuts=True, radii=(0.7, 1.0, 1.4), cut_spread=0.15, stage_bounds=True, stage_lb=True, stage_lb_time=0.25, symmetry=True, method="oa", dp_budget=2.0e8, max_iterations=200, threads=None, highs_options=None, verbose=False)
+_DEFAULTS = dict(heuristic_starts=4, rel_gap=1e-6, cutoff=True, abs_gap=1e-9, warm_start=True, ring=16, callback_cuts=True, radii=(0.7, 1.0, 1.4), cut_spread=0.15, stage_bounds=True, stage_lb=True, stage_lb_time=0.25, symmetry=True, restarts=False, method="oa", dp_budget=2.0e8, max_iterations=200, threads=None, highs_options=None, verbose=False)
 
 
 _BANNER_SHOWN = False
@@ -297,6 +297,7 @@ def outer_approximation(f: Formulation, *, time_limit: float | None = None, warm
     h = _highs_model(f, opts["verbose"])
     h.setOptionValue("mip_rel_gap", min(1e-4, opts["rel_gap"] / 10))
     h.setOptionValue("mip_abs_gap", opts["abs_gap"])
+    h.setOptionValue("mip_allow_restart", bool(opts["restarts"]))  # off: measured 1-2.5x faster, never slower
     for key, val in (opts["highs_options"] or {}).items():
         if h.setOptionValue(str(key), val) == highspy.HighsStatus.kError:
             raise OptuavError(f"milp: HiGHS rejected the option {key}={val!r}")
@@ -667,6 +668,7 @@ def solve_milp(
         passed to HiGHS), ``threads``, ``verbose``; ``stage_lb`` (True: per-stage integer
         lower bounds on t[k], :func:`integer_stage_bounds`, ``stage_lb_time`` seconds per
         stage), ``symmetry`` (True: ordered final vertices for UAVs with identical starts),
+        ``restarts`` (False: HiGHS's ``mip_allow_restart``),
         ``method`` ("oa": the outer approximation; "auto": the exact joint-state DP of the
         full-info planner when its tables fit in ``dp_budget`` bytes (2e8), else "oa"; "auto"
         is not independent of that planner, so it is not the default).
