@@ -14,7 +14,7 @@ cost and bound; the costs are cross-checked; ratio = SCIP time / optuav time (> 
 faster).  Instances where a solver hit the limit count with the limit as their time (so the
 ratio is a bound, marked ``>=`` or ``<=``).
 
-    .venv/bin/python benchmarks/bench_certificate.py [--quick] [--time-limit S] [--ablation]
+    .venv/bin/python benchmarks/bench_certificate.py [--quick] [--time-limit S] [--ablation] [--ab] [--grid quick|harder|goal|full] [--in-process]
 
 writes benchmarks/results/certificate.md and .csv (``--quick``: certificate.quick.*;
 ``--ablation``: certificate.ablation[.quick].*).
