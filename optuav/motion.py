@@ -191,21 +191,28 @@ class MotionModel:
         c = count_paths(self, i)
         if c > limit:
             raise SizeLimitError(f"UAV {i} has {c:.3g} admissible paths at N={self.N}, more than the limit {limit}")
-        out = []
+        start = int(self.map.starts[i])
+        if not self.reachable[i, 0, start]:
+            return np.zeros((0, self.N + 1), dtype=int)
+        return np.array(self.stretches(i, 0, self.N, start), dtype=int).reshape(-1, self.N + 1)
+
+    def stretches(self, i: int, k0: int, k1: int, u: int, end: int | None = None) -> list[list[int]]:
+        """Every admissible stretch x_i^{k0} = u .. x_i^{k1} of UAV i within its reachable sets
+        (ending at ``end`` when given), as lists of node ids."""
+        out: list[list[int]] = []
 
         def rec(k, prefix):
-            if k == self.N:
-                out.append(list(prefix))
+            if k == k1:
+                if end is None or prefix[-1] == end:
+                    out.append(list(prefix))
                 return
             for w in self.successors(i, k, prefix[-1]):
                 prefix.append(int(w))
                 rec(k + 1, prefix)
                 prefix.pop()
 
-        start = int(self.map.starts[i])
-        if self.reachable[i, 0, start]:
-            rec(0, [start])
-        return np.array(out, dtype=int).reshape(-1, self.N + 1)
+        rec(k0, [int(u)])
+        return out
 
 
 def count_paths(mm: MotionModel, i: int) -> float:

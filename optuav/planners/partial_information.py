@@ -410,20 +410,7 @@ def _estimated_team_cost(tm: ThreatMap, est: np.ndarray, w: np.ndarray) -> np.nd
 
 def _sub_paths(mm: MotionModel, i: int, k0: int, k1: int, u: int, v: int) -> list[list[int]]:
     """All admissible stretches x^{k0} = u .. x^{k1} = v of UAV i (within its reachable sets)."""
-    out = []
-
-    def rec(k, pre):
-        if k == k1:
-            if pre[-1] == v:
-                out.append(list(pre))
-            return
-        for x in mm.successors(i, k, pre[-1]):
-            pre.append(int(x))
-            rec(k + 1, pre)
-            pre.pop()
-
-    rec(k0, [u])
-    return out
+    return mm.stretches(i, k0, k1, u, end=v)
 
 
 # ============================================================================ the planner
