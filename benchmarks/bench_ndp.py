@@ -43,7 +43,7 @@ from optuav.motion import min_horizon
 
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from bench_partial_information import random_scenario, ring_map  # noqa: E402
+from bench_partial_information import certified_instances, random_scenario, ring_map  # noqa: E402
 
 BEFORE = "b280b27"
 
@@ -117,26 +117,17 @@ def time_vs_grid(hs, n, ns_sim):
 
 def gap_suite(seeds, ns, ns_sim):
     rows = []
-    for seed in seeds:
-        for n in ns:
-            try:
-                tm = build_map(random_scenario(seed, n))
-                N = min_horizon(tm)
-            except OptuavError:
-                continue
-            ex = optuav.solve(tm, "milp", horizon=N, time_limit=60)
-            if ex.status != "optimal":
-                continue
-            row = {"seed": seed, "n": n, "N": N, "J*": ex.cost}
-            for snr in (None, 10.0):
-                r = optuav.solve(tm, "ndp", horizon=N, seed=seed, snr=snr, iterations=5, numbersim=ns_sim)
-                key = "none" if snr is None else f"{snr:g}"
-                row[f"ndp gap snr={key}"] = (r.cost - ex.cost) / ex.cost
-                row[f"ndp it snr={key}"] = f"{r.iterations} {r.status[:4]}"
-            pi = optuav.solve(tm, "partial-info", horizon=N, seed=seed)
-            row["partial-info gap"] = (pi.cost - ex.cost) / ex.cost
-            rows.append(row)
-            print(rows[-1], flush=True)
+    for seed, n, tm, N, ex in certified_instances(seeds, ns, 60):
+        row = {"seed": seed, "n": n, "N": N, "J*": ex.cost}
+        for snr in (None, 10.0):
+            r = optuav.solve(tm, "ndp", horizon=N, seed=seed, snr=snr, iterations=5, numbersim=ns_sim)
+            key = "none" if snr is None else f"{snr:g}"
+            row[f"ndp gap snr={key}"] = (r.cost - ex.cost) / ex.cost
+            row[f"ndp it snr={key}"] = f"{r.iterations} {r.status[:4]}"
+        pi = optuav.solve(tm, "partial-info", horizon=N, seed=seed)
+        row["partial-info gap"] = (pi.cost - ex.cost) / ex.cost
+        rows.append(row)
+        print(rows[-1], flush=True)
     return rows
 
 

@@ -139,8 +139,9 @@ def time_table(ns, fi_cap: float, seed: int = 1):
     return rows
 
 
-def gap_table(seeds, ns, milp_cap: float):
-    rows = []
+def certified_instances(seeds, ns, milp_cap: float):
+    """The seeded random suite: (seed, n, map, N*, certified result) for each instance whose
+    map builds and whose optimum the integer program certifies within ``milp_cap`` seconds."""
     for seed in seeds:
         for n in ns:
             try:
@@ -149,15 +150,20 @@ def gap_table(seeds, ns, milp_cap: float):
             except OptuavError:
                 continue
             ex = optuav.solve(tm, "milp", horizon=N, time_limit=milp_cap)
-            if ex.status != "optimal":
-                continue
-            t0 = time.perf_counter()
-            pi = optuav.solve(tm, "partial-info", horizon=N, seed=seed)
-            dt = time.perf_counter() - t0
-            gap = (pi.cost - ex.cost) / ex.cost
-            rows.append({"seed": seed, "n": n, "N": N, "opt": ex.cost, "pi": pi.cost, "gap": gap, "status": pi.status,
-                         "iterations": pi.iterations, "regret": pi.extras["regret"], "pi_s": dt, "milp_s": ex.runtime_s})
-            print(f"seed {seed} n={n} N={N}: J*={ex.cost:.4g} partial-info {pi.cost:.4g} gap {100 * gap:.2f}% ({pi.status}, {pi.iterations} it)", flush=True)
+            if ex.status == "optimal":
+                yield seed, n, tm, N, ex
+
+
+def gap_table(seeds, ns, milp_cap: float):
+    rows = []
+    for seed, n, tm, N, ex in certified_instances(seeds, ns, milp_cap):
+        t0 = time.perf_counter()
+        pi = optuav.solve(tm, "partial-info", horizon=N, seed=seed)
+        dt = time.perf_counter() - t0
+        gap = (pi.cost - ex.cost) / ex.cost
+        rows.append({"seed": seed, "n": n, "N": N, "opt": ex.cost, "pi": pi.cost, "gap": gap, "status": pi.status,
+                     "iterations": pi.iterations, "regret": pi.extras["regret"], "pi_s": dt, "milp_s": ex.runtime_s})
+        print(f"seed {seed} n={n} N={N}: J*={ex.cost:.4g} partial-info {pi.cost:.4g} gap {100 * gap:.2f}% ({pi.status}, {pi.iterations} it)", flush=True)
     return rows
 
 
