@@ -461,6 +461,17 @@ def build_map(scenario: Scenario) -> ThreatMap:
                 uav=i,
             )
         provisional.append((i, u.start, node, float(d[k])))
+        if d[k] > 0.1 * region.diameter:
+            import warnings
+
+            from .errors import SnapWarning
+
+            warnings.warn(
+                f"{src}: uavs[{i}].start: {_fmt_pt(u.start)} snapped to the node at {_fmt_pt(pos[node])}, "
+                f"{d[k]:.4g} away (more than 10% of the region's diameter): the map has few nodes outside the final domain there",
+                SnapWarning,
+                stacklevel=2,
+            )
 
     kept = np.array(sorted(reach, key=lambda v: (pos[v, 0], pos[v, 1])), dtype=int)
     new_id = -np.ones(V0, dtype=int)

@@ -231,3 +231,12 @@ def test_nodes_equal_qhull_mirrored_voronoi(pts):
     d1 = np.min(np.linalg.norm(ref[:, None] - tm.pos[None], axis=2), axis=1)
     d2 = np.min(np.linalg.norm(tm.pos[:, None] - ref[None], axis=2), axis=1)
     assert d1.max() < 1e-6 and d2.max() < 1e-6
+
+
+def test_far_snap_warns():
+    from optuav.errors import SnapWarning
+
+    s = Scenario("far", Region(0, 100, 0, 100), (50.0, 50.0), (Threat(30, 60, 6),), (UAV((95.0, 10.0)),))
+    with pytest.warns(SnapWarning, match=r"far: uavs\[0\]\.start: \(95, 10\) snapped .* away"):
+        tm = build_map(s)
+    assert tm.start_snaps[0].distance > 14
