@@ -35,9 +35,9 @@ from pathlib import Path
 import numpy as np
 
 import optuav
-from optuav.api import as_map
+from optuav.map import as_map
 from optuav.errors import OptuavError
-from optuav.experiments import markdown_table
+from optuav.report.tables import markdown_table
 from optuav.map import build_map
 from optuav.motion import min_horizon
 

@@ -26,7 +26,8 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 
-from optuav.experiments import example3, markdown_table  # noqa: E402
+from optuav.report.experiments import example3  # noqa: E402
+from optuav.report.tables import markdown_table  # noqa: E402
 
 ROOT = Path(__file__).resolve().parent.parent
 COLOURS = ["black", "red", "blue", "magenta", "green", "orange", "cyan"]

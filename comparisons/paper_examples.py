@@ -32,10 +32,14 @@ import pandas as pd
 from _common import MODELS, machine, parser, stem
 
 import optuav
-from optuav.compare import compare, demo, example3_sweep, figure_iterations, figure_paths, markdown, quiet_stdout, write_table
-from optuav.experiments import markdown_table
+from optuav._stdout import quiet_stdout
+from optuav.report.compare import compare
+from optuav.report.demo import demo
+from optuav.report.figures import figure_iterations, figure_paths, new_figure
+from optuav.report.sweeps import example3_sweep
+from optuav.report.tables import markdown, markdown_table, write_table
 from optuav.motion import MotionModel
-from optuav.plot import plot_map, save
+from optuav.report.figures import plot_map, save
 
 
 def example1(args, out) -> tuple[str, object]:

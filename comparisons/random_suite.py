@@ -28,9 +28,11 @@ import pandas as pd
 from _common import machine, parser, stem
 
 from optuav import build_map, min_horizon
-from optuav.compare import DEFAULT_PLANNERS, compare, markdown, quiet_stdout, random_scenarios, summarize
-from optuav.experiments import markdown_table
-from optuav.plot import save
+from optuav._stdout import quiet_stdout
+from optuav.report.compare import DEFAULT_PLANNERS, compare, summarize
+from optuav.report.figures import new_figure, save
+from optuav.report.instances import random_scenarios
+from optuav.report.tables import markdown, markdown_table
 
 SUMMARY = ["planner", "runs", "admissible", "statuses", "gap_median", "gap_mean", "gap_max", "optimal_share",
            "regret_median", "regret_max", "nash_share", "runtime_median_s"]

@@ -35,9 +35,10 @@ import pandas as pd
 from _common import MODELS, machine, parser, stem
 
 from optuav import build_map, load_scenario, min_horizon
-from optuav.compare import DEFAULT_PLANNERS, compare, quiet_stdout
-from optuav.experiments import markdown_table
-from optuav.plot import save
+from optuav._stdout import quiet_stdout
+from optuav.report.compare import DEFAULT_PLANNERS, compare
+from optuav.report.figures import new_figure, save
+from optuav.report.tables import markdown_table
 
 MARKERS = {"full-info": "o", "partial-info": "s", "ndp": "^", "milp": "D"}
 OK = ("optimal", "converged", "max_iterations", "feasible")

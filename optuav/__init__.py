@@ -1,11 +1,18 @@
 """optuav: cooperative path planning of UAV teams with synchronised arrivals.
 
 Implements Bauso, Giarré and Pesenti, "Multiple UAV cooperative path planning via
-neuro-dynamic programming" (the reading fixed in MODEL.md): the Voronoi threat map, the
-motion rules, consensus on the formation centre, the team cost, and the planners.
+neuro-dynamic programming" (the reading fixed in docs/model.md): the Voronoi threat map, the
+motion rules, consensus on the formation centre, the team cost, the planners and the
+integer-program certificate.
 
 Data flows one way: scenario -> map -> motion model -> planner -> result -> report.
+Importing the package is cheap: the planners, pandas, Matplotlib and cvxpy load when first
+used (``optuav.solve``, ``optuav.compare``, ``optuav.certify``, ``optuav.planners``).
 """
+
+from __future__ import annotations
+
+import importlib
 
 from .consensus import Grid, consensus_matrix, estimates, laplacian
 from .cost import centre_trajectory, is_admissible, team_cost, validate
@@ -14,16 +21,18 @@ from .errors import (
     ConsensusWarning,
     InfeasibleMissionError,
     MapError,
+    OptionError,
     OptuavError,
     PathError,
     ScenarioError,
     SizeLimitError,
+    SnapWarning,
     StartError,
+    UnsupportedError,
 )
 from .map import ThreatMap, build_map
-from .motion import MotionModel, feasibility, min_horizon, resolve_horizon
-from .result import PlanResult
-from .api import solve, as_map, PLANNERS
+from .motion import MotionModel, feasibility, min_horizon, plan_horizon, resolve_horizon
+from .result import EXIT_CODES, STATUSES, PlanResult
 from .scenario import Scenario, dumps_scenario, load_scenario, loads_scenario, save_scenario
 
 __version__ = "0.1.0"
@@ -39,6 +48,7 @@ __all__ = [
     "MotionModel",
     "min_horizon",
     "resolve_horizon",
+    "plan_horizon",
     "feasibility",
     "laplacian",
     "consensus_matrix",
@@ -49,9 +59,13 @@ __all__ = [
     "validate",
     "is_admissible",
     "PlanResult",
+    "STATUSES",
+    "EXIT_CODES",
     "solve",
     "as_map",
-    "PLANNERS",
+    "compare",
+    "certify",
+    "planners",
     "OptuavError",
     "ScenarioError",
     "MapError",
@@ -60,20 +74,34 @@ __all__ = [
     "PathError",
     "ConsensusError",
     "SizeLimitError",
+    "OptionError",
+    "UnsupportedError",
     "ConsensusWarning",
+    "SnapWarning",
 ]
 
+#: attributes loaded on first use: name -> (module, attribute or None for the module itself)
+_LAZY = {
+    "solve": ("optuav.api", "solve"),
+    "as_map": ("optuav.api", "as_map"),
+    "compare": ("optuav.report.compare", "compare"),
+    "certify": ("optuav.formulation.certify", "certify"),
+    "planners": ("optuav.planners", None),
+    "report": ("optuav.report", None),
+    "formulation": ("optuav.formulation", None),
+}
 
-def certify(problem, paths, **options):
-    """The exact cost of a joint path, whether it is admissible, and its gap to the certified
-    optimum (the integer program of MODEL.md section 8); see :mod:`optuav.formulation`."""
-    from .formulation.certify import certify as _certify
 
-    return _certify(problem, paths, **options)
+def __getattr__(name: str):
+    try:
+        module, attr = _LAZY[name]
+    except KeyError:
+        raise AttributeError(f"module 'optuav' has no attribute {name!r}") from None
+    mod = importlib.import_module(module)
+    value = mod if attr is None else getattr(mod, attr)
+    globals()[name] = value
+    return value
 
 
-__all__.append("certify")
-
-from .compare import compare  # noqa: E402  (the function; the module stays importable as optuav.compare's home)
-
-__all__.append("compare")
+def __dir__():
+    return sorted(set(globals()) | set(_LAZY))

@@ -1,113 +1,130 @@
-"""The public entry points: :func:`solve` dispatches to a planner by name; every planner
-returns a :class:`~optuav.result.PlanResult`.
+"""The public entry point :func:`solve`: scenario -> map -> options -> horizon -> motion
+model (built once) -> planner -> :class:`~optuav.result.PlanResult`.
 
-A planner is a function ``f(tm, *, horizon, seed=None, **options) -> PlanResult`` taking a
-built :class:`~optuav.map.ThreatMap` and a feasible horizon N.  :func:`solve` builds the map
-(from a scenario or a scenario file), resolves the horizon (N* for ``"min"``), and turns an
-infeasible horizon into a result with status ``"infeasible"`` and the reason.
+The planners are the records of :mod:`optuav.planners.registry` (``optuav planners`` lists
+them).  :func:`solve` validates everything up front, the same way for every planner
+(networkx's habit: check ``method`` once, then dispatch): bad input raises an
+:class:`~optuav.errors.OptuavError`; outcomes (infeasible, time limit, size limit) come back
+as statuses.
 """
 
 from __future__ import annotations
 
-import importlib
+import dataclasses
 import time
 from pathlib import Path
-from typing import Any, Callable
+from typing import Any
 
 import numpy as np
 
-from .errors import InfeasibleMissionError, OptuavError
-from .map import ThreatMap, build_map
-from .motion import resolve_horizon
+from .errors import InfeasibleMissionError, OptuavError, SizeLimitError
+from .map import ThreatMap, as_map
+from .motion import MotionModel, feasibility, plan_horizon
+from .planners import registry
+from .planners.options import COMMON
 from .result import PlanResult
-from .scenario import Scenario, load_scenario
+from .scenario import Scenario
 
-__all__ = ["PLANNERS", "as_map", "solve", "planner_function", "register_planner"]
-
-#: planner name -> "module:function"
-PLANNERS: dict[str, str] = {
-    "milp": "optuav.formulation.solve:solve_milp",
-    "full-info": "optuav.planners.full_information:solve_full_information",
-    "partial-info": "optuav.planners.partial_information:solve_partial_information",
-    "ndp": "optuav.planners.ndp:solve_ndp",
-}
+__all__ = ["as_map", "solve", "outcome_result", "prepare"]
 
 
-def register_planner(name: str, target: str | Callable[..., PlanResult]) -> None:
-    """Add a planner (a ``"module:function"`` string or a callable) under ``name``."""
-    PLANNERS[name] = target  # type: ignore[assignment]
+def outcome_result(tm: ThreatMap, planner: str, status: str, message: str, options: dict[str, Any], runtime_s: float = 0.0) -> PlanResult:
+    """A result without paths: the mission is infeasible, or the run hit a size limit."""
+    h = options.get("horizon")
+    N = int(h) if isinstance(h, (int, np.integer)) and not isinstance(h, bool) else 0
+    return PlanResult.without_paths(tm, planner, status, message, options, horizon=N, seed=options.get("seed"), runtime_s=runtime_s)
 
 
-def planner_function(name: str) -> Callable[..., PlanResult]:
-    """The planner function registered under ``name``."""
-    if name not in PLANNERS:
-        raise OptuavError(f"unknown planner {name!r}; choose one of {', '.join(PLANNERS)}")
-    target = PLANNERS[name]
-    if callable(target):
-        return target
-    mod, _, fn = target.partition(":")
-    try:
-        module = importlib.import_module(mod)
-    except ModuleNotFoundError as exc:
-        if exc.name == mod:
-            raise OptuavError(f"planner {name!r} is not available in this version of optuav") from None
-        raise
-    return getattr(module, fn)
+def _with_discount(tm: ThreatMap, discount: float | None) -> ThreatMap:
+    """``tm`` with its mission's discount replaced (a shallow copy: the geometry is shared)."""
+    if discount is None or discount == tm.scenario.mission.discount:
+        return tm
+    sc = tm.scenario
+    new = dataclasses.replace(sc, mission=dataclasses.replace(sc.mission, discount=float(discount)))
+    return dataclasses.replace(tm, scenario=new)
 
 
-def as_map(problem: ThreatMap | Scenario | str | Path) -> ThreatMap:
-    """A ThreatMap from a map, a scenario, or a scenario file path."""
-    if isinstance(problem, ThreatMap):
-        return problem
-    if isinstance(problem, (str, Path)):
-        problem = load_scenario(problem)
-    if isinstance(problem, Scenario):
-        return build_map(problem)
-    raise TypeError(f"expected a ThreatMap, a Scenario or a scenario path, got {type(problem).__name__}")
+def prepare(problem, planner: str = "milp", *, option_source: str = "keyword", **options: Any):
+    """Validate a planner run without running it: ``(record, tm, resolved options)``.
+
+    Raises the same errors as :func:`solve` for bad input (unknown planner, bad options, a
+    feature the planner does not support)."""
+    rec = registry.get(planner)
+    tm = as_map(problem)
+    opts = registry.resolve_options(rec, tm, {k: v for k, v in options.items() if v is not None or k not in COMMON}, source=option_source)
+    registry.check_supports(rec, tm, opts.get("discount"))
+    return rec, _with_discount(tm, opts.get("discount")), opts
 
 
-def infeasible_result(tm: ThreatMap, planner: str, message: str, options: dict[str, Any], seed=None, runtime_s=0.0) -> PlanResult:
-    """The result of a planner on a mission with no admissible joint path."""
-    return PlanResult(
-        planner=planner,
-        scenario=tm.scenario.name,
-        horizon=0 if not isinstance(options.get("horizon"), int) else options["horizon"],
-        paths=np.zeros((tm.n_uavs, 0), dtype=int),
-        cost=float("nan"),
-        status="infeasible",
-        runtime_s=runtime_s,
-        options=dict(options),
-        seed=seed,
-        message=message,
-    )
-
-
-def solve(problem: ThreatMap | Scenario | str | Path, planner: str = "milp", *, horizon: int | str | None = None, seed: int | None = None, **options: Any) -> PlanResult:
+def solve(
+    problem: ThreatMap | Scenario | str | Path,
+    planner: str = "milp",
+    *,
+    horizon: int | str | None = None,
+    seed: int | None = None,
+    motion: MotionModel | None = None,
+    option_source: str = "keyword",
+    **options: Any,
+) -> PlanResult:
     """Plan the mission with the named planner.
 
     Parameters
     ----------
     problem : ThreatMap, Scenario or path
         The mission.
-    planner : {"milp", "full-info", "partial-info", "ndp"}
+    planner : str
+        A name from :func:`optuav.planners.available` (``optuav planners``).
     horizon : int or "min", optional
-        Overrides the scenario's ``mission.horizon``.
+        Overrides the scenario's ``mission.horizon``; an int >= 1 or ``"min"`` (N*).
     seed : int, optional
-        Seed of every random step of the planner.
+        Seed of every random step of the planner (a non-negative int).
+    motion : MotionModel, optional
+        A motion model of this map at the resolved horizon, to reuse (e.g. across planners).
+    option_source : str
+        How messages name where ``options`` came from (``"keyword"``; the CLI says ``"-o"``).
     **options
-        Planner options (see each planner's docstring).
+        The planner's options (``time_limit``, ``discount`` and its own; see
+        ``optuav planners``).  Defaults come from the scenario's ``[planners.<name>]`` table.
 
     Returns
     -------
     PlanResult
-        With status ``"infeasible"`` and the reason when the horizon admits no joint path.
+        ``options`` holds the resolved options.  Status ``"infeasible"`` (with the reason) when
+        the horizon admits no joint path, ``"size_limit"`` when the work would exceed its
+        budget (the estimate in ``message``).
+
+    Raises
+    ------
+    OptuavError
+        Bad input: an unknown planner, a bad option or horizon (:class:`OptionError`), a
+        mission feature the planner does not support (:class:`UnsupportedError`).
     """
     t0 = time.perf_counter()
-    tm = as_map(problem)
-    fn = planner_function(planner)
+    rec, tm, opts = prepare(problem, planner, option_source=option_source, horizon=horizon, seed=seed, **options)
     try:
-        N = resolve_horizon(tm, horizon)
+        if motion is not None and motion.map is not tm:
+            motion = None  # another map (or another discount): build our own
+        if motion is not None and opts["horizon"] not in (None, "min") and motion.N != opts["horizon"]:
+            motion = None
+        if motion is None:
+            mm = plan_horizon(tm, opts["horizon"])
+        else:
+            mm = motion
+            f = feasibility(tm, mm.N, mm)
+            if not f.feasible:
+                raise InfeasibleMissionError(f"{tm.scenario.source or tm.scenario.name}: horizon {mm.N} is infeasible: {f.reason}")
     except InfeasibleMissionError as exc:
-        opts = dict(options, horizon=horizon if horizon is not None else tm.scenario.mission.horizon)
-        return infeasible_result(tm, planner, str(exc), opts, seed, time.perf_counter() - t0)
-    return fn(tm, horizon=N, seed=seed, **options)
+        return outcome_result(tm, rec.name, "infeasible", str(exc), opts, time.perf_counter() - t0)
+    except SizeLimitError as exc:
+        return outcome_result(tm, rec.name, "size_limit", str(exc), opts, time.perf_counter() - t0)
+    record = dict(opts, horizon=mm.N)
+    run_opts = {k: v for k, v in opts.items() if k not in ("horizon", "seed", "discount")}
+    try:
+        res = rec.run(tm, horizon=mm.N, seed=opts["seed"], motion=mm, **run_opts)
+    except SizeLimitError as exc:
+        return outcome_result(tm, rec.name, "size_limit", str(exc), record, time.perf_counter() - t0)
+    # the resolved options, with the values the planner settled for those left to it (e.g. a grid step)
+    res.options = {**record, **{k: v for k, v in res.options.items() if k in record and record[k] is None and v is not None}}
+    if res.seed is None:
+        res.seed = opts["seed"]
+    return res

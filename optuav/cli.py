@@ -1,17 +1,19 @@
 """The ``optuav`` command line, thin over the Python API.
 
     optuav map SCENARIO [--json] [--plot FILE.png]
-    optuav solve SCENARIO --planner {milp,full-info,partial-info,ndp} [--json] [--plot FILE.png]
-                 [--horizon N] [--seed S] [--time-limit S] [--export FILE.mps]
-                 [--equilibria {best,all}] [--iterations K] [--grid STEP] [--snr DB] [--numbersim M]
-                 [-o KEY=VALUE ...]
-    optuav compare SCENARIO... [--planners ...] [--out DIR] [--format csv|md|json] [--jobs K] [--scheduler ADDR]
+    optuav solve SCENARIO [--planner NAME] [--json] [--plot FILE.png] [--horizon N|min]
+                 [--seed S] [--time-limit S] [--export FILE.mps] [--equilibria {best,all}]
+                 [--iterations K] [--grid STEP] [--snr DB] [--numbersim M] [-o KEY=VALUE ...]
     optuav compare SCENARIO... [--planners P ...] [--out DIR] [--format {csv,md,json}]
                  [--jobs K] [--scheduler ADDRESS] [--horizon N] [--seed S] [--time-limit S]
                  [-o PLANNER.KEY=VALUE ...] [--no-progress]
+    optuav planners [--json]
 
-Exit status: 0 on success, 1 when the mission is infeasible, 2 on bad input (the message
-names the file and field at fault).
+Exit status (``optuav.result.EXIT_CODES``): 0 for a plan (optimal, feasible, converged,
+max_iterations, time_limit), 1 when the mission is infeasible, 2 on bad input (one line
+``optuav: error: <file>: <field>: ...``), 3 when a size limit refused the work, 4 when a
+run failed (``compare``: any row with status error), 70 on an internal error (the
+traceback only with ``--debug``), 130 when interrupted (Ctrl-C).
 """
 
 from __future__ import annotations
@@ -19,20 +21,25 @@ from __future__ import annotations
 import argparse
 import json
 import sys
+import warnings
 from typing import Any
 
 from .errors import InfeasibleMissionError, OptuavError
 
-__all__ = ["main", "map_json"]
+__all__ = ["main", "map_json", "build_parser", "EXIT_BAD_INPUT", "EXIT_INTERNAL", "EXIT_INTERRUPTED"]
+
+EXIT_BAD_INPUT = 2
+EXIT_INTERNAL = 70
+EXIT_INTERRUPTED = 130
 
 
-def map_json(tm) -> dict[str, Any]:
+def map_json(tm, mm=None) -> dict[str, Any]:
     """The ``optuav map --json`` object (the contract keys, plus a few more)."""
-    from .motion import resolve_horizon
+    from .motion import plan_horizon
 
     m = tm.scenario.mission
     out = tm.to_json()
-    out["horizon"] = resolve_horizon(tm)
+    out["horizon"] = (mm if mm is not None else plan_horizon(tm)).N
     out["horizon_given"] = m.horizon
     out.update(
         {
@@ -59,17 +66,37 @@ def _parse_horizon(text: str | None) -> int | str | None:
     try:
         return int(text)
     except ValueError:
-        raise OptuavError(f'--horizon: must be "min" or an integer, got {text!r}') from None
+        raise OptuavError(f'--horizon: must be "min" or an integer >= 1, got {text!r}') from None
+
+
+def _check_figure_path(path: str | None, flag: str) -> None:
+    """Refuse an unsupported figure format or an unusable folder before any work."""
+    if not path:
+        return
+    from pathlib import Path
+
+    from .report.figures import FIGURE_FORMATS
+
+    p = Path(path)
+    if p.suffix.lower() not in FIGURE_FORMATS:
+        raise OptuavError(f"{flag}: {path}: unsupported figure format {p.suffix or '(none)'!r} (choose {', '.join(FIGURE_FORMATS)})")
+    parent = p.parent
+    while not parent.exists() and parent != parent.parent:
+        parent = parent.parent
+    if parent.exists() and not parent.is_dir():
+        raise OptuavError(f"{flag}: {path}: {parent} is not a directory")
 
 
 def _cmd_map(args) -> int:
-    from .api import as_map
-    from .motion import MotionModel
+    from .map import as_map
+    from .motion import plan_horizon
 
+    _check_figure_path(args.plot, "--plot")
     tm = as_map(args.scenario)
-    info = map_json(tm)
+    mm = plan_horizon(tm)
+    info = map_json(tm, mm)
     if args.plot:
-        from .plot import plot_map, save
+        from .report.figures import plot_map, save
 
         ax = plot_map(tm)
         save(ax.figure, args.plot)
@@ -77,20 +104,21 @@ def _cmd_map(args) -> int:
         print(json.dumps(info))
         return 0
     print(tm.summary())
-    N = info["horizon"]
-    mm = MotionModel(tm, N)
     how = "minimum time over target N*" if tm.scenario.mission.horizon == "min" else "horizon (fixed)"
-    print(f"{how}: {N}")
+    print(f"{how}: {mm.N}")
     counts = ", ".join(f"UAV {i}: {int(c)}" for i, c in enumerate(mm.path_counts))
-    print(f"admissible paths at N={N}: {counts}")
+    print(f"admissible paths at N={mm.N}: {counts}")
     if args.plot:
         print(f"map figure written to {args.plot}")
     return 0
 
 
 def _cmd_solve(args) -> int:
-    from .api import as_map, solve
+    from .api import solve
+    from .map import as_map
+    from .result import exit_code
 
+    _check_figure_path(args.plot, "--plot")
     tm = as_map(args.scenario)
     options: dict[str, Any] = {}
     for key in ("time_limit", "export", "equilibria", "iterations", "grid", "snr", "numbersim"):
@@ -103,30 +131,32 @@ def _cmd_solve(args) -> int:
         k, v = kv.split("=", 1)
         options[k.strip().replace("-", "_")] = _parse_value(v)
     horizon = _parse_horizon(args.horizon)
-    res = solve(tm, args.planner, horizon=horizon, seed=args.seed, **options)
-    if args.plot and res.status != "infeasible":
-        if res.extras.get("equilibrium_paths") is not None and len(res.extras["equilibrium_paths"]) > 1:
-            from .planners.full_information import plot_equilibria
+    res = solve(tm, args.planner, horizon=horizon, seed=args.seed, option_source="command line", **options)
+    plot_error = None
+    if args.plot and res.paths.size:
+        from .report.figures import plot_result
 
-            plot_equilibria(tm, res, args.plot)  # one Fig. 3 panel per equilibrium
-        else:
-            from .plot import plot_result
-
+        try:
             plot_result(tm, res, args.plot)
+        except (OSError, ValueError) as exc:  # the result is printed all the same
+            plot_error = f"--plot: {args.plot}: {exc}"
     if args.json:
         print(json.dumps(res.to_json()))
     else:
         _print_result(tm, res)
-        if args.plot and res.status != "infeasible":
+        if args.plot and res.paths.size and plot_error is None:
             print(f"figure written to {args.plot}")
-    return 1 if res.status == "infeasible" else 0
+    if plot_error:
+        print(f"optuav: error: {plot_error}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    return exit_code(res.status)
 
 
 def _print_result(tm, res) -> None:
     print(f"{res.planner} on {res.scenario}: status {res.status}, N = {res.horizon}")
     if res.message:
         print(f"  {res.message}")
-    if res.status == "infeasible":
+    if not res.paths.size:
         return
     print(f"  cost J = {res.cost:.6g}" + (f", lower bound {res.lower_bound:.6g}, gap {res.gap:.3%}" if res.lower_bound is not None else ""))
     print(f"  iterations {res.iterations}, runtime {res.runtime_s:.3f} s")
@@ -136,9 +166,13 @@ def _print_result(tm, res) -> None:
 
 def _cmd_compare(args) -> int:
     """``optuav compare``: the table on stdout (and in --out), a progress bar on stderr."""
-    from .compare import compare, markdown, quiet_stdout, to_json, write_table
+    from ._stdout import quiet_stdout
+    from .report.compare import compare
+    from .report.tables import markdown, to_json, write_table
 
-    planners = [p for item in args.planners for p in item.split(",") if p]
+    planners = [p.strip() for item in args.planners for p in item.split(",") if p.strip()]
+    if not planners:
+        raise OptuavError("--planners: no planner given")
     per: dict[str, dict[str, Any]] = {}
     for kv in args.option or []:
         key, sep, val = kv.partition("=")
@@ -149,7 +183,8 @@ def _cmd_compare(args) -> int:
     horizon = _parse_horizon(args.horizon)
     with quiet_stdout():  # solvers may print banners on the C-level stdout: keep it for the table
         df = compare(args.scenarios, planners, horizon=horizon, seed=args.seed, time_limit=args.time_limit,
-                     jobs=args.jobs, scheduler=args.scheduler, progress=not args.no_progress, planner_options=per)
+                     jobs=args.jobs, scheduler=args.scheduler, progress=not args.no_progress, planner_options=per,
+                     option_source="-o")
     if args.out:
         stem = "compare" if len(set(df["scenario"])) != 1 else f"{df['scenario'].iloc[0]}_compare"
         for path in write_table(df, args.out, stem, formats=("csv", "md", "json")):
@@ -159,12 +194,34 @@ def _cmd_compare(args) -> int:
     elif args.format == "csv":
         print(df.to_csv(index=False), end="")
     else:
-        print(markdown(df), end="")
+        print(markdown(df, columns=None if not (df["status"] == "error").any() else [*_MD_COLUMNS, "message"]), end="")
+    return 4 if (df["status"] == "error").any() else 0
+
+
+_MD_COLUMNS = ["scenario", "planner", "n", "N", "cost", "optimum", "gap", "regret", "admissible", "status", "iterations", "runtime_s"]
+
+
+def _cmd_planners(args) -> int:
+    """``optuav planners``: the registry, as a table or as JSON."""
+    from .planners import available
+
+    recs = available()
+    if args.json:
+        print(json.dumps([p.to_json() for p in recs]))
+        return 0
+    for p in recs:
+        flags = ", ".join(f for f, on in (("exact", p.exact), ("proves a bound", p.proves_bound)) if on) or "heuristic"
+        print(f"{p.name}: {p.summary}")
+        print(f"  {flags}; supports: {', '.join(sorted(p.supports))}")
+        for name, spec in p.options.items():
+            print(f"    {name:<20} {spec.range_text():<34} default {spec.default_text():<12} {spec.doc}")
+        print()
     return 0
 
 
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="optuav", description="Cooperative path planning of UAV teams with synchronised arrivals.")
+    p.add_argument("--debug", action="store_true", help="print the traceback of an internal error")
     sub = p.add_subparsers(dest="command", required=True)
     pm = sub.add_parser("map", help="build the Voronoi threat map of a scenario")
     pm.add_argument("scenario", help="scenario TOML file")
@@ -174,19 +231,19 @@ def build_parser() -> argparse.ArgumentParser:
 
     ps = sub.add_parser("solve", help="plan the mission with one planner")
     ps.add_argument("scenario", help="scenario TOML file")
-    ps.add_argument("--planner", default="milp", help="milp | full-info | partial-info | ndp (default milp)")
+    ps.add_argument("--planner", default="milp", help="a planner of `optuav planners` (default milp)")
     ps.add_argument("--json", action="store_true", help="print the result as a JSON object")
-    ps.add_argument("--plot", metavar="FILE.png", help="draw the paths and the formation-centre trajectory")
+    ps.add_argument("--plot", metavar="FILE.png", help="draw the paths and the formation-centre trajectory (.png, .pdf, .svg)")
     ps.add_argument("--horizon", help='"min" (N*) or a fixed N; default: the scenario\'s')
-    ps.add_argument("--seed", type=int, help="seed of every random step")
-    ps.add_argument("--time-limit", dest="time_limit", type=float, help="seconds (milp)")
+    ps.add_argument("--seed", type=int, help="seed of every random step (a non-negative integer)")
+    ps.add_argument("--time-limit", dest="time_limit", type=float, help="seconds for the whole run")
     ps.add_argument("--export", metavar="FILE.mps", help="write the integer program (milp)")
     ps.add_argument("--equilibria", choices=["best", "all"], help="full-info: the best equilibrium or all of them")
     ps.add_argument("--iterations", type=int, help="maximum iterations (partial-info, ndp)")
     ps.add_argument("--grid", type=float, help="grid step h of Z (partial-info, ndp)")
     ps.add_argument("--snr", type=float, help="ndp: noise of the centre estimates, dB (default: the scenario's consensus.snr; -o snr=null for none)")
     ps.add_argument("--numbersim", type=int, help="ndp: simulated runs per iteration")
-    ps.add_argument("-o", "--option", action="append", metavar="KEY=VALUE", help="any planner option (JSON value)")
+    ps.add_argument("-o", "--option", action="append", metavar="KEY=VALUE", help="any option of the planner (a JSON value; see `optuav planners`)")
     ps.set_defaults(func=_cmd_solve)
 
     pc = sub.add_parser("compare", help="every planner against the certified optimum: cost, gap, regret, validity")
@@ -203,12 +260,22 @@ def build_parser() -> argparse.ArgumentParser:
     pc.add_argument("-o", "--option", action="append", metavar="PLANNER.KEY=VALUE", help="a planner option, e.g. ndp.numbersim=20")
     pc.add_argument("--no-progress", action="store_true", help="no progress bar")
     pc.set_defaults(func=_cmd_compare)
+
+    pp = sub.add_parser("planners", help="the planners: capabilities and options")
+    pp.add_argument("--json", action="store_true", help="a list of objects: name, exact, proves_bound, supports, options")
+    pp.set_defaults(func=_cmd_planners)
     return p
+
+
+def _format_warning(message, category, filename, lineno, line=None) -> str:
+    return f"optuav: warning: {message}\n"
 
 
 def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
+    saved_format = warnings.formatwarning
+    warnings.formatwarning = _format_warning
     try:
         return int(args.func(args) or 0)
     except BrokenPipeError:  # output piped into `head` and the like
@@ -217,11 +284,27 @@ def main(argv: list[str] | None = None) -> int:
         os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
         return 0
     except InfeasibleMissionError as exc:
-        print(f"optuav: infeasible: {exc}", file=sys.stderr)
+        print(f"optuav: infeasible: {_one_line(exc)}", file=sys.stderr)
         return 1
     except OptuavError as exc:
-        print(f"optuav: error: {exc}", file=sys.stderr)
-        return 2
+        print(f"optuav: error: {_one_line(exc)}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    except KeyboardInterrupt:
+        print("optuav: interrupted", file=sys.stderr)
+        return EXIT_INTERRUPTED
+    except Exception as exc:  # an internal error: one line, the traceback only with --debug
+        if args.debug:
+            import traceback
+
+            traceback.print_exc()
+        print(f"optuav: internal error: {type(exc).__name__}: {_one_line(exc)} (run with --debug for the traceback)", file=sys.stderr)
+        return EXIT_INTERNAL
+    finally:
+        warnings.formatwarning = saved_format
+
+
+def _one_line(exc: BaseException) -> str:
+    return " ".join(str(exc).split("\n")).strip()
 
 
 if __name__ == "__main__":  # pragma: no cover

@@ -17,6 +17,8 @@ __all__ = [
     "PathError",
     "ConsensusError",
     "SizeLimitError",
+    "OptionError",
+    "UnsupportedError",
     "ConsensusWarning",
     "SnapWarning",
 ]
@@ -63,6 +65,22 @@ class ConsensusError(OptuavError):
 
 class SizeLimitError(OptuavError):
     """A computation would exceed a documented size budget (the message gives the estimate)."""
+
+
+class OptionError(OptuavError):
+    """A planner option is unknown, of the wrong type, out of range, or another planner's:
+    the message names the planner, the option and where the value came from."""
+
+    def __init__(self, message: str, *, planner: str | None = None, option: str | None = None, source: str | None = None):
+        self.planner = planner
+        self.option = option
+        self.source = source
+        super().__init__(message)
+
+
+class UnsupportedError(OptuavError):
+    """The mission uses a feature (e.g. ``collision_free``) that the chosen planner does not
+    handle; refused before any work, by the same rule for every planner."""
 
 
 class ConsensusWarning(UserWarning):

@@ -37,10 +37,11 @@ import networkx as nx
 import numpy as np
 from scipy import sparse
 
+from .directions import max_separated_set
 from .errors import MapError, ScenarioError, StartError
-from .scenario import Scenario
+from .scenario import Scenario, load_scenario
 
-__all__ = ["ThreatMap", "StartSnap", "build_map", "voronoi_cells", "segment_point_distance"]
+__all__ = ["ThreatMap", "StartSnap", "build_map", "as_map", "voronoi_cells", "segment_point_distance"]
 
 
 @dataclass(frozen=True)
@@ -558,8 +559,6 @@ def _split_t_junctions(edge_cells, pos, tol):
 
 def final_capacity(tm: ThreatMap) -> int:
     """How many UAVs the final domain can hold under the scenario's direction rule."""
-    from .motion import max_separated_set
-
     return len(max_separated_set(tm, list(tm.final_domain)))
 
 
@@ -583,3 +582,23 @@ def _check_capacity(tm: ThreatMap) -> None:
                 source=src,
                 field="uavs",
             )
+
+
+def as_map(problem) -> ThreatMap:
+    """A ThreatMap from a map, a scenario, or a scenario file path.
+
+    Raises
+    ------
+    OptuavError
+        For anything else (and the scenario's own errors)."""
+    from pathlib import Path
+
+    from .errors import OptuavError
+
+    if isinstance(problem, ThreatMap):
+        return problem
+    if isinstance(problem, (str, Path)):
+        problem = load_scenario(problem)
+    if isinstance(problem, Scenario):
+        return build_map(problem)
+    raise OptuavError(f"expected a ThreatMap, a Scenario or a scenario path, got {type(problem).__name__}")

@@ -33,7 +33,8 @@ import networkx as nx
 import numpy as np
 from scipy import sparse
 
-from .errors import InfeasibleMissionError
+from .directions import bearings, max_separated_set, terminal_compatible
+from .errors import InfeasibleMissionError, SizeLimitError
 from .map import ThreatMap
 
 __all__ = [
@@ -45,6 +46,10 @@ __all__ = [
     "min_horizon",
     "feasibility",
     "resolve_horizon",
+    "plan_horizon",
+    "check_horizon",
+    "motion_model_bytes",
+    "bearings",
     "count_paths",
     "feasible_joint_path",
     "compatible_assignment",
@@ -80,36 +85,15 @@ def stage_moves(tm: ThreatMap, k: int, N: int, loiter: bool | None = None) -> sp
     return M
 
 
-def terminal_compatible(tm: ThreatMap, direction: str | None = None, min_separation_deg: float | None = None) -> np.ndarray:
-    """``C[u, v]``: two UAVs may end at u and v together (u != v, and bearings far enough apart)."""
-    m = tm.scenario.mission
-    direction = direction or m.direction
-    theta = m.min_separation_deg if min_separation_deg is None else min_separation_deg
-    V = tm.n_nodes
-    C = ~np.eye(V, dtype=bool)
-    if direction == "min_separation" and theta > 0:
-        b = bearings(tm)
-        diff = np.abs(b[:, None] - b[None, :]) % (2 * math.pi)
-        diff = np.minimum(diff, 2 * math.pi - diff)
-        C &= diff >= math.radians(theta) - 1e-12
-    return C
+#: Memory budget (bytes) of one :class:`MotionModel` (its reachable-set tables); past it
+#: the model is refused with :class:`~optuav.errors.SizeLimitError` before any work.
+MOTION_BUDGET = 2 * 2**30
 
 
-def bearings(tm: ThreatMap) -> np.ndarray:
-    """Bearing (radians, in (-pi, pi]) of p(v) − ω for every node."""
-    d = tm.pos - tm.target
-    return np.arctan2(d[:, 1], d[:, 0])
-
-
-def max_separated_set(tm: ThreatMap, nodes) -> list[int]:
-    """A largest subset of ``nodes`` that UAVs can occupy together at stage N."""
-    nodes = [int(v) for v in nodes]
-    C = terminal_compatible(tm)
-    g = nx.Graph()
-    g.add_nodes_from(nodes)
-    g.add_edges_from((u, v) for a, u in enumerate(nodes) for v in nodes[a + 1 :] if C[u, v])
-    clique, _ = nx.max_weight_clique(g, weight=None)
-    return sorted(clique)
+def motion_model_bytes(tm: ThreatMap, N: int) -> float:
+    """Estimated bytes of the :class:`MotionModel` of ``tm`` at horizon ``N`` (the forward and
+    reachable tables, n x (N+1) x V booleans each, plus an int32 work copy per stage)."""
+    return float(tm.n_uavs) * (N + 1) * tm.n_nodes * 2.0 + 8.0 * tm.n_uavs * tm.n_nodes
 
 
 def default_max_horizon(tm: ThreatMap) -> int:
@@ -146,13 +130,25 @@ class MotionModel:
         if self.loiter is None:
             self.loiter = tm.scenario.mission.loiter
         N, V, n = self.N, tm.n_nodes, tm.n_uavs
-        if N < 1:
-            raise ValueError(f"horizon N must be at least 1, got {N}")
-        self.moves = [None] + [stage_moves(tm, k, N, self.loiter) for k in range(1, N + 1)]
+        if isinstance(N, bool) or not isinstance(N, (int, np.integer)) or N < 1:
+            raise ValueError(f"horizon N must be an integer >= 1, got {N!r}")
+        need = motion_model_bytes(tm, N)
+        if need > MOTION_BUDGET:
+            raise SizeLimitError(
+                f"the motion model at N={N} needs about {need / 2**30:.3g} GiB "
+                f"({n} UAVs x {N + 1} stages x {V} nodes), more than the budget {MOTION_BUDGET / 2**30:.3g} GiB"
+            )
+        # stages 1..N-2 share one move matrix (no entry into D); N-1 and N have their own
+        inner = stage_moves(tm, 1, N, self.loiter) if N >= 3 else None
+        self.moves = [None] + [inner if k <= N - 2 else stage_moves(tm, k, N, self.loiter) for k in range(1, N + 1)]
         F = np.zeros((n, N + 1, V), dtype=bool)
         F[np.arange(n), 0, tm.starts] = True
+        transposed: dict[int, sparse.csr_matrix] = {}
         for k in range(1, N + 1):
-            MT = self.moves[k].T.tocsr()
+            M = self.moves[k]
+            MT = transposed.get(id(M))
+            if MT is None:
+                MT = transposed[id(M)] = M.T.tocsr()
             F[:, k, :] = (MT @ F[:, k - 1, :].T.astype(np.int32)).T > 0
         B = np.zeros((N + 1, V), dtype=bool)
         B[N] = tm.in_domain
@@ -186,8 +182,6 @@ class MotionModel:
 
     def paths(self, i: int, limit: int = 1_000_000) -> np.ndarray:
         """All admissible paths of UAV i, shape (P, N+1); refuses past ``limit`` paths."""
-        from .errors import SizeLimitError
-
         c = count_paths(self, i)
         if c > limit:
             raise SizeLimitError(f"UAV {i} has {c:.3g} admissible paths at N={self.N}, more than the limit {limit}")
@@ -380,8 +374,18 @@ class Feasibility:
 
 
 def feasibility(tm: ThreatMap, N: int, mm: MotionModel | None = None) -> Feasibility:
-    """Decide whether horizon N admits a joint path satisfying every rule of MODEL.md section 2."""
-    mm = mm if mm is not None else MotionModel(tm, N)
+    """Decide whether horizon N admits a joint path satisfying every rule of docs/model.md
+    section 2.  The answer is kept on ``mm``, so asking again costs nothing."""
+    mm = mm if mm is not None and mm.N == N else MotionModel(tm, N)
+    cached = mm.__dict__.get("_feasibility")
+    if cached is not None:
+        return cached
+    f = _feasibility(tm, N, mm)
+    mm.__dict__["_feasibility"] = f
+    return f
+
+
+def _feasibility(tm: ThreatMap, N: int, mm: MotionModel) -> Feasibility:
     ind = mm.individually_feasible()
     if not ind.all():
         bad = np.nonzero(~ind)[0].tolist()
@@ -401,6 +405,30 @@ def feasibility(tm: ThreatMap, N: int, mm: MotionModel | None = None) -> Feasibi
     return Feasibility(N, True, "", tuple(assign))
 
 
+def _final_sets(tm: ThreatMap, bound: int):
+    """For N = 1..bound: each UAV's reachable final vertices at stage N, without building a
+    motion model per N.  Stages 1..N-2 never enter D, so the stage-(N-2) sets G are shared
+    by every N; stage N-1 moves anywhere and stage N into D (or along a chord inside D)."""
+    loiter = tm.scenario.mission.loiter
+    A = _base(tm, loiter)
+    AT = A.T.tocsr()
+    notD = ~tm.in_domain
+    inD = tm.in_domain
+    into_D = (sparse.csr_matrix(tm.chord) + sparse.identity(tm.n_nodes, dtype=bool, format="csr")).astype(bool)
+    into_DT = into_D.T.tocsr()
+    G = np.zeros((tm.n_uavs, tm.n_nodes), dtype=bool)
+    G[np.arange(tm.n_uavs), tm.starts] = True
+    prev = G  # stage N-1 sets for N = 1: the starts themselves
+    for N in range(1, bound + 1):
+        if N >= 2:
+            prev = ((AT @ G.T.astype(np.int32)).T > 0)  # stage N-1 from stage N-2
+        fin = ((AT @ prev.T.astype(np.int32)).T > 0) & inD[None, :]
+        fin |= ((into_DT @ (prev & inD[None, :]).T.astype(np.int32)).T > 0) & inD[None, :]
+        yield N, fin
+        if N >= 2:
+            G = ((AT @ G.T.astype(np.int32)).T > 0) & notD[None, :]
+
+
 def min_horizon(tm: ThreatMap, max_horizon: int | None = None) -> int:
     """N*: the least N >= 1 with a feasible joint path.
 
@@ -409,19 +437,32 @@ def min_horizon(tm: ThreatMap, max_horizon: int | None = None) -> int:
     InfeasibleMissionError
         When no N up to the bound (:func:`default_max_horizon`) is feasible; the message says why.
     """
+    return _search_horizon(tm, max_horizon).N
+
+
+def _search_horizon(tm: ThreatMap, max_horizon: int | None = None) -> "MotionModel":
+    """The motion model at N* (built once, for N* only: earlier horizons are ruled out by the
+    reachable final sets and the assignment of final vertices, without a model)."""
     bound = max_horizon if max_horizon is not None else default_max_horizon(tm)
+    m = tm.scenario.mission
+    C = terminal_compatible(tm)
+    distinct_only = not (m.direction == "min_separation" and m.min_separation_deg > 0)
     reasons = []
     reach_any = np.zeros(tm.n_uavs, dtype=bool)
     stages_of = [[] for _ in range(tm.n_uavs)]
-    for N in range(1, bound + 1):
-        mm = MotionModel(tm, N)
-        ind = mm.individually_feasible()
+    for N, fin in _final_sets(tm, bound):
+        ind = fin.any(axis=1)
         reach_any |= ind
         for i in np.nonzero(ind)[0]:
             stages_of[i].append(N)
+        if not ind.all():
+            continue
+        if _assign_finals([np.nonzero(f)[0] for f in fin], C, distinct_only) is None:
+            continue
+        mm = MotionModel(tm, N)
         f = feasibility(tm, N, mm)
         if f.feasible:
-            return N
+            return mm
         reasons.append(f.reason)
     src = tm.scenario.source or tm.scenario.name
     if not reach_any.all():
@@ -431,7 +472,10 @@ def min_horizon(tm: ThreatMap, max_horizon: int | None = None) -> int:
     if not common:
         detail = "; ".join(f"UAV {i} at N in {_fmt_stages(s)}" for i, s in enumerate(stages_of))
         raise InfeasibleMissionError(f"{src}: the UAVs can reach D only at different stages ({detail}), no common N <= {bound}")
-    raise InfeasibleMissionError(f"{src}: no feasible horizon N <= {bound}; at N={bound}: {reasons[-1]}")
+    if reasons:
+        raise InfeasibleMissionError(f"{src}: no feasible horizon N <= {bound}; at the last candidate: {reasons[-1]}")
+    f = feasibility(tm, bound)
+    raise InfeasibleMissionError(f"{src}: no feasible horizon N <= {bound}; at N={bound}: {f.reason}")
 
 
 def _fmt_stages(s: list[int]) -> str:
@@ -440,16 +484,40 @@ def _fmt_stages(s: list[int]) -> str:
     return "{" + ", ".join(map(str, s[:4])) + ", ..., " + str(s[-1]) + "}"
 
 
-def resolve_horizon(tm: ThreatMap, horizon: int | str | None = None) -> int:
-    """The horizon to plan with: N* for ``"min"`` (the scenario's default), or a fixed N that
-    is checked feasible (a fixed N below N* raises with the reason)."""
-    h = tm.scenario.mission.horizon if horizon is None else horizon
+def check_horizon(horizon, field: str = "horizon"):
+    """``horizon`` as given by a user: ``"min"``, None (the scenario's) or an int >= 1.
+
+    Raises :class:`~optuav.errors.OptuavError` for 0, negatives, floats, bools and other
+    types: a bad horizon is bad input, never an infeasible mission."""
+    from .errors import OptuavError
+
+    if horizon is None or horizon == "min":
+        return horizon
+    if isinstance(horizon, bool) or not isinstance(horizon, (int, np.integer)):
+        raise OptuavError(f'{field}: must be "min" or an integer >= 1, got {horizon!r}')
+    if horizon < 1:
+        raise OptuavError(f"{field}: must be at least 1, got {int(horizon)}")
+    return int(horizon)
+
+
+def plan_horizon(tm: ThreatMap, horizon: int | str | None = None) -> MotionModel:
+    """The motion model to plan with, built once: at N* for ``"min"`` (the scenario's default),
+    or at a fixed N that is checked feasible (an infeasible N raises with the reason).
+
+    Raises
+    ------
+    OptuavError
+        For a horizon that is not ``"min"`` or an integer >= 1.
+    InfeasibleMissionError
+        When the horizon admits no joint path.
+    SizeLimitError
+        When the motion model at that horizon would exceed :data:`MOTION_BUDGET`.
+    """
+    h = check_horizon(tm.scenario.mission.horizon if horizon is None else horizon)
     if h == "min":
-        return min_horizon(tm)
-    N = int(h)
-    if N < 1:
-        raise InfeasibleMissionError(f"horizon must be at least 1, got {N}")
-    f = feasibility(tm, N)
+        return _search_horizon(tm)
+    mm = MotionModel(tm, h)
+    f = feasibility(tm, h, mm)
     if not f.feasible:
         src = tm.scenario.source or tm.scenario.name
         try:
@@ -457,5 +525,11 @@ def resolve_horizon(tm: ThreatMap, horizon: int | str | None = None) -> int:
             extra = f" (the minimum time over target is N*={nstar})"
         except InfeasibleMissionError:
             extra = ""
-        raise InfeasibleMissionError(f"{src}: mission.horizon={N} is infeasible: {f.reason}{extra}")
-    return N
+        raise InfeasibleMissionError(f"{src}: mission.horizon={h} is infeasible: {f.reason}{extra}")
+    return mm
+
+
+def resolve_horizon(tm: ThreatMap, horizon: int | str | None = None) -> int:
+    """The horizon to plan with: N* for ``"min"`` (the scenario's default), or a fixed N that
+    is checked feasible (see :func:`plan_horizon`, which also returns the motion model)."""
+    return plan_horizon(tm, horizon).N

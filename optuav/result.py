@@ -9,9 +9,38 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ["PlanResult", "STATUSES"]
+__all__ = ["PlanResult", "STATUSES", "EXIT_CODES", "exit_code"]
 
-STATUSES = ("optimal", "feasible", "converged", "max_iterations", "time_limit", "infeasible", "error")
+#: Every status a :class:`PlanResult` may carry, with its meaning.
+STATUSES: dict[str, str] = {
+    "optimal": "the optimum, proven (exact planners)",
+    "feasible": "an admissible joint path, not proven optimal",
+    "converged": "an iterating planner stopped because its paths repeated",
+    "max_iterations": "an iterating planner used all its iterations",
+    "time_limit": "the time limit was reached (the best paths found so far, if any)",
+    "infeasible": "no admissible joint path at the horizon (the message says why)",
+    "size_limit": "the computation would exceed its documented size budget (the message gives the estimate)",
+    "unsupported": "the planner does not handle a feature of the mission (compare rows only)",
+    "error": "the run failed inside the planner (the message says why)",
+}
+
+#: ``optuav solve`` exit code per status; bad input is 2, an internal error 70, Ctrl-C 130.
+EXIT_CODES: dict[str, int] = {
+    "optimal": 0,
+    "feasible": 0,
+    "converged": 0,
+    "max_iterations": 0,
+    "time_limit": 0,
+    "infeasible": 1,
+    "size_limit": 3,
+    "unsupported": 2,
+    "error": 4,
+}
+
+
+def exit_code(status: str) -> int:
+    """The CLI exit code of a result with this status (see :data:`EXIT_CODES`)."""
+    return EXIT_CODES[status]
 
 
 def _jsonable(x: Any) -> Any:
@@ -29,6 +58,25 @@ def _jsonable(x: Any) -> Any:
     if isinstance(x, (list, tuple)):
         return [_jsonable(v) for v in x]
     return x
+
+
+def _history_row(row: dict[str, Any]) -> dict[str, Any]:
+    """A history row as JSON: arrays and scalars kept, objects (policies, tables) left out."""
+    import json
+
+    out = {}
+    for k, v in row.items():
+        val = _jsonable(v)
+        try:
+            json.dumps(val)
+        except (TypeError, ValueError):
+            continue
+        out[str(k)] = val
+    return out
+
+
+#: The keys every iterating planner's history rows carry (more are allowed).
+HISTORY_KEYS = ("iteration", "cost", "estimated_costs", "regret", "changed")
 
 
 @dataclass
@@ -86,7 +134,23 @@ class PlanResult:
 
     def __post_init__(self):
         if self.status not in STATUSES:
-            raise ValueError(f"status must be one of {STATUSES}, got {self.status!r}")
+            raise ValueError(f"status must be one of {', '.join(STATUSES)}, got {self.status!r}")
+
+    @classmethod
+    def without_paths(cls, tm, planner: str, status: str, message: str, options: dict[str, Any] | None = None, *, horizon: int = 0, seed: int | None = None, runtime_s: float = 0.0) -> "PlanResult":
+        """A result with no joint path (infeasible, size limit, ...) for the mission of map ``tm``."""
+        return cls(
+            planner=planner,
+            scenario=tm.scenario.name,
+            horizon=int(horizon),
+            paths=np.zeros((tm.n_uavs, 0), dtype=int),
+            cost=float("nan"),
+            status=status,
+            runtime_s=runtime_s,
+            options=dict(options or {}),
+            seed=seed,
+            message=message,
+        )
 
     @property
     def n_uavs(self) -> int:
@@ -111,6 +175,7 @@ class PlanResult:
         }
         if self.centre is not None:
             out["centre"] = np.asarray(self.centre).tolist()
+        out["history"] = [_history_row(r) for r in self.history]
         scalars = {k: _jsonable(v) for k, v in self.extras.items() if isinstance(v, (bool, int, float, str, np.integer, np.floating))}
         if scalars:
             out["extras"] = scalars

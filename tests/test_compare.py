@@ -18,11 +18,12 @@ import pytest
 from oracle import best_deviation, brute_force, random_map
 
 import optuav
-from optuav.compare import COLUMNS, JSON_CONTRACT, ROW_STATUSES, compare, evaluate, random_scenarios, summarize
+from optuav.report.compare import COLUMNS, JSON_CONTRACT, ROW_STATUSES, compare, evaluate, summarize
+from optuav.report.instances import random_scenarios
 from optuav.cost import team_cost, validate
 from optuav.errors import OptuavError
 from optuav.motion import resolve_horizon
-from optuav.parallel import resolve_jobs, run_tasks
+from optuav.report.parallel import resolve_jobs, run_tasks
 
 MODELS = Path(__file__).resolve().parent.parent / "models"
 SHIPPED = sorted(MODELS.glob("*.toml"))
@@ -89,14 +90,14 @@ def test_optimum_and_regret_against_brute_force(small_maps):
 
 
 def test_size_guard_error_and_time_limit_rows():
-    df = compare(MODELS / "example1.toml", ("full-info", "partial-info"), full_info={"budget": 10.0},
-                 planner_options={"partial-info": {"no_such_option": 1}})
+    # a bad option is bad input, refused before any work (not an "error" row)
+    with pytest.raises(OptuavError, match="partial-info: unknown option 'no_such_option'"):
+        compare(MODELS / "example1.toml", ("full-info", "partial-info"), planner_options={"partial-info": {"no_such_option": 1}})
+    df = compare(MODELS / "example1.toml", ("full-info",), full_info={"budget": 10.0})
     fi = df[df["planner"] == "full-info"].iloc[0]
     assert fi["status"] == "size_limit" and fi["message"] and not fi["admissible"] and math.isnan(fi["cost"])
     assert fi["N"] == 5 and fi["n"] == 3 and fi["scenario"] == "example1"
-    pi = df[df["planner"] == "partial-info"].iloc[0]
-    assert pi["status"] == "error" and "no_such_option" in pi["message"]
-    # milp still certified the optimum although neither planner produced a path
+    # milp still certified the optimum although the planner produced no path
     assert df["optimum_source"].eq("milp").all() and np.isfinite(df["optimum"]).all()
     row, res = evaluate(MODELS / "example1.toml", "full-info", horizon=2)
     assert row["status"] == "infeasible" and res is not None and not row["admissible"]

@@ -80,8 +80,10 @@ def test_linear_objectives_against_enumeration(objective, order):
         best = min(best, float(w @ np.linalg.norm(d, ord=order, axis=1)))
     res = solve_milp(tm, horizon=N, objective=objective)
     assert res.status == "optimal" and not validate(tm, res.paths, N)
-    assert res.cost == pytest.approx(best, rel=1e-7)
-    assert res.extras["team_cost"] == pytest.approx(team_cost(tm, res.paths))
+    assert res.extras["objective_value"] == pytest.approx(best, rel=1e-7)
+    # cost is always the true team cost J, never the linear objective's value
+    assert res.cost == pytest.approx(team_cost(tm, res.paths)) and res.extras["team_cost"] == res.cost
+    assert res.lower_bound is None  # the linear bound does not bound J
 
 
 def test_tightening_switches_do_not_change_the_optimum():
@@ -139,14 +141,16 @@ def test_method_auto_joint_dp_against_brute_force(seed, mission):
     tm = _map(seed, **mission)
     N = min_horizon(tm) + 1
     best, _, _ = brute_force(tm, N)
-    res = solve_milp(tm, horizon=N, method="auto")
+    from optuav.planners.milp import solve_milp as solve_milp_auto
+
+    res = solve_milp_auto(tm, horizon=N, method="auto")
     assert res.extras["method"] == "dp"
     assert res.status == "optimal"
     assert validate(tm, res.paths, N) == []
     assert res.cost == pytest.approx(best, rel=1e-9, abs=1e-12)
     assert res.lower_bound == pytest.approx(res.cost)
     # too small a table budget falls back to the outer approximation, same optimum
-    res2 = solve_milp(tm, horizon=N, method="auto", dp_budget=1.0)
+    res2 = solve_milp_auto(tm, horizon=N, method="auto", dp_budget=1.0)
     assert res2.extras["method"] == "oa" and res2.cost == pytest.approx(best, rel=1e-7)
     with pytest.raises(OptuavError, match="method"):
         solve_milp(tm, horizon=N, method="bogus")
@@ -214,7 +218,7 @@ def test_model_is_a_cvxpy_problem_that_can_be_extended(example1):
     prob.solve(solver=cp.HIGHS)
     P = g.paths_from(g.variables["x"].value)
     assert validate(example1, P, 5) == [] and P[0, -1] != v_end
-    assert prob.value >= base.cost - 1e-6
+    assert prob.value >= base.extras["objective_value"] - 1e-6
     assert g.true_cost(P) == pytest.approx(prob.value, rel=1e-6)
 
 
@@ -246,7 +250,7 @@ def test_export_mps_and_lp(tmp_path, example1):
     h.setOptionValue("output_flag", False)
     h.readModel(str(tmp_path / "l1.mps"))
     h.run()  # a plain MILP that HiGHS re-solves from the file to the same optimum
-    assert h.getInfo().objective_function_value == pytest.approx(solve_milp(example1, horizon=5, objective="l1").cost, rel=1e-7)
+    assert h.getInfo().objective_function_value == pytest.approx(solve_milp(example1, horizon=5, objective="l1").extras["objective_value"], rel=1e-7)
     with pytest.raises(OptuavError, match=".mps or .lp"):
         export_model(f, str(tmp_path / "m.txt"))
 

@@ -231,8 +231,10 @@ def test_size_guard_refuses_with_estimate():
 def test_size_guard_via_scenario_planner_table():
     sc = load_scenario(EXAMPLE1)
     sc = dataclasses.replace(sc, planners={"full-info": {"budget": 100}})
-    with pytest.raises(SizeLimitError, match="budget"):
-        optuav.solve(sc, "full-info")
+    res = optuav.solve(sc, "full-info")  # a size limit is an outcome: a status, not an exception
+    assert res.status == "size_limit" and "budget" in res.message and res.paths.size == 0
+    with pytest.raises(SizeLimitError, match="budget"):  # the planner function itself raises
+        solve_full_information(build_map(sc), horizon=5, budget=100)
 
 
 @pytest.mark.parametrize(
@@ -270,8 +272,8 @@ def test_cli_json_and_plot(tmp_path, capsys):
     assert out["lower_bound"] is None and out["gap"] is None
     assert out["cost"] == pytest.approx(brute_force(build_map(load_scenario(EXAMPLE1)), 5)[0])
     assert png.exists() and png.stat().st_size > 0
-    assert main(["solve", EXAMPLE1, "--planner", "full-info", "-o", "budget=10"]) == 2
-    assert "budget" in capsys.readouterr().err
+    assert main(["solve", EXAMPLE1, "--planner", "full-info", "-o", "budget=10"]) == 3  # size_limit
+    assert "budget" in capsys.readouterr().out
 
 
 # ------------------------------------------------------------------ the certificate
@@ -296,14 +298,15 @@ def test_certified_optimum_equals_best_equilibrium(seed, mission):
 
 
 def test_plot_equilibria(tmp_path):
-    from optuav.planners.full_information import plot_equilibria
+    from optuav.report.figures import plot_equilibria, save
 
     tm = build_map(load_scenario(EXAMPLE1))
     r = solve_full_information(tm, horizon=5, equilibria="all")
-    fig = plot_equilibria(tm, r, tmp_path / "eq.png", max_panels=4)
+    fig = plot_equilibria(tm, r, max_panels=4)
+    save(fig, tmp_path / "eq.png")
     assert (tmp_path / "eq.png").stat().st_size > 0
     assert sum(ax.has_data() for ax in fig.axes) == min(4, r.extras["n_equilibria"])
-    plot_equilibria(tm, solve_full_information(tm, horizon=5), tmp_path / "one.png")
+    save(plot_equilibria(tm, solve_full_information(tm, horizon=5)), tmp_path / "one.png")
     assert (tmp_path / "one.png").exists()
 
 

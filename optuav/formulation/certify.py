@@ -102,7 +102,7 @@ def certify(problem, paths, *, discount: float | None = None, time_limit: float 
     >>> c.admissible, c.status, c.gap_to_optimum < 1e-9
     (True, 'optimal', True)
     """
-    from ..api import as_map
+    from ..map import as_map
     from ..motion import feasibility
     from .solve import solve_milp
 

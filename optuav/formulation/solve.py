@@ -24,16 +24,15 @@ MIQP solver) instead, when ``pyscipopt`` is installed (``pip install optuav[scip
 
 from __future__ import annotations
 
-import ctypes
 import math
-import os
-import sys
 import time
+from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
 from scipy.sparse import csc_matrix as sparse_csc
 
+from .._stdout import quiet_stdout
 from ..cost import team_cost, validate
 from ..errors import OptuavError
 from ..map import ThreatMap
@@ -42,7 +41,29 @@ from ..result import PlanResult
 from .heuristic import heuristic_paths
 from .model import Formulation, build_model
 
-__all__ = ["solve_milp", "solve_formulation", "outer_approximation", "export_model", "integer_stage_bounds", "BACKENDS"]
+__all__ = ["solve_milp", "solve_formulation", "outer_approximation", "export_model", "integer_stage_bounds", "BACKENDS", "METHODS", "SolveOutcome"]
+
+
+@dataclass
+class SolveOutcome:
+    """What a solver backend found: the one type every backend returns.
+
+    ``status`` is one of ``optimal``, ``time_limit``, ``infeasible``, ``error``; ``cost`` is
+    the objective at ``paths`` (inf when there are none); ``lower_bound`` a proven bound on
+    the optimum of that objective; ``stats`` backend-specific scalars."""
+
+    status: str
+    paths: np.ndarray | None
+    cost: float
+    lower_bound: float | None
+    message: str = ""
+    iterations: int = 0
+    nodes: int = 0
+    cuts: int = 0
+    retries: int = 0
+    solver_time_s: float = 0.0
+    method: str = "oa"
+    stats: dict = field(default_factory=dict)
 
 BACKENDS = ("highs", "scip")
 #: "oa": the outer approximation (independent of the planners); "auto": the exact joint DP
@@ -64,25 +85,8 @@ def new_highs():
 
     if _BANNER_SHOWN:
         return highspy.Highs()
-    sys.stdout.flush()
-    saved = None
-    try:
-        saved = os.dup(1)
-        with open(os.devnull, "w") as sink:
-            os.dup2(sink.fileno(), 1)
-            try:
-                h = highspy.Highs()
-            finally:
-                try:
-                    ctypes.CDLL(None).fflush(None)
-                except (OSError, AttributeError):  # pragma: no cover - non-POSIX libc
-                    pass
-    except OSError:  # pragma: no cover - no usable file descriptor 1
+    with quiet_stdout(to="devnull"):
         h = highspy.Highs()
-    finally:
-        if saved is not None:
-            os.dup2(saved, 1)
-            os.close(saved)
     _BANNER_SHOWN = True
     return h
 
@@ -278,7 +282,7 @@ class _Cuts:
         return nc
 
 
-def outer_approximation(f: Formulation, *, time_limit: float | None = None, warm_paths=None, **options) -> dict[str, Any]:
+def outer_approximation(f: Formulation, *, time_limit: float | None = None, warm_paths=None, **options) -> SolveOutcome:
     """The exact HiGHS solve of ``f`` (outer approximation for "l2", one MILP otherwise).
 
     Returns
@@ -448,19 +452,9 @@ def outer_approximation(f: Formulation, *, time_limit: float | None = None, warm
         message = f"time limit {time_limit:g} s reached after {iterations} MILP solves"
     if best["paths"] is not None and np.isfinite(lower):
         lower = min(lower, best["cost"]) if status == "optimal" else lower
-    return {
-        "status": status,
-        "paths": best["paths"],
-        "cost": best["cost"],
-        "lower_bound": lower if np.isfinite(lower) else None,
-        "iterations": iterations,
-        "nodes": nodes,
-        "cuts": cuts.count,
-        "solver_time_s": runtime,
-        "message": message,
-        "retries": retries,
-        "stage_lb_time_s": stage_lb_s,
-    }
+    return SolveOutcome(status, best["paths"], best["cost"], lower if np.isfinite(lower) else None, message,
+                        iterations=iterations, nodes=nodes, cuts=cuts.count, retries=retries, solver_time_s=runtime,
+                        method="oa", stats={"stage_lb_time_s": stage_lb_s})
 
 
 def _spread(cuts: "_Cuts", k: int, q: np.ndarray, s: float) -> None:
@@ -470,7 +464,7 @@ def _spread(cuts: "_Cuts", k: int, q: np.ndarray, s: float) -> None:
         cuts.add(k, scale * np.array([c * q[0] - sn * q[1], sn * q[0] + c * q[1]]))
 
 
-def _scip_solve(f: Formulation, *, time_limit: float | None = None, verbose: bool = False) -> dict[str, Any]:
+def _scip_solve(f: Formulation, *, time_limit: float | None = None, verbose: bool = False) -> SolveOutcome:
     """Solve the cvxpy model with SCIP (a true MIQP solver); needs ``pyscipopt``."""
     try:
         import pyscipopt  # noqa: F401
@@ -486,7 +480,7 @@ def _scip_solve(f: Formulation, *, time_limit: float | None = None, verbose: boo
     try:
         prob.solve(solver=cp.SCIP, verbose=verbose, scip_params=params)
     except cp.error.SolverError as exc:
-        return {"status": "error", "paths": None, "cost": math.inf, "lower_bound": None, "iterations": 1, "nodes": 0, "cuts": 0, "solver_time_s": time.perf_counter() - t0, "message": f"SCIP: {exc}", "retries": 0}
+        return SolveOutcome("error", None, math.inf, None, f"SCIP: {exc}", iterations=1, solver_time_s=time.perf_counter() - t0, method="scip")
     stats = prob.solver_stats.extra_stats or {}
     model = stats.get("model")
     scip_status = stats.get("scip_status", "")
@@ -512,22 +506,17 @@ def _scip_solve(f: Formulation, *, time_limit: float | None = None, verbose: boo
         lb = dual  # the cvxpy objective w @ t has no constant term
     if status == "optimal" and paths is not None:
         lb = min(lb, cost) if lb is not None else cost
-    return {
-        "status": status,
-        "paths": paths,
-        "cost": cost,
-        "lower_bound": lb,
-        "iterations": 1,
-        "nodes": nodes,
-        "cuts": 0,
-        "solver_time_s": time.perf_counter() - t0,
-        "message": "" if status == "optimal" else f"SCIP status {scip_status}",
-        "retries": 0,
-    }
+    return SolveOutcome(status, paths, cost, lb, "" if status == "optimal" else f"SCIP status {scip_status}",
+                        iterations=1, nodes=nodes, solver_time_s=time.perf_counter() - t0, method="scip")
 
 
-def solve_formulation(f: Formulation, *, backend: str = "highs", time_limit: float | None = None, warm_start: bool = True, **options) -> dict[str, Any]:
-    """Solve a built :class:`~optuav.formulation.model.Formulation` with the chosen backend."""
+def solve_formulation(f: Formulation, *, backend: str = "highs", time_limit: float | None = None, warm_start: bool = True, joint_solver=None, **options) -> SolveOutcome:
+    """Solve a built :class:`~optuav.formulation.model.Formulation` with the chosen backend.
+
+    ``method="auto"`` first tries ``joint_solver(f, time_limit=, budget=)`` (an exact solver
+    of the whole joint problem that returns a :class:`SolveOutcome`, or None when it does not
+    fit); the formulation layer has none of its own (the milp planner adapter,
+    :mod:`optuav.planners.milp`, supplies the full-information DP)."""
     if backend not in BACKENDS:
         raise OptuavError(f"backend must be one of {', '.join(BACKENDS)}, got {backend!r}")
     t0 = time.perf_counter()
@@ -537,8 +526,8 @@ def solve_formulation(f: Formulation, *, backend: str = "highs", time_limit: flo
     dp_budget = float(options.pop("dp_budget", _DEFAULTS["dp_budget"]))
     if method not in METHODS:
         raise OptuavError(f"milp: method must be one of {', '.join(METHODS)}, got {method!r}")
-    if method == "auto" and f.objective == "l2":
-        out = _joint_dp(f, time_limit=time_limit, budget=dp_budget)
+    if method == "auto" and f.objective == "l2" and joint_solver is not None:
+        out = joint_solver(f, time_limit=time_limit, budget=dp_budget)
         if out is not None:
             return out
     warm, rounds = (None, 0)
@@ -549,35 +538,8 @@ def solve_formulation(f: Formulation, *, backend: str = "highs", time_limit: flo
     heur_time = time.perf_counter() - t0
     left = None if time_limit is None else max(float(time_limit) - heur_time, 0.0)
     out = outer_approximation(f, time_limit=left, warm_paths=warm, **options)
-    out["heuristic_time_s"] = heur_time
-    out["heuristic_cost"] = None if warm is None else f.true_cost(warm)
-    out["heuristic_rounds"] = rounds
-    out["method"] = "oa"
+    out.stats.update(heuristic_time_s=heur_time, heuristic_cost=None if warm is None else f.true_cost(warm), heuristic_rounds=rounds)
     return out
-
-
-def _joint_dp(f: Formulation, *, time_limit: float | None, budget: float) -> dict[str, Any] | None:
-    """``method="auto"``: the exact joint-state DP of the full-information planner
-    (:func:`optuav.planners.full_information.backward_dp`) when its tables fit in ``budget``
-    bytes; None (fall back to the outer approximation) when they do not or the DP runs out
-    of time.  Its optimum is exact (the joint state carries the whole cost), so the bound is
-    the cost; it is *not* independent of the full-info planner, hence not the default."""
-    from ..planners.full_information import backward_dp, dp_size
-
-    t0 = time.perf_counter()
-    mm = f.motion
-    if dp_size(mm).bytes > budget:
-        return None
-    deadline = None if time_limit is None else t0 + float(time_limit)
-    pol = backward_dp(f.map, mm, discount=f.discount, deadline=deadline)
-    if pol is None:
-        return None
-    P = pol.simulate(f.map.starts)
-    base = {"iterations": 0, "nodes": 0, "cuts": 0, "retries": 0, "solver_time_s": time.perf_counter() - t0, "method": "dp"}
-    if validate(f.map, P, f.N):
-        return {**base, "status": "infeasible", "paths": None, "cost": math.inf, "lower_bound": None, "message": feasibility(f.map, f.N).reason or "no admissible joint path"}
-    c = f.true_cost(P)
-    return {**base, "status": "optimal", "paths": P, "cost": c, "lower_bound": c, "message": "exact joint-state DP"}
 
 
 def export_model(f: Formulation, path: str) -> str:
@@ -636,9 +598,11 @@ def solve_milp(
     objective: str = "l2",
     export: str | None = None,
     backend: str = "highs",
+    motion=None,
+    joint_solver=None,
     **options: Any,
 ) -> PlanResult:
-    """Certified optimum of the mission by the integer program of MODEL.md section 8.
+    """Certified optimum of the mission by the integer program of docs/model.md section 8.
 
     Parameters
     ----------
@@ -652,59 +616,58 @@ def solve_milp(
         Seconds for the whole solve (heuristic, MILP solves); status ``"time_limit"`` with the
         best incumbent and bound when reached.
     objective : {"l2", "l1", "linf"}
-        The paper's squared distance (default) or a linear variant.
+        The paper's squared distance (default) or a linear variant.  ``cost`` is always the
+        true team cost J of the paths; the linear objective's value is in
+        ``extras["objective_value"]`` and ``lower_bound`` bounds that objective (so it is
+        reported only for ``"l2"``, where it bounds J).
     export : str, optional
         Also write the model to this ``.mps`` / ``.lp`` file.
     backend : {"highs", "scip"}
         HiGHS outer approximation (default) or cvxpy + SCIP (needs ``pyscipopt``).
+    motion : MotionModel, optional
+        The motion model at ``horizon`` (built when not given).
+    joint_solver : callable, optional
+        ``method="auto"``: an exact joint solver tried first (see :func:`solve_formulation`).
     **options
-        ``discount`` (override), ``warm_start`` (True), ``heuristic_starts`` (4 planning
-        orders for the warm start), ``cutoff`` (True: prune MILP nodes at the incumbent),
-        ``stage_bounds`` (True), ``callback_cuts`` (True), ``rel_gap`` (1e-6),
-        ``abs_gap``, ``max_iterations`` (200 MILP solves), ``ring`` (16) and ``radii``
-        ((0.7, 1.0, 1.4)): rings of initial tangents per stage, as multiples of the warm
-        start's centre distance, ``cut_spread`` (0.15: four more tangents around every new cut
-        point, scaled by 1 ± s and rotated by ± s rad), ``highs_options`` (a dict
-        passed to HiGHS), ``threads``, ``verbose``; ``stage_lb`` (True: per-stage integer
-        lower bounds on t[k], :func:`integer_stage_bounds`, ``stage_lb_time`` seconds per
-        stage), ``symmetry`` (True: ordered final vertices for UAVs with identical starts),
-        ``restarts`` (False: HiGHS's ``mip_allow_restart``),
-        ``method`` ("oa": the outer approximation; "auto": the exact joint-state DP of the
-        full-info planner when its tables fit in ``dp_budget`` bytes (2e8), else "oa"; "auto"
-        is not independent of that planner, so it is not the default).
+        See ``optuav planners`` (the milp record of :mod:`optuav.planners.registry`):
+        ``discount``, ``warm_start``, ``heuristic_starts``, ``cutoff``, ``stage_bounds``,
+        ``callback_cuts``, ``rel_gap``, ``abs_gap``, ``max_iterations``, ``ring``, ``radii``,
+        ``cut_spread``, ``highs_options``, ``threads``, ``verbose``, ``stage_lb``,
+        ``stage_lb_time``, ``symmetry``, ``restarts``, ``method``, ``dp_budget``.
 
     Returns
     -------
     PlanResult
-        ``cost`` is the objective at the paths (J for "l2"; ``extras["team_cost"]`` is J for
-        every objective), ``lower_bound`` the proven bound, ``gap`` = (cost − LB)/cost,
-        ``iterations`` the MILP solves, ``extras`` the solver nodes, time and cut count.
+        ``cost`` the true J of the paths, ``lower_bound`` the proven bound, ``gap`` =
+        (cost − LB)/cost, ``iterations`` the MILP solves, ``extras`` the solver nodes, time,
+        cut count and ``objective_value``.
     """
     t0 = time.perf_counter()
     known = set(_DEFAULTS) | {"discount"}
-    ignored = {k: v for k, v in options.items() if k not in known}
-    unknown = [k for k in ignored if k not in ("equilibria", "iterations", "grid")]
+    unknown = [k for k in options if k not in known]
     if unknown:
         raise OptuavError(f"milp: unknown option(s) {', '.join(sorted(unknown))}; known: {', '.join(sorted(known | {'time_limit', 'objective', 'export', 'backend'}))}")
-    if time_limit is not None and not (isinstance(time_limit, (int, float)) and time_limit >= 0):
-        raise OptuavError(f"milp: time_limit must be a non-negative number of seconds, got {time_limit!r}")
-    opts = {k: v for k, v in options.items() if k in known}
-    f = build_model(tm, horizon, objective=objective, discount=opts.pop("discount", None), stage_bounds=opts.pop("stage_bounds", True))
+    if time_limit is not None and (isinstance(time_limit, bool) or not isinstance(time_limit, (int, float)) or not time_limit > 0):
+        raise OptuavError(f"milp: time_limit must be a positive number of seconds, got {time_limit!r}")
+    opts = dict(options)
+    f = build_model(tm, horizon, objective=objective, discount=opts.pop("discount", None), stage_bounds=opts.pop("stage_bounds", True), motion=motion)
     if export:
         export_model(f, export)
     left = None if time_limit is None else max(float(time_limit) - (time.perf_counter() - t0), 0.0)
-    out = solve_formulation(f, backend=backend, time_limit=left, warm_start=opts.pop("warm_start", True), seed=0 if seed is None else seed, **opts)
+    out = solve_formulation(f, backend=backend, time_limit=left, warm_start=opts.pop("warm_start", True), seed=0 if seed is None else seed, joint_solver=joint_solver, **opts)
     runtime = time.perf_counter() - t0
     record = dict(options, objective=objective, backend=backend, horizon=horizon)
     if time_limit is not None:
         record["time_limit"] = time_limit
     if export:
         record["export"] = export
-    extras = {k: out.get(k) for k in ("nodes", "cuts", "solver_time_s", "retries", "stage_lb_time_s", "method", "heuristic_time_s", "heuristic_cost", "heuristic_rounds")}
+    extras: dict[str, Any] = {"nodes": out.nodes, "cuts": out.cuts, "solver_time_s": out.solver_time_s, "retries": out.retries, "method": out.method}
+    extras.update(out.stats)
     extras.update(n_binaries=f.n_x, n_moves=f.n_y, n_rows=f.n_rows, backend=backend, objective=objective)
-    P = out["paths"]
+    P = out.paths
+    exact_J = objective == "l2"
     if P is None:
-        st = out["status"] if out["status"] in ("infeasible", "error", "time_limit") else "error"
+        st = out.status if out.status in ("infeasible", "error", "time_limit") else "error"
         return PlanResult(
             planner="milp",
             scenario=tm.scenario.name,
@@ -712,19 +675,24 @@ def solve_milp(
             paths=np.zeros((tm.n_uavs, 0), dtype=int),
             cost=float("nan"),
             status=st,
-            iterations=out["iterations"],
+            iterations=out.iterations,
             runtime_s=runtime,
             options=record,
             seed=seed,
-            lower_bound=out["lower_bound"],
+            lower_bound=out.lower_bound if exact_J else None,
             gap=None,
-            message=out["message"] or ("no joint path found within the time limit" if st == "time_limit" else ""),
+            message=out.message or ("no joint path found within the time limit" if st == "time_limit" else ""),
             extras=extras,
         )
-    cost = float(out["cost"])
-    lb = out["lower_bound"]
-    gap = None if lb is None else max(cost - lb, 0.0) / max(abs(cost), 1e-12)
-    extras["team_cost"] = team_cost(tm, P, f.discount)
+    J = team_cost(tm, P, f.discount)
+    extras["objective_value"] = float(out.cost)
+    extras["team_cost"] = J
+    if exact_J:
+        lb = out.lower_bound
+        gap = None if lb is None else max(J - lb, 0.0) / max(abs(J), 1e-12)
+    else:
+        lb, gap = None, None
+        extras["objective_lower_bound"] = out.lower_bound
     from ..cost import centre_trajectory
 
     return PlanResult(
@@ -732,15 +700,15 @@ def solve_milp(
         scenario=tm.scenario.name,
         horizon=horizon,
         paths=P,
-        cost=cost,
-        status=out["status"],
-        iterations=out["iterations"],
+        cost=J,
+        status=out.status,
+        iterations=out.iterations,
         runtime_s=runtime,
         options=record,
         seed=seed,
         lower_bound=lb,
         gap=gap,
         centre=centre_trajectory(tm, P),
-        message=out["message"],
+        message=out.message,
         extras=extras,
     )

@@ -69,7 +69,6 @@ __all__ = [
     "dp_size",
     "equilibria_size",
     "all_equilibria",
-    "plot_equilibria",
 ]
 
 #: Default memory budget of one solve, in bytes (1 GiB); raise it with ``budget=``.
@@ -522,7 +521,7 @@ def _options(tm: ThreatMap, options: dict[str, Any]) -> dict[str, Any]:
     return opts
 
 
-def solve_full_information(tm: ThreatMap, *, horizon: int, seed: int | None = None, equilibria: str | None = None, budget: float | None = None, **options: Any) -> PlanResult:
+def solve_full_information(tm: ThreatMap, *, horizon: int, seed: int | None = None, equilibria: str | None = None, budget: float | None = None, motion: MotionModel | None = None, **options: Any) -> PlanResult:
     """Plan with full information: the best Nash equilibrium (the team optimum) by backward DP.
 
     Parameters
@@ -603,7 +602,7 @@ def solve_full_information(tm: ThreatMap, *, horizon: int, seed: int | None = No
         )
 
     empty = np.zeros((tm.n_uavs, 0), dtype=int)
-    mm = MotionModel(tm, N)  # step 1
+    mm = motion if motion is not None and motion.N == N else MotionModel(tm, N)  # step 1
     if not mm.individually_feasible().all():
         bad = ", ".join(f"UAV {i}" for i in np.nonzero(~mm.individually_feasible())[0])
         return result("infeasible", empty, float("nan"), f"{bad} cannot reach the final domain at stage N={N}")
@@ -648,41 +647,3 @@ def solve_full_information(tm: ThreatMap, *, horizon: int, seed: int | None = No
             f"worst J = {costs[worst]:.6g}; price of stability {pos:.4g}, price of anarchy {poa:.4g}"
         )
     return result("optimal", paths, cost, message, extras, centre_trajectory(tm, paths))
-
-
-def plot_equilibria(tm: ThreatMap, result: PlanResult, path=None, *, max_panels: int = 6):
-    """One panel per pure Nash equilibrium (best first, at most ``max_panels``), as the paper's Fig. 3.
-
-    Parameters
-    ----------
-    tm : ThreatMap
-    result : PlanResult
-        A full-info result; with ``equilibria="all"`` its listed equilibria are drawn,
-        otherwise its one path.
-    path : str or Path, optional
-        Write a PNG there (headless).
-
-    Returns
-    -------
-    matplotlib.figure.Figure
-    """
-    from ..plot import plot_paths, plt, save
-
-    P = result.extras.get("equilibrium_paths")
-    costs = result.extras["equilibria"]["cost"].to_numpy() if P is not None else None
-    if P is None or len(P) == 0:
-        P, costs = np.asarray(result.paths)[None], np.array([result.cost])
-    k = min(len(P), max_panels)
-    cols = min(k, 3)
-    rows = int(np.ceil(k / cols))
-    fig, axes = plt.subplots(rows, cols, figsize=(6 * cols, 6 * rows), squeeze=False)
-    for r, ax in enumerate(axes.flat):
-        if r >= k:
-            ax.axis("off")
-            continue
-        plot_paths(tm, P[r], ax, title=f"equilibrium {r + 1}/{len(P)}: J = {costs[r]:.6g}" + (" (best)" if r == 0 else ""))
-    fig.suptitle(f"{tm.scenario.name}: full information, N = {result.horizon}")
-    fig.tight_layout()
-    if path is not None:
-        save(fig, path)
-    return fig

@@ -199,7 +199,7 @@ class NDPModel:
         return (n * np.asarray(a, float) - np.asarray(positions, float)) / (n - 1)
 
 
-def build_model(tm: ThreatMap, N: int, h: float | None = None, bpoints=None) -> NDPModel:
+def build_model(tm: ThreatMap, N: int, h: float | None = None, bpoints=None, motion: MotionModel | None = None) -> NDPModel:
     """An :class:`NDPModel` on the grid Z of step ``h`` (default :func:`default_ndp_grid_step`),
     or on explicit ``bpoints`` (shape (Z, 2))."""
     sc = tm.scenario
@@ -212,7 +212,7 @@ def build_model(tm: ThreatMap, N: int, h: float | None = None, bpoints=None) -> 
         bpoints = np.asarray(bpoints, float).reshape(-1, 2)
     L = laplacian(tm.n_uavs, sc.consensus.topology, sc.consensus.edges)
     W = consensus_matrix(L, sc.consensus.duration)
-    return NDPModel(tm, MotionModel(tm, N), bpoints, grid, W)
+    return NDPModel(tm, motion if motion is not None and motion.N == N else MotionModel(tm, N), bpoints, grid, W)
 
 
 def default_ndp_grid_step(tm: ThreatMap) -> float:
@@ -725,6 +725,7 @@ def solve_ndp(
     snr=_SCENARIO,
     exploration: float | None = None,
     step_size: float | None = None,
+    motion: MotionModel | None = None,
     **options,
 ) -> PlanResult:
     """Plan with the NDP Algorithm (paper Sec. V.C).
@@ -790,7 +791,7 @@ def solve_ndp(
     opts["snr"] = snr
     _check_options(opts)
     N = int(horizon)
-    model = build_model(tm, N, opts["grid"])
+    model = build_model(tm, N, opts["grid"], motion=motion)
     rng = np.random.default_rng(seed)
     n = tm.n_uavs
     preds = [Predictor(model, opts["init"]) for _ in range(n)]

@@ -94,7 +94,6 @@ import numpy as np
 from scipy import sparse
 from scipy.optimize import linear_sum_assignment
 
-from ..api import infeasible_result
 from ..consensus import Grid, consensus_matrix, estimates, laplacian
 from ..cost import centre_trajectory, team_cost, validate
 from ..errors import OptuavError
@@ -628,6 +627,7 @@ def solve_partial_information(
     grid: float | None = None,
     update: str = "sequential",
     local_search: bool = True,
+    motion: MotionModel | None = None,
     **options,
 ) -> PlanResult:
     """Plan with the Partial Information Algorithm (paper Sec. IV.B).
@@ -700,10 +700,10 @@ def solve_partial_information(
         record_opts["time_limit"] = float(time_limit)
 
     N = int(horizon)
-    mm = MotionModel(tm, N)
+    mm = motion if motion is not None and motion.N == N else MotionModel(tm, N)
     feas = feasibility(tm, N, mm)
     if not feas.feasible:
-        return infeasible_result(tm, "partial-info", feas.reason, dict(record_opts, horizon=N), seed, time.perf_counter() - t0)
+        return PlanResult.without_paths(tm, "partial-info", "infeasible", feas.reason, dict(record_opts, horizon=N), horizon=N, seed=seed, runtime_s=time.perf_counter() - t0)
     cons = tm.scenario.consensus
     W = consensus_matrix(laplacian(tm.n_uavs, cons.topology, cons.edges), cons.duration)
     rng = np.random.default_rng(seed)

@@ -23,7 +23,7 @@ import os
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from typing import Any, Callable, Iterable
 
-from .errors import OptuavError
+from ..errors import OptuavError
 
 __all__ = ["run_tasks", "dask_client", "resolve_jobs"]
 

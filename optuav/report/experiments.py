@@ -19,12 +19,12 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from .api import solve
-from .errors import OptuavError
-from .map import build_map
-from .scenario import UAV, Scenario, load_scenario
+from ..api import solve
+from ..errors import OptuavError
+from ..map import build_map
+from ..scenario import UAV, Scenario, load_scenario
 
-__all__ = ["EXAMPLE3_CANDIDATES", "example3_states", "certified_optimum", "example3", "markdown_table"]
+__all__ = ["EXAMPLE3_CANDIDATES", "example3_states", "certified_optimum", "example3"]
 
 #: three candidate starts per UAV of models/example1.toml (the first is the file's own start)
 EXAMPLE3_CANDIDATES = (
@@ -136,18 +136,3 @@ def example3(
             bar.update(1)
     bar.close()
     return pd.DataFrame(rows)
-
-
-def markdown_table(df: pd.DataFrame, floatfmt: str = ".4g") -> str:
-    """A GitHub Markdown table of ``df`` (without the optional ``tabulate`` dependency)."""
-
-    def fmt(v):
-        if isinstance(v, (float, np.floating)):
-            return "nan" if math.isnan(v) else format(float(v), floatfmt)
-        return str(v)
-
-    cols = [str(c) for c in df.columns]
-    lines = ["| " + " | ".join(cols) + " |", "|" + "|".join("---" for _ in cols) + "|"]
-    for rec in df.itertuples(index=False):
-        lines.append("| " + " | ".join(fmt(v) for v in rec) + " |")
-    return "\n".join(lines) + "\n"

@@ -1,0 +1,390 @@
+"""The comparison table: every planner against the certified optimum (docs/model.md sections 4, 6-9).
+
+:func:`compare` runs each planner (full information, paper Sec. III; partial information,
+Sec. IV.B; NDP, Sec. V; the integer program of MODEL.md section 8) on each scenario and
+returns one row per (scenario, planner) with
+
+* the team cost J of the planner's joint path (paper eq. (4)-(5), :func:`optuav.cost.team_cost`),
+* the certified optimum of the scenario: the best cost among the results that prove
+  optimality (the integer program with status ``"optimal"``, and the exact full-information
+  DP), with ``optimum_source`` naming which; the proven ``lower_bound`` (the integer program's);
+* the gap ``gap_abs = J − optimum`` and ``gap = gap_abs / optimum``.  The game has identical
+  interests (MODEL.md section 4), so every equilibrium costs at least the optimum: a gap
+  below zero would be a bug;
+* the ``regret``, the most one UAV gains by changing its own path alone
+  (:func:`optuav.planners.best_response.regret`, exact): 0 at a Nash equilibrium;
+* ``admissible``, the verdict of the independent validator (:func:`optuav.cost.validate`).
+
+A planner that cannot run on an instance gives a row, not a crash: status ``"size_limit"``
+(the full-information size guard, :class:`~optuav.errors.SizeLimitError`), ``"time_limit"``,
+``"infeasible"`` or ``"error"``, with the reason in ``message``.  The (scenario, planner)
+runs are independent tasks, run serially, on local processes or on a Dask cluster
+(:func:`optuav.report.parallel.run_tasks`); the rows do not depend on how they were run.
+
+The writers are in :mod:`optuav.report.tables`, ``make demo`` in :mod:`optuav.report.demo`.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import json
+import math
+import time
+import warnings
+from pathlib import Path
+from typing import Any, Iterable, Sequence
+
+import numpy as np
+import pandas as pd
+
+from ..api import solve
+from ..cost import validate
+from ..errors import OptuavError, SizeLimitError, UnsupportedError
+from ..map import ThreatMap, build_map
+from ..motion import plan_horizon, resolve_horizon
+from ..planners import registry
+from ..result import STATUSES, PlanResult
+from ..scenario import Scenario, load_scenario
+from .parallel import run_tasks
+
+__all__ = [
+    "DEFAULT_PLANNERS",
+    "COLUMNS",
+    "ROW_STATUSES",
+    "compare",
+    "evaluate",
+    "summarize",
+    "optimum_columns",
+    "as_scenario",
+]
+
+DEFAULT_PLANNERS = ("full-info", "partial-info", "ndp", "milp")
+
+#: statuses of a row: those of :class:`~optuav.result.PlanResult`
+ROW_STATUSES = tuple(STATUSES)
+
+#: column -> dtype of the DataFrame :func:`compare` returns (in this order)
+COLUMNS: dict[str, str] = {
+    "case": "int64",
+    "scenario": "object",
+    "planner": "object",
+    "n": "int64",
+    "N": "int64",
+    "cost": "float64",
+    "optimum": "float64",
+    "optimum_source": "object",
+    "lower_bound": "float64",
+    "gap_abs": "float64",
+    "gap": "float64",
+    "regret": "float64",
+    "admissible": "bool",
+    "status": "object",
+    "iterations": "int64",
+    "runtime_s": "float64",
+    "seed": "Int64",
+    "message": "object",
+    "paths": "object",
+}
+
+#: keys of ``optuav compare --format json`` objects that outside tools rely on
+JSON_CONTRACT = ("scenario", "planner", "cost", "optimum", "gap", "admissible", "status", "runtime_s")
+
+
+def as_scenario(problem: Any) -> Scenario:
+    if isinstance(problem, Scenario):
+        return problem
+    if isinstance(problem, ThreatMap):
+        return problem.scenario
+    if isinstance(problem, (str, Path)):
+        return load_scenario(problem)
+    raise OptuavError(f"compare: expected a scenario, a scenario file or a ThreatMap, got {type(problem).__name__}")
+
+
+def _nan(x) -> float:
+    return math.nan if x is None else float(x)
+
+
+def evaluate(
+    problem: Scenario | ThreatMap | str | Path,
+    planner: str,
+    *,
+    horizon: int | str | None = None,
+    seed: int | None = 0,
+    time_limit: float | None = None,
+    options: dict[str, Any] | None = None,
+    regret: bool = True,
+    motion=None,
+) -> tuple[dict[str, Any], PlanResult | None]:
+    """Run one planner on one scenario and measure its result (one row of :func:`compare`,
+    without the optimum columns that need the other planners).
+
+    Returns
+    -------
+    row : dict
+        The keys of :data:`COLUMNS` except ``case``, ``optimum``, ``optimum_source``,
+        ``gap_abs``, ``gap``; ``lower_bound`` is the planner's own proven bound (or NaN).
+    result : PlanResult or None
+        None when the run failed (status ``"unsupported"`` or ``"error"``, the reason in
+        ``message``).
+    """
+    opts = dict(options or {})
+    if time_limit is not None:
+        opts.setdefault("time_limit", time_limit)
+    t0 = time.perf_counter()
+    row: dict[str, Any] = {"scenario": "?", "planner": planner, "n": 0, "N": 0, "cost": math.nan, "lower_bound": math.nan,
+                           "regret": math.nan, "admissible": False, "status": "error", "iterations": 0,
+                           "runtime_s": math.nan, "seed": seed, "message": "", "paths": "", "certifies": False}
+    res = None
+    tm = None
+    try:
+        sc = problem.scenario if isinstance(problem, ThreatMap) else as_scenario(problem)
+        row.update(scenario=sc.name, n=sc.n_uavs)
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            tm = problem if isinstance(problem, ThreatMap) else build_map(sc)
+            if motion is not None:
+                row["N"] = int(motion.N)
+            else:
+                with contextlib.suppress(OptuavError):  # N of the rows of planners that refuse the instance
+                    row["N"] = int(resolve_horizon(tm, horizon))
+            res = solve(tm, planner, horizon=horizon, seed=seed, motion=motion, **opts)
+    except UnsupportedError as exc:
+        row.update(status="unsupported", message=str(exc))
+    except SizeLimitError as exc:
+        row.update(status="size_limit", message=str(exc))
+    except OptuavError as exc:
+        row.update(status="error", message=str(exc))
+    except Exception as exc:  # a planner crash must not end the sweep
+        row.update(status="error", message=f"{type(exc).__name__}: {exc}")
+    if res is None:
+        row["runtime_s"] = time.perf_counter() - t0
+        return row, None
+    P = np.asarray(res.paths, dtype=int)
+    rec = registry.get(planner)
+    row.update(
+        N=int(res.horizon),
+        cost=_nan(res.cost),
+        lower_bound=_nan(res.lower_bound),
+        status=res.status,
+        iterations=int(res.iterations),
+        runtime_s=float(res.runtime_s),
+        message=res.message or "",
+        paths=json.dumps(P.tolist()) if P.size else "",
+        # only a run that minimises J itself can name the optimum (not milp with objective l1/linf)
+        certifies=bool(rec.exact and res.status == "optimal" and res.options.get("objective", "l2") == "l2"),
+    )
+    if P.size:
+        row["admissible"] = not validate(tm, P)
+        if row["admissible"] and regret:
+            from ..planners.best_response import regret as exact_regret
+
+            try:
+                row["regret"] = float(exact_regret(tm, P)[0])
+            except OptuavError as exc:  # pragma: no cover - admissible paths always have a regret
+                row["message"] = (row["message"] + "; " if row["message"] else "") + f"regret: {exc}"
+    return row, res
+
+
+def _task(args: tuple) -> dict[str, Any]:
+    """One (scenario, planner) run; module level so that processes and Dask can pickle it."""
+    problem, planner, kw = args
+    return evaluate(problem, planner, **kw)[0]
+
+
+def split_options(planners: Sequence[str], options: dict[str, Any]) -> dict[str, dict[str, Any]]:
+    """Per-planner option dicts from ``{"ndp": {...}, "full_info": {...}}`` keywords."""
+    known = registry.names()
+    per: dict[str, dict[str, Any]] = {p: {} for p in planners}
+    for key, val in options.items():
+        name = key.replace("_", "-")
+        if name not in known and key not in known:
+            raise OptuavError(f"compare: unknown option {key!r}; per-planner options are passed as "
+                              f"<planner>={{...}} with a planner among {', '.join(known)}")
+        if not isinstance(val, dict):
+            raise OptuavError(f"compare: options for planner {name!r} must be a dict, got {val!r}")
+        per.setdefault(name if name in known else key, {}).update(val)
+    return per
+
+
+def optimum_columns(df: pd.DataFrame) -> pd.DataFrame:
+    """Fill optimum, optimum_source, lower_bound, gap_abs and gap per case: the optimum is the
+    best cost among runs that prove it (an exact planner minimising J, status optimal,
+    admissible); the lower bound the best proven one."""
+    df = df.copy()
+    for col in ("optimum", "gap_abs", "gap"):
+        df[col] = math.nan
+    df["optimum_source"] = "none"
+    if "certifies" not in df:
+        df["certifies"] = False
+    for case, g in df.groupby("case", sort=False):
+        exact = g[g["certifies"].astype(bool) & g["admissible"].astype(bool)]
+        lbs = g["lower_bound"].dropna()
+        idx = g.index
+        if len(exact):
+            j = exact["cost"].idxmin()
+            opt, src = float(exact.at[j, "cost"]), str(exact.at[j, "planner"])
+            ties = exact[exact["cost"] <= opt + 1e-9 * max(abs(opt), 1.0)]
+            if "milp" in set(ties["planner"]):  # the certificate names the optimum when it agrees
+                src = "milp"
+            lb = float(lbs.max()) if len(lbs) else opt
+            lb = min(lb, opt)
+            df.loc[idx, "optimum"] = opt
+            df.loc[idx, "optimum_source"] = src
+            df.loc[idx, "lower_bound"] = lb
+            df.loc[idx, "gap_abs"] = g["cost"] - opt
+            df.loc[idx, "gap"] = (g["cost"] - opt) / max(abs(opt), 1e-12)
+        else:
+            df.loc[idx, "lower_bound"] = float(lbs.max()) if len(lbs) else math.nan
+    return df
+
+
+def check_runs(problems: Sequence[Any], planners: Sequence[str], per: dict[str, dict[str, Any]], *, horizon=None, seed=None, time_limit=None, option_source: str = "keyword") -> None:
+    """Refuse bad input before any work: an empty planner list, unknown planners, bad
+    options (for every planner named, on every scenario), a bad horizon, seed or time limit.
+    A mission feature a planner does not support is not bad input: its row says
+    ``unsupported``."""
+    from ..api import prepare
+
+    if not planners:
+        raise OptuavError("compare: no planner given; choose among " + ", ".join(registry.names()))
+    for p in planners:
+        registry.get(p)
+    for prob in problems:
+        tm = prob if isinstance(prob, ThreatMap) else None
+        for p in planners:
+            opts = dict(per.get(p, {}))
+            if time_limit is not None:
+                opts.setdefault("time_limit", time_limit)
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore")
+                if tm is None:
+                    tm = build_map(prob)
+                try:
+                    prepare(tm, p, option_source=option_source, horizon=horizon, seed=seed, **opts)
+                except UnsupportedError:
+                    pass
+
+
+def compare(
+    scenarios: Scenario | ThreatMap | str | Path | Iterable[Scenario | ThreatMap | str | Path],
+    planners: Sequence[str] = DEFAULT_PLANNERS,
+    *,
+    horizon: int | str | None = None,
+    seed: int | None = 0,
+    time_limit: float | None = None,
+    certify: bool = True,
+    regret: bool = True,
+    jobs: int | None = 1,
+    scheduler: Any = None,
+    progress: bool = False,
+    planner_options: dict[str, dict[str, Any]] | None = None,
+    option_source: str = "keyword",
+    **options: Any,
+) -> pd.DataFrame:
+    """Run every planner on every scenario and tabulate cost, optimum, gap, regret and validity.
+
+    Parameters
+    ----------
+    scenarios : scenario, scenario file, ThreatMap, or an iterable of them
+    planners : sequence of str
+        Registered planner names (default full-info, partial-info, ndp, milp).
+    horizon : int or "min", optional
+        Overrides every scenario's ``mission.horizon``.
+    seed : int, optional
+        Seed of every planner's random steps (default 0: reproducible tables).
+    time_limit : float, optional
+        Seconds per (scenario, planner) run, passed to each planner as ``time_limit``.
+    certify : bool
+        Also run ``"milp"`` for the certified optimum when it is not among ``planners``
+        (its rows are then dropped).
+    regret : bool
+        Compute the exact regret of each admissible joint path (default True).
+    jobs : int, optional
+        Local worker processes (1: serial; None/0/-1: every CPU).
+    scheduler : str or distributed.Client, optional
+        Run the tasks on this Dask cluster (needs ``optuav[dask]``).
+    progress : bool
+        A tqdm progress bar on stderr.
+    planner_options : dict of dict, optional
+        Per-planner options, e.g. ``{"ndp": {"numbersim": 20}}``.
+    option_source : str
+        How messages name where the options came from.
+    **options
+        The same, as keywords: ``ndp={"numbersim": 20}``, ``full_info={"budget": 1e8}``.
+
+    Returns
+    -------
+    pandas.DataFrame
+        One row per (scenario, planner), columns and dtypes :data:`COLUMNS`: ``case`` (index
+        of the scenario in ``scenarios``), ``scenario`` (its name), ``planner``, ``n``, ``N``,
+        ``cost``, ``optimum``, ``optimum_source`` ("milp", "full-info" or "none"),
+        ``lower_bound`` (proven, on the optimum), ``gap_abs``, ``gap`` (relative), ``regret``,
+        ``admissible``, ``status`` (:data:`ROW_STATUSES`), ``iterations``, ``runtime_s``,
+        ``seed``, ``message``, ``paths`` (JSON of the (n, N+1) joint path, "" when none).
+
+    Raises
+    ------
+    OptuavError
+        Before any work: an unknown or empty list of planners, a bad option or horizon, a
+        scenario that does not load.
+
+    Examples
+    --------
+    >>> df = compare("models/example1.toml", ["full-info", "milp"])   # doctest: +SKIP
+    >>> df[["planner", "cost", "optimum", "gap", "regret", "admissible"]]   # doctest: +SKIP
+    """
+    if isinstance(scenarios, (Scenario, ThreatMap, str, Path)):
+        scenarios = [scenarios]
+    serial = jobs == 1 and scheduler is None
+    problems = [p if isinstance(p, ThreatMap) and serial else as_scenario(p) for p in scenarios]
+    planners = list(dict.fromkeys(planners))
+    per = split_options(planners, dict(planner_options or {}, **options))
+    check_runs(problems, planners, per, horizon=horizon, seed=seed, time_limit=time_limit, option_source=option_source)
+    run = planners + (["milp"] if certify and "milp" not in planners else [])
+    tasks = []
+    for case, prob in enumerate(problems):
+        motion = None
+        if serial:  # one map and one motion model per scenario, shared by its planners
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore")
+                prob = prob if isinstance(prob, ThreatMap) else build_map(prob)
+                with contextlib.suppress(OptuavError):
+                    motion = plan_horizon(prob, horizon)
+        for p in run:
+            kw = dict(horizon=horizon, seed=seed, time_limit=time_limit, options=per.get(p, {}), regret=regret, motion=motion)
+            tasks.append((prob, p, kw))
+    rows = run_tasks(_task, tasks, jobs=jobs, scheduler=scheduler, progress=progress, desc="compare")
+    for j, row in enumerate(rows):
+        row["case"] = j // len(run)
+    df = pd.DataFrame(rows)
+    if df.empty:
+        return pd.DataFrame({c: pd.Series(dtype=t) for c, t in COLUMNS.items()})
+    df = optimum_columns(df)
+    df = df[df["planner"].isin(planners)].reset_index(drop=True)
+    return df[list(COLUMNS)].astype(COLUMNS)
+
+
+def summarize(df: pd.DataFrame) -> pd.DataFrame:
+    """Per planner over the cases: runs, admissible share, statuses, gap (median, mean, max),
+    regret (median, max, share of exact equilibria), runtime (median, max)."""
+    rows = []
+    for planner, g in df.groupby("planner", sort=False):
+        ok = g[g["admissible"]]
+        rows.append(
+            {
+                "planner": planner,
+                "runs": len(g),
+                "admissible": int(g["admissible"].sum()),
+                "statuses": ", ".join(f"{s} {c}" for s, c in g["status"].value_counts().items()),
+                "gap_median": ok["gap"].median(),
+                "gap_mean": ok["gap"].mean(),
+                "gap_max": ok["gap"].max(),
+                "optimal_share": float((ok["gap"].abs() <= 1e-9).mean()) if len(ok) else math.nan,
+                "regret_median": ok["regret"].median(),
+                "regret_max": ok["regret"].max(),
+                "nash_share": float((ok["regret"] <= 1e-9).mean()) if len(ok) else math.nan,
+                "runtime_median_s": g["runtime_s"].median(),
+                "runtime_max_s": g["runtime_s"].max(),
+            }
+        )
+    return pd.DataFrame(rows)
