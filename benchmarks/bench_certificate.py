@@ -1,4 +1,4 @@
-"""Benchmark of the certificate (MODEL.md section 8): time to a certified optimum of J by
+"""Benchmark of the certificate (docs/model.md section 8): time to a certified optimum of J by
 optuav's HiGHS outer approximation (``optuav.solve(tm, "milp")``) against cvxpy + SCIP on the
 *same* cvxpy model (``backend="scip"``), side by side in one run.
 

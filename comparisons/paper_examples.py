@@ -1,4 +1,4 @@
-"""Reproduce the paper's Examples 1, 2 and 3 (Bauso, Giarré, Pesenti, Secs. III-V; MODEL.md section 9).
+"""Reproduce the paper's Examples 1, 2 and 3 (Bauso, Giarré, Pesenti, Secs. III-V; docs/model.md section 9).
 
 * Example 1 (Sec. III, Fig. 3): three UAVs on models/example1.toml, |D| = 5, N* = 5; every
   planner against the certified optimum, and the full-information Nash equilibrium paths
@@ -33,7 +33,7 @@ from _common import MODELS, machine, parser, stem
 
 import optuav
 from optuav._stdout import quiet_stdout
-from optuav.report.compare import compare
+from optuav.report.comparison import compare
 from optuav.report.demo import demo
 from optuav.report.figures import figure_iterations, figure_paths, new_figure
 from optuav.report.sweeps import example3_sweep

@@ -2,7 +2,7 @@
 
 Beyond the paper's single map (Examples 1-3), this asks how far the equilibria of the
 full-information DP (Sec. III), the Partial Information Algorithm (Sec. IV.B) and the NDP
-Algorithm (Sec. V) land from the optimum certified by the integer program (MODEL.md
+Algorithm (Sec. V) land from the optimum certified by the integer program (docs/model.md
 section 8), and how far from a Nash equilibrium they are (the regret: the most one UAV
 gains by changing its own path alone).  The missions are drawn by
 :func:`optuav.compare.random_scenarios` (threats uniform in a 100 x 100 square, target near
@@ -29,7 +29,7 @@ from _common import machine, parser, stem
 
 from optuav import build_map, min_horizon
 from optuav._stdout import quiet_stdout
-from optuav.report.compare import DEFAULT_PLANNERS, compare, summarize
+from optuav.report.comparison import DEFAULT_PLANNERS, compare, summarize
 from optuav.report.figures import new_figure, save
 from optuav.report.instances import random_scenarios
 from optuav.report.tables import markdown, markdown_table

@@ -1,6 +1,6 @@
 """Runtime against the team size n and the horizon N for every planner (paper Sec. III-V complexity).
 
-The paper's complexity claims (MODEL.md section 9): full information costs
+The paper's complexity claims (docs/model.md section 9): full information costs
 O(n N Δ^{n(N+1)}), exponential in n; partial information and NDP cost O(n N |Z| Δ^{N+1})
 per iteration, polynomial in n.  This script measures the four planners side by side on
 one map per sweep:
@@ -36,7 +36,7 @@ from _common import MODELS, machine, parser, stem
 
 from optuav import build_map, load_scenario, min_horizon
 from optuav._stdout import quiet_stdout
-from optuav.report.compare import DEFAULT_PLANNERS, compare
+from optuav.report.comparison import DEFAULT_PLANNERS, compare
 from optuav.report.figures import new_figure, save
 from optuav.report.tables import markdown_table
 

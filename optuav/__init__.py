@@ -84,7 +84,7 @@ __all__ = [
 _LAZY = {
     "solve": ("optuav.api", "solve"),
     "as_map": ("optuav.api", "as_map"),
-    "compare": ("optuav.report.compare", "compare"),
+    "compare": ("optuav.report.comparison", "compare"),
     "certify": ("optuav.formulation.certify", "certify"),
     "planners": ("optuav.planners", None),
     "report": ("optuav.report", None),

@@ -167,7 +167,7 @@ def _print_result(tm, res) -> None:
 def _cmd_compare(args) -> int:
     """``optuav compare``: the table on stdout (and in --out), a progress bar on stderr."""
     from ._stdout import quiet_stdout
-    from .report.compare import compare
+    from .report.comparison import compare
     from .report.tables import markdown, to_json, write_table
 
     planners = [p.strip() for item in args.planners for p in item.split(",") if p.strip()]

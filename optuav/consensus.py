@@ -1,4 +1,4 @@
-"""Consensus protocols on the formation centre (paper eq. (3), Sec. IV.A; MODEL.md section 5).
+"""Consensus protocols on the formation centre (paper eq. (3), Sec. IV.A; docs/model.md section 5).
 
 Each stage the UAVs' estimates start at their own positions, z(0) = p(x^k) (each coordinate
 separately), follow ż = −L z for a duration T, so z(T) = exp(−L T) z(0), and UAV i takes

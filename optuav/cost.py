@@ -1,5 +1,5 @@
 """The formation centre, the team cost J, and the independent validator (paper eqs. (4)-(5),
-MODEL.md section 4).
+docs/model.md section 4).
 
 With a^k = (1/n) Σ_i p(x_i^k) the formation centre at stage k,
 
@@ -8,7 +8,7 @@ With a^k = (1/n) Σ_i p(x_i^k) the formation centre at stage k,
 (α the discount; the terminal term is not discounted).  Every UAV has this same cost, so the
 team optimum is the best Nash equilibrium of the path game.
 
-:func:`validate` checks a joint path against every rule of MODEL.md section 2 *directly*
+:func:`validate` checks a joint path against every rule of docs/model.md section 2 *directly*
 (node by node, from the map's graph, final domain and chords), without the reachable-set
 machinery of :mod:`optuav.motion`, so that it is an independent check of every planner.
 """
@@ -81,7 +81,7 @@ class Violation:
 
 
 def validate(tm: ThreatMap, paths, horizon: int | None = None) -> list[Violation]:
-    """Every rule of MODEL.md section 2 that the joint path breaks (an empty list: admissible).
+    """Every rule of docs/model.md section 2 that the joint path breaks (an empty list: admissible).
 
     Rules: ``shape`` (one path per UAV, all of length N+1, N = ``horizon`` when given),
     ``start``, ``move`` (stage rules, including no entry into D before N-1), ``final``

@@ -1,5 +1,5 @@
 """The threat map: the clipped Voronoi graph of the threats and the target (paper Sec. II.A.1,
-MODEL.md section 1).
+docs/model.md section 1).
 
 Construction
 ------------
@@ -339,7 +339,7 @@ def _generators(scenario: Scenario):
 
 
 def build_map(scenario: Scenario) -> ThreatMap:
-    """Build the threat map of a scenario (MODEL.md section 1).
+    """Build the threat map of a scenario (docs/model.md section 1).
 
     Raises
     ------

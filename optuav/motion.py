@@ -1,5 +1,5 @@
 """The motion model: admissible moves per stage, reachable sets, direction rules and the
-minimum time over target (paper eq. (1), the sets U_i^k; MODEL.md sections 2 and 3).
+minimum time over target (paper eq. (1), the sets U_i^k; docs/model.md sections 2 and 3).
 
 Stages are k = 0..N; x_i^0 is UAV i's start (outside D).  With H(v) the neighbours of v
 (plus v itself when loitering is allowed), the move from x^{k-1} to x^k is admissible when

@@ -95,7 +95,7 @@ class UAV:
 
 @dataclass(frozen=True)
 class Mission:
-    """Mission rules (MODEL.md sections 2-4)."""
+    """Mission rules (docs/model.md sections 2-4)."""
 
     horizon: str | int = "min"
     discount: float = 1.0
@@ -108,7 +108,7 @@ class Mission:
 
 @dataclass(frozen=True)
 class Consensus:
-    """Communication graph and protocol settings (MODEL.md section 5)."""
+    """Communication graph and protocol settings (docs/model.md section 5)."""
 
     topology: str | None = "complete"
     edges: tuple[tuple[int, int], ...] | None = None

@@ -1,5 +1,5 @@
 """An independent brute force for tests: every path by raw walk enumeration on the graph,
-filtered by the rules of MODEL.md section 2 as written (not by optuav.motion), and the joint
+filtered by the rules of docs/model.md section 2 as written (not by optuav.motion), and the joint
 optimum by enumerating every combination.  Only for small instances."""
 
 from __future__ import annotations
@@ -17,7 +17,7 @@ __all__ = ["walks", "brute_force", "best_deviation", "random_scenario", "random_
 
 
 def _single_ok(tm, path, N):
-    """Single-UAV rules, straight from MODEL.md section 2."""
+    """Single-UAV rules, straight from docs/model.md section 2."""
     m = tm.scenario.mission
     D = set(tm.final_domain.tolist())
     nb = [set(x.tolist()) for x in tm.neighbors]

@@ -18,7 +18,7 @@ import pytest
 from oracle import best_deviation, brute_force, random_map
 
 import optuav
-from optuav.report.compare import COLUMNS, JSON_CONTRACT, ROW_STATUSES, compare, evaluate, summarize
+from optuav.report.comparison import COLUMNS, JSON_CONTRACT, ROW_STATUSES, compare, evaluate, summarize
 from optuav.report.instances import random_scenarios
 from optuav.cost import team_cost, validate
 from optuav.errors import OptuavError

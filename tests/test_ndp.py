@@ -68,8 +68,8 @@ def test_history_rows_and_extras(ex1, ex1_runs):
     assert len(r.history) == r.iterations
     assert [h["iteration"] for h in r.history] == list(range(1, r.iterations + 1))
     for h in r.history:
-        assert {"estimated", "cost", "mean_cost_noisy", "mean_cost_explore", "paths"} <= set(h)
-        assert len(h["estimated"]) == ex1.n_uavs
+        assert {"estimated_costs", "cost", "mean_cost_noisy", "mean_cost_explore", "paths"} <= set(h)
+        assert len(h["estimated_costs"]) == ex1.n_uavs
     assert len(r.extras["policies"]) == ex1.n_uavs
     assert r.extras["cost_to_go"].shape == (ex1.n_uavs,)
     assert r.planner == "ndp" and r.seed == 3
@@ -115,7 +115,7 @@ def test_reproducible_and_seed_dependent(ex1, ex1_runs):
     first = ex1_runs[10.0]
     np.testing.assert_array_equal(again.paths, first.paths)
     for a, b in zip(again.history, first.history):
-        assert a["estimated"] == b["estimated"] and a["mean_cost_noisy"] == b["mean_cost_noisy"]
+        assert a["estimated_costs"] == b["estimated_costs"] and a["mean_cost_noisy"] == b["mean_cost_noisy"]
     for pa, pb in zip(again.extras["predictors"], first.extras["predictors"]):
         for k in range(N):
             assert (pa.full(k) != pb.full(k)).nnz == 0

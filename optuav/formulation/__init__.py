@@ -1,4 +1,4 @@
-"""The certificate: the time-expanded integer program of MODEL.md section 8, its exact solve
+"""The certificate: the time-expanded integer program of docs/model.md section 8, its exact solve
 with HiGHS (outer approximation of the squared objective), an optional SCIP cross-check, MPS/LP
 export, and :func:`certify` for any joint path.
 

@@ -1,11 +1,11 @@
-"""Certify a joint path against the certified optimum of the integer program (MODEL.md section 8).
+"""Certify a joint path against the certified optimum of the integer program (docs/model.md section 8).
 
 :func:`certify` evaluates any joint path (from any planner, or by hand): its exact cost J
 (paper eq. (4)-(5)), whether it is admissible (the independent validator
-:func:`optuav.cost.validate`, MODEL.md section 2), the certified optimum and proven lower
+:func:`optuav.cost.validate`, docs/model.md section 2), the certified optimum and proven lower
 bound of :func:`optuav.formulation.solve.solve_milp` for the same horizon, and the relative
 gap of the path to that optimum.  Since every pure Nash equilibrium of the identical-interest
-path game costs at least the team optimum (MODEL.md section 4), ``gap_to_optimum`` is how far
+path game costs at least the team optimum (docs/model.md section 4), ``gap_to_optimum`` is how far
 an equilibrium is from the best one.
 """
 

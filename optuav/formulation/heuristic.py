@@ -7,7 +7,7 @@ positions fixed), restricted to final vertices compatible with the others' final
 (:func:`optuav.motion.terminal_compatible`) and, when collision-free, to nodes the others do
 not occupy.  The first round plans the UAVs one after the other, with the not-yet-planned UAVs
 standing at ω; later rounds are best responses, repeated until no UAV improves the team cost
-J (so the result is a pure Nash equilibrium of the path game of MODEL.md section 4, an upper
+J (so the result is a pure Nash equilibrium of the path game of docs/model.md section 4, an upper
 bound on the optimum, not the optimum).
 """
 

@@ -1,4 +1,4 @@
-"""The time-expanded integer program of MODEL.md section 8 (the certificate).
+"""The time-expanded integer program of docs/model.md section 8 (the certificate).
 
 Variables, on the time-expanded graph pruned to the reachable sets R_i^k of
 :class:`optuav.motion.MotionModel` (nodes reachable from UAV i's start by stage k that can
@@ -7,7 +7,7 @@ still reach D at stage N):
 * ``x[i, v, k]`` binary, k = 1..N, v ∈ R_i^k: UAV i is on node v at stage k (x_i^0 is the
   start, a constant);
 * ``y[i, k, u, v]`` in [0, 1], one per admissible move u -> v of stage k (the stage rules of
-  MODEL.md section 2 / paper eq. (1), :func:`optuav.motion.stage_moves`): the flow of UAV i
+  docs/model.md section 2 / paper eq. (1), :func:`optuav.motion.stage_moves`): the flow of UAV i
   along the time-expanded edge.  Flow conservation ties them to ``x``, so one node per UAV per
   stage and moves along admissible edges only;
 * the centre offset ``d[k] = a^k − ω`` (auxiliary continuous variables, k = 1..N, with
@@ -18,7 +18,7 @@ Joint constraints: the terminal direction rule as clique constraints of the conf
 ``min_separation``: Σ_i Σ_{v ∈ Q} x[i, v, N] <= 1 for every maximal clique Q of vertices whose
 bearings are closer than θ), and, when ``collision_free``, Σ_i x[i, v, k] <= 1 for k = 1..N−1.
 
-Objective (paper eq. (4)-(5), MODEL.md section 4), with w_k = α^k for k < N and w_N = 1:
+Objective (paper eq. (4)-(5), docs/model.md section 4), with w_k = α^k for k < N and w_N = 1:
 
     J = Σ_{k=0}^{N} w_k ||a^k − ω||²     ("l2", the default: a convex MIQP)
 
@@ -88,7 +88,7 @@ def conflict_cliques(tm: ThreatMap, nodes) -> list[list[int]]:
 
 @dataclass
 class Formulation:
-    """The integer program of MODEL.md section 8 for one map and horizon.
+    """The integer program of docs/model.md section 8 for one map and horizon.
 
     Build it with :func:`build_model`.
 
@@ -329,7 +329,7 @@ def build_model(
     stage_bounds: bool = True,
     motion: MotionModel | None = None,
 ) -> Formulation:
-    """Build the integer program of MODEL.md section 8.
+    """Build the integer program of docs/model.md section 8.
 
     Parameters
     ----------

@@ -1,4 +1,4 @@
-"""The exact solve of the certificate (MODEL.md section 8) with HiGHS, and the ``"milp"`` planner.
+"""The exact solve of the certificate (docs/model.md section 8) with HiGHS, and the ``"milp"`` planner.
 
 HiGHS solves MILPs, not mixed-integer QPs, so the squared objective J of paper eq. (4)-(5)
 is solved exactly by an **outer approximation** on top of MILP solves:

@@ -1,5 +1,5 @@
 """Exact best responses and the regret of a joint path (paper Sec. III, the Nash condition of
-the Full Information Algorithm's step 2; MODEL.md sections 4 and 6).
+the Full Information Algorithm's step 2; docs/model.md sections 4 and 6).
 
 The path game has identical interests: every UAV pays the team cost (eqs. (4)-(5))
 

@@ -2,7 +2,7 @@
 programming over the joint state (paper Sec. III, "Full Information Algorithm"; Lemma 3.1).
 
 Every UAV knows every position, so the state of the game at stage k is the joint node
-x^k = (x_1^k, ..., x_n^k).  The cost (paper eqs. (4)-(5), MODEL.md section 4)
+x^k = (x_1^k, ..., x_n^k).  The cost (paper eqs. (4)-(5), docs/model.md section 4)
 
     J = Σ_{k=0}^{N-1} α^k ||a^k − ω||² + ||a^N − ω||²,   a^k = (1/n) Σ_i p(x_i^k),
 

@@ -1,9 +1,9 @@
-"""The neuro-dynamic programming planner (paper Sec. V, the NDP Algorithm; MODEL.md section 7).
+"""The neuro-dynamic programming planner (paper Sec. V, the NDP Algorithm; docs/model.md section 7).
 
 Reduced state.  UAV i holds I_i^k = (y_i^k, b_i^k): its own node and its estimate of the
 centre of the *other* UAVs,
 
-    b_i = (n a_i − p(y_i)) / (n − 1),                                   (MODEL.md section 7)
+    b_i = (n a_i − p(y_i)) / (n − 1),                                   (docs/model.md section 7)
 
 where a_i is its consensus estimate of the formation centre (eq. (3), with noise of the
 given SNR, :func:`optuav.consensus.estimates`), put on the grid Z of step h (the paper's φ).
@@ -27,7 +27,7 @@ Each iteration of Step 2 of the NDP Algorithm:
        J̃^k(y, b; f)  = α^k ||a(y, b) − ω||² + min_u Σ_b' Ψ_i^k(b, b') J̃^{k+1}(u, b'; f)
        μ_i^k(y, b; f) = the minimising u  (ties: the smallest node id)
 
-   over the admissible moves u of MODEL.md section 2.  *One* backward pass per UAV computes
+   over the admissible moves u of docs/model.md section 2.  *One* backward pass per UAV computes
    every final vertex f at once (the terminal value is a vector over the UAV's reachable
    final vertices), on a *sparse support*: y ranges over the reachable set R_i^k and b over
    S_i^k, grown forward from b_i^0 through the rows of Ψ (S^{k+1} ⊇ supp Ψ^k(S^k, ·)) and
@@ -102,7 +102,7 @@ from ..errors import OptuavError
 from ..map import ThreatMap
 from ..motion import MotionModel
 from ..result import PlanResult
-from .best_response import stage_weights, successor_min
+from .best_response import regret, stage_weights, successor_min
 from .partial_information import assign_finals, solo_final_costs
 
 __all__ = [
@@ -763,7 +763,7 @@ def solve_ndp(
     PlanResult
         ``paths``: the team's greedy (noise-free, no exploration) paths under the final
         policies, ``cost`` their true J; ``history`` one dict per iteration with
-        ``estimated`` (each UAV's J̃_i at its start), ``cost`` (true J of the greedy paths),
+        ``estimated_costs`` (each UAV's J̃_i at its start), ``regret`` (exact, of the greedy paths), ``changed`` (UAVs whose greedy path changed), ``cost`` (true J of the greedy paths),
         ``mean_cost_noisy`` (mean true J over ``numbersim`` noisy runs of the pure policies),
         ``mean_cost_explore`` (mean true J of the value-iteration runs), ``paths``,
         ``policy_changes`` (table entries changed on the states the runs visited; −1 at iteration 1),
@@ -819,10 +819,13 @@ def solve_ndp(
         normals, unif, ue = _qmc_draws(model, M, rng)
         explorer = np.minimum((ue * n).astype(np.int64), n - 1)
         Ysim, Be, Bt, explored = simulate(model, policies, runs=M, snr=snr, exploration=float(opts["exploration"]), normals=normals, uniforms=unif, explorer=explorer)
+        prev_paths = history[-1]["paths"] if history else None
         row = {
             "iteration": it,
-            "estimated": est.tolist(),
+            "estimated_costs": est.tolist(),
             "cost": team_cost(tm, paths),
+            "regret": float(regret(tm, paths, mm=model.mm)[0]),
+            "changed": list(range(n)) if prev_paths is None else [i for i in range(n) if not np.array_equal(paths[i], prev_paths[i])],
             "mean_cost_explore": float(np.mean([team_cost(tm, Y) for Y in Ysim])),
             "paths": paths.copy(),
             "terminal": list(assign),
@@ -891,7 +894,7 @@ def solve_ndp(
         extras={
             "policies": policies,
             "predictors": preds,
-            "cost_to_go": np.array(history[-1]["estimated"]),
+            "cost_to_go": np.array(history[-1]["estimated_costs"]),
             "terminal": list(assign),
             "terminal_costs": tcost,
             "grid": model.grid,

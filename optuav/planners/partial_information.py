@@ -1,12 +1,12 @@
 """The partial-information planner: consensus on the formation centre and iterated best
 responses over the reduced state I = (y, a) (paper Sec. IV, the Partial Information Algorithm,
-eqs. (3)-(6), Lemma 4.1; MODEL.md sections 5 and 6).
+eqs. (3)-(6), Lemma 4.1; docs/model.md sections 5 and 6).
 
 Reduced state and predictor
 ---------------------------
 UAV i knows its own node y_i^k and its estimate a_i^k of the formation centre.  Writing the
 centre as a = (p(y) + (n−1) b)/n, where b is the centre of the *other* UAVs as UAV i estimates
-it (b = (n a − p(y))/(n−1), the feature of MODEL.md section 7), the pair (y, a) and the pair
+it (b = (n a − p(y))/(n−1), the feature of docs/model.md section 7), the pair (y, a) and the pair
 (y, b) carry the same information.  :func:`reduced_dp` works on (y, b) with b on the grid Z
 of step h (the paper's φ).  We snap b rather than a on purpose: UAV i's own influence on the
 centre, |Δp|/n, falls below any reasonable grid step for large teams, and snapping a would

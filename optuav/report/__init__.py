@@ -6,7 +6,7 @@ experiments (:mod:`.experiments`, :mod:`.sweeps`), parallel runs (:mod:`.paralle
 Importing this package loads pandas; Matplotlib loads with :mod:`.figures` only.
 """
 
-from .compare import COLUMNS, DEFAULT_PLANNERS, ROW_STATUSES, compare, evaluate, summarize
+from .comparison import COLUMNS, DEFAULT_PLANNERS, ROW_STATUSES, compare, evaluate, summarize
 from .instances import random_scenarios
 from .tables import markdown, to_json, write_table
 

@@ -10,7 +10,7 @@ import pandas as pd
 
 from .._stdout import quiet_stdout
 from ..map import build_map
-from .compare import COLUMNS, DEFAULT_PLANNERS, as_scenario, evaluate, optimum_columns
+from .comparison import COLUMNS, DEFAULT_PLANNERS, as_scenario, evaluate, optimum_columns
 from .figures import figure_iterations, figure_paths, plot_map, save
 from .tables import markdown, write_table
 

@@ -1,5 +1,5 @@
 """The paper's experiments as library functions (Example 3 of Sec. V: the NDP Algorithm over
-27 initial states with noisy centre estimates, Figs. 7 and 8; MODEL.md section 9).
+27 initial states with noisy centre estimates, Figs. 7 and 8; docs/model.md section 9).
 
 :func:`example3` runs :func:`optuav.planners.ndp.solve_ndp` from every initial state
 (three candidate starts per UAV, 3^3 = 27 states on ``models/example1.toml``), for each SNR,
@@ -123,7 +123,7 @@ def example3(
                     "N": r.horizon,
                     "iteration": h["iteration"],
                 }
-                for i, e in enumerate(h["estimated"]):
+                for i, e in enumerate(h["estimated_costs"]):
                     row[f"J_{i}"] = e
                 row["global"] = h["cost"]
                 row["mean_noisy"] = h.get("mean_cost_noisy", math.nan)

@@ -11,7 +11,7 @@ import pandas as pd
 
 from .._stdout import quiet_stdout
 from ..scenario import Scenario
-from .compare import as_scenario
+from .comparison import as_scenario
 from .experiments import EXAMPLE3_CANDIDATES, example3
 from .parallel import run_tasks
 

@@ -1,7 +1,7 @@
 """The comparison table: every planner against the certified optimum (docs/model.md sections 4, 6-9).
 
 :func:`compare` runs each planner (full information, paper Sec. III; partial information,
-Sec. IV.B; NDP, Sec. V; the integer program of MODEL.md section 8) on each scenario and
+Sec. IV.B; NDP, Sec. V; the integer program of docs/model.md section 8) on each scenario and
 returns one row per (scenario, planner) with
 
 * the team cost J of the planner's joint path (paper eq. (4)-(5), :func:`optuav.cost.team_cost`),
@@ -9,7 +9,7 @@ returns one row per (scenario, planner) with
   optimality (the integer program with status ``"optimal"``, and the exact full-information
   DP), with ``optimum_source`` naming which; the proven ``lower_bound`` (the integer program's);
 * the gap ``gap_abs = J − optimum`` and ``gap = gap_abs / optimum``.  The game has identical
-  interests (MODEL.md section 4), so every equilibrium costs at least the optimum: a gap
+  interests (docs/model.md section 4), so every equilibrium costs at least the optimum: a gap
   below zero would be a bug;
 * the ``regret``, the most one UAV gains by changing its own path alone
   (:func:`optuav.planners.best_response.regret`, exact): 0 at a Nash equilibrium;
@@ -179,7 +179,8 @@ def evaluate(
             from ..planners.best_response import regret as exact_regret
 
             try:
-                row["regret"] = float(exact_regret(tm, P)[0])
+                mm = motion if motion is not None and motion.map is tm and motion.N == P.shape[1] - 1 else None
+                row["regret"] = float(exact_regret(tm, P, mm=mm)[0])
             except OptuavError as exc:  # pragma: no cover - admissible paths always have a regret
                 row["message"] = (row["message"] + "; " if row["message"] else "") + f"regret: {exc}"
     return row, res
