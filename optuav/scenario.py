@@ -13,6 +13,9 @@ The schema (documented with examples in ``models/README.md``)::
                  loiter = false; collision_free = false; max_horizon = <int> (optional)
     [consensus]  topology = "complete" | "ring" | "line" | "star", or edges = [[0, 1], ...];
                  duration = T (default inf: exact averaging); snr = dB (optional noise)
+    [geo]        origin = [lat, lon] (WGS 84 degrees of the region's (xmin, ymin) corner);
+                 stage_s = seconds per stage; unit_m = 1.0; altitude_m = 50.0;
+                 altitude_step_m = 0.0; min_speed_ms = 1.0; max_speed_ms = 15.0 (optional table)
     [planners.<name>]  free tables of planner settings, passed through unchanged
 
 Every malformed input raises :class:`optuav.errors.ScenarioError` whose message names
@@ -39,6 +42,7 @@ __all__ = [
     "UAV",
     "Mission",
     "Consensus",
+    "Geo",
     "Scenario",
     "load_scenario",
     "save_scenario",
@@ -117,6 +121,34 @@ class Consensus:
 
 
 @dataclass(frozen=True)
+class Geo:
+    """Where and how fast the mission is flown (the optional ``[geo]`` table).
+
+    A scenario point (x, y) lies ``((x − xmin)·unit_m, (y − ymin)·unit_m)`` metres east and
+    north of ``origin``, the WGS 84 position of the region's (xmin, ymin) corner; UAV i flies
+    at ``altitude_m + i·altitude_step_m`` metres above home, and every stage lasts
+    ``stage_s`` seconds, so that a leg of length L is flown at L / stage_s m/s, which should
+    lie in [min_speed_ms, max_speed_ms].
+    """
+
+    origin: tuple[float, float]
+    stage_s: float
+    unit_m: float = 1.0
+    altitude_m: float = 50.0
+    altitude_step_m: float = 0.0
+    min_speed_ms: float = 1.0
+    max_speed_ms: float = 15.0
+
+    def altitude(self, uav: int) -> float:
+        """Flight altitude of UAV ``uav`` above its home, metres."""
+        return self.altitude_m + uav * self.altitude_step_m
+
+
+#: the largest region a [geo] table may span (metres, diagonal): a local projection
+GEO_MAX_EXTENT_M = 1_000_000.0
+
+
+@dataclass(frozen=True)
 class Scenario:
     """A whole mission as written in a scenario file.  Build it with :func:`load_scenario`
     or directly; :meth:`validated` re-checks a hand-built one."""
@@ -129,6 +161,7 @@ class Scenario:
     mission: Mission = field(default_factory=Mission)
     consensus: Consensus = field(default_factory=Consensus)
     planners: dict[str, dict[str, Any]] = field(default_factory=dict, compare=True, hash=False)
+    geo: Geo | None = None
     source: str | None = field(default=None, compare=False)
 
     @property
@@ -399,6 +432,9 @@ def _from_dict(data: Any, source: str | None) -> Scenario:
     c.finish()
     consensus = Consensus(topology, edges, duration, snr)
 
+    top.used.add("geo")
+    geo = _parse_geo(data["geo"], source, region, len(uavs)) if "geo" in data else None
+
     # planner settings
     top.used.add("planners")
     planners = data.get("planners", {})
@@ -414,8 +450,42 @@ def _from_dict(data: Any, source: str | None) -> Scenario:
         mission=mission,
         consensus=consensus,
         planners={k: dict(v) for k, v in planners.items()},
+        geo=geo,
         source=source,
     )
+
+
+def _parse_geo(raw: Any, source: str | None, region: Region, n_uavs: int) -> Geo:
+    g = _Reader(raw, source, "geo")
+    origin_raw = g.get("origin", "any")
+    if not (isinstance(origin_raw, list) and len(origin_raw) == 2):
+        g.fail(f"must be [lat, lon] (two numbers, degrees), got {origin_raw!r}", "origin")
+    lat, lon = (_convert(c, "finite", lambda m: g.fail(m, "origin")) for c in origin_raw)
+    if not -90.0 < lat < 90.0:
+        g.fail(f"latitude must lie in (-90, 90) degrees, got {lat}", "origin")
+    if not -180.0 <= lon <= 180.0:
+        g.fail(f"longitude must lie in [-180, 180] degrees, got {lon}", "origin")
+    values = {}
+    for key, default in (("stage_s", ...), ("unit_m", 1.0), ("altitude_m", 50.0), ("altitude_step_m", 0.0),
+                         ("min_speed_ms", 1.0), ("max_speed_ms", 15.0)):
+        values[key] = g.get(key, "finite", default)
+    g.finish()
+    for key in ("stage_s", "unit_m", "altitude_m", "max_speed_ms"):
+        if values[key] <= 0:
+            g.fail(f"must be positive, got {values[key]}", key)
+    if values["min_speed_ms"] < 0:
+        g.fail(f"must be non-negative, got {values['min_speed_ms']}", "min_speed_ms")
+    if values["min_speed_ms"] > values["max_speed_ms"]:
+        g.fail(f"{values['min_speed_ms']} exceeds max_speed_ms {values['max_speed_ms']}", "min_speed_ms")
+    extent = region.diameter * values["unit_m"]
+    if extent > GEO_MAX_EXTENT_M:
+        g.fail(f"the region spans {extent / 1000:.6g} km, more than the {GEO_MAX_EXTENT_M / 1000:g} km "
+               "a local projection covers", "unit_m")
+    geo = Geo((lat, lon), **values)
+    if geo.altitude(n_uavs - 1) <= 0:  # altitude_m > 0, so only a negative step can do this
+        g.fail(f"gives UAV {n_uavs - 1} the altitude {geo.altitude(n_uavs - 1):g} m: every UAV must fly "
+               "above its home (altitude > 0)", "altitude_step_m")
+    return geo
 
 
 def _pt(p) -> str:
@@ -460,6 +530,11 @@ def _to_dict(s: Scenario) -> dict[str, Any]:
     if c.snr is not None:
         cons["snr"] = float(c.snr)
     out["consensus"] = cons
+    if s.geo is not None:
+        g = s.geo
+        out["geo"] = {"origin": [float(g.origin[0]), float(g.origin[1])]} | {
+            k: float(getattr(g, k)) for k in ("stage_s", "unit_m", "altitude_m", "altitude_step_m", "min_speed_ms", "max_speed_ms")
+        }
     if s.planners:
         out["planners"] = {k: dict(v) for k, v in s.planners.items()}
     return out
@@ -504,8 +579,8 @@ def _toml_value(v: Any) -> str:
         if math.isinf(v):
             return "inf" if v > 0 else "-inf"
         return repr(v)
-    if isinstance(v, str):
-        return json.dumps(v, ensure_ascii=False)
+    if isinstance(v, str):  # JSON escapes every control character TOML forbids but DEL
+        return json.dumps(v, ensure_ascii=False).replace("\x7f", "\\u007f")
     if isinstance(v, (list, tuple)):
         return "[" + ", ".join(_toml_value(x) for x in v) + "]"
     if isinstance(v, dict):
@@ -514,7 +589,7 @@ def _toml_value(v: Any) -> str:
 
 
 def _toml_key(k: str) -> str:
-    return k if k.replace("_", "").replace("-", "").isalnum() and k.isascii() else json.dumps(k)
+    return k if k.replace("_", "").replace("-", "").isalnum() and k.isascii() else _toml_value(k)
 
 
 def _toml_table(header: str, table: dict[str, Any]) -> str:
@@ -534,6 +609,8 @@ def dumps_scenario(scenario: Scenario) -> str:
     parts += [_toml_table("[[uavs]]", u) for u in d["uavs"]]
     parts.append(_toml_table("[mission]", d["mission"]))
     parts.append(_toml_table("[consensus]", d["consensus"]))
+    if "geo" in d:
+        parts.append(_toml_table("[geo]", d["geo"]))
     for name, table in d.get("planners", {}).items():
         parts.append(_toml_table(f"[planners.{_toml_key(name)}]", table))
     return "\n\n".join(parts) + "\n"

@@ -6,7 +6,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from optuav import ScenarioError, build_map, dumps_scenario, load_scenario, loads_scenario, save_scenario
-from optuav.scenario import Consensus, Mission, Region, Scenario, Threat, UAV
+from optuav.scenario import Consensus, Geo, Mission, Region, Scenario, Threat, UAV
 
 MODELS = sorted(Path(__file__).parent.parent.joinpath("models").glob("*.toml"))
 
@@ -117,6 +117,45 @@ def test_mission_and_consensus_errors(extra, field, words):
         assert f"example1.toml: {field}: " in msg
 
 
+GEO = "[geo]\norigin = [45.0, 7.0]\nstage_s = 10.0\n"
+
+
+@pytest.mark.parametrize(
+    "extra, field, words",
+    [
+        ("[geo]\nstage_s = 10.0\n", "geo.origin", "required key is missing"),
+        ("[geo]\norigin = [45.0]\nstage_s = 10.0\n", "geo.origin", "[lat, lon]"),
+        ("[geo]\norigin = [95.0, 7.0]\nstage_s = 10.0\n", "geo.origin", "latitude must lie in (-90, 90)"),
+        ("[geo]\norigin = [45.0, 190.0]\nstage_s = 10.0\n", "geo.origin", "longitude must lie in [-180, 180]"),
+        ('[geo]\norigin = [45.0, "7"]\nstage_s = 10.0\n', "geo.origin", "must be a number"),
+        ("[geo]\norigin = [45.0, 7.0]\n", "geo.stage_s", "required key is missing"),
+        (GEO.replace("10.0", "0.0"), "geo.stage_s", "must be positive"),
+        (GEO + "unit_m = -2.0\n", "geo.unit_m", "must be positive"),
+        (GEO + "unit_m = 1e5\n", "geo.unit_m", "local projection"),
+        (GEO + "altitude_m = 0.0\n", "geo.altitude_m", "must be positive"),
+        (GEO + "altitude_step_m = -30.0\n", "geo.altitude_step_m", "altitude -10 m"),
+        (GEO + "min_speed_ms = -1.0\n", "geo.min_speed_ms", "non-negative"),
+        (GEO + "min_speed_ms = 9.0\nmax_speed_ms = 8.0\n", "geo.min_speed_ms", "exceeds max_speed_ms"),
+        (GEO + "max_speed_ms = inf\n", "geo.max_speed_ms", "must be finite"),
+        (GEO + "speed = 3.0\n", "geo", "unknown key 'speed'"),
+    ],
+)
+def test_geo_errors(extra, field, words):
+    with pytest.raises(ScenarioError) as exc:
+        parse(extra)
+    msg = str(exc.value)
+    assert words in msg and f"example1.toml: {field}: " in msg, msg
+
+
+def test_geo_defaults():
+    g = parse(GEO).geo
+    assert g == Geo((45.0, 7.0), 10.0, unit_m=1.0, altitude_m=50.0, altitude_step_m=0.0, min_speed_ms=1.0, max_speed_ms=15.0)
+    assert parse(GEO + "altitude_step_m = 5.0\n").geo.altitude(2) == 60.0
+    assert parse().geo is None
+    with pytest.raises(ScenarioError, match=r"example1\.toml: geo: must be a table"):
+        parse(replace=('name = "example1"', 'name = "example1"\ngeo = 3'))
+
+
 def test_no_uavs_and_missing_tables():
     text = BASE.split("[[uavs]]")[0]
     with pytest.raises(ScenarioError, match="uavs: required array"):
@@ -165,8 +204,21 @@ coord = st.floats(min_value=0.0, max_value=50.0, allow_nan=False, allow_infinity
     sep=st.floats(0, 180),
     duration=st.one_of(st.just(math.inf), st.floats(0, 100)),
     name=st.text(min_size=1, max_size=12).filter(lambda t: t.strip() != ""),
+    geo=st.one_of(
+        st.none(),
+        st.builds(
+            Geo,
+            origin=st.tuples(st.floats(-89.0, 89.0), st.floats(-180.0, 180.0)),
+            stage_s=st.floats(0.1, 600.0),
+            unit_m=st.floats(0.01, 1000.0),
+            altitude_m=st.floats(1.0, 500.0),
+            altitude_step_m=st.floats(0.0, 20.0),
+            min_speed_ms=st.floats(0.0, 5.0),
+            max_speed_ms=st.floats(5.0, 100.0),
+        ),
+    ),
 )
-def test_round_trip_property(threats, starts, horizon, discount, direction, sep, duration, name):
+def test_round_trip_property(threats, starts, horizon, discount, direction, sep, duration, name, geo):
     target = (25.0, 25.0)
     th = tuple(Threat(x, y, r) for x, y, r in threats if math.hypot(x - 25, y - 25) > r and (x, y) != target)
     s = Scenario(
@@ -177,5 +229,7 @@ def test_round_trip_property(threats, starts, horizon, discount, direction, sep,
         tuple(UAV(p) for p in starts),
         Mission(horizon, discount, direction, sep, True, False),
         Consensus("ring", None, duration, None),
+        geo=geo,
     ).validated()
     assert loads_scenario(dumps_scenario(s), "p.toml") == s
+    assert s.geo == geo
