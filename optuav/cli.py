@@ -90,8 +90,10 @@ def _cmd_map(args) -> int:
 
 def _cmd_solve(args) -> int:
     from .api import as_map, solve
+    from .report import export as fly
 
     tm = as_map(args.scenario)
+    fly.check_arguments(args, tm.scenario)  # --mission/--geojson/--animate: before the work
     options: dict[str, Any] = {}
     for key in ("time_limit", "export", "equilibria", "iterations", "grid", "snr", "numbersim"):
         val = getattr(args, key)
@@ -119,6 +121,7 @@ def _cmd_solve(args) -> int:
         _print_result(tm, res)
         if args.plot and res.status != "infeasible":
             print(f"figure written to {args.plot}")
+    fly.handle(args, res, tm)
     return 1 if res.status == "infeasible" else 0
 
 
@@ -187,6 +190,9 @@ def build_parser() -> argparse.ArgumentParser:
     ps.add_argument("--snr", type=float, help="ndp: noise of the centre estimates, dB (default: the scenario's consensus.snr; -o snr=null for none)")
     ps.add_argument("--numbersim", type=int, help="ndp: simulated runs per iteration")
     ps.add_argument("-o", "--option", action="append", metavar="KEY=VALUE", help="any planner option (JSON value)")
+    from .report.export import add_arguments as add_fly_arguments
+
+    add_fly_arguments(ps)
     ps.set_defaults(func=_cmd_solve)
 
     pc = sub.add_parser("compare", help="every planner against the certified optimum: cost, gap, regret, validity")
