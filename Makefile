@@ -11,7 +11,7 @@ $(BIN)/python:
 	$(BIN)/python -m pip install --quiet --upgrade pip
 
 $(STAMP): pyproject.toml Makefile | $(BIN)/python
-	$(BIN)/python -m pip install --quiet -e '.[test,dask,scip]'
+	$(BIN)/python -m pip install --quiet -e '.[test,dask,scip,fly]'
 	touch $(STAMP)
 
 install: $(STAMP)
@@ -20,6 +20,8 @@ demo: $(STAMP)
 	@mkdir -p out
 	$(BIN)/optuav map models/example1.toml
 	$(BIN)/python comparisons/paper_examples.py --demo --out out
+	$(BIN)/optuav solve models/example1.toml --planner full-info --mission out/example1_mission \
+		--geojson out/example1.geojson --animate out/example1.gif
 
 test: $(STAMP)
 	$(BIN)/python -m pytest tests optuav

@@ -19,6 +19,9 @@ and north of the origin and the clock is in seconds.
 
 from __future__ import annotations
 
+# absolute imports: optuav/report/ may be a namespace package (no __init__.py), which
+# pytest's doctest collection imports as a top-level directory
+
 import shutil
 from pathlib import Path
 
@@ -30,7 +33,7 @@ from matplotlib.collections import LineCollection, PatchCollection
 from matplotlib.figure import Figure
 from matplotlib.patches import Circle, Rectangle
 
-from ..errors import OptuavError
+from optuav.errors import OptuavError
 
 __all__ = ["ANIMATION_SUFFIXES", "check_animation_path", "ffmpeg_available", "flight_positions", "animate", "save_frame"]
 

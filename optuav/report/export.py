@@ -50,6 +50,9 @@ leg speeds, the planner, the cost J and the status in its properties.
 
 from __future__ import annotations
 
+# absolute imports: optuav/report/ may be a namespace package (no __init__.py), which
+# pytest's doctest collection imports as a top-level directory
+
 import contextlib
 import csv
 import importlib
@@ -63,8 +66,8 @@ from typing import Any
 
 import numpy as np
 
-from ..errors import OptuavError, PathError, ScenarioError
-from ..scenario import Geo, Scenario
+from optuav.errors import OptuavError, PathError, ScenarioError
+from optuav.scenario import Geo, Scenario
 
 __all__ = [
     "FLY_EXTRA",
@@ -517,7 +520,7 @@ def check_arguments(args, scenario: Scenario) -> None:
         scenario_geo(scenario, "--geojson")
         require("pyproj", "--geojson")
     if getattr(args, "animate", None):
-        from .animation import check_animation_path
+        from optuav.report.animation import check_animation_path
 
         check_animation_path(args.animate)
         _writable(Path(args.animate), "--animate")
@@ -549,7 +552,7 @@ def handle(args, result, tm, *, stream=None) -> list[str]:
             print(f"GeoJSON written to {export_geojson(tm, result, args.geojson)}", file=stream)
     with _writing("--animate", args.animate):
         if args.animate:
-            from .animation import animate
+            from optuav.report.animation import animate
 
             print(f"animation written to {animate(tm, result, args.animate)}", file=stream)
     return issues
