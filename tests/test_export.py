@@ -21,7 +21,7 @@ from PIL import Image  # noqa: E402
 
 from optuav import build_map, load_scenario  # noqa: E402
 from optuav.cli import main  # noqa: E402
-from optuav.cost import team_cost  # noqa: E402
+from optuav.cost import team_cost, validate  # noqa: E402
 from optuav.errors import OptuavError, ScenarioError  # noqa: E402
 from optuav.report import animation, export  # noqa: E402
 from optuav.result import PlanResult  # noqa: E402
@@ -60,9 +60,10 @@ def metres_apart(a, b):
 
 
 def test_team_cost_of_the_fixture_paths(tm):
-    # the fixtures are the documented optimum of example1 (models/README.md)
-    assert team_cost(tm, np.array(OPTIMUM)) == pytest.approx(837.5474531849)
-    assert team_cost(tm, np.array(HOLD)) == pytest.approx(837.5474531849)
+    # the fixtures are admissible and cost the documented optimum of example1 (models/README.md)
+    for paths in (OPTIMUM, HOLD):
+        assert validate(tm, np.array(paths)) == []
+        assert team_cost(tm, np.array(paths)) == pytest.approx(837.5474531849)
 
 
 @pytest.mark.parametrize("paths", [OPTIMUM, HOLD])
@@ -226,10 +227,15 @@ def test_no_geo_table_and_missing_packages(tm, tmp_path, monkeypatch):
         export.export_mission(tm, res, tmp_path / "m")
 
 
-def test_cli_solve_writes_mission_and_geojson(tmp_path, capsys):
+@pytest.mark.parametrize("as_json", [False, True])
+def test_cli_solve_writes_mission_and_geojson(tmp_path, capsys, as_json):
     m, gj = tmp_path / "mission", tmp_path / "plan.geojson"
-    assert main(["solve", str(EXAMPLE1), "--planner", "full-info", "--mission", str(m), "--geojson", str(gj)]) == 0
-    out = capsys.readouterr().out
+    flags = ["--json"] if as_json else []
+    assert main(["solve", str(EXAMPLE1), "--planner", "full-info", "--mission", str(m), "--geojson", str(gj), *flags]) == 0
+    out, err = capsys.readouterr()
+    if as_json:  # stdout stays one JSON object; the messages go to stderr
+        assert json.loads(out)["paths"] == OPTIMUM
+        out = err
     assert f"mission written to {m}" in out and f"GeoJSON written to {gj}" in out
     assert sorted(p.name for p in m.iterdir()) == sorted([f"uav{i}.{s}" for i in range(3) for s in ("plan", "waypoints")] + ["legs.csv"])
     assert len(json.loads(gj.read_text())["features"]) == 1 + 14 + 1 + 1 + 3
@@ -247,6 +253,13 @@ def test_cli_checks_outputs_before_planning(extra, words, capsys, monkeypatch):
     monkeypatch.setattr("optuav.api.solve", lambda *a, **k: pytest.fail("planned before checking the outputs"))
     assert main(["solve", str(EXAMPLE1), *extra]) == 2
     assert words in capsys.readouterr().err
+
+
+def test_cli_mission_must_be_a_directory(tmp_path, capsys):
+    f = tmp_path / "taken"
+    f.write_text("")
+    assert main(["solve", str(EXAMPLE1), "--mission", str(f)]) == 2
+    assert f"--mission: {f} exists and is not a directory" in capsys.readouterr().err
 
 
 def test_cli_refuses_mission_without_geo(tmp_path, capsys):
