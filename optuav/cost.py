@@ -57,14 +57,18 @@ def stage_costs(tm: ThreatMap, paths) -> np.ndarray:
     return np.sum((a - tm.target) ** 2, axis=1)
 
 
+def stage_weights(N: int, discount: float) -> np.ndarray:
+    """Weights w_k of the stage costs in J: α^k for k < N and 1 for the terminal stage, shape (N+1,)."""
+    w = float(discount) ** np.arange(N + 1, dtype=float)
+    w[N] = 1.0
+    return w
+
+
 def team_cost(tm: ThreatMap, paths, discount: float | None = None) -> float:
     """The cost J of a joint path (eq. (4) with stage cost (5) on the true centre)."""
     alpha = tm.scenario.mission.discount if discount is None else discount
     g = stage_costs(tm, paths)
-    N = len(g) - 1
-    w = alpha ** np.arange(N + 1, dtype=float)
-    w[N] = 1.0
-    return float(w @ g)
+    return float(stage_weights(len(g) - 1, alpha) @ g)
 
 
 @dataclass(frozen=True)

@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from ..dp import single_path_dp, stage_norm
 from ..motion import MotionModel, terminal_compatible
 
 __all__ = ["best_response_path", "heuristic_paths"]
@@ -52,39 +53,15 @@ def best_response_path(
     cost : float
         The team cost of the resulting joint path (inf when there is none).
     """
-    from .model import stage_norm
-
     tm, N = mm.map, mm.N
     off = tm.pos - tm.target
-    ok = mm.reachable[i].copy()
-    ok[N] &= allowed_final
+    cost = weights[:, None] * stage_norm((off[None, :, :] + others_sum[:, None, :]) / n, norm)
+    forbid = np.zeros_like(cost, dtype=bool)
+    forbid[N] = ~allowed_final
     if blocked is not None:
-        ok &= ~blocked
-    value = np.full(tm.n_nodes, np.inf)
-    g = weights[N] * stage_norm((off + others_sum[N]) / n, norm)
-    value[ok[N]] = g[ok[N]]
-    choice = [None] * (N + 1)
-    for k in range(N - 1, -1, -1):
-        M = mm.moves[k + 1]
-        vals = value[M.indices]
-        nxt = np.full(tm.n_nodes, -1, dtype=np.int64)
-        best = np.full(tm.n_nodes, np.inf)
-        rows_of = np.repeat(np.arange(tm.n_nodes), np.diff(M.indptr))
-        if len(vals):
-            order = np.lexsort((vals, rows_of))  # by row, then by value: the first per row is its argmin
-            first = order[np.r_[True, rows_of[order][1:] != rows_of[order][:-1]]]
-            nxt[rows_of[first]] = M.indices[first]
-            best[rows_of[first]] = vals[first]
-        g = weights[k] * stage_norm((off + others_sum[k]) / n, norm)
-        value = np.where(ok[k] & np.isfinite(best), g + best, np.inf)
-        choice[k] = nxt
-    s = int(tm.starts[i])
-    if not np.isfinite(value[s]):
-        return None, np.inf
-    path = [s]
-    for k in range(N):
-        path.append(int(choice[k][path[-1]]))
-    return np.array(path, dtype=int), float(value[s])
+        forbid |= blocked
+    value, path = single_path_dp(mm, i, np.where(forbid, np.inf, cost))
+    return path, value
 
 
 def heuristic_paths(mm: MotionModel, weights: np.ndarray, *, collision_free: bool = False, norm: str = "l2", max_rounds: int = 50, starts: int = 1, seed=None):
@@ -164,6 +141,5 @@ def _one_start(mm, weights, order, collision_free, norm, max_rounds):
 
 
 def _stage(d, norm):
-    from .model import stage_norm
 
     return stage_norm(d, norm)

@@ -41,6 +41,7 @@ import networkx as nx
 import numpy as np
 from scipy import sparse
 
+from ..dp import stage_norm, stage_weights
 from ..errors import OptuavError
 from ..map import ThreatMap
 from ..motion import MotionModel, terminal_compatible
@@ -53,22 +54,6 @@ OBJECTIVES = {
     "l1": "Σ_k w_k ||a^k − ω||_1 (a MILP)",
     "linf": "Σ_k w_k ||a^k − ω||_∞ (a MILP)",
 }
-
-
-def stage_weights(N: int, discount: float) -> np.ndarray:
-    """w_k = α^k for k < N and w_N = 1 (the terminal term is not discounted), shape (N+1,)."""
-    w = float(discount) ** np.arange(N + 1, dtype=float)
-    w[N] = 1.0
-    return w
-
-
-def stage_norm(d: np.ndarray, objective: str) -> np.ndarray:
-    """The stage cost of centre offsets ``d`` (shape (..., 2)) under ``objective``."""
-    if objective == "l2":
-        return np.sum(d**2, axis=-1)
-    if objective == "l1":
-        return np.sum(np.abs(d), axis=-1)
-    return np.max(np.abs(d), axis=-1)
 
 
 def conflict_cliques(tm: ThreatMap, nodes) -> list[list[int]]:

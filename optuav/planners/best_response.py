@@ -22,8 +22,9 @@ The *regret* of a joint path is the most any one UAV can gain by changing its ow
 path game (for the identical-interest game, every pure equilibrium is a local minimum of J
 under single-UAV moves, and the team optimum is the best one).
 
-:func:`successor_min` is the min-over-successors kernel of every backward DP in this package
-(here and in :func:`optuav.planners.partial_information.reduced_dp`).
+:func:`optuav.dp.successor_min` is the min-over-successors kernel of every backward DP in this
+package; :func:`optuav.dp.single_path_dp` the single-UAV DP used here and by the certificate's
+warm-start heuristic.
 """
 
 from __future__ import annotations
@@ -34,66 +35,12 @@ import numpy as np
 from scipy import sparse
 
 from ..cost import as_paths, team_cost, validate
+from ..dp import single_path_dp, stage_weights, successor_min
 from ..errors import PathError
 from ..map import ThreatMap
 from ..motion import MotionModel, terminal_compatible
 
-__all__ = ["successor_min", "stage_weights", "deviation_masks", "best_response", "regret"]
-
-
-def stage_weights(N: int, discount: float) -> np.ndarray:
-    """Weights w_k of the stage costs in J: α^k for k < N and 1 for the terminal stage, shape (N+1,)."""
-    w = float(discount) ** np.arange(N + 1, dtype=float)
-    w[N] = 1.0
-    return w
-
-
-def successor_min(M: sparse.csr_matrix, values: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Row-wise minimum of ``values`` over the successors of each node.
-
-    Parameters
-    ----------
-    M : csr_matrix, shape (V, V), bool
-        ``M[u, v]``: the move u -> v is admissible (``MotionModel.moves[k]``).
-    values : ndarray, shape (V,) or (V, Q)
-        The value of each successor node (per column); ``inf`` marks a forbidden node.
-
-    Returns
-    -------
-    best : ndarray, shape like ``values``
-        ``best[u] = min_{v: M[u, v]} values[v]`` (``inf`` when u has no finite successor).
-    arg : ndarray of int, shape like ``values``
-        The minimising successor (the smallest node id among ties), −1 where ``best`` is inf.
-
-    Examples
-    --------
-    >>> M = sparse.csr_matrix(np.array([[0, 1, 1], [0, 0, 1], [0, 0, 0]], dtype=bool))
-    >>> best, arg = successor_min(M, np.array([5.0, 2.0, 2.0]))
-    >>> best.tolist(), arg.tolist()
-    ([2.0, 2.0, inf], [1, 2, -1])
-    """
-    vals = np.asarray(values, dtype=float)
-    squeeze = vals.ndim == 1
-    if squeeze:
-        vals = vals[:, None]
-    V, Q = M.shape[0], vals.shape[1]
-    best = np.full((V, Q), np.inf)
-    arg = np.full((V, Q), -1, dtype=int)
-    counts = np.diff(M.indptr)
-    rows = np.nonzero(counts)[0]
-    if len(rows):
-        cand = vals[M.indices]  # (nnz, Q)
-        starts = M.indptr[rows]
-        mins = np.minimum.reduceat(cand, starts, axis=0)
-        hit = cand <= np.repeat(mins, counts[rows], axis=0)
-        pos = np.where(hit, np.arange(len(M.indices))[:, None], len(M.indices))
-        first = np.minimum.reduceat(pos, starts, axis=0)
-        ok = np.isfinite(mins)
-        best[rows] = mins
-        arg[rows] = np.where(ok, M.indices[np.minimum(first, len(M.indices) - 1)], -1)
-    if squeeze:
-        return best[:, 0], arg[:, 0]
-    return best, arg
+__all__ = ["successor_min", "stage_weights", "deviation_masks", "best_response", "regret"]  # the first two re-exported from optuav.dp
 
 
 def deviation_masks(tm: ThreatMap, paths, i: int, C: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
@@ -171,20 +118,7 @@ def best_response(tm: ThreatMap, paths, i: int, *, mm: MotionModel | None = None
     c = w[:, None] * np.sum((centre - tm.target) ** 2, axis=2)
     allowed = mm.reachable[i] & ~avoid
     allowed[N] &= final_ok
-    c = np.where(allowed, c, np.inf)
-    J = c[N]
-    arg = np.empty((N, tm.n_nodes), dtype=int)
-    for k in range(N - 1, -1, -1):
-        best, arg[k] = successor_min(mm.moves[k + 1], J)
-        J = c[k] + best
-    s = int(tm.starts[i])
-    if not math.isfinite(J[s]):
-        return math.inf, None
-    path = np.empty(N + 1, dtype=int)
-    path[0] = s
-    for k in range(N):
-        path[k + 1] = arg[k, path[k]]
-    return float(J[s]), path
+    return single_path_dp(mm, i, np.where(allowed, c, np.inf))
 
 
 def regret(tm: ThreatMap, paths, *, mm: MotionModel | None = None, discount: float | None = None) -> tuple[float, np.ndarray]:

@@ -55,6 +55,7 @@ from typing import Any
 import numpy as np
 
 from ..cost import centre_trajectory, team_cost
+from ..dp import stage_weights
 from ..errors import OptuavError, SizeLimitError
 from ..map import ThreatMap
 from ..motion import MotionModel, terminal_compatible
@@ -178,12 +179,6 @@ def _max_out_degree(mm: MotionModel) -> np.ndarray:
 
 
 # ============================================================================ the DP
-
-
-def _stage_weights(N: int, alpha: float) -> np.ndarray:
-    w = alpha ** np.arange(N + 1, dtype=float)
-    w[N] = 1.0
-    return w
 
 
 def _stage_cost(tm: ThreatMap, nodes: list[np.ndarray], weight: float, out: np.ndarray | None = None) -> np.ndarray:
@@ -378,7 +373,7 @@ def backward_dp(tm: ThreatMap, mm: MotionModel, *, discount: float | None = None
     m = tm.scenario.mission
     alpha = m.discount if discount is None else float(discount)
     N, n = mm.N, mm.n_uavs
-    w = _stage_weights(N, alpha)
+    w = stage_weights(N, alpha)
     nodes = [[mm.R(i, k) for i in range(n)] for k in range(N + 1)]
     C = terminal_compatible(tm)
     values: list[np.ndarray] = [None] * (N + 1)  # type: ignore[list-item]
@@ -414,7 +409,7 @@ def backward_dp(tm: ThreatMap, mm: MotionModel, *, discount: float | None = None
 def _joint_path_tensor(tm: ThreatMap, mm: MotionModel, paths: list[np.ndarray], alpha: float) -> np.ndarray:
     """J over all joint paths, shape (P_1, ..., P_n); +inf where the joint path is inadmissible."""
     n, N = mm.n_uavs, mm.N
-    w = _stage_weights(N, alpha)
+    w = stage_weights(N, alpha)
     Q = [(tm.pos[p] - tm.target) / n for p in paths]  # (P_i, N+1, 2)
     Qw = [q * w[None, :, None] for q in Q]
     J = np.zeros([1] * n)

@@ -102,7 +102,8 @@ from ..errors import OptuavError
 from ..map import ThreatMap
 from ..motion import MotionModel
 from ..result import PlanResult
-from .best_response import regret, stage_weights, successor_min
+from ..dp import stage_weights, successor_min
+from .best_response import regret
 from .partial_information import assign_finals, solo_final_costs
 
 __all__ = [

@@ -100,7 +100,8 @@ from ..errors import OptuavError
 from ..map import ThreatMap
 from ..motion import MotionModel, compatible_assignment, feasibility, terminal_compatible
 from ..result import PlanResult
-from .best_response import deviation_masks, regret, stage_weights, successor_min
+from ..dp import stage_weights, successor_min
+from .best_response import deviation_masks, regret
 
 __all__ = ["ReducedDP", "reduced_dp", "solo_final_costs", "assign_finals", "protocol_estimates", "default_grid_step", "solve_partial_information"]
 
