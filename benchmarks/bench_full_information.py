@@ -37,26 +37,16 @@ from optuav.errors import OptuavError, SizeLimitError
 from optuav.map import build_map
 from optuav.motion import MotionModel, min_horizon
 from optuav.planners.full_information import backward_dp, dp_size, solve_full_information
-from optuav.scenario import UAV, Mission, Region, Scenario, Threat
+from optuav.report.instances import corner_scenario
+from optuav.scenario import Scenario
 
 RESULTS = Path(__file__).parent / "results"
 SIZE = 100.0
-# UAV starts: corners, then mid-border points (the farthest from the central target first)
-STARTS = [(0.0, 0.0), (SIZE, SIZE), (SIZE, 0.0), (0.0, SIZE), (SIZE / 2, 0.0), (0.0, SIZE / 2), (SIZE, SIZE / 2), (SIZE / 2, SIZE)]
 
 
 def seeded_scenario(seed: int, n_uavs: int, n_threats: int = 40) -> Scenario:
-    """40 random threats (radius 1..4) in a 100 x 100 box, the target near the centre."""
-    rng = np.random.default_rng(seed)
-    target = (SIZE / 2 + rng.uniform(-3, 3), SIZE / 2 + rng.uniform(-3, 3))
-    threats = []
-    while len(threats) < n_threats:
-        x, y = rng.uniform(2, SIZE - 2, 2)
-        r = rng.uniform(1.0, 4.0)
-        if math.hypot(x - target[0], y - target[1]) > r + 6:
-            threats.append(Threat(float(round(x, 3)), float(round(y, 3)), float(round(r, 3))))
-    uavs = tuple(UAV(STARTS[j]) for j in range(n_uavs))
-    return Scenario(f"bench{seed}-n{n_uavs}", Region(0.0, SIZE, 0.0, SIZE), (float(target[0]), float(target[1])), tuple(threats), uavs, Mission())
+    """40 random threats (radius 1..4) in a 100 x 100 box, the target near the centre, UAVs at the corners."""
+    return corner_scenario(seed, n_threats, n_uavs, SIZE, (1.0, 4.0), jitter=3.0, margin=2.0, clearance=6.0, name=f"bench{seed}-n{n_uavs}")
 
 
 def seeded_map(seed: int, n_uavs: int):

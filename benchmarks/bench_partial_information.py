@@ -18,7 +18,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import math
 import os
 import platform
 import statistics
@@ -27,37 +26,16 @@ import time
 import warnings
 from pathlib import Path
 
-import numpy as np
 
 import optuav
 from optuav.errors import OptuavError, SizeLimitError
 from optuav.map import build_map
 from optuav.motion import MotionModel, min_horizon
 from optuav.planners.full_information import DEFAULT_BUDGET, dp_size
-from optuav.scenario import UAV, Mission, Region, Scenario, Threat
+from optuav.report.instances import border_scenario, ring_scenario  # noqa: F401  (ring_scenario: also used by bench_ndp)
+from optuav.scenario import Scenario
 
 OUT = Path(__file__).parent / "results"
-
-
-def ring_scenario(n: int, n_threats: int, seed: int) -> Scenario:
-    """Region 100 × 100, target at the centre; a ring of max(n + 2, 6) small threats around it
-    (the target's cell gets that many vertices), the rest random away from the target; the
-    UAVs start on the border, evenly spread along the perimeter."""
-    rng = np.random.default_rng(seed)
-    m = max(n + 2, 6)
-    R = max(12.0, 1.5 * m / math.pi)
-    phase = rng.uniform(0, 2 * math.pi)
-    threats = [Threat(50 + R * math.cos(phase + 2 * math.pi * j / m), 50 + R * math.sin(phase + 2 * math.pi * j / m), 1.0) for j in range(m)]
-    while len(threats) < n_threats:
-        x, y = rng.uniform(2, 98, 2)
-        if math.hypot(x - 50, y - 50) > R + 10:
-            threats.append(Threat(float(x), float(y), float(rng.uniform(1.0, 3.0))))
-    starts = []
-    for j in range(n):
-        s = (j + rng.uniform(0.2, 0.8)) / n * 400.0
-        side, t = divmod(s, 100.0)
-        starts.append([(t, 0.0), (100.0, t), (100.0 - t, 100.0), (0.0, 100.0 - t)][int(side)])
-    return Scenario(f"ring-n{n}-m{n_threats}-s{seed}", Region(0.0, 100.0, 0.0, 100.0), (50.0, 50.0), tuple(threats), tuple(UAV(p) for p in starts), Mission())
 
 
 def ring_map(n: int, n_threats: int, seed: int):
@@ -72,19 +50,7 @@ def ring_map(n: int, n_threats: int, seed: int):
 
 def random_scenario(seed: int, n: int, n_threats: int = 25) -> Scenario:
     """A random mission: threats anywhere (away from the target), UAVs at border points."""
-    rng = np.random.default_rng(10_000 + seed)
-    target = (50 + rng.uniform(-5, 5), 50 + rng.uniform(-5, 5))
-    threats = []
-    while len(threats) < n_threats:
-        x, y = rng.uniform(2, 98, 2)
-        r = rng.uniform(1.0, 5.0)
-        if math.hypot(x - target[0], y - target[1]) > r + 6:
-            threats.append(Threat(float(x), float(y), float(r)))
-    starts = []
-    for _ in range(n):
-        side, t = int(rng.integers(4)), float(rng.uniform(0, 100))
-        starts.append([(t, 0.0), (100.0, t), (t, 100.0), (0.0, t)][side])
-    return Scenario(f"random-{seed}", Region(0.0, 100.0, 0.0, 100.0), target, tuple(threats), tuple(UAV(p) for p in starts), Mission())
+    return border_scenario(seed, n, n_threats)
 
 
 def time_table(ns, fi_cap: float, seed: int = 1):

@@ -35,7 +35,7 @@ import optuav
 from optuav._stdout import quiet_stdout
 from optuav.report.comparison import compare
 from optuav.report.demo import demo
-from optuav.report.figures import figure_iterations, figure_paths, new_figure
+from optuav.report.figures import figure_iterations, figure_paths
 from optuav.report.sweeps import example3_sweep
 from optuav.report.tables import markdown, markdown_table, write_table
 from optuav.motion import MotionModel

@@ -30,7 +30,7 @@ from _common import machine, parser, stem
 from optuav import build_map, min_horizon
 from optuav._stdout import quiet_stdout
 from optuav.report.comparison import DEFAULT_PLANNERS, compare, summarize
-from optuav.report.figures import new_figure, save
+from optuav.report.figures import save
 from optuav.report.instances import random_scenarios
 from optuav.report.tables import markdown, markdown_table
 

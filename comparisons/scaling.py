@@ -37,7 +37,7 @@ from _common import MODELS, machine, parser, stem
 from optuav import build_map, load_scenario, min_horizon
 from optuav._stdout import quiet_stdout
 from optuav.report.comparison import DEFAULT_PLANNERS, compare
-from optuav.report.figures import new_figure, save
+from optuav.report.figures import save
 from optuav.report.tables import markdown_table
 
 MARKERS = {"full-info": "o", "partial-info": "s", "ndp": "^", "milp": "D"}

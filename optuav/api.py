@@ -17,7 +17,7 @@ from typing import Any
 
 import numpy as np
 
-from .errors import InfeasibleMissionError, OptuavError, SizeLimitError
+from .errors import InfeasibleMissionError, SizeLimitError
 from .map import ThreatMap, as_map
 from .motion import MotionModel, feasibility, plan_horizon
 from .planners import registry

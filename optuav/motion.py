@@ -25,7 +25,6 @@ empty search is a proof of infeasibility; with ``collision_free`` it is a bound 
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass, field
 from functools import cached_property
 

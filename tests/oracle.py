@@ -11,7 +11,7 @@ import numpy as np
 
 from optuav.cost import team_cost, validate
 from optuav.map import build_map
-from optuav.scenario import Mission, Region, Scenario, Threat, UAV
+
 
 __all__ = ["walks", "brute_force", "best_deviation", "random_scenario", "random_map", "joint_feasible"]
 
@@ -110,18 +110,11 @@ def best_deviation(tm, paths, i, discount=None):
 
 
 def random_scenario(seed, n_threats=6, n_uavs=2, size=40.0, radius=(0.5, 2.5), **mission):
-    """A small seeded random scenario whose map builds (UAVs start in the corners / on the border)."""
-    rng = np.random.default_rng(seed)
-    target = (size / 2 + rng.uniform(-2, 2), size / 2 + rng.uniform(-2, 2))
-    threats = []
-    while len(threats) < n_threats:
-        x, y = rng.uniform(1, size - 1, 2)
-        r = rng.uniform(*radius)
-        if math.hypot(x - target[0], y - target[1]) > r + 3:
-            threats.append(Threat(float(round(x, 3)), float(round(y, 3)), float(round(r, 3))))
-    corners = [(0.0, 0.0), (size, size), (size, 0.0), (0.0, size), (size / 2, 0.0), (0.0, size / 2), (size, size / 2), (size / 2, size)]
-    uavs = tuple(UAV(corners[j % len(corners)]) for j in range(n_uavs))
-    return Scenario(f"random{seed}", Region(0.0, size, 0.0, size), (float(target[0]), float(target[1])), tuple(threats), uavs, Mission(**mission))
+    """A small seeded random scenario whose map builds (UAVs start in the corners / on the border):
+    :func:`optuav.report.instances.corner_scenario`."""
+    from optuav.report.instances import corner_scenario
+
+    return corner_scenario(seed, n_threats, n_uavs, size, radius, **mission)
 
 
 def random_map(seed, **kw):

@@ -29,10 +29,8 @@ warm-start heuristic.
 
 from __future__ import annotations
 
-import math
 
 import numpy as np
-from scipy import sparse
 
 from ..cost import as_paths, team_cost, validate
 from ..dp import single_path_dp, stage_weights, successor_min

@@ -1,5 +1,21 @@
-"""Seeded random missions: the one scenario generator that the tests, the benchmarks and
-the comparisons share."""
+"""Seeded random missions: the one home of the scenario generators that the tests, the
+benchmarks and the comparisons share.
+
+Every family draws its threats with :func:`_threats` (uniform centres in a box, uniform radii,
+kept clear of the target) and its starts by one of the start rules; the same arguments give
+the same scenario.
+
+* :func:`corner_scenario`: UAVs at the corners, then the mid-border points (the paper's
+  setting: a team coming from the sides to a central target); the tests' small maps and
+  the full-information benchmark.
+* :func:`border_scenario`: UAVs at random border points (the partial-information and NDP
+  benchmarks' random missions).
+* :func:`ring_scenario`: a ring of small threats around a centred target (its cell gets many
+  vertices) and UAVs spread evenly along the border: the hard family of the certificate.
+* :func:`random_scenarios`: ``count`` feasible missions with UAVs at evenly spread angles
+  (the random comparison suite).
+* :func:`first_feasible`: the first seed from a given one whose map builds and has N*.
+"""
 
 from __future__ import annotations
 
@@ -14,7 +30,88 @@ from ..map import build_map
 from ..motion import min_horizon
 from ..scenario import UAV, Mission, Region, Scenario, Threat
 
-__all__ = ["random_scenarios"]
+__all__ = ["random_scenarios", "corner_scenario", "border_scenario", "ring_scenario", "first_feasible", "CORNERS"]
+
+
+def _threats(rng, count: int, target, lo: float, hi: float, radius, clearance: float, digits: int | None = 3, scale: float = 1.0, existing=()) -> list[Threat]:
+    """``count`` threats (added to ``existing``): centre uniform in [lo, hi]², radius uniform in
+    ``radius`` (times ``scale``), kept when the centre is more than radius + ``clearance``
+    from the target."""
+    out = list(existing)
+    rd = (lambda v: float(v)) if digits is None else (lambda v: float(round(v, digits)))
+    while len(out) < count:
+        x, y = rng.uniform(lo, hi, 2)
+        r = rng.uniform(*radius) * scale
+        if math.hypot(x - target[0], y - target[1]) > r + clearance:
+            out.append(Threat(rd(x), rd(y), rd(r)))
+    return out
+
+
+def CORNERS(size: float) -> list[tuple[float, float]]:
+    """The start points of :func:`corner_scenario`: the corners, then the mid-border points."""
+    s = float(size)
+    return [(0.0, 0.0), (s, s), (s, 0.0), (0.0, s), (s / 2, 0.0), (0.0, s / 2), (s, s / 2), (s / 2, s)]
+
+
+def corner_scenario(seed: int, n_threats: int = 6, n_uavs: int = 2, size: float = 40.0, radius=(0.5, 2.5), *,
+                    jitter: float = 2.0, margin: float = 1.0, clearance: float = 3.0, name: str | None = None, **mission: Any) -> Scenario:
+    """Threats uniform in the square (``margin`` in from the border), the target within
+    ``jitter`` of the centre, UAV j at ``CORNERS(size)[j % 8]``."""
+    rng = np.random.default_rng(seed)
+    target = (size / 2 + rng.uniform(-jitter, jitter), size / 2 + rng.uniform(-jitter, jitter))
+    threats = _threats(rng, n_threats, target, margin, size - margin, radius, clearance)
+    corners = CORNERS(size)
+    uavs = tuple(UAV(corners[j % len(corners)]) for j in range(n_uavs))
+    return Scenario(name or f"random{seed}", Region(0.0, size, 0.0, size), (float(target[0]), float(target[1])), tuple(threats), uavs, Mission(**mission))
+
+
+def border_scenario(seed: int, n: int, n_threats: int = 25, *, name: str | None = None, **mission: Any) -> Scenario:
+    """100 x 100, the target within 5 of the centre, threats of radius 1-5 kept 6 clear of it,
+    UAVs at random border points (seeded with 10 000 + seed)."""
+    rng = np.random.default_rng(10_000 + seed)
+    target = (50 + rng.uniform(-5, 5), 50 + rng.uniform(-5, 5))
+    threats = _threats(rng, n_threats, target, 2, 98, (1.0, 5.0), 6, digits=None)
+    starts = []
+    for _ in range(n):
+        side, t = int(rng.integers(4)), float(rng.uniform(0, 100))
+        starts.append([(t, 0.0), (100.0, t), (t, 100.0), (0.0, t)][side])
+    return Scenario(name or f"random-{seed}", Region(0.0, 100.0, 0.0, 100.0), target, tuple(threats), tuple(UAV(p) for p in starts), Mission(**mission))
+
+
+def ring_scenario(n: int, n_threats: int, seed: int, **mission: Any) -> Scenario:
+    """100 x 100, target at the centre; a ring of max(n + 2, 6) small threats around it (the
+    target's cell gets that many vertices), the rest random away from the ring; the UAVs
+    start on the border, evenly spread along the perimeter."""
+    rng = np.random.default_rng(seed)
+    m = max(n + 2, 6)
+    R = max(12.0, 1.5 * m / math.pi)
+    phase = rng.uniform(0, 2 * math.pi)
+    ring = [Threat(50 + R * math.cos(phase + 2 * math.pi * j / m), 50 + R * math.sin(phase + 2 * math.pi * j / m), 1.0) for j in range(m)]
+    threats = list(ring)
+    while len(threats) < n_threats:  # here the radius is drawn after the clearance test
+        x, y = rng.uniform(2, 98, 2)
+        if math.hypot(x - 50, y - 50) > R + 10:
+            threats.append(Threat(float(x), float(y), float(rng.uniform(1.0, 3.0))))
+    starts = []
+    for j in range(n):
+        s = (j + rng.uniform(0.2, 0.8)) / n * 400.0
+        side, t = divmod(s, 100.0)
+        starts.append([(t, 0.0), (100.0, t), (100.0 - t, 100.0), (0.0, 100.0 - t)][int(side)])
+    return Scenario(f"ring-n{n}-m{n_threats}-s{seed}", Region(0.0, 100.0, 0.0, 100.0), (50.0, 50.0), tuple(threats), tuple(UAV(p) for p in starts), Mission(**mission))
+
+
+def first_feasible(make, seed: int, tries: int = 100):
+    """``(seed', map, N*)`` for the first seed' in seed, seed + 1, ... whose scenario
+    ``make(seed')`` builds into a map with a minimum time over target."""
+    for s in range(seed, seed + tries):
+        try:
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore")
+                tm = build_map(make(s))
+                return s, tm, min_horizon(tm)
+        except OptuavError:
+            continue
+    raise OptuavError(f"no feasible random map in seeds {seed}..{seed + tries - 1}")
 
 
 def random_scenarios(
@@ -47,12 +144,7 @@ def random_scenarios(
         if tries > 50 * count + 100:
             raise OptuavError(f"random_scenarios: only {len(out)} of {count} feasible draws in {tries} tries")
         target = tuple(float(round(c, 2)) for c in size / 2 + rng.uniform(-0.05, 0.05, 2) * size)
-        threats = []
-        while len(threats) < n_threats:
-            x, y = rng.uniform(0.02 * size, 0.98 * size, 2)
-            r = rng.uniform(0.02, 0.08) * size
-            if math.hypot(x - target[0], y - target[1]) > r + 0.05 * size:
-                threats.append(Threat(float(round(x, 2)), float(round(y, 2)), float(round(r, 2))))
+        threats = _threats(rng, n_threats, target, 0.02 * size, 0.98 * size, (0.02, 0.08), 0.05 * size, digits=2, scale=size)
         phase = rng.uniform(0, 2 * math.pi)
         uavs = []
         for i in range(n_uavs):
