@@ -297,7 +297,7 @@ class Formulation:
         vals = np.concatenate([self.offsets[xi[:, 1], 0], self.offsets[xi[:, 1], 1]]) / n
         return sparse.csr_matrix((vals, (rows, cols)), shape=(2 * self.N, self.n_x))
 
-    def summary(self) -> str:
+    def __repr__(self) -> str:
         return (
             f"Formulation(N={self.N}, objective={self.objective}, discount={self.discount:g}, "
             f"{self.n_x} binaries, {self.n_y} moves, {self.n_rows} rows, {len(self.cliques)} terminal cliques)"
