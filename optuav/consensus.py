@@ -89,7 +89,14 @@ def consensus_matrix(L: np.ndarray, duration: float) -> np.ndarray:
             idx = np.array(sorted(comp))
             W[np.ix_(idx, idx)] = 1.0 / len(idx)
         return W
-    return expm(-L * duration)
+    with np.errstate(over="ignore", invalid="ignore"):
+        W = expm(-L * duration)
+    if not np.all(np.isfinite(W)):  # L T beyond expm's range: exp(-L T) = V exp(-Λ T) V^T (L symmetric)
+        lam, V = np.linalg.eigh((L + L.T) / 2)
+        lam[lam < 1e-9 * max(1.0, float(lam.max(initial=0.0)))] = 0.0  # the components' zero modes
+        with np.errstate(over="ignore", under="ignore"):
+            W = (V * np.exp(-lam * duration)) @ V.T
+    return W
 
 
 def noise_sigma(positions: np.ndarray, target, snr: float | None) -> float:

@@ -23,31 +23,68 @@ import numpy as np
 from .errors import PathError
 from .map import ThreatMap
 
-__all__ = ["centre_trajectory", "team_cost", "stage_costs", "Violation", "validate", "is_admissible", "as_paths"]
+__all__ = ["centre_trajectory", "team_cost", "stage_costs", "Violation", "validate", "is_admissible", "as_paths", "check_paths"]
 
 
 def as_paths(tm: ThreatMap, paths) -> np.ndarray:
-    """Coerce a joint path (n lists of node ids x^0..x^N) to an int array of shape (n, N+1)."""
+    """Coerce n lists of node ids x^0..x^N to an int array of shape (n, N+1).
+
+    Checks the structure only (a 2-D array of integer ids of nodes of the map); a joint
+    path of *this* mission is :func:`check_paths`.
+
+    Raises
+    ------
+    PathError
+        Ragged or non-2-D input, ids that are not integers (booleans, strings, fractions,
+        nan), ids outside 0..V-1.
+    """
+    if isinstance(paths, (str, bytes)):
+        raise PathError(f"paths must be n equal-length lists of node ids, got {type(paths).__name__}")
     try:
         arr = np.asarray(paths)
     except Exception as exc:  # ragged lists
         raise PathError(f"paths must be n equal-length lists of node ids: {exc}") from None
     if arr.dtype == object or arr.ndim != 2:
-        raise PathError(f"paths must be n equal-length lists of node ids, got an array of shape {arr.shape}")
-    if arr.size and not np.issubdtype(arr.dtype, np.integer):
-        if not np.all(np.equal(np.mod(arr, 1), 0)):
-            raise PathError("paths must hold integer node ids")
-        arr = arr.astype(int)
+        raise PathError(f"paths must be n equal-length lists of node ids, got an array of shape {arr.shape}" + (" holding objects" if arr.dtype == object else ""))
+    if arr.size and arr.dtype.kind not in "iuf":
+        raise PathError(f"paths must hold integer node ids, got values of type {arr.dtype}")
+    if arr.dtype.kind == "f" and arr.size:
+        with np.errstate(invalid="ignore"):
+            frac = ~np.isfinite(arr) | (np.mod(arr, 1) != 0)
+        if frac.any():
+            i, k = np.argwhere(frac)[0]
+            raise PathError(f"UAV {i} stage {k}: node id {arr[i, k]!r} is not an integer")
     bad = np.argwhere((arr < 0) | (arr >= tm.n_nodes))
     if len(bad):
         i, k = bad[0]
-        raise PathError(f"UAV {i} stage {k}: node id {arr[i, k]} out of range (the map has nodes 0..{tm.n_nodes - 1})")
+        raise PathError(f"UAV {i} stage {k}: node id {arr[i, k].item()!r} out of range (the map has nodes 0..{tm.n_nodes - 1})")
     return arr.astype(int)
+
+
+def check_paths(tm: ThreatMap, paths) -> np.ndarray:
+    """A joint path of the map's team: :func:`as_paths`, one path per UAV, x^0..x^N with N >= 1.
+
+    This is the one definition of a joint path that :func:`team_cost`, :func:`validate`
+    and :func:`optuav.certify` share: what it refuses is a :class:`~optuav.errors.PathError`
+    from all three (the mission's rules, for a well-formed joint path, are
+    :func:`validate`'s violations).
+
+    Returns
+    -------
+    ndarray of int, shape (n, N+1)
+    """
+    P = as_paths(tm, paths)
+    n, L = P.shape
+    if n != tm.n_uavs:
+        raise PathError(f"{n} paths for {tm.n_uavs} UAVs (one path per UAV is needed)")
+    if L < 2:
+        raise PathError(f"paths must have at least two stages (x^0 and x^N), got {L}")
+    return P
 
 
 def centre_trajectory(tm: ThreatMap, paths) -> np.ndarray:
     """a^k for k = 0..N, shape (N+1, 2)."""
-    P = as_paths(tm, paths)
+    P = check_paths(tm, paths)
     return tm.pos[P].mean(axis=0)
 
 
@@ -58,7 +95,13 @@ def stage_costs(tm: ThreatMap, paths) -> np.ndarray:
 
 
 def team_cost(tm: ThreatMap, paths, discount: float | None = None) -> float:
-    """The cost J of a joint path (eq. (4) with stage cost (5) on the true centre)."""
+    """The cost J of a joint path (eq. (4) with stage cost (5) on the true centre).
+
+    Raises
+    ------
+    PathError
+        When ``paths`` is not a joint path of the team (:func:`check_paths`).
+    """
     alpha = tm.scenario.mission.discount if discount is None else discount
     g = stage_costs(tm, paths)
     N = len(g) - 1
@@ -83,24 +126,22 @@ class Violation:
 def validate(tm: ThreatMap, paths, horizon: int | None = None) -> list[Violation]:
     """Every rule of MODEL.md section 2 that the joint path breaks (an empty list: admissible).
 
-    Rules: ``shape`` (one path per UAV, all of length N+1, N = ``horizon`` when given),
+    Rules: ``shape`` (N = ``horizon`` when given),
     ``start``, ``move`` (stage rules, including no entry into D before N-1), ``final``
     (x^N in D), ``direction`` (distinct vertices / minimum separation) and ``collision``
     (when the mission is collision-free).
+
+    Raises
+    ------
+    PathError
+        When ``paths`` is not a joint path of the team at all (:func:`check_paths`: wrong
+        count, shape, non-integer or unknown ids).
     """
     m = tm.scenario.mission
     out: list[Violation] = []
-    try:
-        P = as_paths(tm, paths)
-    except PathError as exc:
-        return [Violation("shape", str(exc))]
+    P = check_paths(tm, paths)
     n, L = P.shape
-    if n != tm.n_uavs:
-        out.append(Violation("shape", f"{n} paths for {tm.n_uavs} UAVs"))
-        return out
     N = L - 1
-    if N < 1:
-        return [Violation("shape", "paths must have at least two stages (x^0 and x^N)")]
     if horizon is not None and N != horizon:
         out.append(Violation("shape", f"paths have N={N} stages, expected N={horizon}"))
     nbrs = [set(map(int, nb)) for nb in tm.neighbors]

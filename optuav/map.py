@@ -279,9 +279,10 @@ def _clip(poly: list[tuple[float, float]], nrm: np.ndarray, off: float, tol: flo
     return out
 
 
-def voronoi_cells(generators: np.ndarray, region, tol: float) -> list[np.ndarray]:
+def voronoi_cells(generators: np.ndarray, region, tol: float, *, source: str | None = None) -> list[np.ndarray]:
     """The Voronoi cell of each generator clipped to ``region``, as counter-clockwise
-    polygons (arrays of shape (k, 2)).  Generators must be distinct."""
+    polygons (arrays of shape (k, 2)).  Generators must be distinct; ``source`` names the
+    scenario in error messages."""
     G = np.asarray(generators, dtype=float)
     rect = [(region.xmin, region.ymin), (region.xmax, region.ymin), (region.xmax, region.ymax), (region.xmin, region.ymax)]
     cells = []
@@ -300,7 +301,11 @@ def voronoi_cells(generators: np.ndarray, region, tol: float) -> list[np.ndarray
             off = float((q @ q - p @ p) / (2.0 * d[j]))
             poly = _clip(poly, nrm, off, tol)
             if len(poly) < 3:
-                raise MapError(f"the Voronoi cell of generator {tuple(p)} degenerated during clipping")
+                where = f"{source}: " if source else ""
+                raise MapError(
+                    f"{where}the Voronoi cell of generator {_fmt_pt(p)} degenerated during clipping "
+                    "(generators too close together for floating point, relative to the region)"
+                )
             rmax = max(math.hypot(x - p[0], y - p[1]) for x, y in poly)
         cells.append(np.array(poly, dtype=float))
     return cells
@@ -359,10 +364,22 @@ def build_map(scenario: Scenario) -> ThreatMap:
     >>> len(m.final_domain)
     4
     """
+    src = scenario.source or scenario.name
+    try:
+        with np.errstate(over="raise", divide="raise", invalid="raise"):
+            return _build_map(scenario)
+    except (FloatingPointError, ZeroDivisionError, OverflowError) as exc:
+        raise MapError(
+            f"{src}: the map's geometry leaves floating-point range ({exc}); the coordinates, radii or "
+            "distances between generators are too large or too small relative to the region"
+        ) from None
+
+
+def _build_map(scenario: Scenario) -> ThreatMap:
     region = scenario.region
     tol = 1e-9 * region.diameter
     gens = _generators(scenario)
-    cells = voronoi_cells(gens, region, tol)
+    cells = voronoi_cells(gens, region, tol, source=scenario.source or scenario.name)
 
     # -- merge polygon vertices into nodes
     all_pts = np.concatenate(cells)
@@ -470,7 +487,7 @@ def build_map(scenario: Scenario) -> ThreatMap:
                 f"{src}: uavs[{i}].start: {_fmt_pt(u.start)} snapped to the node at {_fmt_pt(pos[node])}, "
                 f"{d[k]:.4g} away (more than 10% of the region's diameter): the map has few nodes outside the final domain there",
                 SnapWarning,
-                stacklevel=2,
+                stacklevel=3,
             )
 
     kept = np.array(sorted(reach, key=lambda v: (pos[v, 0], pos[v, 1])), dtype=int)

@@ -15,6 +15,14 @@ The schema (documented with examples in ``models/README.md``)::
                  duration = T (default inf: exact averaging); snr = dB (optional noise)
     [planners.<name>]  free tables of planner settings, passed through unchanged
 
+Files are read as UTF-8 (a leading byte-order mark is accepted) and at most
+:data:`MAX_SCENARIO_BYTES` (16 MiB) are read: a larger file, or a special file that never
+ends (``/dev/zero``, a FIFO), is refused.  Numbers must keep the geometry inside floating
+point: coordinates and radii within ``±MAX_COORDINATE`` (1e150, so that squared distances
+stay finite), region sides at least :data:`MIN_REGION_SIDE` (and more than ``1e-9`` of the
+coordinates' magnitude, so that the map's tolerance stays above round-off), and an SNR
+whose noise level σ² = P_s / 10^(snr/10) is finite over the region.
+
 Every malformed input raises :class:`optuav.errors.ScenarioError` whose message names
 the file and the field, e.g. ``example1.toml: uavs[2].start: (120.0, 5.0) lies outside
 the region``.  Checks that need the map (a start cut off from the final domain, more UAVs
@@ -26,6 +34,8 @@ from __future__ import annotations
 
 import json
 import math
+import os
+import stat
 import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -46,10 +56,24 @@ __all__ = [
     "dumps_scenario",
     "DIRECTIONS",
     "TOPOLOGIES",
+    "MAX_SCENARIO_BYTES",
+    "MAX_COORDINATE",
+    "MIN_REGION_SIDE",
+    "read_scenario_text",
+    "snr_problem",
 ]
 
 DIRECTIONS = ("distinct_vertices", "min_separation")
 TOPOLOGIES = ("complete", "ring", "line", "star")
+
+MAX_SCENARIO_BYTES = 16 * 2**20
+"""The largest scenario file read (bytes)."""
+MAX_COORDINATE = 1e150
+"""The largest magnitude of a coordinate or a radius: squares of differences stay finite."""
+MIN_REGION_SIDE = 1e-100
+"""The smallest width or height of the region: squares of distances stay normal floats."""
+_RELATIVE_SIDE = 1e-9  # a side must exceed this fraction of the coordinates' magnitude
+_SPECIAL_IDLE_S = 10.0  # a special file silent this long (no data, no end) is refused
 
 
 @dataclass(frozen=True)
@@ -218,8 +242,11 @@ def _type(value: Any) -> str:
 def _convert(value: Any, kind: str, fail):
     if kind == "float":
         if isinstance(value, bool) or not isinstance(value, (int, float)):
-            fail(f"must be a number, got {_type(value)} {value!r}")
-        value = float(value)
+            fail(f"must be a number, got {_type(value)} {_short(value)}")
+        try:
+            value = float(value)
+        except OverflowError:
+            fail(f"must be a number a float can hold, got an integer of about {int(value.bit_length() * 0.30103) + 1} digits")
         if math.isnan(value):
             fail("must be a number, got nan")
         return value
@@ -228,21 +255,63 @@ def _convert(value: Any, kind: str, fail):
         if not math.isfinite(value):
             fail(f"must be finite, got {value}")
         return value
+    if kind == "coord":
+        value = _convert(value, "finite", fail)
+        if abs(value) > MAX_COORDINATE:
+            fail(f"must lie within ±{MAX_COORDINATE:g} (larger values overflow the geometry), got {value:g}")
+        return value
     if kind == "int":
         if isinstance(value, bool) or not isinstance(value, int):
-            fail(f"must be an integer, got {_type(value)} {value!r}")
+            fail(f"must be an integer, got {_type(value)} {_short(value)}")
         return value
     if kind == "bool":
         if not isinstance(value, bool):
-            fail(f"must be true or false, got {_type(value)} {value!r}")
+            fail(f"must be true or false, got {_type(value)} {_short(value)}")
         return value
     if kind == "str":
         if not isinstance(value, str):
-            fail(f"must be a string, got {_type(value)} {value!r}")
+            fail(f"must be a string, got {_type(value)} {_short(value)}")
         return value
     if kind == "any":
         return value
     raise AssertionError(kind)
+
+
+def _short(value: Any, limit: int = 60) -> str:
+    """``repr(value)``, cut to ``limit`` characters (a message stays one short line)."""
+    try:
+        text = repr(value)
+    except ValueError:  # an integer too long to print
+        return "(too long to show)"
+    return text if len(text) <= limit else text[: limit - 3] + "..."
+
+
+def snr_problem(snr: float, diameter: float) -> str | None:
+    """Why an SNR of ``snr`` dB gives a non-finite noise level over a region of this
+    diameter (None when it is fine).
+
+    The noise variance at a stage is σ² = P_s / 10^(snr/10) (:func:`optuav.consensus.noise_sigma`),
+    P_s at most the squared diameter of the region: 10^(snr/10) must be a finite float and
+    P_s / 10^(snr/10) must stay finite.
+    """
+    try:
+        scale = 10 ** (snr / 10.0)
+    except OverflowError:
+        return f"{snr:g} dB overflows the noise scale 10^(snr/10); use at most 3000 dB"
+    if scale == 0.0 or not math.isfinite(diameter**2 / scale):
+        return f"{snr:g} dB makes the noise level P_s / 10^(snr/10) infinite over this region (P_s up to {diameter**2:.3g})"
+    return None
+
+
+def _check_region_size(r: "_Reader", lo: float, hi: float, axis: str) -> None:
+    side = hi - lo
+    if side < MIN_REGION_SIDE:
+        r.fail(f"its {axis} side ({side:g}) is below the smallest usable size {MIN_REGION_SIDE:g}")
+    if side <= _RELATIVE_SIDE * max(abs(lo), abs(hi)):
+        r.fail(
+            f"its {axis} side ({side:g}) is below {_RELATIVE_SIDE:g} of its coordinates' magnitude "
+            f"{max(abs(lo), abs(hi)):g}: floating-point round-off would merge the map's nodes (shift the coordinates)"
+        )
 
 
 def _from_dict(data: Any, source: str | None) -> Scenario:
@@ -256,13 +325,15 @@ def _from_dict(data: Any, source: str | None) -> Scenario:
     if "region" not in data:
         top.fail("required table is missing", "region")
     r = _Reader(data["region"], source, "region")
-    xmin, xmax = r.get("xmin", "finite"), r.get("xmax", "finite")
-    ymin, ymax = r.get("ymin", "finite"), r.get("ymax", "finite")
+    xmin, xmax = r.get("xmin", "coord"), r.get("xmax", "coord")
+    ymin, ymax = r.get("ymin", "coord"), r.get("ymax", "coord")
     r.finish()
     if not xmin < xmax:
         r.fail(f"xmin ({xmin}) must be less than xmax ({xmax})")
     if not ymin < ymax:
         r.fail(f"ymin ({ymin}) must be less than ymax ({ymax})")
+    _check_region_size(r, xmin, xmax, "x")
+    _check_region_size(r, ymin, ymax, "y")
     region = Region(xmin, xmax, ymin, ymax)
 
     # target
@@ -270,7 +341,7 @@ def _from_dict(data: Any, source: str | None) -> Scenario:
     if "target" not in data:
         top.fail("required table is missing", "target")
     t = _Reader(data["target"], source, "target")
-    target = (t.get("x", "finite"), t.get("y", "finite"))
+    target = (t.get("x", "coord"), t.get("y", "coord"))
     t.finish()
     if not region.contains(*target):
         t.fail(f"{_pt(target)} lies outside the region {_region_str(region)}")
@@ -283,8 +354,8 @@ def _from_dict(data: Any, source: str | None) -> Scenario:
     threats = []
     for i, raw in enumerate(raw_threats):
         th = _Reader(raw, source, f"threats[{i}]")
-        x, y = th.get("x", "finite"), th.get("y", "finite")
-        radius = th.get("radius", "finite", 0.0)
+        x, y = th.get("x", "coord"), th.get("y", "coord")
+        radius = th.get("radius", "coord", 0.0)
         th.finish()
         if radius < 0:
             th.fail(f"must be non-negative, got {radius}", "radius")
@@ -324,12 +395,12 @@ def _from_dict(data: Any, source: str | None) -> Scenario:
         elif isinstance(start_raw, list):
             if len(start_raw) != 2:
                 u.fail(f"must be [x, y] (two numbers), got {len(start_raw)} values", "start")
-            xs = [_convert(c, "finite", lambda m: u.fail(m, "start")) for c in start_raw]
+            xs = [_convert(c, "coord", lambda m: u.fail(m, "start")) for c in start_raw]
             start = (xs[0], xs[1])
             if not region.contains(*start):
                 u.fail(f"{_pt(start)} lies outside the region {_region_str(region)}", "start")
         else:
-            u.fail(f"must be [x, y] or a node id, got {_type(start_raw)} {start_raw!r}", "start")
+            u.fail(f"must be [x, y] or a node id, got {_type(start_raw)} {_short(start_raw)}", "start")
         uavs.append(UAV(start, label))
 
     # mission
@@ -338,9 +409,9 @@ def _from_dict(data: Any, source: str | None) -> Scenario:
     horizon = m.get("horizon", "any", "min")
     if isinstance(horizon, str):
         if horizon != "min":
-            m.fail(f'must be "min" or a positive integer, got {horizon!r}', "horizon")
+            m.fail(f'must be "min" or a positive integer, got {_short(horizon)}', "horizon")
     elif isinstance(horizon, bool) or not isinstance(horizon, int):
-        m.fail(f'must be "min" or a positive integer, got {_type(horizon)} {horizon!r}', "horizon")
+        m.fail(f'must be "min" or a positive integer, got {_type(horizon)} {_short(horizon)}', "horizon")
     elif horizon < 1:
         m.fail(f"must be at least 1, got {horizon}", "horizon")
     discount = m.get("discount", "finite", 1.0)
@@ -348,10 +419,16 @@ def _from_dict(data: Any, source: str | None) -> Scenario:
         m.fail(f"must lie in (0, 1], got {discount}", "discount")
     direction = m.get("direction", "str", "distinct_vertices")
     if direction not in DIRECTIONS:
-        m.fail(f"must be one of {', '.join(map(repr, DIRECTIONS))}, got {direction!r}", "direction")
+        m.fail(f"must be one of {', '.join(map(repr, DIRECTIONS))}, got {_short(direction)}", "direction")
     sep = m.get("min_separation_deg", "finite", 0.0)
     if not 0.0 <= sep <= 180.0:
         m.fail(f"must lie in [0, 180] degrees, got {sep}", "min_separation_deg")
+    if sep > 0.0 and direction == "distinct_vertices":
+        m.fail(
+            f'{sep:g} degrees would be ignored: direction = "distinct_vertices" only asks for distinct final '
+            'vertices (set direction = "min_separation" to enforce the angle, or remove min_separation_deg)',
+            "min_separation_deg",
+        )
     loiter = m.get("loiter", "bool", False)
     collision_free = m.get("collision_free", "bool", False)
     max_horizon = m.get("max_horizon", "int", None)
@@ -378,7 +455,7 @@ def _from_dict(data: Any, source: str | None) -> Scenario:
         edge_list = []
         for j, e in enumerate(raw_edges):
             if not (isinstance(e, list) and len(e) == 2 and all(isinstance(v, int) and not isinstance(v, bool) for v in e)):
-                c.fail(f"must be a pair of UAV indices [i, j], got {e!r}", f"edges[{j}]")
+                c.fail(f"must be a pair of UAV indices [i, j], got {_short(e)}", f"edges[{j}]")
             a, b = e
             for v in (a, b):
                 if not 0 <= v < n:
@@ -391,19 +468,24 @@ def _from_dict(data: Any, source: str | None) -> Scenario:
     else:
         topology = c.get("topology", "str", "complete")
         if topology not in TOPOLOGIES:
-            c.fail(f"must be one of {', '.join(map(repr, TOPOLOGIES))} (or give edges), got {topology!r}", "topology")
+            c.fail(f"must be one of {', '.join(map(repr, TOPOLOGIES))} (or give edges), got {_short(topology)}", "topology")
     duration = c.get("duration", "float", math.inf)
     if duration < 0:
         c.fail(f"must be non-negative, got {duration}", "duration")
     snr = c.get("snr", "finite", None)
+    if snr is not None and (why := snr_problem(snr, region.diameter)):
+        c.fail(why, "snr")
     c.finish()
     consensus = Consensus(topology, edges, duration, snr)
 
     # planner settings
     top.used.add("planners")
     planners = data.get("planners", {})
-    if not isinstance(planners, dict) or not all(isinstance(v, dict) for v in planners.values()):
-        top.fail("must be a table of tables ([planners.<name>])", "planners")
+    if not isinstance(planners, dict):
+        top.fail(f"must be a table of tables ([planners.<name>]), got {_type(planners)}", "planners")
+    for pname, table in planners.items():
+        if not isinstance(table, dict):
+            top.fail(f"must be a table ([planners.{pname}]), got {_type(table)} {_short(table)}", f"planners.{pname}")
     top.finish()
     return Scenario(
         name=name,
@@ -469,12 +551,90 @@ def _to_dict(s: Scenario) -> dict[str, Any]:
 
 
 def loads_scenario(text: str, source: str | None = None) -> Scenario:
-    """Parse scenario TOML text (``source`` names it in error messages)."""
+    """Parse scenario TOML text (``source`` names it in error messages); a leading
+    byte-order mark is dropped."""
+    if not isinstance(text, str):
+        raise ScenarioError(f"scenario text must be a string, got {type(text).__name__}", source=source)
+    text = text.removeprefix("\ufeff")
+    if not text.strip():
+        raise ScenarioError("the scenario is empty", source=source)
     try:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise ScenarioError(f"not valid TOML: {exc}", source=source) from None
+    except RecursionError:
+        raise ScenarioError("not valid TOML: arrays or tables nested too deeply", source=source) from None
+    except ValueError as exc:  # e.g. an integer literal longer than Python converts
+        raise ScenarioError(f"not valid TOML: {exc}", source=source) from None
     return _from_dict(data, source)
+
+
+def _read_limited(path: Path, limit: int) -> bytes:
+    """At most ``limit`` bytes of the file (OSError passes through).
+
+    A regular file larger than ``limit`` is refused from its size alone.  Any other file
+    (a FIFO, a character device, a pipe such as ``<(...)``) is opened without blocking and
+    read while data arrive, up to ``limit`` bytes; one that stays silent for
+    ``_SPECIAL_IDLE_S`` seconds without ending is refused.
+    """
+    st = os.stat(path)
+    if stat.S_ISDIR(st.st_mode):
+        raise IsADirectoryError(21, "is a directory")
+    if stat.S_ISREG(st.st_mode):
+        if st.st_size > limit:
+            raise ScenarioError(f"the file has {st.st_size} bytes, more than the {limit} a scenario may have", source=str(path))
+        with open(path, "rb") as f:
+            return f.read(limit + 1)
+    import select
+
+    fd = os.open(path, os.O_RDONLY | getattr(os, "O_NONBLOCK", 0))
+    try:
+        chunks, total = [], 0
+        while total <= limit:
+            ready, _, _ = select.select([fd], [], [], _SPECIAL_IDLE_S)
+            if not ready:
+                raise ScenarioError(f"the special file sent no data and did not end for {_SPECIAL_IDLE_S:g} s", source=str(path))
+            try:
+                chunk = os.read(fd, min(1 << 20, limit + 1 - total))
+            except BlockingIOError:
+                continue
+            if not chunk:
+                break
+            chunks.append(chunk)
+            total += len(chunk)
+        return b"".join(chunks)
+    finally:
+        os.close(fd)
+
+
+def read_scenario_text(path: str | Path) -> str:
+    """The text of a scenario file: UTF-8 (a byte-order mark is accepted), at most
+    :data:`MAX_SCENARIO_BYTES` bytes.
+
+    Raises
+    ------
+    ScenarioError
+        When the file cannot be read, is too large or never ends, or is not UTF-8 text.
+    """
+    path = Path(path)
+    try:
+        data = _read_limited(path, MAX_SCENARIO_BYTES)
+    except OSError as exc:
+        raise ScenarioError(f"cannot read the file: {exc.strerror or exc}", source=str(path)) from None
+    if len(data) > MAX_SCENARIO_BYTES:
+        raise ScenarioError(f"the file has more than {MAX_SCENARIO_BYTES} bytes, the most a scenario may have (is it a scenario?)", source=str(path))
+    for bom, enc in ((b"\xff\xfe\x00\x00", "UTF-32"), (b"\x00\x00\xfe\xff", "UTF-32"), (b"\xff\xfe", "UTF-16"), (b"\xfe\xff", "UTF-16")):
+        if data.startswith(bom):
+            raise ScenarioError(f"the file is {enc} text; save it as UTF-8", source=str(path))
+    try:
+        return data.decode("utf-8-sig")
+    except UnicodeDecodeError as exc:
+        line = data[: exc.start].count(b"\n") + 1
+        hint = " (it looks like UTF-16 without a byte-order mark)" if b"\x00" in data[:64] else ""
+        raise ScenarioError(
+            f"not UTF-8 text: byte 0x{data[exc.start]:02x} at line {line} cannot be decoded{hint}; save the file as UTF-8",
+            source=str(path),
+        ) from None
 
 
 def load_scenario(path: str | Path) -> Scenario:
@@ -488,11 +648,7 @@ def load_scenario(path: str | Path) -> Scenario:
     3
     """
     path = Path(path)
-    try:
-        text = path.read_text(encoding="utf-8")
-    except OSError as exc:
-        raise ScenarioError(f"cannot read the file: {exc.strerror}", source=str(path)) from None
-    return loads_scenario(text, source=path.name)
+    return loads_scenario(read_scenario_text(path), source=path.name)
 
 
 def _toml_value(v: Any) -> str:
@@ -504,8 +660,8 @@ def _toml_value(v: Any) -> str:
         if math.isinf(v):
             return "inf" if v > 0 else "-inf"
         return repr(v)
-    if isinstance(v, str):
-        return json.dumps(v, ensure_ascii=False)
+    if isinstance(v, str):  # JSON escapes are TOML escapes; TOML also forbids a raw DEL
+        return json.dumps(v, ensure_ascii=False).replace("\x7f", "\\u007f")
     if isinstance(v, (list, tuple)):
         return "[" + ", ".join(_toml_value(x) for x in v) + "]"
     if isinstance(v, dict):
@@ -519,7 +675,11 @@ def _toml_key(k: str) -> str:
 
 def _toml_table(header: str, table: dict[str, Any]) -> str:
     lines = [header] if header else []
-    lines += [f"{_toml_key(k)} = {_toml_value(v)}" for k, v in table.items()]
+    for k, v in table.items():
+        try:
+            lines.append(f"{_toml_key(k)} = {_toml_value(v)}")
+        except ScenarioError as exc:
+            raise ScenarioError(str(exc), field=f"{header.strip('[]')}.{k}" if header else k) from None
     return "\n".join(lines)
 
 

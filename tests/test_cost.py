@@ -54,7 +54,8 @@ def test_validator_names_each_broken_rule():
     chord = [[c00, c100, d[(6.5, 3.5)], d[(3.5, 6.5)]], [c1010, c010, d[(3.5, 6.5)], d[(6.5, 3.5)]]]
     assert validate(tm, chord) == []
     assert rules(chord, horizon=4) == {"shape"}
-    assert rules([[c00, d[(3.5, 3.5)]]]) == {"shape"}
+    with pytest.raises(PathError, match="1 paths for 2 UAVs"):
+        validate(tm, [[c00, d[(3.5, 3.5)]]])
 
 
 def test_min_separation_rule():
@@ -72,7 +73,8 @@ def test_as_paths_errors():
         as_paths(tm, [[0, 99]])
     with pytest.raises(PathError):
         as_paths(tm, [[0, 1], [2]])
-    assert validate(tm, [[0, 1, 2], [3]])[0].rule == "shape"
+    with pytest.raises(PathError):
+        validate(tm, [[0, 1, 2], [3]])
 
 
 @pytest.mark.parametrize("seed", range(3))

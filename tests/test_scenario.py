@@ -175,7 +175,7 @@ def test_round_trip_property(threats, starts, horizon, discount, direction, sep,
         target,
         th,
         tuple(UAV(p) for p in starts),
-        Mission(horizon, discount, direction, sep, True, False),
+        Mission(horizon, discount, direction, sep if direction == "min_separation" else 0.0, True, False),
         Consensus("ring", None, duration, None),
     ).validated()
     assert loads_scenario(dumps_scenario(s), "p.toml") == s

@@ -16,7 +16,7 @@ from typing import Any
 
 import numpy as np
 
-from ..cost import as_paths, team_cost, validate
+from ..cost import check_paths, team_cost, validate
 
 __all__ = ["Certificate", "certify"]
 
@@ -93,6 +93,12 @@ def certify(problem, paths, *, discount: float | None = None, time_limit: float 
     -------
     Certificate
 
+    Raises
+    ------
+    PathError
+        When ``paths`` is not a joint path of the team (:func:`optuav.cost.check_paths`),
+        as for :func:`~optuav.cost.team_cost` and :func:`~optuav.cost.validate`.
+
     Examples
     --------
     >>> import optuav
@@ -107,18 +113,11 @@ def certify(problem, paths, *, discount: float | None = None, time_limit: float 
     from .solve import solve_milp
 
     tm = as_map(problem)
-    viol = validate(tm, paths)
-    try:
-        P = as_paths(tm, paths)
-        N = P.shape[1] - 1
-        cost = team_cost(tm, P, discount) if P.shape[0] == tm.n_uavs and N >= 0 else float("nan")
-    except Exception as exc:  # malformed: the validator already says why
-        del exc
-        return Certificate(float("nan"), False, [str(v) for v in viol], status="error")
+    P = check_paths(tm, paths)
+    N = P.shape[1] - 1
+    viol = validate(tm, P)
+    cost = team_cost(tm, P, discount)
     cert = Certificate(cost=cost, admissible=not viol, violations=[str(v) for v in viol], horizon=N)
-    if N < 1 or P.shape[0] != tm.n_uavs:
-        cert.status = "error"
-        return cert
     f = feasibility(tm, N)
     if not f.feasible:
         cert.status = "infeasible"
