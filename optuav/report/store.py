@@ -1,0 +1,431 @@
+"""A results store for sweeps: one SQLite row per finished (scenario, planner) run.
+
+:class:`ResultStore` keeps the rows of :func:`optuav.compare` in a SQLite database
+(the standard library's :mod:`sqlite3`) so that a sweep never loses a finished row and a
+rerun can reuse the rows already computed.  The database is in WAL mode with a busy
+timeout, and every :meth:`ResultStore.put` is one ``BEGIN IMMEDIATE ... COMMIT``
+transaction: a row is on disk as soon as ``put`` returns, and several processes may write
+one store at the same time (each blocks for the others' short transactions, never for
+their whole run).  WAL needs a local file system (not NFS).
+
+Key
+---
+A row is identified by a :class:`ResultKey`, the six columns of the primary key:
+
+==================  =====================================================================
+``scenario_hash``   SHA-256 of the scenario's canonical TOML (:func:`~optuav.report.files.scenario_hash`)
+``planner``         the planner's name
+``horizon``         the horizon asked, as JSON (``5``, ``"min"`` or ``null``)
+``seed``            the seed, as JSON (an integer or ``null``)
+``options``         the resolved planner options, canonical JSON (sorted keys, no spaces)
+``version``         the optuav version that computed the row
+==================  =====================================================================
+
+(``horizon`` and ``seed`` are JSON text so that ``null`` is a value like any other: SQL
+NULLs would never compare equal in a key.)
+
+Row columns
+-----------
+The fields of a row of :func:`optuav.compare` (:data:`ROW_COLUMNS`, see the module
+docstring of :mod:`optuav.compare` for their meaning): ``case``, ``scenario``, ``n``,
+``N``, ``cost``, ``optimum``, ``optimum_source``, ``lower_bound``, ``gap_abs``, ``gap``,
+``regret``, ``admissible``, ``status``, ``iterations``, ``runtime_s``, ``message``,
+``paths`` (JSON text of the joint path); ``n`` is the SQL column ``n_uavs`` (SQLite's
+names ignore case, so ``n`` and ``N`` would clash); then
+
+``computed_at``  when the row was computed, ISO 8601 in UTC (``2026-12-15T01:02:03.456789+00:00``)
+``result``       the run's :meth:`optuav.result.PlanResult.to_json` as JSON text, or NULL
+
+Missing floats are NULL in the database and NaN in :meth:`ResultStore.rows`.  A
+``schema_version`` in table ``meta`` names the layout (:data:`SCHEMA_VERSION`).
+"""
+
+from __future__ import annotations
+
+import datetime as _dt
+import json
+import math
+import os
+import sqlite3
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Iterable, Mapping, Sequence
+
+import numpy as np
+
+from optuav.errors import OptuavError
+from optuav.report.files import atomic_write_text, check_output_dir, scenario_hash
+from optuav.scenario import Scenario
+
+__all__ = ["SCHEMA_VERSION", "KEY_COLUMNS", "ROW_COLUMNS", "EXPORT_FORMATS", "ResultKey", "ResultStore", "canonical_json", "now_iso"]
+
+SCHEMA_VERSION = 1
+KEY_COLUMNS = ("scenario_hash", "planner", "horizon", "seed", "options", "version")
+#: row column -> SQLite type (the fields of a compare row, then computed_at and result)
+ROW_COLUMNS: dict[str, str] = {
+    "case": "INTEGER",
+    "scenario": "TEXT",
+    "n": "INTEGER",
+    "N": "INTEGER",
+    "cost": "REAL",
+    "optimum": "REAL",
+    "optimum_source": "TEXT",
+    "lower_bound": "REAL",
+    "gap_abs": "REAL",
+    "gap": "REAL",
+    "regret": "REAL",
+    "admissible": "INTEGER",
+    "status": "TEXT",
+    "iterations": "INTEGER",
+    "runtime_s": "REAL",
+    "message": "TEXT",
+    "paths": "TEXT",
+    "computed_at": "TEXT",
+    "result": "TEXT",
+}
+EXPORT_FORMATS = ("csv", "md", "json")
+_SQL_NAME = {c: ("n_uavs" if c == "n" else c) for c in ROW_COLUMNS}
+_BUSY_TIMEOUT_S = 60.0
+
+
+def _plain(value: Any) -> Any:
+    """``value`` with NumPy scalars/arrays, tuples and sets made JSON types."""
+    if isinstance(value, dict):
+        return {str(k): _plain(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_plain(v) for v in value]
+    if isinstance(value, (set, frozenset)):
+        return sorted((_plain(v) for v in value), key=repr)
+    if isinstance(value, np.ndarray):
+        return _plain(value.tolist())
+    if isinstance(value, np.generic):
+        return value.item()
+    if value is None or isinstance(value, (bool, int, float, str)):
+        return value
+    raise OptuavError(f"result store: cannot key on a value of type {type(value).__name__}: {value!r}")
+
+
+def canonical_json(value: Any) -> str:
+    """JSON text with sorted keys and no spaces (NumPy values as Python ones): equal values
+    give equal text.  Non-finite floats are written ``NaN``/``Infinity``."""
+    return json.dumps(_plain(value), sort_keys=True, separators=(",", ":"), ensure_ascii=False)
+
+
+def now_iso() -> str:
+    """The current time, ISO 8601 in UTC with microseconds."""
+    return _dt.datetime.now(_dt.timezone.utc).isoformat()
+
+
+def _version() -> str:
+    from optuav import __version__
+
+    return __version__
+
+
+@dataclass(frozen=True)
+class ResultKey:
+    """The identity of one run (the store's primary key); build it with :meth:`of`."""
+
+    scenario_hash: str
+    planner: str
+    horizon: str
+    seed: str
+    options: str
+    version: str
+
+    @classmethod
+    def of(
+        cls,
+        scenario: Scenario | str,
+        planner: str,
+        *,
+        horizon: int | str | None = None,
+        seed: int | None = None,
+        options: Mapping[str, Any] | None = None,
+        version: str | None = None,
+    ) -> "ResultKey":
+        """The key of a run: ``scenario`` a Scenario (hashed) or its hash; ``options`` the
+        resolved planner options; ``version`` defaults to the running optuav's."""
+        h = scenario_hash(scenario) if isinstance(scenario, Scenario) else str(scenario)
+        if isinstance(horizon, (bool, float)) or (horizon is not None and not isinstance(horizon, (int, str, np.integer))):
+            raise OptuavError(f"result store: horizon must be an integer, \"min\" or None, got {horizon!r}")
+        if isinstance(seed, bool) or (seed is not None and not isinstance(seed, (int, np.integer))):
+            raise OptuavError(f"result store: seed must be an integer or None, got {seed!r}")
+        return cls(h, str(planner), canonical_json(horizon), canonical_json(seed), canonical_json(dict(options or {})), version or _version())
+
+    def as_tuple(self) -> tuple[str, ...]:
+        return tuple(getattr(self, c) for c in KEY_COLUMNS)
+
+
+def _cell(column: str, value: Any) -> Any:
+    """A row value as SQLite stores it (NaN and None as NULL)."""
+    if value is None:
+        return None
+    kind = ROW_COLUMNS[column]
+    try:
+        if kind == "INTEGER":
+            if isinstance(value, float) and math.isnan(value):
+                return None
+            return int(value)
+        if kind == "REAL":
+            value = float(value)
+            return None if math.isnan(value) else value
+    except (TypeError, ValueError) as exc:
+        raise OptuavError(f"result store: column {column} must be a number, got {value!r} ({exc})") from None
+    if column == "result" and not isinstance(value, str):
+        return json.dumps(_plain(value))
+    if column == "paths" and not isinstance(value, str):
+        return json.dumps(_plain(value))
+    return str(value)
+
+
+def _uncell(column: str, value: Any) -> Any:
+    kind = ROW_COLUMNS.get(column)
+    if kind == "REAL":
+        return math.nan if value is None else float(value)
+    if column == "admissible":
+        return bool(value) if value is not None else False
+    if column == "result":
+        return json.loads(value) if value else None
+    return value
+
+
+class ResultStore:
+    """The rows of a sweep in the SQLite file ``path`` (created with its table if missing).
+
+    Safe across processes (each process opens its own connection; a pickled store reopens
+    in the child).  See the module docstring for the key and the columns.
+
+    Examples
+    --------
+    >>> import os, shutil, tempfile
+    >>> d = tempfile.mkdtemp()
+    >>> store = ResultStore(os.path.join(d, "results.sqlite"))
+    >>> key = ResultKey.of("ab" * 32, "milp", horizon=5, seed=0, options={"time_limit": 30})
+    >>> store.put(key, {"scenario": "ex", "cost": 1.5, "status": "optimal"})
+    True
+    >>> store.put(key, {"scenario": "ex", "cost": 1.5, "status": "optimal"}, replace=False)
+    False
+    >>> len(store), store.get(key)["cost"]
+    (1, 1.5)
+    >>> store.close(); shutil.rmtree(d)
+    """
+
+    def __init__(self, path: str | os.PathLike, *, timeout: float = _BUSY_TIMEOUT_S):
+        self.path = Path(path)
+        self.timeout = float(timeout)
+        self._conn: sqlite3.Connection | None = None
+        self._pid = -1
+        check_output_dir(self.path.parent if str(self.path.parent) else Path("."))
+        self._connect()
+
+    # -- connection ---------------------------------------------------------------------
+    def _connect(self) -> sqlite3.Connection:
+        if self._conn is not None and self._pid == os.getpid():
+            return self._conn
+        try:
+            conn = sqlite3.connect(self.path, timeout=self.timeout, isolation_level=None)
+            conn.execute(f"PRAGMA busy_timeout = {int(self.timeout * 1000)}")
+            self._retry(lambda: conn.execute("PRAGMA journal_mode = WAL").fetchone())
+            conn.execute("PRAGMA synchronous = FULL")
+            self._retry(lambda: self._create(conn))
+        except sqlite3.DatabaseError as exc:
+            raise OptuavError(f"{self.path}: cannot open the results store: {exc}") from None
+        self._conn, self._pid = conn, os.getpid()
+        return conn
+
+    def _retry(self, fn):
+        """Run ``fn``, retrying while another process holds a lock the busy handler does not wait for."""
+        deadline = time.monotonic() + self.timeout
+        while True:
+            try:
+                return fn()
+            except sqlite3.OperationalError as exc:
+                if "locked" not in str(exc) and "busy" not in str(exc) or time.monotonic() > deadline:
+                    raise
+                time.sleep(0.01)
+
+    def _create(self, conn: sqlite3.Connection) -> None:
+        keys = ", ".join(f"{c} TEXT NOT NULL" for c in KEY_COLUMNS)
+        cols = ", ".join(f'"{_SQL_NAME[c]}" {t}' for c, t in ROW_COLUMNS.items())
+        conn.execute("BEGIN IMMEDIATE")
+        try:
+            conn.execute(f"CREATE TABLE IF NOT EXISTS results ({keys}, {cols}, PRIMARY KEY ({', '.join(KEY_COLUMNS)}))")
+            conn.execute("CREATE TABLE IF NOT EXISTS meta (name TEXT PRIMARY KEY, value TEXT)")
+            conn.execute("INSERT OR IGNORE INTO meta VALUES ('schema_version', ?)", (str(SCHEMA_VERSION),))
+            found = conn.execute("SELECT value FROM meta WHERE name = 'schema_version'").fetchone()[0]
+            conn.execute("COMMIT")
+        except BaseException:
+            conn.execute("ROLLBACK")
+            raise
+        if found != str(SCHEMA_VERSION):
+            raise OptuavError(f"{self.path}: results store schema {found}, this optuav reads schema {SCHEMA_VERSION}")
+
+    def close(self) -> None:
+        if self._conn is not None and self._pid == os.getpid():
+            self._conn.close()
+        self._conn = None
+
+    def __enter__(self) -> "ResultStore":
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+    def __getstate__(self) -> dict[str, Any]:
+        return {"path": self.path, "timeout": self.timeout}
+
+    def __setstate__(self, state: dict[str, Any]) -> None:
+        self.path, self.timeout = state["path"], state["timeout"]
+        self._conn, self._pid = None, -1
+
+    # -- rows -----------------------------------------------------------------------------
+    def put(self, key: ResultKey, row: Mapping[str, Any], *, replace: bool = True) -> bool:
+        """Store ``row`` under ``key`` in one transaction (committed when this returns).
+
+        ``row`` holds any of :data:`ROW_COLUMNS` (others, such as the key's ``planner`` and
+        ``seed``, are ignored); ``computed_at`` defaults to now.  A second put of the same key
+        keeps one row: it replaces the first (``replace=True``) or leaves it
+        (``replace=False``).  Returns whether the row was written.
+        """
+        if not isinstance(key, ResultKey):
+            raise OptuavError(f"result store: key must be a ResultKey, got {type(key).__name__}")
+        values = {c: _cell(c, row[c]) for c in ROW_COLUMNS if c in row}
+        values.setdefault("computed_at", now_iso())
+        cols = list(KEY_COLUMNS) + [_SQL_NAME[c] for c in ROW_COLUMNS]  # columns absent from ``row`` are NULL
+        params = list(key.as_tuple()) + [values.get(c) for c in ROW_COLUMNS]
+        names = ", ".join(f'"{c}"' for c in cols)
+        marks = ", ".join("?" for _ in cols)
+        if replace:
+            updates = ", ".join(f'"{_SQL_NAME[c]}" = excluded."{_SQL_NAME[c]}"' for c in ROW_COLUMNS)
+            sql = f"INSERT INTO results ({names}) VALUES ({marks}) ON CONFLICT ({', '.join(KEY_COLUMNS)}) DO UPDATE SET {updates}"
+        else:
+            sql = f"INSERT OR IGNORE INTO results ({names}) VALUES ({marks})"
+        conn = self._connect()
+
+        def write() -> int:
+            conn.execute("BEGIN IMMEDIATE")
+            try:
+                n = conn.execute(sql, params).rowcount
+                conn.execute("COMMIT")
+            except BaseException:
+                conn.execute("ROLLBACK")
+                raise
+            return n
+
+        try:
+            return self._retry(write) > 0
+        except sqlite3.DatabaseError as exc:
+            raise OptuavError(f"{self.path}: cannot write to the results store: {exc}") from None
+
+    def _select(self, where: str = "", params: Sequence[Any] = ()) -> list[dict[str, Any]]:
+        cols = list(KEY_COLUMNS) + list(ROW_COLUMNS)
+        names = ", ".join(f'"{c}"' for c in KEY_COLUMNS) + ", " + ", ".join(f'"{_SQL_NAME[c]}"' for c in ROW_COLUMNS)
+        try:
+            cur = self._connect().execute(f"SELECT {names} FROM results {where} ORDER BY rowid", params)
+            fetched = cur.fetchall()
+        except sqlite3.DatabaseError as exc:
+            raise OptuavError(f"{self.path}: cannot read the results store: {exc}") from None
+        out = []
+        for rec in fetched:
+            d = dict(zip(cols, rec))
+            row = {c: _uncell(c, d[c]) for c in ROW_COLUMNS}
+            row["planner"] = d["planner"]
+            row["seed"] = json.loads(d["seed"])
+            row["key"] = ResultKey(*(d[c] for c in KEY_COLUMNS))
+            out.append(row)
+        return out
+
+    def get(self, key: ResultKey) -> dict[str, Any] | None:
+        """The row stored under ``key`` (with ``planner``, ``seed`` and ``key`` added), or None."""
+        where = "WHERE " + " AND ".join(f"{c} = ?" for c in KEY_COLUMNS)
+        found = self._select(where, key.as_tuple())
+        return found[0] if found else None
+
+    def rows(self) -> list[dict[str, Any]]:
+        """Every stored row, in the order they were first written."""
+        return self._select()
+
+    def __len__(self) -> int:
+        return int(self._connect().execute("SELECT COUNT(*) FROM results").fetchone()[0])
+
+    def __contains__(self, key: ResultKey) -> bool:
+        return self.get(key) is not None
+
+    # -- export ---------------------------------------------------------------------------
+    def frame(self):
+        """The rows as a :class:`pandas.DataFrame` in the columns of :func:`optuav.compare`
+        (then ``computed_at`` and the key columns)."""
+        import pandas as pd
+
+        rows = self.rows()
+        columns = ["case", "scenario", "planner", "n", "N", "cost", "optimum", "optimum_source", "lower_bound", "gap_abs", "gap",
+                   "regret", "admissible", "status", "iterations", "runtime_s", "seed", "message", "paths", "computed_at"]
+        records = []
+        for r in rows:
+            rec = {c: r.get(c) for c in columns}
+            rec.update({f"key_{c}": getattr(r["key"], c) for c in KEY_COLUMNS})
+            records.append(rec)
+        df = pd.DataFrame.from_records(records, columns=columns + [f"key_{c}" for c in KEY_COLUMNS])
+        if len(df):
+            df["seed"] = df["seed"].astype("Int64")
+        return df
+
+    def export(self, directory: str | os.PathLike, formats: Iterable[str] = EXPORT_FORMATS, *, stem: str = "compare") -> list[Path]:
+        """Write the table as ``<stem>.csv`` (every column but ``result``), ``<stem>.md``
+        (the main columns and ``message``) and/or ``<stem>.json`` (one object per row, with
+        the key and the run's result), each atomically.  Returns the paths written."""
+        formats = list(formats)
+        bad = [f for f in formats if f not in EXPORT_FORMATS]
+        if bad:
+            raise OptuavError(f"unsupported table format {bad[0]!r} (choose {', '.join(EXPORT_FORMATS)})")
+        out = check_output_dir(directory)
+        df = self.frame()
+        written = []
+        for fmt in formats:
+            path = out / f"{stem}.{fmt}"
+            if fmt == "csv":
+                text = df.to_csv(index=False)
+            elif fmt == "md":
+                text = _markdown(df)
+            else:
+                text = json.dumps([_json_row(r) for r in self.rows()], allow_nan=False, default=str) + "\n"
+            written.append(atomic_write_text(path, text))
+        return written
+
+
+def _json_safe(value: Any) -> Any:
+    """``value`` with every non-finite float replaced by None (JSON has no NaN)."""
+    if isinstance(value, float):
+        return value if math.isfinite(value) else None
+    if isinstance(value, dict):
+        return {k: _json_safe(v) for k, v in value.items()}
+    if isinstance(value, list):
+        return [_json_safe(v) for v in value]
+    return value
+
+
+def _json_row(row: dict[str, Any]) -> dict[str, Any]:
+    out: dict[str, Any] = {}
+    for c, v in row.items():
+        if c == "key":
+            out["key"] = {k: getattr(v, k) for k in KEY_COLUMNS}
+        elif c == "paths":
+            out[c] = json.loads(v) if v else []
+        else:
+            out[c] = _json_safe(v)
+    return out
+
+
+def _markdown(df) -> str:
+    import importlib
+
+    try:  # the comparison module's table (optuav.report.compare once it lives in this package)
+        compare = importlib.import_module("optuav.report.compare")
+    except ModuleNotFoundError as exc:
+        if exc.name != "optuav.report.compare":
+            raise
+        compare = importlib.import_module("optuav.compare")
+    cols = [c for c in compare.TABLE_COLUMNS if c in df.columns] + ["message"]
+    return compare.markdown(df.drop(columns=[c for c in df.columns if c.startswith("key_")]), columns=cols)
