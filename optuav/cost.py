@@ -53,7 +53,7 @@ def as_paths(tm: ThreatMap, paths) -> np.ndarray:
             frac = ~np.isfinite(arr) | (np.mod(arr, 1) != 0)
         if frac.any():
             i, k = np.argwhere(frac)[0]
-            raise PathError(f"UAV {i} stage {k}: node id {arr[i, k]!r} is not an integer")
+            raise PathError(f"UAV {i} stage {k}: node id {arr[i, k].item()!r} is not an integer")
     bad = np.argwhere((arr < 0) | (arr >= tm.n_nodes))
     if len(bad):
         i, k = bad[0]

@@ -304,7 +304,7 @@ def voronoi_cells(generators: np.ndarray, region, tol: float, *, source: str | N
                 where = f"{source}: " if source else ""
                 raise MapError(
                     f"{where}the Voronoi cell of generator {_fmt_pt(p)} degenerated during clipping "
-                    "(generators too close together for floating point, relative to the region)"
+                    "(generators too close to each other or to the border for floating point, relative to the region's size)"
                 )
             rmax = max(math.hypot(x - p[0], y - p[1]) for x, y in poly)
         cells.append(np.array(poly, dtype=float))

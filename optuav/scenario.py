@@ -19,8 +19,9 @@ Files are read as UTF-8 (a leading byte-order mark is accepted) and at most
 :data:`MAX_SCENARIO_BYTES` (16 MiB) are read: a larger file, or a special file that never
 ends (``/dev/zero``, a FIFO), is refused.  Numbers must keep the geometry inside floating
 point: coordinates and radii within ``±MAX_COORDINATE`` (1e150, so that squared distances
-stay finite), region sides at least :data:`MIN_REGION_SIDE` (and more than ``1e-9`` of the
-coordinates' magnitude, so that the map's tolerance stays above round-off), and an SNR
+stay finite), region sides at least :data:`MIN_REGION_SIDE`, more than ``1e-9`` of the
+coordinates' magnitude and within a factor ``1e6`` of each other (so that the map's merging
+tolerance, ``1e-9`` of the diameter, stays above round-off and below the sides), and an SNR
 whose noise level σ² = P_s / 10^(snr/10) is finite over the region.
 
 Every malformed input raises :class:`optuav.errors.ScenarioError` whose message names
@@ -73,6 +74,7 @@ MAX_COORDINATE = 1e150
 MIN_REGION_SIDE = 1e-100
 """The smallest width or height of the region: squares of distances stay normal floats."""
 _RELATIVE_SIDE = 1e-9  # a side must exceed this fraction of the coordinates' magnitude
+_MIN_ASPECT = 1e-6  # the short side must exceed this fraction of the diameter
 _SPECIAL_IDLE_S = 10.0  # a special file silent this long (no data, no end) is refused
 
 
@@ -334,6 +336,12 @@ def _from_dict(data: Any, source: str | None) -> Scenario:
         r.fail(f"ymin ({ymin}) must be less than ymax ({ymax})")
     _check_region_size(r, xmin, xmax, "x")
     _check_region_size(r, ymin, ymax, "y")
+    diameter = math.hypot(xmax - xmin, ymax - ymin)
+    if min(xmax - xmin, ymax - ymin) < _MIN_ASPECT * diameter:
+        r.fail(
+            f"its sides ({xmax - xmin:g} by {ymax - ymin:g}) differ by more than a factor {1 / _MIN_ASPECT:g}: "
+            "the map's merging tolerance (1e-9 of the diameter) would swallow the short side"
+        )
     region = Region(xmin, xmax, ymin, ymax)
 
     # target
@@ -626,13 +634,15 @@ def read_scenario_text(path: str | Path) -> str:
     for bom, enc in ((b"\xff\xfe\x00\x00", "UTF-32"), (b"\x00\x00\xfe\xff", "UTF-32"), (b"\xff\xfe", "UTF-16"), (b"\xfe\xff", "UTF-16")):
         if data.startswith(bom):
             raise ScenarioError(f"the file is {enc} text; save it as UTF-8", source=str(path))
+    if b"\x00" in data:
+        line = data[: data.index(b"\x00")].count(b"\n") + 1
+        raise ScenarioError(f"not UTF-8 text: a NUL byte at line {line} (UTF-16 or a binary file?); save the file as UTF-8", source=str(path))
     try:
         return data.decode("utf-8-sig")
     except UnicodeDecodeError as exc:
         line = data[: exc.start].count(b"\n") + 1
-        hint = " (it looks like UTF-16 without a byte-order mark)" if b"\x00" in data[:64] else ""
         raise ScenarioError(
-            f"not UTF-8 text: byte 0x{data[exc.start]:02x} at line {line} cannot be decoded{hint}; save the file as UTF-8",
+            f"not UTF-8 text: byte 0x{data[exc.start]:02x} at line {line} cannot be decoded; save the file as UTF-8",
             source=str(path),
         ) from None
 
