@@ -274,6 +274,14 @@ def test_snr_that_makes_the_noise_level_infinite_is_refused(snr):
     one_line_error(exc, "n.toml: consensus.snr", "noise")
 
 
+@pytest.mark.parametrize("snr", [1e308, -1e308])
+def test_ndp_snr_option_that_makes_the_noise_level_infinite_is_refused(snr):
+    tm = build_map(loads_scenario(SMALL, "n.toml"))
+    with pytest.raises(OptuavError) as exc:
+        optuav.solve(tm, "ndp", snr=snr)
+    one_line_error(exc, "snr", "noise")
+
+
 def test_finite_noise_levels_pass_and_match_the_formula():
     from optuav.consensus import noise_sigma
 

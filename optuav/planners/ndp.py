@@ -102,6 +102,7 @@ from ..errors import OptuavError
 from ..map import ThreatMap
 from ..motion import MotionModel
 from ..result import PlanResult
+from ..scenario import snr_problem
 from .best_response import stage_weights, successor_min
 from .partial_information import assign_finals, solo_final_costs
 
@@ -199,7 +200,7 @@ class NDPModel:
         return (n * np.asarray(a, float) - np.asarray(positions, float)) / (n - 1)
 
 
-def build_model(tm: ThreatMap, N: int, h: float | None = None, bpoints=None) -> NDPModel:
+def build_model(tm: ThreatMap, N: int, h: float | None = None, bpoints=None, motion: MotionModel | None = None) -> NDPModel:
     """An :class:`NDPModel` on the grid Z of step ``h`` (default :func:`default_ndp_grid_step`),
     or on explicit ``bpoints`` (shape (Z, 2))."""
     sc = tm.scenario
@@ -212,7 +213,7 @@ def build_model(tm: ThreatMap, N: int, h: float | None = None, bpoints=None) -> 
         bpoints = np.asarray(bpoints, float).reshape(-1, 2)
     L = laplacian(tm.n_uavs, sc.consensus.topology, sc.consensus.edges)
     W = consensus_matrix(L, sc.consensus.duration)
-    return NDPModel(tm, MotionModel(tm, N), bpoints, grid, W)
+    return NDPModel(tm, motion if motion is not None and motion.N == N else MotionModel(tm, N), bpoints, grid, W)
 
 
 def default_ndp_grid_step(tm: ThreatMap) -> float:
@@ -684,7 +685,7 @@ def simulate(model: NDPModel, policies: list, *, runs: int = 1, snr=None, explor
 # ============================================================================ the algorithm
 
 
-def _check_options(opts: dict) -> None:
+def _check_options(opts: dict, diameter: float | None = None) -> None:
     def bad(key, what):
         raise OptuavError(f"ndp option {key}: {what}, got {opts[key]!r}")
 
@@ -705,6 +706,8 @@ def _check_options(opts: dict) -> None:
     snr = opts["snr"]
     if snr is not None and not (isinstance(snr, (int, float)) and math.isfinite(snr)):
         bad("snr", "must be a finite number of decibels or None")
+    if snr is not None and diameter is not None and (why := snr_problem(float(snr), diameter)):
+        bad("snr", why)
     tl = opts["time_limit"]
     if tl is not None and not (isinstance(tl, (int, float)) and tl > 0):
         bad("time_limit", "must be a positive number of seconds")
@@ -725,6 +728,7 @@ def solve_ndp(
     snr=_SCENARIO,
     exploration: float | None = None,
     step_size: float | None = None,
+    motion: MotionModel | None = None,
     **options,
 ) -> PlanResult:
     """Plan with the NDP Algorithm (paper Sec. V.C).
@@ -788,9 +792,9 @@ def solve_ndp(
     if snr is _SCENARIO:
         snr = file_opts.get("snr", tm.scenario.consensus.snr)
     opts["snr"] = snr
-    _check_options(opts)
+    _check_options(opts, tm.scenario.region.diameter)
     N = int(horizon)
-    model = build_model(tm, N, opts["grid"])
+    model = build_model(tm, N, opts["grid"], motion=motion)
     rng = np.random.default_rng(seed)
     n = tm.n_uavs
     preds = [Predictor(model, opts["init"]) for _ in range(n)]

@@ -30,8 +30,8 @@ import unicodedata
 from pathlib import Path
 from typing import Iterable
 
-from optuav.errors import OptuavError
-from optuav.scenario import Scenario, dumps_scenario
+from ..errors import OptuavError
+from ..scenario import Scenario, dumps_scenario
 
 __all__ = [
     "SLUG_MAX",

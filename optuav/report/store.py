@@ -1,6 +1,6 @@
 """A results store for sweeps: one SQLite row per finished (scenario, planner) run.
 
-:class:`ResultStore` keeps the rows of :func:`optuav.compare` in a SQLite database
+:class:`ResultStore` keeps the rows of :func:`optuav.report.compare.compare` in a SQLite database
 (the standard library's :mod:`sqlite3`) so that a sweep never loses a finished row and a
 rerun can reuse the rows already computed.  The database is in WAL mode with a busy
 timeout, and every :meth:`ResultStore.put` is one ``BEGIN IMMEDIATE ... COMMIT``
@@ -26,8 +26,8 @@ NULLs would never compare equal in a key.)
 
 Row columns
 -----------
-The fields of a row of :func:`optuav.compare` (:data:`ROW_COLUMNS`, see the module
-docstring of :mod:`optuav.compare` for their meaning): ``case``, ``scenario``, ``n``,
+The fields of a row of :func:`optuav.report.compare.compare` (:data:`ROW_COLUMNS`, see the
+module docstring of :mod:`optuav.report.compare` for their meaning): ``case``, ``scenario``, ``n``,
 ``N``, ``cost``, ``optimum``, ``optimum_source``, ``lower_bound``, ``gap_abs``, ``gap``,
 ``regret``, ``admissible``, ``status``, ``iterations``, ``runtime_s``, ``message``,
 ``paths`` (JSON text of the joint path); ``n`` is the SQL column ``n_uavs`` (SQLite's
@@ -54,9 +54,9 @@ from typing import Any, Iterable, Mapping, Sequence
 
 import numpy as np
 
-from optuav.errors import OptuavError
-from optuav.report.files import atomic_write_text, check_output_dir, scenario_hash
-from optuav.scenario import Scenario
+from ..errors import OptuavError
+from ..scenario import Scenario
+from .files import atomic_write_text, check_output_dir, scenario_hash
 
 __all__ = ["SCHEMA_VERSION", "KEY_COLUMNS", "ROW_COLUMNS", "EXPORT_FORMATS", "ResultKey", "ResultStore", "canonical_json", "now_iso"]
 
@@ -118,7 +118,7 @@ def now_iso() -> str:
 
 
 def _version() -> str:
-    from optuav import __version__
+    from .. import __version__
 
     return __version__
 
@@ -355,13 +355,14 @@ class ResultStore:
 
     # -- export ---------------------------------------------------------------------------
     def frame(self):
-        """The rows as a :class:`pandas.DataFrame` in the columns of :func:`optuav.compare`
+        """The rows as a :class:`pandas.DataFrame` in the columns of :func:`~optuav.report.compare.compare`
         (then ``computed_at`` and the key columns)."""
         import pandas as pd
 
+        from .compare import COLUMNS
+
         rows = self.rows()
-        columns = ["case", "scenario", "planner", "n", "N", "cost", "optimum", "optimum_source", "lower_bound", "gap_abs", "gap",
-                   "regret", "admissible", "status", "iterations", "runtime_s", "seed", "message", "paths", "computed_at"]
+        columns = list(COLUMNS) + ["computed_at"]
         records = []
         for r in rows:
             rec = {c: r.get(c) for c in columns}
@@ -419,13 +420,7 @@ def _json_row(row: dict[str, Any]) -> dict[str, Any]:
 
 
 def _markdown(df) -> str:
-    import importlib
+    from .tables import TABLE_COLUMNS, markdown
 
-    try:  # the comparison module's table (optuav.report.compare once it lives in this package)
-        compare = importlib.import_module("optuav.report.compare")
-    except ModuleNotFoundError as exc:
-        if exc.name != "optuav.report.compare":
-            raise
-        compare = importlib.import_module("optuav.compare")
-    cols = [c for c in compare.TABLE_COLUMNS if c in df.columns] + ["message"]
-    return compare.markdown(df.drop(columns=[c for c in df.columns if c.startswith("key_")]), columns=cols)
+    cols = [c for c in TABLE_COLUMNS if c in df.columns] + ["message"]
+    return markdown(df.drop(columns=[c for c in df.columns if c.startswith("key_")]), columns=cols)
