@@ -349,11 +349,14 @@ def build_map(scenario: Scenario) -> ThreatMap:
     Raises
     ------
     MapError
-        When no vertex of the target's cell survives the threat rule.
+        When no vertex of the target's cell survives the threat rule, or the geometry leaves
+        floating-point range (NumPy's overflow, division and invalid-value conditions are
+        errors here, never warnings).
     StartError
         When a UAV's start is in D, is not a node id, or cannot reach D.
     ScenarioError
-        When the final domain cannot hold all the UAVs.
+        When the final domain cannot hold all the UAVs, or a hand-built scenario fails the
+        checks of a scenario file (:meth:`~optuav.scenario.Scenario.from_dict`).
 
     Examples
     --------
@@ -365,7 +368,10 @@ def build_map(scenario: Scenario) -> ThreatMap:
     >>> len(m.final_domain)
     4
     """
+    if not isinstance(scenario, Scenario):
+        raise ScenarioError(f"build_map: expected a Scenario, got {type(scenario).__name__}")
     src = scenario.source or scenario.name
+    Scenario.from_dict(scenario.to_dict(), source=src)  # a hand-built scenario gets a file's checks
     try:
         with np.errstate(over="raise", divide="raise", invalid="raise"):
             return _build_map(scenario)

@@ -657,6 +657,8 @@ def load_scenario(path: str | Path) -> Scenario:
     >>> s.n_uavs                                      # doctest: +SKIP
     3
     """
+    if not isinstance(path, (str, os.PathLike)):
+        raise ScenarioError(f"load_scenario: expected a file path, got {type(path).__name__}")
     path = Path(path)
     return loads_scenario(read_scenario_text(path), source=path.name)
 

@@ -321,15 +321,22 @@ def test_planner_table_errors_name_the_table(table, field):
 
 
 def test_map_errors_name_the_file_without_numpy_reprs_or_warnings():
-    # a hand-built scenario skips the load-time bounds: the map refuses it, naming it
+    # a hand-built scenario gets the checks of a file, naming the scenario
     wild = Scenario("wild", Region(-1e308, 1e308, -1e308, 1e308), (0.0, 0.0), (Threat(1e307, 0.0),), (UAV((-1e308, -1e308)),))
-    tiny = Scenario("tiny", Region(0.0, 1e-300, 0.0, 1e-300), (5e-301, 5e-301), (Threat(7e-301, 5e-301),), (UAV((0.0, 0.0)),))
-    for s in (wild, tiny):
-        with warnings.catch_warnings():
-            warnings.simplefilter("error")
-            with pytest.raises(MapError) as exc:
-                build_map(s)
-        one_line_error(exc, f"{s.name}: ", "floating-point")
+    with pytest.raises(ScenarioError) as exc:
+        build_map(wild)
+    one_line_error(exc, "wild: region.xmin: must lie within")
+    for bad in (None, "models/example1.toml", {"name": "x"}):
+        with pytest.raises(ScenarioError) as exc:
+            build_map(bad)
+        one_line_error(exc, "expected a Scenario")
+    # generators 1e-300 apart in a region of size 100: NumPy's divide-by-zero is a MapError
+    tiny = Scenario("tiny", Region(0.0, 100.0, 0.0, 100.0), (50.0, 50.0), (Threat(1e-300, 1e-300), Threat(2e-300, 1e-300)), (UAV((100.0, 100.0)),))
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        with pytest.raises(MapError) as exc:
+            build_map(tiny)
+    one_line_error(exc, "tiny: ", "floating-point")
     # a Voronoi cell that degenerates: the message prints plain coordinates
     from optuav.map import voronoi_cells
 

@@ -33,7 +33,7 @@ import math
 import numpy as np
 from scipy import sparse
 
-from ..cost import as_paths, team_cost, validate
+from ..cost import check_paths, team_cost, validate
 from ..errors import PathError
 from ..map import ThreatMap
 from ..motion import MotionModel, terminal_compatible
@@ -150,15 +150,11 @@ def best_response(tm: ThreatMap, paths, i: int, *, mm: MotionModel | None = None
     PathError
         When ``paths`` is malformed or ``i`` is not a UAV.
     """
-    P = as_paths(tm, paths)
+    P = check_paths(tm, paths)
     n, L = P.shape
     N = L - 1
-    if n != tm.n_uavs:
-        raise PathError(f"{n} paths for {tm.n_uavs} UAVs")
-    if not 0 <= i < n:
-        raise PathError(f"UAV {i} does not exist (the scenario has UAVs 0..{n - 1})")
-    if N < 1:
-        raise PathError("paths must have at least two stages (x^0 and x^N)")
+    if isinstance(i, bool) or not isinstance(i, (int, np.integer)) or not 0 <= i < n:
+        raise PathError(f"UAV {i!r} does not exist (the scenario has UAVs 0..{n - 1})")
     if mm is None or mm.N != N:
         mm = MotionModel(tm, N)
     alpha = tm.scenario.mission.discount if discount is None else discount
@@ -208,7 +204,7 @@ def regret(tm: ThreatMap, paths, *, mm: MotionModel | None = None, discount: flo
     PathError
         When ``paths`` is not an admissible joint path (the validator's first complaint).
     """
-    P = as_paths(tm, paths)
+    P = check_paths(tm, paths)
     bad = validate(tm, P)
     if bad:
         raise PathError(f"regret needs an admissible joint path: {bad[0]}")
