@@ -493,6 +493,10 @@ def test_output_checks(tmp_path):
         (lambda: check_output_file(tmp_path / "p", [".png"]), "no format suffix"),
         (lambda: check_output_file(f / "p.png", [".png"]), "not a directory"),
         (lambda: check_output_file(tmp_path, [".png"]), "no format suffix"),
+        (lambda: check_output_file(tmp_path / ("x" * 300 + ".png"), [".png"]), "cannot write (a name in the path is too long)"),
+        (lambda: check_output_file(tmp_path / ("d" * 300) / "a.png", [".png"]), "too long"),
+        (lambda: atomic_write_bytes(tmp_path / "b", "text"), "needs bytes"),
+        (lambda: atomic_write_text(tmp_path / "t", b"bytes"), "needs a string"),
     ]
     for fn, needle in cases:
         with pytest.raises(OptuavError) as exc:
@@ -592,9 +596,41 @@ def _store_writer(path: str, keys: list[int], who: str, barrier) -> None:
     store.close()
 
 
+def _store_writer_killed(path: str, count: int) -> None:
+    store = ResultStore(path)
+    for i in range(count):
+        store.put(_key(i), _row(i))
+    os.kill(os.getpid(), signal.SIGKILL)  # no close, no cleanup
+
+
+def _mp():
+    return mp.get_context("fork" if "fork" in mp.get_all_start_methods() else "spawn")
+
+
+def test_rows_committed_before_a_kill_survive(tmp_path):
+    path = str(tmp_path / "results.sqlite")
+    p = _mp().Process(target=_store_writer_killed, args=(path, 25))
+    p.start()
+    p.join(60)
+    assert p.exitcode == -signal.SIGKILL
+    with ResultStore(path) as store:
+        assert len(store) == 25 and [r["case"] for r in store.rows()] == list(range(25))
+
+
+def test_threads_sharing_one_store(tmp_path):
+    store = ResultStore(tmp_path / "results.sqlite")
+    threads = [threading.Thread(target=lambda j=j: [store.put(_key(i), _row(i, str(j))) for i in range(j * 20, j * 20 + 30)]) for j in range(3)]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join(60)
+    assert len(store) == 70 and len({r["key"] for r in store.rows()}) == 70
+    store.close()
+
+
 def test_two_processes_writing_one_store_keep_every_row_once(tmp_path):
     path = str(tmp_path / "results.sqlite")
-    ctx = mp.get_context("fork" if "fork" in mp.get_all_start_methods() else "spawn")
+    ctx = _mp()
     barrier = ctx.Barrier(2)
     a_keys, b_keys = list(range(0, 120)), list(range(80, 200))  # 40 keys written by both
     procs = [ctx.Process(target=_store_writer, args=(path, a_keys, "A", barrier)),

@@ -134,6 +134,8 @@ def atomic_write_bytes(path: str | os.PathLike, data: bytes) -> Path:
     OptuavError
         When the directory does not exist or cannot be written (one line naming ``path``).
     """
+    if not isinstance(data, (bytes, bytearray, memoryview)):
+        raise OptuavError(f"{path}: atomic_write_bytes needs bytes, got {type(data).__name__}")
     path = Path(path)
     directory = path.parent
     try:
@@ -174,6 +176,8 @@ def atomic_write_bytes(path: str | os.PathLike, data: bytes) -> Path:
 
 def atomic_write_text(path: str | os.PathLike, text: str, encoding: str = "utf-8") -> Path:
     """:func:`atomic_write_bytes` of ``text`` encoded (UTF-8 by default)."""
+    if not isinstance(text, str):
+        raise OptuavError(f"{path}: atomic_write_text needs a string, got {type(text).__name__}")
     return atomic_write_bytes(path, text.encode(encoding))
 
 
@@ -189,12 +193,12 @@ def _as_path(path, what: str) -> Path:
     return Path(os.fsdecode(text))
 
 
-def _exists(p: Path) -> bool:
+def _exists(p: Path, failure: str = "cannot create") -> bool:
     try:
         p.stat()
     except OSError as exc:
         if exc.errno == errno.ENAMETOOLONG:
-            raise OptuavError(f"{p}: cannot create (a name in the path is too long)") from None
+            raise OptuavError(f"{p}: {failure} (a name in the path is too long)") from None
         return False
     return True
 
@@ -259,7 +263,7 @@ def check_output_file(path: str | os.PathLike, allowed_suffixes: Iterable[str], 
     if suffix not in [s.lower() for s in allowed]:
         what = f"unsupported format {suffix!r}" if suffix else "no format suffix"
         raise OptuavError(f"{p}: {what} (choose {', '.join(allowed)})")
-    if p.is_dir():
+    if _exists(p, "cannot write") and p.is_dir():
         raise OptuavError(f"{p}: is a directory")
     check_output_dir(p.parent if str(p.parent) else Path("."), create=create_dir)
     return p

@@ -47,6 +47,7 @@ import json
 import math
 import os
 import sqlite3
+import threading
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -217,6 +218,7 @@ class ResultStore:
         self.timeout = float(timeout)
         self._conn: sqlite3.Connection | None = None
         self._pid = -1
+        self._lock = threading.RLock()
         check_output_dir(self.path.parent if str(self.path.parent) else Path("."))
         self._connect()
 
@@ -225,7 +227,7 @@ class ResultStore:
         if self._conn is not None and self._pid == os.getpid():
             return self._conn
         try:
-            conn = sqlite3.connect(self.path, timeout=self.timeout, isolation_level=None)
+            conn = sqlite3.connect(self.path, timeout=self.timeout, isolation_level=None, check_same_thread=False)
             conn.execute(f"PRAGMA busy_timeout = {int(self.timeout * 1000)}")
             self._retry(lambda: conn.execute("PRAGMA journal_mode = WAL").fetchone())
             conn.execute("PRAGMA synchronous = FULL")
@@ -257,15 +259,17 @@ class ResultStore:
             found = conn.execute("SELECT value FROM meta WHERE name = 'schema_version'").fetchone()[0]
             conn.execute("COMMIT")
         except BaseException:
-            conn.execute("ROLLBACK")
+            if conn.in_transaction:
+                conn.execute("ROLLBACK")
             raise
         if found != str(SCHEMA_VERSION):
             raise OptuavError(f"{self.path}: results store schema {found}, this optuav reads schema {SCHEMA_VERSION}")
 
     def close(self) -> None:
-        if self._conn is not None and self._pid == os.getpid():
-            self._conn.close()
-        self._conn = None
+        with self._lock:
+            if self._conn is not None and self._pid == os.getpid():
+                self._conn.close()
+            self._conn = None
 
     def __enter__(self) -> "ResultStore":
         return self
@@ -279,6 +283,7 @@ class ResultStore:
     def __setstate__(self, state: dict[str, Any]) -> None:
         self.path, self.timeout = state["path"], state["timeout"]
         self._conn, self._pid = None, -1
+        self._lock = threading.RLock()
 
     # -- rows -----------------------------------------------------------------------------
     def put(self, key: ResultKey, row: Mapping[str, Any], *, replace: bool = True) -> bool:
@@ -291,6 +296,8 @@ class ResultStore:
         """
         if not isinstance(key, ResultKey):
             raise OptuavError(f"result store: key must be a ResultKey, got {type(key).__name__}")
+        if not isinstance(row, Mapping):
+            raise OptuavError(f"result store: a row must be a mapping of column to value, got {type(row).__name__}")
         values = {c: _cell(c, row[c]) for c in ROW_COLUMNS if c in row}
         values.setdefault("computed_at", now_iso())
         cols = list(KEY_COLUMNS) + [_SQL_NAME[c] for c in ROW_COLUMNS]  # columns absent from ``row`` are NULL
@@ -302,20 +309,22 @@ class ResultStore:
             sql = f"INSERT INTO results ({names}) VALUES ({marks}) ON CONFLICT ({', '.join(KEY_COLUMNS)}) DO UPDATE SET {updates}"
         else:
             sql = f"INSERT OR IGNORE INTO results ({names}) VALUES ({marks})"
-        conn = self._connect()
 
-        def write() -> int:
+        def write(conn: sqlite3.Connection) -> int:
             conn.execute("BEGIN IMMEDIATE")
             try:
                 n = conn.execute(sql, params).rowcount
                 conn.execute("COMMIT")
             except BaseException:
-                conn.execute("ROLLBACK")
+                if conn.in_transaction:
+                    conn.execute("ROLLBACK")
                 raise
             return n
 
         try:
-            return self._retry(write) > 0
+            with self._lock:
+                conn = self._connect()
+                return self._retry(lambda: write(conn)) > 0
         except sqlite3.DatabaseError as exc:
             raise OptuavError(f"{self.path}: cannot write to the results store: {exc}") from None
 
@@ -323,8 +332,8 @@ class ResultStore:
         cols = list(KEY_COLUMNS) + list(ROW_COLUMNS)
         names = ", ".join(f'"{c}"' for c in KEY_COLUMNS) + ", " + ", ".join(f'"{_SQL_NAME[c]}"' for c in ROW_COLUMNS)
         try:
-            cur = self._connect().execute(f"SELECT {names} FROM results {where} ORDER BY rowid", params)
-            fetched = cur.fetchall()
+            with self._lock:
+                fetched = self._connect().execute(f"SELECT {names} FROM results {where} ORDER BY rowid", params).fetchall()
         except sqlite3.DatabaseError as exc:
             raise OptuavError(f"{self.path}: cannot read the results store: {exc}") from None
         out = []
@@ -348,7 +357,8 @@ class ResultStore:
         return self._select()
 
     def __len__(self) -> int:
-        return int(self._connect().execute("SELECT COUNT(*) FROM results").fetchone()[0])
+        with self._lock:
+            return int(self._connect().execute("SELECT COUNT(*) FROM results").fetchone()[0])
 
     def __contains__(self, key: ResultKey) -> bool:
         return self.get(key) is not None
