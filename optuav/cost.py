@@ -1,5 +1,5 @@
 """The formation centre, the team cost J, and the independent validator (paper eqs. (4)-(5),
-MODEL.md section 4).
+docs/model.md section 4).
 
 With a^k = (1/n) Σ_i p(x_i^k) the formation centre at stage k,
 
@@ -8,7 +8,7 @@ With a^k = (1/n) Σ_i p(x_i^k) the formation centre at stage k,
 (α the discount; the terminal term is not discounted).  Every UAV has this same cost, so the
 team optimum is the best Nash equilibrium of the path game.
 
-:func:`validate` checks a joint path against every rule of MODEL.md section 2 *directly*
+:func:`validate` checks a joint path against every rule of docs/model.md section 2 *directly*
 (node by node, from the map's graph, final domain and chords), without the reachable-set
 machinery of :mod:`optuav.motion`, so that it is an independent check of every planner.
 """
@@ -94,6 +94,13 @@ def stage_costs(tm: ThreatMap, paths) -> np.ndarray:
     return np.sum((a - tm.target) ** 2, axis=1)
 
 
+def stage_weights(N: int, discount: float) -> np.ndarray:
+    """Weights w_k of the stage costs in J: α^k for k < N and 1 for the terminal stage, shape (N+1,)."""
+    w = float(discount) ** np.arange(N + 1, dtype=float)
+    w[N] = 1.0
+    return w
+
+
 def team_cost(tm: ThreatMap, paths, discount: float | None = None) -> float:
     """The cost J of a joint path (eq. (4) with stage cost (5) on the true centre).
 
@@ -104,10 +111,7 @@ def team_cost(tm: ThreatMap, paths, discount: float | None = None) -> float:
     """
     alpha = tm.scenario.mission.discount if discount is None else discount
     g = stage_costs(tm, paths)
-    N = len(g) - 1
-    w = alpha ** np.arange(N + 1, dtype=float)
-    w[N] = 1.0
-    return float(w @ g)
+    return float(stage_weights(len(g) - 1, alpha) @ g)
 
 
 @dataclass(frozen=True)
@@ -124,7 +128,7 @@ class Violation:
 
 
 def validate(tm: ThreatMap, paths, horizon: int | None = None) -> list[Violation]:
-    """Every rule of MODEL.md section 2 that the joint path breaks (an empty list: admissible).
+    """Every rule of docs/model.md section 2 that the joint path breaks (an empty list: admissible).
 
     Rules: ``shape`` (N = ``horizon`` when given),
     ``start``, ``move`` (stage rules, including no entry into D before N-1), ``final``

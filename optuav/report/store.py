@@ -1,6 +1,6 @@
 """A results store for sweeps: one SQLite row per finished (scenario, planner) run.
 
-:class:`ResultStore` keeps the rows of :func:`optuav.report.compare.compare` in a SQLite database
+:class:`ResultStore` keeps the rows of :func:`optuav.report.comparison.compare` in a SQLite database
 (the standard library's :mod:`sqlite3`) so that a sweep never loses a finished row and a
 rerun can reuse the rows already computed.  The database is in WAL mode with a busy
 timeout, and every :meth:`ResultStore.put` is one ``BEGIN IMMEDIATE ... COMMIT``
@@ -26,8 +26,8 @@ NULLs would never compare equal in a key.)
 
 Row columns
 -----------
-The fields of a row of :func:`optuav.report.compare.compare` (:data:`ROW_COLUMNS`, see the
-module docstring of :mod:`optuav.report.compare` for their meaning): ``case``, ``scenario``, ``n``,
+The fields of a row of :func:`optuav.report.comparison.compare` (:data:`ROW_COLUMNS`, see the
+module docstring of :mod:`optuav.report.comparison` for their meaning): ``case``, ``scenario``, ``n``,
 ``N``, ``cost``, ``optimum``, ``optimum_source``, ``lower_bound``, ``gap_abs``, ``gap``,
 ``regret``, ``admissible``, ``status``, ``iterations``, ``runtime_s``, ``message``,
 ``paths`` (JSON text of the joint path); ``n`` is the SQL column ``n_uavs`` (SQLite's
@@ -47,6 +47,7 @@ import json
 import math
 import os
 import sqlite3
+import sys
 import threading
 import time
 from dataclasses import dataclass
@@ -119,9 +120,9 @@ def now_iso() -> str:
 
 
 def _version() -> str:
-    from .. import __version__
-
-    return __version__
+    """The running optuav's version (the package is loaded whenever this module is; reading
+    the attribute keeps the package's lazy ``__init__`` out of the import graph)."""
+    return sys.modules[__name__.split(".")[0]].__version__
 
 
 @dataclass(frozen=True)
@@ -365,11 +366,11 @@ class ResultStore:
 
     # -- export ---------------------------------------------------------------------------
     def frame(self):
-        """The rows as a :class:`pandas.DataFrame` in the columns of :func:`~optuav.report.compare.compare`
+        """The rows as a :class:`pandas.DataFrame` in the columns of :func:`~optuav.report.comparison.compare`
         (then ``computed_at`` and the key columns)."""
         import pandas as pd
 
-        from .compare import COLUMNS
+        from .comparison import COLUMNS
 
         rows = self.rows()
         columns = list(COLUMNS) + ["computed_at"]
