@@ -103,6 +103,7 @@ from ..map import ThreatMap
 from ..motion import MotionModel
 from ..result import PlanResult
 from ..dp import stage_weights, successor_min
+from ..scenario import snr_problem
 from .best_response import regret
 from .partial_information import assign_finals, solo_final_costs
 
@@ -685,7 +686,7 @@ def simulate(model: NDPModel, policies: list, *, runs: int = 1, snr=None, explor
 # ============================================================================ the algorithm
 
 
-def _check_options(opts: dict) -> None:
+def _check_options(opts: dict, diameter: float | None = None) -> None:
     def bad(key, what):
         raise OptuavError(f"ndp option {key}: {what}, got {opts[key]!r}")
 
@@ -706,6 +707,8 @@ def _check_options(opts: dict) -> None:
     snr = opts["snr"]
     if snr is not None and not (isinstance(snr, (int, float)) and math.isfinite(snr)):
         bad("snr", "must be a finite number of decibels or None")
+    if snr is not None and diameter is not None and (why := snr_problem(float(snr), diameter)):
+        bad("snr", why)
     tl = opts["time_limit"]
     if tl is not None and not (isinstance(tl, (int, float)) and tl > 0):
         bad("time_limit", "must be a positive number of seconds")
@@ -790,7 +793,7 @@ def solve_ndp(
     if snr is _SCENARIO:
         snr = file_opts.get("snr", tm.scenario.consensus.snr)
     opts["snr"] = snr
-    _check_options(opts)
+    _check_options(opts, tm.scenario.region.diameter)
     N = int(horizon)
     model = build_model(tm, N, opts["grid"], motion=motion)
     rng = np.random.default_rng(seed)
