@@ -7,6 +7,7 @@
     optuav compare SCENARIO... [--planners P ...] [--out DIR] [--format {csv,md,json}]
                  [--jobs K] [--scheduler ADDRESS] [--horizon N] [--seed S] [--time-limit S]
                  [-o PLANNER.KEY=VALUE ...] [--no-progress]
+    optuav report DIR [--out DIR2]
     optuav planners [--json]
 
 Exit status (``optuav.result.EXIT_CODES``): 0 for a plan (optimal, feasible, converged,
@@ -73,18 +74,12 @@ def _check_figure_path(path: str | None, flag: str) -> None:
     """Refuse an unsupported figure format or an unusable folder before any work."""
     if not path:
         return
-    from pathlib import Path
+    from .report.files import check_output_file
 
-    from .report.figures import FIGURE_FORMATS
-
-    p = Path(path)
-    if p.suffix.lower() not in FIGURE_FORMATS:
-        raise OptuavError(f"{flag}: {path}: unsupported figure format {p.suffix or '(none)'!r} (choose {', '.join(FIGURE_FORMATS)})")
-    parent = p.parent
-    while not parent.exists() and parent != parent.parent:
-        parent = parent.parent
-    if parent.exists() and not parent.is_dir():
-        raise OptuavError(f"{flag}: {path}: {parent} is not a directory")
+    try:
+        check_output_file(path, (".png", ".pdf", ".svg"))
+    except OptuavError as exc:
+        raise OptuavError(f"{flag}: {exc}") from None
 
 
 def _cmd_map(args) -> int:
@@ -168,10 +163,11 @@ def _print_result(tm, res) -> None:
 
 
 def _cmd_compare(args) -> int:
-    """``optuav compare``: the table on stdout (and in --out), a progress bar on stderr."""
+    """``optuav compare``: the table on stdout (and, with --out, a results store and its
+    tables in DIR), a progress bar on stderr."""
     from ._stdout import quiet_stdout
     from .report.comparison import compare
-    from .report.tables import markdown, to_json, write_table
+    from .report.tables import markdown, to_json
 
     planners = [p.strip() for item in args.planners for p in item.split(",") if p.strip()]
     if not planners:
@@ -184,13 +180,25 @@ def _cmd_compare(args) -> int:
             raise OptuavError(f"-o/--option: expected PLANNER.KEY=VALUE, got {kv!r}")
         per.setdefault(name.strip(), {})[opt.strip().replace("-", "_")] = _parse_value(val)
     horizon = _parse_horizon(args.horizon)
-    with quiet_stdout():  # solvers may print banners on the C-level stdout: keep it for the table
-        df = compare(args.scenarios, planners, horizon=horizon, seed=args.seed, time_limit=args.time_limit,
-                     jobs=args.jobs, scheduler=args.scheduler, progress=not args.no_progress, planner_options=per,
-                     option_source="-o")
+    store = None
     if args.out:
-        stem = "compare" if len(set(df["scenario"])) != 1 else f"{df['scenario'].iloc[0]}_compare"
-        for path in write_table(df, args.out, stem, formats=("csv", "md", "json")):
+        from .report.files import check_output_dir
+        from .report.store import ResultStore
+
+        out = check_output_dir(args.out)  # before any work
+        store = ResultStore(out / STORE_NAME)
+    try:
+        with quiet_stdout():  # solvers may print banners on the C-level stdout: keep it for the table
+            df = compare(args.scenarios, planners, horizon=horizon, seed=args.seed, time_limit=args.time_limit,
+                         jobs=args.jobs, scheduler=args.scheduler, progress=not args.no_progress, planner_options=per,
+                         option_source="-o", store=store, fresh=args.fresh)
+    except KeyboardInterrupt:
+        if store is not None:
+            print(f"optuav: interrupted; {len(store)} finished row(s) kept in {store.path} (rerun the same command to resume)", file=sys.stderr)
+            raise _Interrupted() from None
+        raise
+    if store is not None:
+        for path in store.export(args.out, stem="compare"):
             print(f"written: {path}", file=sys.stderr)
     if args.format == "json":
         print(to_json(df))
@@ -199,6 +207,30 @@ def _cmd_compare(args) -> int:
     else:
         print(markdown(df, columns=None if not (df["status"] == "error").any() else [*_MD_COLUMNS, "message"]), end="")
     return 4 if (df["status"] == "error").any() else 0
+
+
+#: the results store of ``optuav compare --out DIR``
+STORE_NAME = "results.sqlite"
+
+
+class _Interrupted(Exception):
+    """Ctrl-C after the command said what it kept."""
+
+
+def _cmd_report(args) -> int:
+    """``optuav report DIR``: re-export the tables of DIR's results store, without solving."""
+    from pathlib import Path
+
+    from .report.store import ResultStore
+
+    path = Path(args.directory) / STORE_NAME
+    if not path.is_file():
+        raise OptuavError(f"{args.directory}: no results store ({STORE_NAME}); run `optuav compare ... --out {args.directory}` first")
+    store = ResultStore(path)
+    for p in store.export(args.out or args.directory, stem="compare"):
+        print(f"written: {p}", file=sys.stderr)
+    print(f"{len(store)} row(s) in {path}")
+    return 0
 
 
 _MD_COLUMNS = ["scenario", "planner", "n", "N", "cost", "optimum", "gap", "regret", "admissible", "status", "iterations", "runtime_s"]
@@ -256,7 +288,8 @@ def build_parser() -> argparse.ArgumentParser:
     pc.add_argument("scenarios", nargs="+", metavar="SCENARIO", help="scenario TOML files")
     pc.add_argument("--planners", nargs="+", default=["full-info", "partial-info", "ndp", "milp"],
                     help="planner names (space or comma separated; default all four)")
-    pc.add_argument("--out", metavar="DIR", help="also write the table as CSV, Markdown and JSON into DIR")
+    pc.add_argument("--out", metavar="DIR", help="commit every finished row to DIR/results.sqlite (a rerun reuses them) and write the table as CSV, Markdown and JSON into DIR")
+    pc.add_argument("--fresh", action="store_true", help="with --out: recompute every row instead of reusing the stored ones")
     pc.add_argument("--format", choices=["csv", "md", "json"], default="md", help="table format on stdout (default md)")
     pc.add_argument("--jobs", type=int, default=1, help="local worker processes (default 1; -1: every CPU)")
     pc.add_argument("--scheduler", metavar="ADDRESS", help="run on this Dask scheduler (needs optuav[dask])")
@@ -266,6 +299,11 @@ def build_parser() -> argparse.ArgumentParser:
     pc.add_argument("-o", "--option", action="append", metavar="PLANNER.KEY=VALUE", help="a planner option, e.g. ndp.numbersim=20")
     pc.add_argument("--no-progress", action="store_true", help="no progress bar")
     pc.set_defaults(func=_cmd_compare)
+
+    pr = sub.add_parser("report", help="re-export the tables of a compare --out DIR from its results store, without solving")
+    pr.add_argument("directory", metavar="DIR", help="the --out directory of an earlier `optuav compare`")
+    pr.add_argument("--out", metavar="DIR2", help="write the tables here instead of DIR")
+    pr.set_defaults(func=_cmd_report)
 
     pp = sub.add_parser("planners", help="the planners: capabilities and options")
     pp.add_argument("--json", action="store_true", help="a list of objects: name, exact, proves_bound, supports, options")
@@ -295,6 +333,8 @@ def main(argv: list[str] | None = None) -> int:
     except OptuavError as exc:
         print(f"optuav: error: {_one_line(exc)}", file=sys.stderr)
         return EXIT_BAD_INPUT
+    except _Interrupted:
+        return EXIT_INTERRUPTED
     except KeyboardInterrupt:
         print("optuav: interrupted", file=sys.stderr)
         return EXIT_INTERRUPTED

@@ -18,7 +18,7 @@ import pytest
 from oracle import best_deviation, brute_force, random_map
 
 import optuav
-from optuav.report.comparison import COLUMNS, JSON_CONTRACT, ROW_STATUSES, compare, evaluate, summarize
+from optuav.report.comparison import COLUMNS, EXTRA_COLUMNS, JSON_CONTRACT, ROW_STATUSES, compare, evaluate, summarize
 from optuav.report.instances import random_scenarios
 from optuav.cost import team_cost, validate
 from optuav.errors import OptuavError
@@ -45,8 +45,9 @@ def small_maps():
 
 
 def test_columns_and_dtypes(shipped):
-    assert list(shipped.columns) == list(COLUMNS)
-    for col, dt in COLUMNS.items():
+    assert list(shipped.columns) == list(COLUMNS) + list(EXTRA_COLUMNS)
+    assert not shipped["reused"].any() and shipped["computed_at"].str.match(r"\d{4}-\d\d-\d\dT").all()
+    for col, dt in {**COLUMNS, **EXTRA_COLUMNS}.items():
         assert str(shipped[col].dtype) == dt, col
     assert len(shipped) == len(SHIPPED) * len(ALL)
     assert set(shipped["status"]) <= set(ROW_STATUSES)
@@ -141,7 +142,7 @@ def test_run_tasks_local_processes_keep_order():
 
 
 def _without_runtime(df: pd.DataFrame) -> pd.DataFrame:
-    return df.drop(columns=["runtime_s"])
+    return df.drop(columns=["runtime_s", "computed_at"])
 
 
 def test_dask_local_cluster_equals_serial():
@@ -170,8 +171,19 @@ def test_cli_compare_json_contract(capfd, tmp_path):
     for r in rows:
         assert set(JSON_CONTRACT) <= set(r)
         assert r["admissible"] is True and r["gap"] >= -1e-9 and isinstance(r["paths"], list)
-    assert {p.name for p in tmp_path.iterdir()} == {"example1_compare.csv", "example1_compare.md", "example1_compare.json"}
-    assert "|" in (tmp_path / "example1_compare.md").read_text()
+    names = {p.name for p in tmp_path.iterdir()}
+    assert {"compare.csv", "compare.md", "compare.json", "results.sqlite"} <= names
+    assert names <= {"compare.csv", "compare.md", "compare.json", "results.sqlite", "results.sqlite-wal", "results.sqlite-shm"}
+    assert "|" in (tmp_path / "compare.md").read_text()
+    assert all(r["reused"] is False and r["computed_at"] for r in rows)
+    # a rerun reuses every row; `optuav report` re-exports without solving
+    assert main(["compare", str(MODELS / "example1.toml"), "--planners", "full-info,milp", "--format", "json",
+                 "--out", str(tmp_path), "-o", "milp.rel_gap=1e-7", "--no-progress"]) == 0
+    again = json.loads(capfd.readouterr()[0])
+    assert all(r["reused"] is True for r in again) and [r["cost"] for r in again] == [r["cost"] for r in rows]
+    assert [r["computed_at"] for r in again] == [r["computed_at"] for r in rows]
+    (tmp_path / "compare.csv").unlink()
+    assert main(["report", str(tmp_path)]) == 0 and (tmp_path / "compare.csv").is_file()
 
 
 def test_cli_compare_bad_option(capfd):

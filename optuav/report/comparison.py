@@ -63,31 +63,7 @@ DEFAULT_PLANNERS = ("full-info", "partial-info", "ndp", "milp")
 #: statuses of a row: those of :class:`~optuav.result.PlanResult`
 ROW_STATUSES = tuple(STATUSES)
 
-#: column -> dtype of the DataFrame :func:`compare` returns (in this order)
-COLUMNS: dict[str, str] = {
-    "case": "int64",
-    "scenario": "object",
-    "planner": "object",
-    "n": "int64",
-    "N": "int64",
-    "cost": "float64",
-    "optimum": "float64",
-    "optimum_source": "object",
-    "lower_bound": "float64",
-    "gap_abs": "float64",
-    "gap": "float64",
-    "regret": "float64",
-    "admissible": "bool",
-    "status": "object",
-    "iterations": "int64",
-    "runtime_s": "float64",
-    "seed": "Int64",
-    "message": "object",
-    "paths": "object",
-}
-
-#: keys of ``optuav compare --format json`` objects that outside tools rely on
-JSON_CONTRACT = ("scenario", "planner", "cost", "optimum", "gap", "admissible", "status", "runtime_s")
+from .columns import COLUMNS, EXTRA_COLUMNS, JSON_CONTRACT  # noqa: E402  (re-exported)
 
 
 def as_scenario(problem: Any) -> Scenario:
@@ -172,6 +148,7 @@ def evaluate(
         paths=json.dumps(P.tolist()) if P.size else "",
         # only a run that minimises J itself can name the optimum (not milp with objective l1/linf)
         certifies=bool(rec.exact and res.status == "optimal" and res.options.get("objective", "l2") == "l2"),
+        result=res.to_json(),
     )
     if P.size:
         row["admissible"] = not validate(tm, P)
@@ -239,31 +216,44 @@ def optimum_columns(df: pd.DataFrame) -> pd.DataFrame:
     return df
 
 
-def check_runs(problems: Sequence[Any], planners: Sequence[str], per: dict[str, dict[str, Any]], *, horizon=None, seed=None, time_limit=None, option_source: str = "keyword") -> None:
+def check_runs(problems: Sequence[Any], planners: Sequence[str], per: dict[str, dict[str, Any]], *, horizon=None, seed=None, time_limit=None, option_source: str = "keyword") -> dict[tuple[int, str], dict[str, Any]]:
     """Refuse bad input before any work: an empty planner list, unknown planners, bad
     options (for every planner named, on every scenario), a bad horizon, seed or time limit.
     A mission feature a planner does not support is not bad input: its row says
-    ``unsupported``."""
-    from ..api import prepare
+    ``unsupported``.
 
+    Returns
+    -------
+    dict
+        (case, planner) -> the resolved options (the results store's key).
+    """
     if not planners:
         raise OptuavError("compare: no planner given; choose among " + ", ".join(registry.names()))
-    for p in planners:
-        registry.get(p)
-    for prob in problems:
-        tm = prob if isinstance(prob, ThreatMap) else None
-        for p in planners:
-            opts = dict(per.get(p, {}))
+    recs = [registry.get(p) for p in planners]
+    out: dict[tuple[int, str], dict[str, Any]] = {}
+    for case, prob in enumerate(problems):
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            tm = prob if isinstance(prob, ThreatMap) else build_map(prob)
+        for rec in recs:
+            opts = dict(per.get(rec.name, {}))
             if time_limit is not None:
                 opts.setdefault("time_limit", time_limit)
-            with warnings.catch_warnings():
-                warnings.simplefilter("ignore")
-                if tm is None:
-                    tm = build_map(prob)
-                try:
-                    prepare(tm, p, option_source=option_source, horizon=horizon, seed=seed, **opts)
-                except UnsupportedError:
-                    pass
+            call = dict(opts, horizon=horizon, seed=seed)
+            out[(case, rec.name)] = registry.resolve_options(rec, tm, {k: v for k, v in call.items() if v is not None or k not in ("horizon", "seed")}, source=option_source)
+    return out
+
+
+def _certifies(row: dict[str, Any]) -> bool:
+    """Whether a stored row names the optimum (see :func:`evaluate`), from its result JSON."""
+    if "certifies" in row and row["certifies"] is not None:
+        return bool(row["certifies"])
+    res = row.get("result") or {}
+    try:
+        rec = registry.get(str(row.get("planner")))
+    except OptuavError:
+        return False
+    return bool(rec.exact and row.get("status") == "optimal" and (res.get("options") or {}).get("objective", "l2") in (None, "l2"))
 
 
 def compare(
@@ -280,6 +270,8 @@ def compare(
     progress: bool = False,
     planner_options: dict[str, dict[str, Any]] | None = None,
     option_source: str = "keyword",
+    store: Any = None,
+    fresh: bool = False,
     **options: Any,
 ) -> pd.DataFrame:
     """Run every planner on every scenario and tabulate cost, optimum, gap, regret and validity.
@@ -310,6 +302,13 @@ def compare(
         Per-planner options, e.g. ``{"ndp": {"numbersim": 20}}``.
     option_source : str
         How messages name where the options came from.
+    store : str, Path or ResultStore, optional
+        A results store (:class:`~optuav.report.store.ResultStore`, a SQLite file): every
+        finished row is committed to it at once (from this process, whatever runs the
+        tasks), and rows already there for the same scenario content, planner, horizon,
+        seed, resolved options and optuav version are reused instead of recomputed.
+    fresh : bool
+        With ``store``: recompute every row (and replace the stored ones).
     **options
         The same, as keywords: ``ndp={"numbersim": 20}``, ``full_info={"budget": 1e8}``.
 
@@ -321,7 +320,8 @@ def compare(
         ``cost``, ``optimum``, ``optimum_source`` ("milp", "full-info" or "none"),
         ``lower_bound`` (proven, on the optimum), ``gap_abs``, ``gap`` (relative), ``regret``,
         ``admissible``, ``status`` (:data:`ROW_STATUSES`), ``iterations``, ``runtime_s``,
-        ``seed``, ``message``, ``paths`` (JSON of the (n, N+1) joint path, "" when none).
+        ``seed``, ``message``, ``paths`` (JSON of the (n, N+1) joint path, "" when none),
+        ``computed_at`` (ISO 8601, UTC) and ``reused`` (the row came from ``store``).
 
     Raises
     ------
@@ -334,35 +334,68 @@ def compare(
     >>> df = compare("models/example1.toml", ["full-info", "milp"])   # doctest: +SKIP
     >>> df[["planner", "cost", "optimum", "gap", "regret", "admissible"]]   # doctest: +SKIP
     """
+    from .store import ResultKey, ResultStore, now_iso
+
     if isinstance(scenarios, (Scenario, ThreatMap, str, Path)):
         scenarios = [scenarios]
     serial = jobs == 1 and scheduler is None
     problems = [p if isinstance(p, ThreatMap) and serial else as_scenario(p) for p in scenarios]
     planners = list(dict.fromkeys(planners))
+    if not planners:
+        raise OptuavError("compare: no planner given; choose among " + ", ".join(registry.names()))
     per = split_options(planners, dict(planner_options or {}, **options))
-    check_runs(problems, planners, per, horizon=horizon, seed=seed, time_limit=time_limit, option_source=option_source)
     run = planners + (["milp"] if certify and "milp" not in planners else [])
-    tasks = []
+    resolved = check_runs(problems, run, per, horizon=horizon, seed=seed, time_limit=time_limit, option_source=option_source)
+    st = None if store is None else (store if isinstance(store, ResultStore) else ResultStore(store))
+    rows: dict[tuple[int, str], dict[str, Any]] = {}
+    tasks, slots, keys = [], [], []
     for case, prob in enumerate(problems):
+        sc = prob.scenario if isinstance(prob, ThreatMap) else prob
+        case_keys = {}
+        if st is not None:
+            for p in run:
+                opts = {k: v for k, v in resolved[(case, p)].items() if k not in ("horizon", "seed")}
+                case_keys[p] = ResultKey.of(sc, p, horizon=horizon, seed=seed, options=opts)
+                old = None if fresh else st.get(case_keys[p])
+                if old is not None:
+                    rows[(case, p)] = dict(old, case=case, planner=p, reused=True)
+        todo = [p for p in run if (case, p) not in rows]
         motion = None
-        if serial:  # one map and one motion model per scenario, shared by its planners
+        if serial and todo:  # one map and one motion model per scenario, shared by its planners
             with warnings.catch_warnings():
                 warnings.simplefilter("ignore")
                 prob = prob if isinstance(prob, ThreatMap) else build_map(prob)
                 with contextlib.suppress(OptuavError):
                     motion = plan_horizon(prob, horizon)
-        for p in run:
+        for p in todo:
             kw = dict(horizon=horizon, seed=seed, time_limit=time_limit, options=per.get(p, {}), regret=regret, motion=motion)
             tasks.append((prob, p, kw))
-    rows = run_tasks(_task, tasks, jobs=jobs, scheduler=scheduler, progress=progress, desc="compare")
-    for j, row in enumerate(rows):
-        row["case"] = j // len(run)
-    df = pd.DataFrame(rows)
+            slots.append((case, p))
+            keys.append(case_keys.get(p))
+
+    def finished(j: int, row: dict[str, Any]) -> None:
+        row = dict(row, case=slots[j][0], computed_at=now_iso(), reused=False)
+        rows[slots[j]] = row
+        if st is not None:
+            st.put(keys[j], row)  # committed now: an interrupted sweep keeps it
+
+    run_tasks(_task, tasks, jobs=jobs, scheduler=scheduler, progress=progress, desc="compare", on_result=finished)
+    ordered = [rows[(case, p)] for case in range(len(problems)) for p in run if (case, p) in rows]
+    for r in ordered:
+        r["certifies"] = _certifies(r)
+    df = pd.DataFrame(ordered)
     if df.empty:
-        return pd.DataFrame({c: pd.Series(dtype=t) for c, t in COLUMNS.items()})
+        return pd.DataFrame({c: pd.Series(dtype=t) for c, t in {**COLUMNS, **EXTRA_COLUMNS}.items()})
     df = optimum_columns(df)
+    if st is not None:  # the optimum columns, known now, go into the stored rows too
+        for j, rec in df.iterrows():
+            case, p = int(rec["case"]), str(rec["planner"])
+            opts = {k: v for k, v in resolved[(case, p)].items() if k not in ("horizon", "seed")}
+            sc = problems[case].scenario if isinstance(problems[case], ThreatMap) else problems[case]
+            key = ResultKey.of(sc, p, horizon=horizon, seed=seed, options=opts)
+            st.put(key, {**rows[(case, p)], **{c: rec[c] for c in ("optimum", "optimum_source", "lower_bound", "gap_abs", "gap")}})
     df = df[df["planner"].isin(planners)].reset_index(drop=True)
-    return df[list(COLUMNS)].astype(COLUMNS)
+    return df[list(COLUMNS) + list(EXTRA_COLUMNS)].astype({**COLUMNS, **EXTRA_COLUMNS})
 
 
 def summarize(df: pd.DataFrame) -> pd.DataFrame:

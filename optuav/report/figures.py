@@ -183,12 +183,17 @@ def figure_iterations(tm: ThreatMap, res, path: str | Path, title: str, max_pane
 
 
 def save(fig, path: str | Path, dpi: int = 130) -> Path:
-    """Write a figure (PNG, PDF or SVG by the suffix), creating the folder."""
+    """Write a figure (PNG, PDF or SVG by the suffix) atomically, creating the folder."""
     from ..errors import OptuavError
+
+    import io
+
+    from .files import atomic_write_bytes
 
     path = Path(path)
     if path.suffix.lower() not in FIGURE_FORMATS:
         raise OptuavError(f"{path}: unsupported figure format {path.suffix or '(none)'!r} (choose {', '.join(FIGURE_FORMATS)})")
     path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=dpi, bbox_inches="tight")
-    return path
+    buf = io.BytesIO()
+    fig.savefig(buf, format=path.suffix.lower()[1:], dpi=dpi, bbox_inches="tight")
+    return atomic_write_bytes(path, buf.getvalue())  # a temporary file, then a rename

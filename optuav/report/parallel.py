@@ -78,6 +78,7 @@ def run_tasks(
     scheduler: Any = None,
     progress: bool = False,
     desc: str = "tasks",
+    on_result: Callable[[int, Any], None] | None = None,
 ) -> list[Any]:
     """``[fn(t) for t in tasks]``, serially, on local processes or on a Dask cluster.
 
@@ -95,11 +96,20 @@ def run_tasks(
         Show a tqdm bar on stderr.
     desc : str
         The bar's label.
+    on_result : callable, optional
+        ``on_result(j, result)`` in this process as soon as task ``j`` finishes (e.g. to
+        commit it to a results store), in the order tasks finish.
 
     Returns
     -------
     list
         The results, in the order of ``tasks``.
+
+    Notes
+    -----
+    On ``KeyboardInterrupt`` the pending tasks are cancelled and the worker processes ended
+    at once (not after their current task); the results already handed to ``on_result``
+    are kept, and the interrupt propagates.
 
     Examples
     --------
@@ -108,8 +118,15 @@ def run_tasks(
     """
     tasks = list(tasks)
     out: list[Any] = [None] * len(tasks)
+
+    def done(j, value):
+        out[j] = value
+        if on_result is not None:
+            on_result(j, value)
+
     if scheduler is not None:
         client, owned = dask_client(scheduler)
+        futures = []
         try:
             from distributed import as_completed as dask_completed
 
@@ -117,8 +134,11 @@ def run_tasks(
             index = {f.key: j for j, f in enumerate(futures)}
             with _bar(len(tasks), progress, desc) as bar:
                 for fut in dask_completed(futures):
-                    out[index[fut.key]] = fut.result()
+                    done(index[fut.key], fut.result())
                     bar.update(1)
+        except KeyboardInterrupt:
+            client.cancel(futures)
+            raise
         finally:
             if owned:
                 client.close()
@@ -127,14 +147,33 @@ def run_tasks(
     if n <= 1:
         with _bar(len(tasks), progress, desc) as bar:
             for j, t in enumerate(tasks):
-                out[j] = fn(t)
+                done(j, fn(t))
                 bar.update(1)
         return out
     ctx = multiprocessing.get_context("spawn")
-    with ProcessPoolExecutor(max_workers=n, mp_context=ctx) as pool, _bar(len(tasks), progress, desc) as bar:
-        futures = {pool.submit(fn, t): j for j, t in enumerate(tasks)}
-        for fut in as_completed(futures):
-            out[futures[fut]] = fut.result()
-            bar.update(1)
+    pool = ProcessPoolExecutor(max_workers=n, mp_context=ctx)
+    try:
+        with _bar(len(tasks), progress, desc) as bar:
+            futures = {pool.submit(fn, t): j for j, t in enumerate(tasks)}
+            for fut in as_completed(futures):
+                done(futures[fut], fut.result())
+                bar.update(1)
+    except BaseException:
+        _end_pool(pool)
+        raise
+    pool.shutdown(wait=True)
     return out
 
+
+def _end_pool(pool: ProcessPoolExecutor) -> None:
+    """Cancel what is pending and end the worker processes now (an interrupt must not wait
+    for a long task to finish)."""
+    procs = list(getattr(pool, "_processes", {}).values())
+    pool.shutdown(wait=False, cancel_futures=True)
+    for p in procs:
+        if p.is_alive():
+            p.terminate()
+    for p in procs:
+        p.join(timeout=2)
+        if p.is_alive():
+            p.kill()

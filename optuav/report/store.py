@@ -370,7 +370,7 @@ class ResultStore:
         (then ``computed_at`` and the key columns)."""
         import pandas as pd
 
-        from .comparison import COLUMNS
+        from .columns import COLUMNS
 
         rows = self.rows()
         columns = list(COLUMNS) + ["computed_at"]
