@@ -20,7 +20,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .errors import PathError
+from .errors import OptuavError, PathError
 from .map import ThreatMap
 
 __all__ = ["centre_trajectory", "team_cost", "stage_costs", "Violation", "validate", "is_admissible", "as_paths", "check_paths"]
@@ -108,8 +108,12 @@ def team_cost(tm: ThreatMap, paths, discount: float | None = None) -> float:
     ------
     PathError
         When ``paths`` is not a joint path of the team (:func:`check_paths`).
+    OptuavError
+        When ``discount`` is not a number in (0, 1].
     """
     alpha = tm.scenario.mission.discount if discount is None else discount
+    if isinstance(alpha, bool) or not isinstance(alpha, (int, float, np.floating, np.integer)) or not 0.0 < alpha <= 1.0:
+        raise OptuavError(f"discount: must be a number in (0, 1], got {alpha!r}")
     g = stage_costs(tm, paths)
     return float(stage_weights(len(g) - 1, alpha) @ g)
 

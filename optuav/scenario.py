@@ -700,6 +700,8 @@ def read_scenario_text(path: str | Path) -> str:
         When the file cannot be read, is too large or never ends, or is not UTF-8 text.
     """
     path = Path(path)
+    if "\x00" in str(path):
+        raise ScenarioError("not a valid file name (it contains a NUL character)", source=repr(str(path)))
     try:
         data = _read_limited(path, MAX_SCENARIO_BYTES)
     except OSError as exc:

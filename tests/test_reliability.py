@@ -200,16 +200,24 @@ def test_silent_fifo_is_refused(tmp_path, monkeypatch):
     one_line_error(exc, str(fifo), "no data")
 
 
-@pytest.mark.parametrize("kind", ["directory", "missing", "empty"])
+@pytest.mark.parametrize("kind", ["directory", "missing", "empty", "nul", "long", "not a path"])
 def test_unreadable_or_empty_files(tmp_path, kind):
     path = tmp_path / "x.toml"
     if kind == "directory":
         path.mkdir()
     elif kind == "empty":
         path.write_text("  \n")
+    elif kind == "nul":
+        path = str(path) + "\x00"
+    elif kind == "long":
+        path = tmp_path / ("x" * 300 + ".toml")
+    elif kind == "not a path":
+        path = 42
     with pytest.raises(ScenarioError) as exc:
         load_scenario(path)
-    one_line_error(exc, "x.toml")
+    one_line_error(exc)
+    if kind != "not a path":
+        assert "x.toml" in str(exc.value) or "xxxx" in str(exc.value)
 
 
 @pytest.mark.parametrize(
@@ -394,6 +402,17 @@ def test_team_cost_validate_and_certify_agree_on_bad_paths(ex1_map, what):
         with pytest.raises(PathError) as exc:
             fn(ex1_map, paths)
         one_line_error(exc)
+
+
+@pytest.mark.parametrize("discount", ["0.5", True, 0.0, 1.5, math.nan, None])
+def test_team_cost_refuses_a_bad_discount(ex1_map, discount):
+    P = [[1, 2], [25, 22], [4, 31]]
+    if discount is None:
+        assert team_cost(ex1_map, P, None) == team_cost(ex1_map, P, 1.0)  # example1's discount is 1
+        return
+    with pytest.raises(OptuavError) as exc:
+        team_cost(ex1_map, P, discount)
+    one_line_error(exc, "discount")
 
 
 def test_wellformed_inadmissible_paths_are_violations_not_errors(ex1_map):
