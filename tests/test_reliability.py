@@ -570,7 +570,8 @@ def test_store_round_trip_and_idempotent_put(tmp_path):
     assert datetime.fromisoformat(got["computed_at"]).tzinfo is not None
     assert store.get(_key(2)) is None and _key(1) in store
     # the key: options are canonical, None seeds and horizons are values like any other
-    assert _key(1) == ResultKey.of(f"{1:064x}", "milp", horizon=5, seed=0, options={"gap": 1e-6, "time_limit": 30.0})
+    assert _key(1) == ResultKey.of(f"{1:064x}", "milp", horizon=np.int64(5), seed=0, options={"gap": 1e-6, "time_limit": 30})
+    assert _key(1) != ResultKey.of(f"{1:064x}", "milp", horizon=5, seed=0, options={"gap": 1e-6, "time_limit": 31})
     k_none = ResultKey.of("f" * 64, "ndp", horizon=None, seed=None)
     store.put(k_none, _row(7))
     store.put(k_none, _row(7))

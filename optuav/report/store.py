@@ -91,27 +91,39 @@ _SQL_NAME = {c: ("n_uavs" if c == "n" else c) for c in ROW_COLUMNS}
 _BUSY_TIMEOUT_S = 60.0
 
 
-def _plain(value: Any) -> Any:
-    """``value`` with NumPy scalars/arrays, tuples and sets made JSON types."""
+def _plain(value: Any, canonical: bool = False) -> Any:
+    """``value`` with NumPy scalars/arrays, tuples, sets and paths made JSON types (with
+    ``canonical``, integral floats become integers too)."""
     if isinstance(value, dict):
-        return {str(k): _plain(v) for k, v in value.items()}
+        return {str(k): _plain(v, canonical) for k, v in value.items()}
     if isinstance(value, (list, tuple)):
-        return [_plain(v) for v in value]
+        return [_plain(v, canonical) for v in value]
     if isinstance(value, (set, frozenset)):
-        return sorted((_plain(v) for v in value), key=repr)
+        return sorted((_plain(v, canonical) for v in value), key=repr)
     if isinstance(value, np.ndarray):
-        return _plain(value.tolist())
+        return _plain(value.tolist(), canonical)
     if isinstance(value, np.generic):
-        return value.item()
+        return _plain(value.item(), canonical)
+    if canonical and isinstance(value, float) and value.is_integer() and abs(value) < 2**53:
+        return int(value)  # 30.0 and 30 are one option value (and -0.0 is 0)
     if value is None or isinstance(value, (bool, int, float, str)):
         return value
-    raise OptuavError(f"result store: cannot key on a value of type {type(value).__name__}: {value!r}")
+    if isinstance(value, os.PathLike):
+        return os.fspath(value)
+    raise OptuavError(f"result store: cannot store a value of type {type(value).__name__}: {value!r}")
 
 
 def canonical_json(value: Any) -> str:
-    """JSON text with sorted keys and no spaces (NumPy values as Python ones): equal values
-    give equal text.  Non-finite floats are written ``NaN``/``Infinity``."""
-    return json.dumps(_plain(value), sort_keys=True, separators=(",", ":"), ensure_ascii=False)
+    """JSON text with sorted keys and no spaces (NumPy values as Python ones, integral floats
+    as integers): equal values give equal text.  Non-finite floats are written
+    ``NaN``/``Infinity``.
+
+    Examples
+    --------
+    >>> canonical_json({"b": np.float64(30.0), "a": (1, 2.5)})
+    '{"a":[1,2.5],"b":30}'
+    """
+    return json.dumps(_plain(value, canonical=True), sort_keys=True, separators=(",", ":"), ensure_ascii=False)
 
 
 def now_iso() -> str:
