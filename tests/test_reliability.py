@@ -568,7 +568,10 @@ def test_store_round_trip_and_idempotent_put(tmp_path):
     assert got["message"] == "again" and got["cost"] == 2.0 and math.isnan(got["optimum"]) and got["admissible"] is True
     assert got["planner"] == "milp" and got["seed"] == 0 and got["result"] == {"cost": 2.0, "x": math.inf}
     assert datetime.fromisoformat(got["computed_at"]).tzinfo is not None
-    assert store.get(_key(2)) is None and _key(1) in store
+    assert store.get(_key(2)) is None and _key(1) in store and store.keys() == {_key(1)}
+    with pytest.raises(OptuavError, match="no results store"):
+        ResultStore(tmp_path / "elsewhere.sqlite", create=False)
+    assert ResultStore(store.path, create=False).keys() == {_key(1)}
     # the key: options are canonical, None seeds and horizons are values like any other
     assert _key(1) == ResultKey.of(f"{1:064x}", "milp", horizon=np.int64(5), seed=0, options={"gap": 1e-6, "time_limit": 30})
     assert _key(1) != ResultKey.of(f"{1:064x}", "milp", horizon=5, seed=0, options={"gap": 1e-6, "time_limit": 31})

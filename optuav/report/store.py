@@ -206,7 +206,8 @@ def _uncell(column: str, value: Any) -> Any:
 
 
 class ResultStore:
-    """The rows of a sweep in the SQLite file ``path`` (created with its table if missing).
+    """The rows of a sweep in the SQLite file ``path`` (created with its table if missing,
+    unless ``create`` is false: then a missing file is an error).
 
     Safe across processes (each process opens its own connection; a pickled store reopens
     in the child).  See the module docstring for the key and the columns.
@@ -226,12 +227,14 @@ class ResultStore:
     >>> store.close(); shutil.rmtree(d)
     """
 
-    def __init__(self, path: str | os.PathLike, *, timeout: float = _BUSY_TIMEOUT_S):
+    def __init__(self, path: str | os.PathLike, *, timeout: float = _BUSY_TIMEOUT_S, create: bool = True):
         self.path = Path(path)
         self.timeout = float(timeout)
         self._conn: sqlite3.Connection | None = None
         self._pid = -1
         self._lock = threading.RLock()
+        if not create and not self.path.is_file():
+            raise OptuavError(f"{self.path}: no results store here (run optuav compare --out first)")
         check_output_dir(self.path.parent if str(self.path.parent) else Path("."))
         self._connect()
 
@@ -368,6 +371,12 @@ class ResultStore:
     def rows(self) -> list[dict[str, Any]]:
         """Every stored row, in the order they were first written."""
         return self._select()
+
+    def keys(self) -> set[ResultKey]:
+        """The keys of every stored row (one query: what a rerun need not compute)."""
+        with self._lock:
+            found = self._connect().execute(f"SELECT {', '.join(KEY_COLUMNS)} FROM results").fetchall()
+        return {ResultKey(*rec) for rec in found}
 
     def __len__(self) -> int:
         with self._lock:
