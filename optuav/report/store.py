@@ -91,27 +91,39 @@ _SQL_NAME = {c: ("n_uavs" if c == "n" else c) for c in ROW_COLUMNS}
 _BUSY_TIMEOUT_S = 60.0
 
 
-def _plain(value: Any) -> Any:
-    """``value`` with NumPy scalars/arrays, tuples and sets made JSON types."""
+def _plain(value: Any, canonical: bool = False) -> Any:
+    """``value`` with NumPy scalars/arrays, tuples, sets and paths made JSON types (with
+    ``canonical``, integral floats become integers too)."""
     if isinstance(value, dict):
-        return {str(k): _plain(v) for k, v in value.items()}
+        return {str(k): _plain(v, canonical) for k, v in value.items()}
     if isinstance(value, (list, tuple)):
-        return [_plain(v) for v in value]
+        return [_plain(v, canonical) for v in value]
     if isinstance(value, (set, frozenset)):
-        return sorted((_plain(v) for v in value), key=repr)
+        return sorted((_plain(v, canonical) for v in value), key=repr)
     if isinstance(value, np.ndarray):
-        return _plain(value.tolist())
+        return _plain(value.tolist(), canonical)
     if isinstance(value, np.generic):
-        return value.item()
+        return _plain(value.item(), canonical)
+    if canonical and isinstance(value, float) and value.is_integer() and abs(value) < 2**53:
+        return int(value)  # 30.0 and 30 are one option value (and -0.0 is 0)
     if value is None or isinstance(value, (bool, int, float, str)):
         return value
-    raise OptuavError(f"result store: cannot key on a value of type {type(value).__name__}: {value!r}")
+    if isinstance(value, os.PathLike):
+        return os.fspath(value)
+    raise OptuavError(f"result store: cannot store a value of type {type(value).__name__}: {value!r}")
 
 
 def canonical_json(value: Any) -> str:
-    """JSON text with sorted keys and no spaces (NumPy values as Python ones): equal values
-    give equal text.  Non-finite floats are written ``NaN``/``Infinity``."""
-    return json.dumps(_plain(value), sort_keys=True, separators=(",", ":"), ensure_ascii=False)
+    """JSON text with sorted keys and no spaces (NumPy values as Python ones, integral floats
+    as integers): equal values give equal text.  Non-finite floats are written
+    ``NaN``/``Infinity``.
+
+    Examples
+    --------
+    >>> canonical_json({"b": np.float64(30.0), "a": (1, 2.5)})
+    '{"a":[1,2.5],"b":30}'
+    """
+    return json.dumps(_plain(value, canonical=True), sort_keys=True, separators=(",", ":"), ensure_ascii=False)
 
 
 def now_iso() -> str:
@@ -194,7 +206,8 @@ def _uncell(column: str, value: Any) -> Any:
 
 
 class ResultStore:
-    """The rows of a sweep in the SQLite file ``path`` (created with its table if missing).
+    """The rows of a sweep in the SQLite file ``path`` (created with its table if missing,
+    unless ``create`` is false: then a missing file is an error).
 
     Safe across processes (each process opens its own connection; a pickled store reopens
     in the child).  See the module docstring for the key and the columns.
@@ -214,12 +227,14 @@ class ResultStore:
     >>> store.close(); shutil.rmtree(d)
     """
 
-    def __init__(self, path: str | os.PathLike, *, timeout: float = _BUSY_TIMEOUT_S):
+    def __init__(self, path: str | os.PathLike, *, timeout: float = _BUSY_TIMEOUT_S, create: bool = True):
         self.path = Path(path)
         self.timeout = float(timeout)
         self._conn: sqlite3.Connection | None = None
         self._pid = -1
         self._lock = threading.RLock()
+        if not create and not self.path.is_file():
+            raise OptuavError(f"{self.path}: no results store here (run optuav compare --out first)")
         check_output_dir(self.path.parent if str(self.path.parent) else Path("."))
         self._connect()
 
@@ -356,6 +371,12 @@ class ResultStore:
     def rows(self) -> list[dict[str, Any]]:
         """Every stored row, in the order they were first written."""
         return self._select()
+
+    def keys(self) -> set[ResultKey]:
+        """The keys of every stored row (one query: what a rerun need not compute)."""
+        with self._lock:
+            found = self._connect().execute(f"SELECT {', '.join(KEY_COLUMNS)} FROM results").fetchall()
+        return {ResultKey(*rec) for rec in found}
 
     def __len__(self) -> int:
         with self._lock:
