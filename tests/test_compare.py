@@ -7,6 +7,7 @@ against the planners; every row's paths go through the validator again here.
 from __future__ import annotations
 
 import json
+import os
 import math
 import warnings
 from pathlib import Path
@@ -145,17 +146,24 @@ def _without_runtime(df: pd.DataFrame) -> pd.DataFrame:
     return df.drop(columns=["runtime_s", "computed_at"])
 
 
-def test_dask_local_cluster_equals_serial():
+def test_dask_local_cluster_equals_serial(tmp_path):
     distributed = pytest.importorskip("distributed")
     scenarios = [MODELS / "example1.toml", MODELS / "team6.toml"]
     planners = ("full-info", "partial-info", "ndp", "milp")
     serial = compare(scenarios, planners, ndp=FAST_NDP)
-    # a real scheduler and worker on loopback TCP (threads in this process, to keep it light),
-    # reached by its address as `optuav compare --scheduler ADDRESS` does
-    with distributed.LocalCluster(n_workers=1, threads_per_worker=1, processes=False, protocol="tcp",
+    # a real scheduler and two worker processes on loopback TCP, reached by its address as
+    # `optuav compare --scheduler ADDRESS` does; the client writes every row to the store
+    store = tmp_path / "results.sqlite"
+    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True, protocol="tcp",
                                   host="127.0.0.1", dashboard_address=None) as cluster:
         assert cluster.scheduler_address.startswith("tcp://127.0.0.1:")
-        par = compare(scenarios, planners, ndp=FAST_NDP, scheduler=cluster.scheduler_address)
+        with distributed.Client(cluster.scheduler_address) as client:
+            pids = set(client.run(os.getpid).values())
+        assert len(pids) == 2 and os.getpid() not in pids  # separate worker processes
+        par = compare(scenarios, planners, ndp=FAST_NDP, scheduler=cluster.scheduler_address, store=store)
+    from optuav.report.store import ResultStore
+
+    assert len(ResultStore(store)) == len(scenarios) * (len(planners) + ("milp" not in planners))
     pd.testing.assert_frame_equal(_without_runtime(serial), _without_runtime(par))
 
 

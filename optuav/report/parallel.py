@@ -151,7 +151,7 @@ def run_tasks(
                 bar.update(1)
         return out
     ctx = multiprocessing.get_context("spawn")
-    pool = ProcessPoolExecutor(max_workers=n, mp_context=ctx)
+    pool = ProcessPoolExecutor(max_workers=n, mp_context=ctx, initializer=_ignore_sigint)
     try:
         with _bar(len(tasks), progress, desc) as bar:
             futures = {pool.submit(fn, t): j for j, t in enumerate(tasks)}
@@ -163,6 +163,13 @@ def run_tasks(
         raise
     pool.shutdown(wait=True)
     return out
+
+
+def _ignore_sigint() -> None:
+    """Workers leave Ctrl-C to the parent, which ends them (no traceback from each worker)."""
+    import signal
+
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
 
 
 def _end_pool(pool: ProcessPoolExecutor) -> None:
