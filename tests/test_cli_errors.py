@@ -1,0 +1,68 @@
+"""The CLI's outcomes for careless input: one line, the documented exit code, nothing lost."""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from optuav.cli import main
+
+ROOT = Path(__file__).resolve().parents[1]
+EX1 = str(ROOT / "models" / "example1.toml")
+
+
+@pytest.mark.parametrize("plot", ["p.xyz", "p", "file/p.png"])
+def test_bad_plot_paths_are_refused_before_work(tmp_path, capfd, plot):
+    (tmp_path / "file").write_text("x")
+    rc = main(["solve", EX1, "--planner", "full-info", "--plot", str(tmp_path / plot)])
+    out, err = capfd.readouterr()
+    assert rc == 2 and err.startswith("optuav: error: --plot:") and err.count("\n") == 1
+    assert out == ""  # refused before the work: nothing was solved
+
+
+def test_plot_formats(tmp_path):
+    for ext in ("png", "svg", "pdf"):
+        assert main(["solve", EX1, "--planner", "full-info", "--plot", str(tmp_path / f"p.{ext}")]) == 0
+        assert (tmp_path / f"p.{ext}").stat().st_size > 0
+    assert not [p for p in tmp_path.iterdir() if p.name.startswith(".")]  # no temporary file left
+
+
+def test_warnings_print_in_one_line(tmp_path, capfd):
+    sc = Path(EX1).read_text().replace("[5.0, 5.0]", "[0.0, 0.0]", 1)
+    p = tmp_path / "w.toml"
+    p.write_text(sc)
+    main(["map", str(p)])
+    err = capfd.readouterr().err
+    for line in err.splitlines():
+        assert line.startswith("optuav: warning:") or line.startswith("optuav: error:"), err
+
+
+def test_internal_error_is_one_line_and_debug_shows_the_traceback(monkeypatch, capfd):
+    import optuav.api
+
+    def boom(*a, **k):
+        raise RuntimeError("boom")
+
+    monkeypatch.setattr(optuav.api, "solve", boom)
+    assert main(["solve", EX1]) == 70
+    err = capfd.readouterr().err
+    assert err.count("\n") == 1 and err.startswith("optuav: internal error: RuntimeError: boom")
+    assert main(["--debug", "solve", EX1]) == 70
+    assert "Traceback" in capfd.readouterr().err
+
+
+def test_ctrl_c_during_solve_is_exit_130_in_one_line():
+    cmd = [sys.executable, "-m", "optuav.cli", "solve", EX1, "--planner", "partial-info", "--horizon", "60", "--iterations", "50"]
+    p = subprocess.Popen(cmd, cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True)
+    time.sleep(2.5)
+    if p.poll() is not None:
+        pytest.skip("solve finished before the interrupt")
+    os.killpg(p.pid, signal.SIGINT)
+    _, err = p.communicate(timeout=30)
+    assert p.returncode == 130 and err.strip() == "optuav: interrupted", err
