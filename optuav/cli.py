@@ -21,7 +21,10 @@ from __future__ import annotations
 
 import argparse
 import json
+import signal
 import sys
+import threading
+import time
 import warnings
 from typing import Any
 
@@ -187,6 +190,7 @@ def _cmd_compare(args) -> int:
 
         out = check_output_dir(args.out)  # before any work
         store = ResultStore(out / STORE_NAME)
+        _INTERRUPT_NOTE[0] = f"optuav: interrupted; the finished rows are kept in {store.path} (rerun the same command to resume)"
     try:
         with quiet_stdout():  # solvers may print banners on the C-level stdout: keep it for the table
             df = compare(args.scenarios, planners, horizon=horizon, seed=args.seed, time_limit=args.time_limit,
@@ -194,7 +198,7 @@ def _cmd_compare(args) -> int:
                          option_source="-o", store=store, fresh=args.fresh)
     except KeyboardInterrupt:
         if store is not None:
-            print(f"optuav: interrupted; {len(store)} finished row(s) kept in {store.path} (rerun the same command to resume)", file=sys.stderr)
+            _say_interrupted(f"optuav: interrupted; {len(store)} finished row(s) kept in {store.path} (rerun the same command to resume)")
             raise _Interrupted() from None
         raise
     if store is not None:
@@ -311,11 +315,59 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
+#: the line a hard interrupt prints (``optuav compare --out`` says where its rows are kept)
+_INTERRUPT_NOTE = ["optuav: interrupted"]
+_SAID = threading.Event()
+_WATCHDOG: list = []
+
+
+def _say_interrupted(line: str) -> None:
+    if not _SAID.is_set():
+        _SAID.set()
+        print(line, file=sys.stderr, flush=True)
+
+
+def _install_watchdog(grace: float = 1.5) -> None:
+    """Make Ctrl-C act within ``grace`` seconds even while the main thread is inside a long C
+    call (a solver run): the signal's wake-up byte reaches this thread at once; if the main
+    thread has not ended by then, end the worker processes, print one line and exit 130.
+    Finished work is already on disk (the results store commits every row)."""
+    if _WATCHDOG or threading.current_thread() is not threading.main_thread():
+        return
+    import os
+
+    r, w = os.pipe()
+    os.set_blocking(w, False)
+    try:
+        signal.set_wakeup_fd(w, warn_on_full_buffer=False)
+    except ValueError:  # pragma: no cover - not the main thread of the main interpreter
+        return
+
+    def watch():
+        while signal.SIGINT not in os.read(r, 64):
+            pass
+        time.sleep(grace)
+        import multiprocessing
+
+        for child in multiprocessing.active_children():
+            child.terminate()
+        _say_interrupted(_INTERRUPT_NOTE[0])
+        os._exit(EXIT_INTERRUPTED)
+
+    t = threading.Thread(target=watch, name="optuav-interrupt", daemon=True)
+    t.start()
+    _WATCHDOG.append(t)
+
+
 def _format_warning(message, category, filename, lineno, line=None) -> str:
     return f"optuav: warning: {message}\n"
 
 
 def main(argv: list[str] | None = None) -> int:
+    """The ``optuav`` command; ``argv`` None reads ``sys.argv`` (and installs the Ctrl-C
+    watchdog, :func:`_install_watchdog`)."""
+    if argv is None:
+        _install_watchdog()
     parser = build_parser()
     args = parser.parse_args(argv)
     saved_format = warnings.formatwarning
@@ -336,7 +388,7 @@ def main(argv: list[str] | None = None) -> int:
     except _Interrupted:
         return EXIT_INTERRUPTED
     except KeyboardInterrupt:
-        print("optuav: interrupted", file=sys.stderr)
+        _say_interrupted("optuav: interrupted")
         return EXIT_INTERRUPTED
     except Exception as exc:  # an internal error: one line, the traceback only with --debug
         if args.debug:

@@ -58,11 +58,14 @@ def test_internal_error_is_one_line_and_debug_shows_the_traceback(monkeypatch, c
 
 
 def test_ctrl_c_during_solve_is_exit_130_in_one_line():
-    cmd = [sys.executable, "-m", "optuav.cli", "solve", EX1, "--planner", "partial-info", "--horizon", "60", "--iterations", "50"]
+    # a long integer program: Ctrl-C must act while the solver is inside its C code
+    cmd = [sys.executable, "-m", "optuav.cli", "solve", EX1, "--planner", "milp", "--horizon", "16"]
     p = subprocess.Popen(cmd, cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True)
-    time.sleep(2.5)
+    time.sleep(6.0)  # past the imports, even on a loaded machine
     if p.poll() is not None:
         pytest.skip("solve finished before the interrupt")
+    t0 = time.time()
     os.killpg(p.pid, signal.SIGINT)
     _, err = p.communicate(timeout=30)
     assert p.returncode == 130 and err.strip() == "optuav: interrupted", err
+    assert time.time() - t0 < 3.0
