@@ -123,7 +123,7 @@ def example3(
                     "N": r.horizon,
                     "iteration": h["iteration"],
                 }
-                for i, e in enumerate(h["estimated"]):
+                for i, e in enumerate(h["estimated_costs"]):
                     row[f"J_{i}"] = e
                 row["global"] = h["cost"]
                 row["mean_noisy"] = h.get("mean_cost_noisy", math.nan)

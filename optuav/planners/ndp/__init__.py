@@ -1,0 +1,48 @@
+"""The neuro-dynamic programming planner (paper Sec. V, the NDP Algorithm; MODEL.md section 7),
+one module per step of the algorithm:
+
+* :mod:`.model` — Step 1 and the reduced state: the motion model (U_i^k, R_i^k), the
+  consensus matrix of eq. (3), the feature b_i = (n a_i − p(y_i))/(n − 1) on the grid Z;
+* :mod:`.predictor` — the linear architecture (Sec. V.B): the predictor Ψ_i^k and its
+  initial rule;
+* :mod:`.policy` — 2a-i policy improvement: the stochastic backward DP over (y, b);
+* :mod:`.coordination` — the team's joint rules (ours): the terminal direction rule and the
+  collision repair where the team's paths are formed;
+* :mod:`.simulation` — 2a-ii value iteration: quasi-Monte Carlo runs with active exploration
+  and the noisy consensus protocol;
+* :mod:`.update` — 2a-iii temporal difference: the counted training set moves Ψ;
+* :mod:`.algorithm` — the loop, the options and the stopping rule: :func:`solve_ndp`.
+
+docs/ndp.md describes the algorithm as built and what is ours beyond the paper.
+"""
+
+from .algorithm import DEFAULTS, solve_ndp
+from .coordination import greedy_paths, improve_team, repair_collisions
+from .model import NDPModel, build_model, default_ndp_grid_step, start_features
+from .policy import NDPPolicy, TeamDP, policy_improvement
+from .predictor import INITS, Predictor, solo_plans, solo_trajectories
+from .simulation import qmc_draws, simulate
+from .update import temporal_difference, training_set
+
+__all__ = [
+    "solve_ndp",
+    "DEFAULTS",
+    "NDPModel",
+    "build_model",
+    "default_ndp_grid_step",
+    "start_features",
+    "Predictor",
+    "INITS",
+    "solo_plans",
+    "solo_trajectories",
+    "NDPPolicy",
+    "TeamDP",
+    "policy_improvement",
+    "improve_team",
+    "greedy_paths",
+    "repair_collisions",
+    "qmc_draws",
+    "simulate",
+    "training_set",
+    "temporal_difference",
+]

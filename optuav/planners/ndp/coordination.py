@@ -1,0 +1,185 @@
+"""The team's coordination in the NDP Algorithm (ours; the paper leaves the joint rules of
+MODEL.md section 2 to the team): the terminal direction rule, and collisions where the
+team's paths are formed.
+
+Terminal direction rule.  Every UAV reports c[i, f] = J̃_i^0(x_i^0, b_i^0; f) for its
+candidate final vertices f (from the single backward pass of :mod:`.policy`; the candidates
+are its ``max_finals`` cheapest vertices by solo cost,
+:func:`~optuav.planners.partial_information.solo_final_costs`, plus its current one; when
+they admit no compatible assignment the pass is redone over all its vertices); the team
+assigns the vertices with :func:`~optuav.planners.partial_information.assign_finals` (least
+Σ_i c[i, f_i]: the Hungarian method for distinct vertices, a branch and bound under
+``min_separation``); then (``coordinate`` = 64 candidates) that assignment and its one-swap /
+one-move neighbours are each simulated once, noise-free and greedy, and the one of least
+true J is kept: the sum of the UAVs' estimates is not the team's cost, and choosing among
+assignments by simulation moved Example 3 off equilibria with the wrong finals (mean gap at
+iteration 5: 11% -> 7%).  Each UAV keeps the policy of its vertex.
+
+Collisions (``mission.collision_free``).  The policies stay over (y, b) and cannot see the
+others' nodes; collisions are resolved where the team's paths are formed, in the greedy
+runs (the simulated coordination above and the team's returned paths), as the partial
+information planner repairs its iteration 1: in index order, a UAV whose path meets an
+earlier UAV's node at a stage 1..N−1 re-plans its whole path by the exact best response to
+the others' formed paths (:func:`repair_collisions`, the others' centre known exactly in the
+simulation), avoiding every other UAV's nodes, or only the earlier UAVs' when that is
+impossible (the later ones then repair against it).  When that greedy repair leaves a UAV
+without a path the team takes a feasible collision-free joint path
+(:func:`optuav.motion.feasible_joint_path`).  So every joint path the planner returns is
+admissible.  The noisy training runs are not repaired: they only count transitions of b.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ...cost import team_cost, validate
+from ...errors import OptuavError
+from ...motion import feasible_joint_path, terminal_compatible
+from ..partial_information import assign_finals, reduced_dp
+from .model import NDPModel, start_features
+from .policy import policy_improvement
+from .simulation import simulate
+
+__all__ = ["improve_team", "repair_collisions", "greedy_paths", "neighbour_assignments"]
+
+
+def _collides(P: np.ndarray, i: int, others) -> bool:
+    """Does UAV i's row of P share a node with a row of ``others`` at a stage 1..N−1?"""
+    others = list(others)
+    return bool(others) and bool(np.any(P[others, 1:-1] == P[i, 1:-1][None]))
+
+
+def _avoiding_response(model: NDPModel, P: np.ndarray, i: int, others: list) -> np.ndarray | None:
+    """UAV i's exact best path against the other rows of P (team cost J), avoiding the nodes of
+    ``others`` at stages 1..N−1 and keeping its final compatible with every other final."""
+    tm, mm, N, n = model.map, model.mm, model.N, model.n
+    rest = [j for j in range(n) if j != i]
+    C = terminal_compatible(tm)
+    final_ok = tm.in_domain.copy()
+    for j in rest:
+        final_ok &= C[:, P[j, N]]
+    avoid = np.zeros((N + 1, tm.n_nodes), dtype=bool)
+    for k in range(1, N):
+        avoid[k, P[others, k]] = True
+    feats = [tm.pos[P[rest, k]].mean(axis=0) if rest else np.zeros(2) for k in range(N + 1)]
+    dp = reduced_dp(tm, mm, i, feats, final_mask=final_ok, avoid=avoid)
+    return dp.path(int(tm.starts[i]))
+
+
+def repair_collisions(model: NDPModel, paths) -> np.ndarray:
+    """A collision-free joint path from the team's formed paths (module docstring): returns
+    ``paths`` itself when no two UAVs meet at a stage 1..N−1."""
+    tm, n, N = model.map, model.n, model.N
+    P = np.array(paths, dtype=np.int64)
+    for i in range(n):
+        if not _collides(P, i, range(i)):
+            continue
+        path = _avoiding_response(model, P, i, [j for j in range(n) if j != i])
+        if path is None:
+            path = _avoiding_response(model, P, i, list(range(i)))
+        if path is None:
+            break
+        P[i] = path
+    if validate(tm, P, N):
+        Q = feasible_joint_path(tm, N, model.mm)
+        if Q is None:  # cannot happen for a feasible horizon
+            raise OptuavError(f"ndp: no collision-free joint path at N={N}")
+        P = np.asarray(Q, dtype=np.int64)
+    return P
+
+
+def greedy_paths(model: NDPModel, policies: list) -> np.ndarray:
+    """The team's paths under ``policies``: one noise-free run without exploration, shape
+    (n, N+1), repaired by :func:`repair_collisions` for ``collision_free`` missions."""
+    Y = simulate(model, policies)[0][0]
+    if model.map.scenario.mission.collision_free:
+        Y = repair_collisions(model, Y)
+    return Y
+
+
+def neighbour_assignments(tm: ThreatMap, assign: list, c: np.ndarray, limit: int) -> list:
+    """The assignment, then its one-swap and one-move neighbours (compatible, finite c)."""
+    C = terminal_compatible(tm)
+    n = len(assign)
+    out = [list(assign)]
+    seen = {tuple(assign)}
+
+    def ok(a):
+        return all(np.isfinite(c[i, a[i]]) for i in range(n)) and all(C[a[i], a[j]] for i in range(n) for j in range(i + 1, n))
+
+    for i in range(n):
+        for j in range(i + 1, n):
+            a = list(assign)
+            a[i], a[j] = a[j], a[i]
+            if tuple(a) not in seen and ok(a):
+                seen.add(tuple(a))
+                out.append(a)
+    for i in range(n):
+        for f in np.nonzero(np.isfinite(c[i]))[0]:
+            a = list(assign)
+            a[i] = int(f)
+            if tuple(a) not in seen and ok(a):
+                seen.add(tuple(a))
+                out.append(a)
+    return out[:limit]
+
+
+def _greedy_costs(model: NDPModel, dps: list, assignments: list):
+    """True J of the noise-free greedy run of every candidate assignment, and its paths
+    (with ``collision_free``, after :func:`repair_collisions`)."""
+    tm, n, N = model.map, model.n, model.N
+    R = len(assignments)
+    A = np.asarray(assignments, dtype=np.int64)  # (R, n)
+    pols = {}
+    for i in range(n):
+        for f in np.unique(A[:, i]).tolist():
+            pols[i, f] = dps[i].policy_for(model, f, explore=False)
+    Y = np.zeros((R, n, N + 1), dtype=np.int64)
+    Y[:, :, 0] = tm.starts
+    for k in range(N):
+        B = model.true_features(Y[:, :, k])
+        for i in range(n):
+            for f in np.unique(A[:, i]).tolist():
+                sel = A[:, i] == f
+                Y[sel, i, k + 1] = pols[i, f].move(model, k, Y[sel, i, k], B[sel, i])
+    if tm.scenario.mission.collision_free:
+        Y = np.stack([repair_collisions(model, Y[r]) for r in range(R)])
+    return np.array([team_cost(tm, Y[r]) for r in range(R)]), Y
+
+
+def improve_team(model: NDPModel, predictors: list, b0=None, visited=None, candidates=None, coordinate: int = 0):
+    """Step 2a-i for the team, with the terminal coordination of the module docstring.
+
+    ``candidates`` (list of n arrays, optional): the final vertices each UAV's DP covers
+    (default all it can reach); when they admit no compatible assignment, the DPs are
+    redone over all final vertices.  ``coordinate`` > 0: the assignment of least Σ c and up
+    to ``coordinate`` − 1 of its one-swap / one-move neighbours are each simulated once
+    (noise-free, greedy) and the one of least true J is kept (ties: the first).  Returns
+    ``(policies, estimated costs (n,), vertices (n,), c (n, V))``: c[i, f] =
+    J̃_i^0(x_i^0, b_i^0; f) (inf where not computed or unreachable).
+    """
+    tm, n = model.map, model.n
+    b0 = start_features(model) if b0 is None else b0
+
+    def run(cands):
+        c = np.full((n, tm.n_nodes), np.inf)
+        dps = []
+        for i in range(n):
+            dp = policy_improvement(model, i, predictors[i], b0[i], None if visited is None else visited[i], finals=None if cands is None else cands[i])
+            c[i, dp.finals] = dp.cost(int(tm.starts[i]), int(b0[i]))
+            dps.append(dp)
+        return c, dps, assign_finals(tm, c, exhaustive=True)
+
+    c, dps, assign = run(candidates)
+    if assign is None and candidates is not None:
+        c, dps, assign = run(None)
+    if assign is None:
+        raise OptuavError(f"ndp: no admissible choice of final vertices for the {n} UAVs at N={model.N}")
+    if coordinate > 1:
+        cands = neighbour_assignments(tm, assign, c, int(coordinate))
+        if len(cands) > 1:
+            J, _ = _greedy_costs(model, dps, cands)
+            assign = cands[int(np.argmin(J))]
+    policies = [dps[i].policy_for(model, int(assign[i])) for i in range(n)]
+    est = np.array([c[i, assign[i]] for i in range(n)])
+    return policies, est, [int(v) for v in assign], c

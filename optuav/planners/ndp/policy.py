@@ -1,0 +1,226 @@
+"""Step 2a-i of the NDP Algorithm, policy improvement (paper Sec. V.C; MODEL.md section 7):
+the stochastic backward Bellman equation over the reduced state (y, b), stage N to 0, with
+the stage cost (5) on the predicted centre and the discount of eq. (4)::
+
+    J̃^N(y, b; f)  = ||a(y, b) − ω||²                     (y = f, the final vertex)
+    J̃^k(y, b; f)  = α^k ||a(y, b) − ω||² + min_u Σ_b' Ψ_i^k(b, b') J̃^{k+1}(u, b'; f)
+    μ_i^k(y, b; f) = the minimising u  (ties: the smallest node id)
+
+over the admissible moves u of MODEL.md section 2, a(y, b) = (p(y) + (n − 1) b)/n.  *One*
+backward pass per UAV computes every final vertex f at once (the terminal value is a vector
+over the UAV's candidate final vertices), on a *sparse support*: y ranges over the reachable
+set R_i^k and b over S_i^k, grown forward from b_i^0 through the rows of Ψ
+(S^{k+1} ⊇ supp Ψ^k(S^k, ·)) and holding the states (noise-free and noisy) the previous
+iteration's simulations visited.  The expectation is one sparse matrix product per stage.
+A UAV whose estimate falls outside S_i^k uses the nearest state of S_i^k (the table's φ).
+
+Complexity (Lemma 5.1): per UAV one pass of O(N |R| |S| |F| Δ) for the minimisation plus
+O(N nnz(Ψ^k(S^k, ·)) |R| |F|) for the expectations.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+from scipy import sparse
+
+from ...errors import OptuavError
+from ..best_response import stage_weights, successor_min
+from .model import NDPModel
+from .predictor import Predictor
+
+__all__ = ["NDPPolicy", "TeamDP", "policy_improvement"]
+
+
+@dataclass
+class NDPPolicy:
+    """UAV i's lookup tables μ_i^k over the reduced states (y, b), for its final vertex.
+
+    Attributes
+    ----------
+    nodes : list of N+1 ndarray
+        ``nodes[k]``: the nodes y of the table at stage k (R_i^k, sorted).
+    states : list of N+1 ndarray
+        ``states[k]``: the b-state indices of the table at stage k (S_i^k, sorted).
+    next : list of N ndarray, shape (len(nodes[k]), len(states[k])), int
+        ``next[k][y, b]``: the node to fly to (−1: the final vertex cannot be reached).
+    explore : list of N csr_matrix, shape (V, V), bool
+        The admissible moves at stage k → k+1 that keep the final vertex reachable (the
+        moves exploration samples from).
+    terminal : int
+        The final vertex the policy ends at.
+    """
+
+    nodes: list = field(repr=False)
+    states: list = field(repr=False)
+    next: list = field(repr=False)
+    explore: list = field(repr=False)
+    terminal: int = -1
+    _points: list = field(default=None, repr=False)
+
+    def state_slot(self, model: NDPModel, k: int, b: np.ndarray) -> np.ndarray:
+        """The column of the table for b-state indices ``b`` at stage k: the state itself when
+        it is in S^k, else the nearest state of S^k."""
+        S = self.states[k]
+        b = np.asarray(b, dtype=np.int64)
+        pos = np.minimum(np.searchsorted(S, b), len(S) - 1)
+        miss = S[pos] != b
+        if miss.any():
+            if self._points is None:
+                self._points = [None] * len(self.states)
+            if self._points[k] is None:
+                self._points[k] = model.point(S)
+            q = model.point(b[miss])
+            pos[miss] = np.argmin(np.sum((q[:, None, :] - self._points[k][None]) ** 2, axis=2), axis=1)
+        return pos
+
+    def move(self, model: NDPModel, k: int, y: np.ndarray, b: np.ndarray) -> np.ndarray:
+        """μ^k(y, b) for arrays of nodes and b-state indices."""
+        yi = np.searchsorted(self.nodes[k], y)
+        return self.next[k][yi, self.state_slot(model, k, b)].astype(np.int64)
+
+    def changes(self, other: "NDPPolicy | None", model: NDPModel, visited=None) -> int:
+        """How many entries differ from ``other``'s on the (y, b) pairs ``visited`` (a list
+        over stages of (y array, b array)); default: on this table's entries."""
+        total = 0
+        for k in range(len(self.next)):
+            if visited is None:
+                yy, bb = np.meshgrid(self.nodes[k], self.states[k], indexing="ij")
+                yy, bb = yy.ravel(), bb.ravel()
+            else:
+                yy, bb = visited[k]
+            if other is None:
+                total += len(yy)
+                continue
+            ok = np.isin(yy, other.nodes[k]) & np.isin(yy, self.nodes[k])
+            a = self.move(model, k, yy[ok], bb[ok])
+            c = other.move(model, k, yy[ok], bb[ok])
+            total += int(np.count_nonzero(a != c)) + int(np.count_nonzero(~ok))
+        return total
+
+
+@dataclass
+class TeamDP:
+    """One UAV's backward pass over (y, b) for all its final vertices at once.
+
+    Attributes
+    ----------
+    nodes, states : list of N+1 ndarray
+        R_i^k and S_i^k (sorted node ids and b-state indices).
+    finals : ndarray
+        The final vertices f (= ``nodes[N]``).
+    value : list of N+1 ndarray, shape (len(nodes[k]), len(states[k]), len(finals))
+        J̃^k(y, b; f) (inf: f cannot be reached from y).
+    policy : list of N ndarray, same shapes, int
+        μ^k(y, b; f) (−1 where the value is inf).
+    """
+
+    nodes: list = field(repr=False)
+    states: list = field(repr=False)
+    finals: np.ndarray
+    value: list = field(repr=False)
+    policy: list = field(repr=False)
+
+    def cost(self, y: int, b: int, k: int = 0) -> np.ndarray:
+        """J̃^k(y, b; ·) over the finals (inf where a final cannot be reached)."""
+        yi = np.searchsorted(self.nodes[k], y)
+        bi = np.searchsorted(self.states[k], b)
+        if yi >= len(self.nodes[k]) or self.nodes[k][yi] != y or bi >= len(self.states[k]) or self.states[k][bi] != b:
+            return np.full(len(self.finals), np.inf)
+        return self.value[k][yi, bi]
+
+    def policy_for(self, model: NDPModel, f: int, explore: bool = True) -> NDPPolicy:
+        """UAV i's lookup tables for final vertex ``f`` (``explore=False``: without the
+        exploration move sets, for greedy evaluation only)."""
+        j = int(np.searchsorted(self.finals, f))
+        small = np.int16 if model.map.n_nodes < 2**15 else np.int32
+        nxt = [p[:, :, j].astype(small) for p in self.policy]
+        V = model.map.n_nodes
+        moves = []
+        for k in range(model.N if explore else 0):
+            ok = np.zeros(V)
+            ok[self.nodes[k + 1][np.isfinite(self.value[k + 1][:, 0, j])]] = 1.0
+            M = (model.mm.moves[k + 1] @ sparse.diags(ok)).tocsr().astype(bool)
+            M.eliminate_zeros()
+            M.sort_indices()
+            moves.append(M)
+        return NDPPolicy(self.nodes, self.states, nxt, moves, int(f))
+
+
+def policy_improvement(model: NDPModel, i: int, predictor: Predictor, b0, visited=None, support=None, finals=None) -> TeamDP:
+    """Step 2a-i for UAV i: the stochastic backward Bellman equation under its predictor,
+    for every final vertex it can reach in one pass (module docstring).
+
+    Parameters
+    ----------
+    b0 : int or array of int
+        The b-state indices the support S^0 starts from (UAV i's b_i^0).
+    visited : list of N+1 arrays, optional
+        b-state indices the simulations visited at each stage (added to S^k).
+    support : list of N+1 arrays, optional
+        Give S^k explicitly (then only the columns of Ψ inside S^{k+1} are used, renormalised).
+    finals : array of int, optional
+        The final vertices to compute (default: every one UAV i can reach).
+    """
+    tm, mm, N, n = model.map, model.mm, model.N, model.n
+    alpha = tm.scenario.mission.discount
+    w = stage_weights(N, alpha)
+    allowed = mm.reachable[i].copy()
+    if finals is not None:
+        keep = np.zeros(tm.n_nodes, dtype=bool)
+        keep[np.asarray(finals, dtype=np.int64)] = True
+        allowed[N] &= keep
+        for k in range(N - 1, -1, -1):  # prune the nodes that cannot reach the kept finals
+            allowed[k] &= (mm.moves[k + 1] @ allowed[k + 1].astype(float)) > 0
+    nodes = [np.nonzero(allowed[k])[0] for k in range(N + 1)]
+    finals = nodes[N]
+    # the support S^k and the transitions restricted to it
+    states, T = [], []
+    if support is not None:
+        states = [np.unique(np.asarray(s, dtype=np.int64)) for s in support]
+        for k in range(N):
+            P = predictor.matrix(k, states[k])[:, states[k + 1]].tocsr()
+            tot = np.asarray(P.sum(axis=1)).ravel()
+            if np.any(tot <= 0):
+                raise OptuavError(f"ndp: the given support of stage {k + 1} misses every successor of a state of stage {k}")
+            T.append(sparse.diags(1.0 / tot) @ P)
+    else:
+        S = np.unique(np.atleast_1d(np.asarray(b0, dtype=np.int64)))
+        if visited is not None:
+            S = np.union1d(S, visited[0])
+        states.append(S)
+        for k in range(N):
+            P = predictor.matrix(k, states[k])
+            nxt = np.unique(P.indices)
+            if visited is not None:
+                nxt = np.union1d(nxt, visited[k + 1])
+            states.append(nxt.astype(np.int64))
+            T.append(P[:, nxt].tocsr())
+    s = 1.0 / n
+    F = len(finals)
+    value = [None] * (N + 1)
+    policy = [None] * N
+    pts = [model.point(S) for S in states]
+
+    def g(k):  # (|R_k|, |S_k|) stage cost w_k ||a(y, b) − ω||²
+        a = s * tm.pos[nodes[k]][:, None, :] + (1.0 - s) * pts[k][None, :, :]
+        return w[k] * np.sum((a - tm.target) ** 2, axis=2)
+
+    vN = np.full((F, len(states[N]), F), np.inf)
+    gN = g(N)
+    vN[np.arange(F), :, np.arange(F)] = gN
+    value[N] = vN
+    for k in range(N - 1, -1, -1):
+        nxt = value[k + 1]  # (R1, S1, F)
+        R1, S1, _ = nxt.shape
+        E = T[k] @ nxt.transpose(1, 0, 2).reshape(S1, R1 * F)  # (S0, R1 F)
+        S0 = E.shape[0]
+        E = np.asarray(E).reshape(S0, R1, F).transpose(1, 0, 2).reshape(R1, S0 * F)
+        M = mm.moves[k + 1][nodes[k]][:, nodes[k + 1]].tocsr()
+        M.sort_indices()
+        best, arg = successor_min(M, E)
+        value[k] = g(k)[:, :, None] + best.reshape(len(nodes[k]), S0, F)
+        pol = np.where(arg >= 0, nodes[k + 1][np.maximum(arg, 0)], -1)
+        policy[k] = pol.reshape(len(nodes[k]), S0, F)
+    return TeamDP(nodes, states, finals, value, policy)
