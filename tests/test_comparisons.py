@@ -34,7 +34,7 @@ EXPECTED = {
 @pytest.fixture(scope="module")
 def runs(tmp_path_factory):
     """Start every script at once (they are independent), then wait for all."""
-    env = dict(os.environ, MPLBACKEND="Agg", PYTHONWARNINGS="ignore")
+    env = dict(os.environ, MPLBACKEND="Agg", PYTHONWARNINGS="ignore", PYTHONPATH=str(ROOT))  # this checkout's optuav
     procs = {}
     for name, flags in SCRIPTS.items():
         out = tmp_path_factory.mktemp(name)

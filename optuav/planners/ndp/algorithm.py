@@ -39,6 +39,9 @@ from .update import temporal_difference
 
 __all__ = ["solve_ndp", "DEFAULTS"]
 
+#: the temporal-difference step rules (:mod:`.update`)
+STEP_RULES = ("constant", "replace_first", "replace_new")
+
 _SCENARIO = object()  # sentinel: "take the scenario's consensus.snr"
 
 #: default options of :func:`solve_ndp` (a scenario's ``[planners.ndp]`` table overrides them)
@@ -82,8 +85,8 @@ def _check_options(opts: dict) -> None:
     tl = opts["time_limit"]
     if tl is not None and not (isinstance(tl, (int, float)) and tl > 0):
         bad("time_limit", "must be a positive number of seconds")
-    if opts["step_rule"] not in ("constant", "replace_first"):
-        bad("step_rule", "must be 'constant' or 'replace_first'")
+    if opts["step_rule"] not in STEP_RULES:
+        bad("step_rule", f"must be one of {', '.join(map(repr, STEP_RULES))}")
     if opts["init"] not in INITS:
         bad("init", f"must be one of {', '.join(map(repr, INITS))}")
 
@@ -184,9 +187,25 @@ def solve_ndp(
     model = build_model(tm, N, opts["grid"], motion=motion)
     rng = np.random.default_rng(seed)
     n = tm.n_uavs
-    traj = solo_trajectories(model, solo_plans(model)) if opts["init"] == "solo" else [None] * n
-    preds = [Predictor(model, opts["init"], traj[i]) for i in range(n)]
+    init = "solo" if opts["init"] == "counts" else opts["init"]
+    traj = solo_trajectories(model, solo_plans(model)) if init == "solo" else [None] * n
+    preds = [Predictor(model, init, traj[i]) for i in range(n)]
     visited = [[np.zeros(0, dtype=np.int64) for _ in range(N + 1)] for _ in range(n)]
+    M = int(opts["numbersim"])
+    new_rows = 1.0 if opts["step_rule"] == "replace_new" else None
+
+    def value_iteration(policies, gamma):
+        """2a-ii and 2a-iii: M runs (QMC, one explorer per run, noisy consensus), then the
+        temporal difference on their counts; the runs' states join the next support."""
+        normals, unif, ue = qmc_draws(model, M, rng)
+        explorer = np.minimum((ue * n).astype(np.int64), n - 1)
+        Ysim, Be, Bt, explored = simulate(model, policies, runs=M, snr=snr, exploration=float(opts["exploration"]), normals=normals, uniforms=unif, explorer=explorer)
+        temporal_difference(preds, Be, Bt, explored, explorer, gamma, new_rows)
+        for i in range(n):
+            for k in range(N + 1):
+                visited[i][k] = np.union1d(Bt[:, i, k], Be[:, i, k])
+        return normals, Ysim, Be
+
     history: list[dict] = []
     prev_pol = None
     status = "max_iterations"
@@ -194,21 +213,21 @@ def solve_ndp(
     it = 0
     repeats = 0
     b0 = start_features(model)
-    M = int(opts["numbersim"])
     solo = solo_final_costs(tm, model.mm)
     K = int(opts["max_finals"])
     base_cands = [np.argsort(solo[i], kind="stable")[: min(K, int(np.isfinite(solo[i]).sum()))] for i in range(n)]
     assign = None
+    if opts["init"] == "counts":  # Ψ from the counts of a first batch of runs under the solo predictor's policies
+        value_iteration(improve_team(model, preds, b0, visited, base_cands, int(opts["coordinate"]))[0], 1.0)
     for it in range(1, int(opts["iterations"]) + 1):
         ti = time.perf_counter()
         # 2a-i policy improvement (one backward pass per UAV, all finals) and coordination
         cands = [np.union1d(base_cands[i], [] if assign is None else [assign[i]]).astype(np.int64) for i in range(n)]
         policies, est, assign, tcost = improve_team(model, preds, b0, visited, cands, int(opts["coordinate"]))
         paths = greedy_paths(model, policies)
-        # 2a-ii value iteration (QMC, one explorer per run, noisy consensus)
-        normals, unif, ue = qmc_draws(model, M, rng)
-        explorer = np.minimum((ue * n).astype(np.int64), n - 1)
-        Ysim, Be, Bt, explored = simulate(model, policies, runs=M, snr=snr, exploration=float(opts["exploration"]), normals=normals, uniforms=unif, explorer=explorer)
+        # 2a-ii value iteration and 2a-iii temporal difference on the on-policy transitions of the noise-free feature
+        gamma = 1.0 if (opts["step_rule"] == "replace_first" and it == 1) else float(opts["step_size"])
+        normals, Ysim, Be = value_iteration(policies, gamma)
         prev_paths = history[-1]["paths"] if history else None
         row = {
             "iteration": it,
@@ -232,12 +251,6 @@ def solve_ndp(
                 vis = [(Ysim[:, i, k], Be[:, i, k]) for k in range(N)]
                 ch += policies[i].changes(prev_pol[i], model, vis) if policies[i].terminal == prev_pol[i].terminal else M * N
             row["policy_changes"] = int(ch)
-        # 2a-iii temporal difference on the on-policy transitions of the noise-free feature
-        gamma = 1.0 if (opts["step_rule"] == "replace_first" and it == 1) else float(opts["step_size"])
-        temporal_difference(preds, Be, Bt, explored, explorer, gamma)
-        for i in range(n):
-            for k in range(N + 1):  # the support of the next DP: the states of these runs
-                visited[i][k] = np.union1d(Bt[:, i, k], Be[:, i, k])
         row["time_s"] = time.perf_counter() - ti
         row["runtime_s"] = time.perf_counter() - t0
         row["regret"] = regret(tm, paths, mm=model.mm)[0]

@@ -30,8 +30,9 @@ from .model import NDPModel
 
 __all__ = ["INITS", "Predictor", "solo_plans", "solo_trajectories"]
 
-#: the initial rules of Ψ
-INITS = ("target", "identity", "solo")
+#: the initial rules of Ψ (``"counts"``, ours: ``"solo"``, then replaced by the counts of a
+#: first batch of simulations, see :func:`~optuav.planners.ndp.algorithm.solve_ndp`)
+INITS = ("target", "identity", "solo", "counts")
 
 
 def solo_plans(model: NDPModel) -> np.ndarray:
@@ -71,7 +72,7 @@ class Predictor:
     """
 
     def __init__(self, model: NDPModel, init: str = "target", trajectory=None):
-        if init not in INITS:
+        if init not in INITS[:3]:
             raise OptuavError(f"ndp option init: must be one of {', '.join(map(repr, INITS))}, got {init!r}")
         if init == "solo":
             if trajectory is None:
@@ -114,9 +115,10 @@ class Predictor:
         """The whole Ψ^k, shape (Z, Z) (for small Z: tests, inspection)."""
         return self.matrix(k, np.arange(self.model.size))
 
-    def update(self, k: int, src: np.ndarray, dst: np.ndarray, step_size: float) -> int:
+    def update(self, k: int, src: np.ndarray, dst: np.ndarray, step_size: float, new_rows: float | None = None) -> int:
         """Temporal difference on the rows counted in the transitions ``src -> dst``:
         Ψ ← (1 − γ) Ψ + γ F on those rows (F: the counts normalised per row, γ =
+        ``step_size``; ``new_rows``: the γ of the rows counted for the first time, default
         ``step_size``); the other rows stay.  Returns the number of rows updated."""
         if not len(src):
             return 0
@@ -124,10 +126,13 @@ class Predictor:
         src, dst = np.asarray(src, np.int64), np.asarray(dst, np.int64)
         seen, r = np.unique(src, return_inverse=True)
         tot = np.bincount(r, minlength=len(seen)).astype(float)
+        gam = np.full(len(seen), float(step_size))
+        if new_rows is not None:
+            gam[~np.isin(seen, self.keys[k])] = float(new_rows)
         old = self.matrix(k, seen).tocoo()
         rows = np.concatenate([old.row, r])
         cols = np.concatenate([old.col, dst])
-        vals = np.concatenate([(1.0 - step_size) * old.data, step_size / tot[r]])
+        vals = np.concatenate([(1.0 - gam[old.row]) * old.data, gam[r] / tot[r]])
         new = sparse.csr_matrix((vals, (rows, cols)), shape=(len(seen), Z))
         new.sum_duplicates()
         new.data[new.data < 1e-15] = 0.0  # (γ = 1 zeroes the old row: no explicit zeros, 0 · inf is nan)
