@@ -27,11 +27,11 @@ import numpy as np
 from ...cost import centre_trajectory, team_cost, validate
 from ...errors import OptuavError
 from ...map import ThreatMap
-from ...motion import MotionModel
+from ...motion import MotionModel, terminal_compatible
 from ...result import PlanResult
 from ..best_response import regret
 from ..partial_information import solo_final_costs
-from .coordination import greedy_paths, improve_team
+from .coordination import greedy_paths, improve_one, improve_team
 from .model import build_model, start_features
 from .predictor import INITS, Predictor, solo_plans, solo_trajectories
 from .simulation import qmc_draws, simulate
@@ -58,6 +58,8 @@ DEFAULTS = {
     "max_finals": 8,
     "coordinate": 64,
     "time_limit": None,
+    "inertia": 0.0,
+    "update": "simultaneous",
 }
 
 
@@ -87,8 +89,25 @@ def _check_options(opts: dict) -> None:
         bad("time_limit", "must be a positive number of seconds")
     if opts["step_rule"] not in STEP_RULES:
         bad("step_rule", f"must be one of {', '.join(map(repr, STEP_RULES))}")
+    if opts["update"] not in ("simultaneous", "sequential"):
+        bad("update", "must be 'simultaneous' or 'sequential'")
+    i = opts["inertia"]
+    if not (isinstance(i, (int, float)) and 0 <= i < 1):
+        bad("inertia", "must be in [0, 1)")
     if opts["init"] not in INITS:
         bad("init", f"must be one of {', '.join(map(repr, INITS))}")
+
+
+def _hold_back(model, policies, prev, assign, inertia, rng):
+    """Each UAV keeps its previous policy with probability ``inertia`` (seeded), when its
+    previous final vertex stays compatible with the finals of the others (ours)."""
+    C = terminal_compatible(model.map)
+    pol, assign = list(policies), list(assign)
+    for i in np.nonzero(rng.random(model.n) < inertia)[0]:
+        f = prev[i].terminal
+        if all(C[f, assign[j]] for j in range(model.n) if j != i):
+            pol[i], assign[i] = prev[i], f
+    return pol, assign
 
 
 def _resolve_options(tm: ThreatMap, given: dict, options: dict, snr) -> dict:
@@ -194,14 +213,15 @@ def solve_ndp(
     M = int(opts["numbersim"])
     new_rows = 1.0 if opts["step_rule"] == "replace_new" else None
 
-    def value_iteration(policies, gamma):
+    def value_iteration(policies, gamma, uavs=None):
         """2a-ii and 2a-iii: M runs (QMC, one explorer per run, noisy consensus), then the
-        temporal difference on their counts; the runs' states join the next support."""
+        temporal difference on their counts (of every UAV, or of ``uavs``); the runs' states
+        join the next support."""
         normals, unif, ue = qmc_draws(model, M, rng)
         explorer = np.minimum((ue * n).astype(np.int64), n - 1)
         Ysim, Be, Bt, explored = simulate(model, policies, runs=M, snr=snr, exploration=float(opts["exploration"]), normals=normals, uniforms=unif, explorer=explorer)
-        temporal_difference(preds, Be, Bt, explored, explorer, gamma, new_rows)
-        for i in range(n):
+        temporal_difference(preds, Be, Bt, explored, explorer, gamma, new_rows, uavs)
+        for i in range(n) if uavs is None else uavs:
             for k in range(N + 1):
                 visited[i][k] = np.union1d(Bt[:, i, k], Be[:, i, k])
         return normals, Ysim, Be
@@ -223,11 +243,21 @@ def solve_ndp(
         ti = time.perf_counter()
         # 2a-i policy improvement (one backward pass per UAV, all finals) and coordination
         cands = [np.union1d(base_cands[i], [] if assign is None else [assign[i]]).astype(np.int64) for i in range(n)]
-        policies, est, assign, tcost = improve_team(model, preds, b0, visited, cands, int(opts["coordinate"]))
-        paths = greedy_paths(model, policies)
-        # 2a-ii value iteration and 2a-iii temporal difference on the on-policy transitions of the noise-free feature
         gamma = 1.0 if (opts["step_rule"] == "replace_first" and it == 1) else float(opts["step_size"])
-        normals, Ysim, Be = value_iteration(policies, gamma)
+        if it == 1 or opts["update"] == "simultaneous":  # the paper's step 2: every UAV commits to Ψ at once
+            policies, est, assign, tcost = improve_team(model, preds, b0, visited, cands, int(opts["coordinate"]))
+            if opts["inertia"] > 0 and prev_pol is not None:
+                policies, assign = _hold_back(model, policies, prev_pol, assign, float(opts["inertia"]), rng)
+            # 2a-ii value iteration and 2a-iii temporal difference on the on-policy transitions of the noise-free feature
+            normals, Ysim, Be = value_iteration(policies, gamma)
+        else:  # sequential (ours): each UAV in turn learns from fresh runs of the team as it is, then improves
+            policies, est, assign, tcost = list(policies), est.copy(), list(assign), tcost.copy()
+            for i in range(n):
+                normals, Ysim, Be = value_iteration(policies, gamma, [i])
+                one = improve_one(model, i, preds[i], policies, b0, visited[i], cands[i], int(opts["coordinate"]))
+                if one is not None:
+                    policies[i], est[i], assign[i], tcost[i] = one
+        paths = greedy_paths(model, policies)
         prev_paths = history[-1]["paths"] if history else None
         row = {
             "iteration": it,

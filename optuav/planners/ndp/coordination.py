@@ -40,7 +40,7 @@ from .model import NDPModel, start_features
 from .policy import policy_improvement
 from .simulation import simulate
 
-__all__ = ["improve_team", "repair_collisions", "greedy_paths", "neighbour_assignments"]
+__all__ = ["improve_team", "improve_one", "repair_collisions", "greedy_paths", "neighbour_assignments"]
 
 
 def _collides(P: np.ndarray, i: int, others) -> bool:
@@ -124,16 +124,14 @@ def neighbour_assignments(tm: ThreatMap, assign: list, c: np.ndarray, limit: int
     return out[:limit]
 
 
-def _greedy_costs(model: NDPModel, dps: list, assignments: list):
+def _greedy_costs(model: NDPModel, policy_of, assignments: list):
     """True J of the noise-free greedy run of every candidate assignment, and its paths
-    (with ``collision_free``, after :func:`repair_collisions`)."""
+    (with ``collision_free``, after :func:`repair_collisions`); ``policy_of(i, f)``: UAV i's
+    policy for final vertex f."""
     tm, n, N = model.map, model.n, model.N
     R = len(assignments)
     A = np.asarray(assignments, dtype=np.int64)  # (R, n)
-    pols = {}
-    for i in range(n):
-        for f in np.unique(A[:, i]).tolist():
-            pols[i, f] = dps[i].policy_for(model, f, explore=False)
+    pols = {(i, f): policy_of(i, f) for i in range(n) for f in np.unique(A[:, i]).tolist()}
     Y = np.zeros((R, n, N + 1), dtype=np.int64)
     Y[:, :, 0] = tm.starts
     for k in range(N):
@@ -178,8 +176,41 @@ def improve_team(model: NDPModel, predictors: list, b0=None, visited=None, candi
     if coordinate > 1:
         cands = neighbour_assignments(tm, assign, c, int(coordinate))
         if len(cands) > 1:
-            J, _ = _greedy_costs(model, dps, cands)
+            J, _ = _greedy_costs(model, lambda i, f: dps[i].policy_for(model, f, explore=False), cands)
             assign = cands[int(np.argmin(J))]
     policies = [dps[i].policy_for(model, int(assign[i])) for i in range(n)]
     est = np.array([c[i, assign[i]] for i in range(n)])
     return policies, est, [int(v) for v in assign], c
+
+
+def improve_one(model: NDPModel, i: int, predictor, policies: list, b0=None, visited=None, candidates=None, coordinate: int = 0):
+    """Step 2a-i for UAV i alone, the others keeping ``policies`` (the sequential update,
+    ours): its DP over its candidate finals compatible with the others' current finals; with
+    ``coordinate`` > 1 each of these finals (up to ``coordinate``) is simulated once, greedy
+    and noise-free beside the others' policies, and the one of least true J is kept, else the
+    least J̃_i.  Returns ``(policy, estimated cost, final vertex, c_i (V,))``, or None when no
+    compatible final is reachable."""
+    tm, n = model.map, model.n
+    b0 = start_features(model) if b0 is None else b0
+    C = terminal_compatible(tm)
+    ok = tm.in_domain.copy()
+    for j in range(n):
+        if j != i:
+            ok &= C[:, policies[j].terminal]
+    cands = np.nonzero(ok)[0] if candidates is None else np.asarray(candidates)[ok[np.asarray(candidates)]]
+    if not len(cands):
+        cands = np.nonzero(ok)[0]
+    dp = policy_improvement(model, i, predictor, b0[i], visited, finals=cands)
+    c = np.full(tm.n_nodes, np.inf)
+    c[dp.finals] = dp.cost(int(tm.starts[i]), int(b0[i]))
+    fin = [int(f) for f in np.nonzero(np.isfinite(c) & ok)[0]]
+    if not fin:
+        return None
+    fin.sort(key=lambda f: c[f])
+    f = fin[0]
+    if coordinate > 1 and len(fin) > 1:
+        fin = fin[: int(coordinate)]
+        A = [[policies[j].terminal if j != i else g for j in range(n)] for g in fin]
+        J, _ = _greedy_costs(model, lambda j, g: dp.policy_for(model, g, explore=False) if j == i else policies[j], A)
+        f = fin[int(np.argmin(J))]
+    return dp.policy_for(model, f), float(c[f]), f, c

@@ -33,13 +33,14 @@ def training_set(i: int, k: int, b_est, b_true, explored, explorer) -> tuple[np.
     return src, dst
 
 
-def temporal_difference(predictors: list, b_est, b_true, explored, explorer, step_size: float, new_rows: float | None = None) -> int:
-    """Ψ_i^k ← (1 − γ) Ψ_i^k + γ F_i^k on the counted rows of every UAV i and stage k
-    (``new_rows``: the γ of rows counted for the first time); returns the number of rows
-    updated."""
+def temporal_difference(predictors: list, b_est, b_true, explored, explorer, step_size: float, new_rows: float | None = None, uavs=None) -> int:
+    """Ψ_i^k ← (1 − γ) Ψ_i^k + γ F_i^k on the counted rows of every UAV i (or of ``uavs``)
+    and stage k (``new_rows``: the γ of rows counted for the first time); returns the number
+    of rows updated."""
     rows = 0
     N = b_true.shape[2] - 1
-    for i, pred in enumerate(predictors):
+    for i in range(len(predictors)) if uavs is None else uavs:
+        pred = predictors[i]
         for k in range(N):
             src, dst = training_set(i, k, b_est, b_true, explored, explorer)
             rows += pred.update(k, src, dst, step_size, new_rows)
