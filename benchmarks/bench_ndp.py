@@ -105,6 +105,32 @@ def time_vs_n(ns, ns_sim):
     return rows
 
 
+#: the options of ours that the ring-map table sets beside the paper's defaults (docs/ndp.md)
+OURS = {"update": "sequential", "finish": "nash"}
+
+
+def ring_ours(ns, ns_sim, iterations=5, snrs=(10.0, None)):
+    """Ring maps: the NDP with the paper's defaults and with :data:`OURS`, beside
+    partial-info (its defaults), the same maps, seeds and iterations."""
+    rows = []
+    for n in ns:
+        m = 100 if n >= 12 else 40
+        tm, N = ring_map(n, m, 1)
+        pi = optuav.solve(tm, "partial-info", horizon=N, seed=0)
+        row = {"n": n, "threats": m, "N": N, "partial-info J": pi.cost}
+        for snr in snrs:
+            key = "none" if snr is None else f"{snr:g}"
+            for name, kw in (("paper", {}), ("ours", OURS)):
+                r = optuav.solve(tm, "ndp", horizon=N, seed=0, snr=snr, iterations=iterations, numbersim=ns_sim, **kw)
+                row[f"{name} J snr={key}"] = r.cost
+                row[f"{name}/pi snr={key}"] = r.cost / pi.cost
+                row[f"{name} s/it snr={key}"] = per_iteration(r)
+                row[f"{name} regret snr={key}"] = r.extras["regret"]
+        rows.append(row)
+        print(rows[-1], flush=True)
+    return rows
+
+
 def time_vs_grid(hs, n, ns_sim):
     tm, N = ring_map(n, 40, 1)
     rows = []
@@ -137,12 +163,28 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true")
     ap.add_argument("--out", type=Path, default=ROOT / "benchmarks" / "results")
+    ap.add_argument("--ring-only", action="store_true", help="only the ring-map table of the paper's defaults against ours")
     args = ap.parse_args(argv)
     warnings.simplefilter("ignore")
     q = args.quick
     machine = f"{platform.platform()}, {platform.processor() or platform.machine()}, {os.cpu_count()} CPUs, Python {platform.python_version()}"
     text = f"# NDP benchmark{' (quick)' if q else ''}\n\nMachine: {machine}. Other jobs shared the machine: read ratios and medians, not absolutes.\n\n"
     t_start = time.perf_counter()
+    ns_ring = [3, 4] if q else [8, 12, 16, 20, 25, 30]
+    rr = pd.DataFrame(ring_ours(ns_ring, 32 if q else 100))
+    ring_text = f"\n## Ring maps: the paper's defaults against ours ({OURS}), 5 iterations, numbersim {32 if q else 100}\n\n"
+    ring_text += "Same maps, seeds and runs; partial-info with its defaults (no noise: the ring scenarios have no snr). ratio = NDP J / partial-info J; regret: the most one UAV gains alone (0: a Nash equilibrium).\n\n"
+    ring_text += markdown_table(rr)
+    for c in [c for c in rr.columns if "/pi" in c]:
+        ring_text += f"\nMedian {c} over n = {ns_ring[0]}..{ns_ring[-1]}: {rr[c].median():.3g}."
+    ring_text += "\n"
+    if args.ring_only:
+        text += ring_text + f"\nTotal benchmark time {time.perf_counter() - t_start:.0f} s.\n"
+        args.out.mkdir(parents=True, exist_ok=True)
+        (args.out / f"ndp_ring{'_quick' if q else ''}.md").write_text(text)
+        print(text)
+        return 0
+    text += ring_text
 
     ba = pd.DataFrame(before_after(q))
     text += f"## Before / after (commit {BEFORE} vs this one), snr 10, numbersim 32, 2 iterations\n\n" + markdown_table(ba)

@@ -31,7 +31,7 @@ from ...motion import MotionModel, terminal_compatible
 from ...result import PlanResult
 from ..best_response import regret
 from ..partial_information import solo_final_costs
-from .coordination import greedy_paths, improve_one, improve_team
+from .coordination import greedy_paths, improve_one, improve_team, nash_finish
 from .model import build_model, start_features
 from .predictor import INITS, Predictor, solo_plans, solo_trajectories
 from .simulation import qmc_draws, simulate
@@ -60,6 +60,7 @@ DEFAULTS = {
     "time_limit": None,
     "inertia": 0.0,
     "update": "simultaneous",
+    "finish": None,
 }
 
 
@@ -89,6 +90,8 @@ def _check_options(opts: dict) -> None:
         bad("time_limit", "must be a positive number of seconds")
     if opts["step_rule"] not in STEP_RULES:
         bad("step_rule", f"must be one of {', '.join(map(repr, STEP_RULES))}")
+    if opts["finish"] not in (None, "nash"):
+        bad("finish", "must be None or 'nash'")
     if opts["update"] not in ("simultaneous", "sequential"):
         bad("update", "must be 'simultaneous' or 'sequential'")
     i = opts["inertia"]
@@ -206,6 +209,9 @@ def solve_ndp(
     model = build_model(tm, N, opts["grid"], motion=motion)
     rng = np.random.default_rng(seed)
     n = tm.n_uavs
+    # the evaluation runs share one set of noise draws over the iterations (common random
+    # numbers: the iterations' mean noisy costs differ by their policies, not their samples)
+    eval_normals = qmc_draws(model, int(opts["numbersim"]), np.random.default_rng(seed).spawn(1)[0])[0]
     init = "solo" if opts["init"] == "counts" else opts["init"]
     traj = solo_trajectories(model, solo_plans(model)) if init == "solo" else [None] * n
     preds = [Predictor(model, init, traj[i]) for i in range(n)]
@@ -224,7 +230,7 @@ def solve_ndp(
         for i in range(n) if uavs is None else uavs:
             for k in range(N + 1):
                 visited[i][k] = np.union1d(Bt[:, i, k], Be[:, i, k])
-        return normals, Ysim, Be
+        return Ysim, Be
 
     history: list[dict] = []
     prev_pol = None
@@ -249,11 +255,11 @@ def solve_ndp(
             if opts["inertia"] > 0 and prev_pol is not None:
                 policies, assign = _hold_back(model, policies, prev_pol, assign, float(opts["inertia"]), rng)
             # 2a-ii value iteration and 2a-iii temporal difference on the on-policy transitions of the noise-free feature
-            normals, Ysim, Be = value_iteration(policies, gamma)
+            Ysim, Be = value_iteration(policies, gamma)
         else:  # sequential (ours): each UAV in turn learns from fresh runs of the team as it is, then improves
             policies, est, assign, tcost = list(policies), est.copy(), list(assign), tcost.copy()
             for i in range(n):
-                normals, Ysim, Be = value_iteration(policies, gamma, [i])
+                Ysim, Be = value_iteration(policies, gamma, [i])
                 one = improve_one(model, i, preds[i], policies, b0, visited[i], cands[i], int(opts["coordinate"]))
                 if one is not None:
                     policies[i], est[i], assign[i], tcost[i] = one
@@ -270,7 +276,7 @@ def solve_ndp(
             "support": float(np.mean([len(S) for p in policies for S in p.states])),
         }
         if opts["evaluate"]:
-            Yev, _, _, _ = simulate(model, policies, runs=M, snr=snr, normals=normals)
+            Yev, _, _, _ = simulate(model, policies, runs=M, snr=snr, normals=eval_normals)
             row["mean_cost_noisy"] = float(np.mean([team_cost(tm, Y) for Y in Yev]))
         # policy changes on the (y, b) the runs visited
         if prev_pol is None:
@@ -300,6 +306,11 @@ def solve_ndp(
             break
     if status == "max_iterations":
         message = f"the greedy paths still changed at iteration {it} (iterations={opts['iterations']})"
+    finish = None
+    if opts["finish"] == "nash":
+        before = team_cost(tm, paths)
+        paths, rounds = nash_finish(model, paths)
+        finish = {"cost_before": before, "cost": team_cost(tm, paths), "rounds": rounds, "regret": regret(tm, paths, mm=model.mm)[0]}
     viol = validate(tm, paths, N)
     if viol:  # pragma: no cover - the terminal sets and the collision repair make this impossible
         status, message = "error", "; ".join(map(str, viol))
@@ -321,7 +332,8 @@ def solve_ndp(
             "policies": policies,
             "predictors": preds,
             "estimated_costs": np.array(history[-1]["estimated_costs"]),
-            "regret": history[-1]["regret"],
+            "regret": history[-1]["regret"] if finish is None else finish["regret"],
+            "finish": finish,
             "terminal": list(assign),
             "terminal_costs": tcost,
             "grid": model.grid,

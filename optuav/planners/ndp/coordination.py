@@ -35,12 +35,13 @@ import numpy as np
 from ...cost import team_cost, validate
 from ...errors import OptuavError
 from ...motion import feasible_joint_path, terminal_compatible
+from ..best_response import best_response
 from ..partial_information import assign_finals, reduced_dp
 from .model import NDPModel, start_features
 from .policy import policy_improvement
 from .simulation import simulate
 
-__all__ = ["improve_team", "improve_one", "repair_collisions", "greedy_paths", "neighbour_assignments"]
+__all__ = ["improve_team", "improve_one", "nash_finish", "repair_collisions", "greedy_paths", "neighbour_assignments"]
 
 
 def _collides(P: np.ndarray, i: int, others) -> bool:
@@ -214,3 +215,24 @@ def improve_one(model: NDPModel, i: int, predictor, policies: list, b0=None, vis
         J, _ = _greedy_costs(model, lambda j, g: dp.policy_for(model, g, explore=False) if j == i else policies[j], A)
         f = fin[int(np.argmin(J))]
     return dp.policy_for(model, f), float(c[f]), f, c
+
+
+def nash_finish(model: NDPModel, paths, max_rounds: int = 100) -> tuple[np.ndarray, int]:
+    """Sequential exact best responses on the team's formed paths (ours, ``finish="nash"``):
+    in index order each UAV replaces its path by its best response to the others' paths
+    (:func:`~optuav.planners.best_response.best_response`, with the terminal rule and
+    ``collision_free`` as masks) when that lowers J by more than 1e-9 relative, until a round
+    changes nothing: a Nash equilibrium of the path game (regret 0), J never higher than the
+    input's.  Returns (paths, rounds)."""
+    tm, n = model.map, model.n
+    P = np.array(paths, dtype=np.int64)
+    J = team_cost(tm, P)
+    for rounds in range(1, max_rounds + 1):
+        changed = False
+        for i in range(n):
+            c, path = best_response(tm, P, i, mm=model.mm)
+            if path is not None and c < J - 1e-9 * max(1.0, abs(J)):
+                P[i], J, changed = path, c, True
+        if not changed:
+            return P, rounds
+    return P, max_rounds
