@@ -11,7 +11,8 @@ Writes to ``--out`` (default comparisons/results/):
 * ``example3[_quick]_fig7.png``: convergence under noise, the global cost against the
   iteration per snr, mean over the initial states with the optimum's mean (the paper's Fig. 7).
 
-``--quick``: three initial states, 2 iterations, numbersim 16 (under a minute).
+``--quick``: three initial states, 2 iterations, numbersim 16 (under a minute).  ``--ours``: the
+NDP with our options (:data:`OURS`), files named ``example3[_quick]_ours*``.
 Run headless: ``python comparisons/example3.py --quick``.
 """
 
@@ -29,6 +30,9 @@ import matplotlib.pyplot as plt  # noqa: E402
 from optuav.experiments import example3, markdown_table  # noqa: E402
 
 ROOT = Path(__file__).resolve().parent.parent
+#: our options for the NDP (docs/ndp.md, "The initial predictor"): Ψ from the counts of a first
+#: batch of runs, new rows replaced by their counts, the UAVs improving one at a time
+OURS = {"init": "counts", "step_rule": "replace_new", "update": "sequential"}
 COLOURS = ["black", "red", "blue", "magenta", "green", "orange", "cyan"]
 
 
@@ -99,18 +103,21 @@ def main(argv=None) -> int:
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--numbersim", type=int, default=None)
     ap.add_argument("--no-progress", action="store_true")
+    ap.add_argument("--ours", action="store_true", help=f"the NDP with our options {OURS} (docs/ndp.md) instead of the paper's defaults")
     args = ap.parse_args(argv)
     if args.quick:
         kw = dict(states=[0, 13, 26], iterations=2, numbersim=args.numbersim or 16)
     else:
         kw = dict(iterations=5, numbersim=args.numbersim or 64)
+    if args.ours:
+        kw.update(OURS)
     df = example3(args.scenario, seed=args.seed, progress=not args.no_progress, **kw)
     args.out.mkdir(parents=True, exist_ok=True)
-    stem = "example3_quick" if args.quick else "example3"
+    stem = ("example3_quick" if args.quick else "example3") + ("_ours" if args.ours else "")
     df.to_csv(args.out / f"{stem}.csv", index=False)
-    summary = df.groupby(["snr", "iteration"])[["global", "mean_noisy", "optimum", "gap"]].mean().reset_index()
+    summary = df.groupby(["snr", "iteration"])[[c for c in df.columns if c.startswith("J_")] + ["global", "mean_noisy", "optimum", "gap"]].mean().reset_index()
     text = f"# Example 3 (paper Sec. V){' — quick mode' if args.quick else ''}\n\n"
-    text += f"Optimum source: {', '.join(sorted(set(df['optimum_source'])))}; seed {args.seed}; numbersim {kw['numbersim']}.\n\n"
+    text += f"Optimum source: {', '.join(sorted(set(df['optimum_source'])))}; seed {args.seed}; numbersim {kw['numbersim']}; NDP options {OURS if args.ours else 'the paper defaults'}.\n\n"
     text += "## Mean over the initial states\n\n" + markdown_table(summary) + "\n## Per initial state and iteration\n\n"
     cols = [c for c in df.columns if c not in ("runtime_s", "optimum_source")]
     text += markdown_table(df[cols])

@@ -112,13 +112,18 @@ def estimates(
 ) -> np.ndarray:
     """Each UAV's estimate a_i of the centre: ``W @ positions`` plus noise, shape (n, 2).
 
-    ``normal`` (shape (n, 2), standard normal draws) replaces the generator's draws, so that
-    quasi-Monte Carlo samplers can feed their own.
+    ``positions`` may carry leading batch axes, shape (..., n, 2) (independent stages or
+    runs, each with its own σ); ``normal`` (shape like ``positions``, standard normal draws)
+    replaces the generator's draws, so that quasi-Monte Carlo samplers can feed their own.
     """
     P = np.asarray(positions, dtype=float)
-    a = W @ P
+    a = np.einsum("ij,...jd->...id", W, P)
     if snr is not None:
-        sigma = noise_sigma(P, target, snr)
+        if P.ndim == 2:
+            sigma = noise_sigma(P, target, snr)
+        else:
+            rel = P - np.asarray(target, float)
+            sigma = np.sqrt(np.mean(rel**2, axis=(-2, -1)) / 10 ** (snr / 10.0))[..., None, None]
         if normal is None:
             rng = np.random.default_rng(rng)
             normal = rng.standard_normal(P.shape)

@@ -80,3 +80,18 @@ def test_grid_snapping():
     assert np.allclose(g.point(idx), [[2.0, 2.0], [10.0, 6.0]])
     with pytest.raises(ConsensusError):
         Grid.over(Region(0, 1, 0, 1), 0.0)
+
+
+def test_batched_estimates_equal_one_stage_at_a_time():
+    """estimates on positions (runs, n, 2) with given normals: each run as its own call,
+    with its own σ from noise_sigma."""
+    from optuav.consensus import consensus_matrix, estimates, laplacian, noise_sigma
+
+    rng = np.random.default_rng(0)
+    P = rng.uniform(0, 100, size=(5, 4, 2))
+    Z = rng.standard_normal(P.shape)
+    W = consensus_matrix(laplacian(4, "ring"), 0.7)
+    got = estimates(P, W, target=(50.0, 50.0), snr=10.0, normal=Z)
+    for r in range(5):
+        sig = noise_sigma(P[r], (50.0, 50.0), 10.0)
+        np.testing.assert_allclose(got[r], W @ P[r] + sig * Z[r], rtol=1e-12)

@@ -95,7 +95,7 @@ def test_reproducible_and_seed_dependent(ex1, ex1_runs):
 
 def test_bad_options(ex1):
     N = min_horizon(ex1)
-    for kw, name in [({"numbersim": 0}, "numbersim"), ({"exploration": 1.5}, "exploration"), ({"step_size": 0}, "step_size"), ({"iterations": 0}, "iterations"), ({"grid": -1.0}, "grid"), ({"init": "x"}, "init"), ({"patience": 0}, "patience"), ({"bogus": 1}, "bogus")]:
+    for kw, name in [({"numbersim": 0}, "numbersim"), ({"exploration": 1.5}, "exploration"), ({"step_size": 0}, "step_size"), ({"iterations": 0}, "iterations"), ({"grid": -1.0}, "grid"), ({"init": "x"}, "init"), ({"patience": 0}, "patience"), ({"bogus": 1}, "bogus"), ({"update": "x"}, "update"), ({"finish": "x"}, "finish"), ({"inertia": 1.0}, "inertia"), ({"step_rule": "x"}, "step_rule")]:
         with pytest.raises(OptuavError, match=name):
             solve_ndp(ex1, horizon=N, **kw)
 
@@ -148,3 +148,48 @@ def test_converged_means_greedy_paths_repeated(ex1):
         last = [h["paths"] for h in r.history[-3:]]
         assert len(last) == 3 and all(np.array_equal(last[0], p) for p in last)
 
+
+
+@pytest.mark.parametrize("seed", [1, 4])
+def test_nash_finish_reaches_an_equilibrium(seed):
+    """finish='nash': regret 0 (exact best responses, tests/oracle.py's best_deviation finds
+    no gain) and J no higher than the NDP's own greedy paths; update='sequential' and
+    init='counts' stay admissible and not below the optimum."""
+    from oracle import best_deviation
+
+    tm = random_map(seed, n_threats=5, n_uavs=3)
+    N = min_horizon(tm)
+    best, _, _ = brute_force(tm, N)
+    r = solve_ndp(tm, horizon=N, seed=seed, snr=10.0, iterations=2, numbersim=8, grid=2.0, update="sequential", init="counts", step_rule="replace_new", finish="nash")
+    assert validate(tm, r.paths, N) == []
+    assert best - 1e-9 <= r.cost <= r.extras["finish"]["cost_before"] + 1e-9
+    assert r.extras["finish"]["cost_before"] == pytest.approx(r.history[-1]["cost"])
+    assert r.extras["regret"] == 0.0
+    for i in range(tm.n_uavs):
+        assert best_deviation(tm, r.paths, i)[0] >= r.cost - 1e-9
+
+
+def test_sequential_update_changes_one_uav_at_a_time_and_stays_admissible(ex1):
+    N = min_horizon(ex1)
+    r = solve_ndp(ex1, horizon=N, seed=0, snr=20.0, iterations=3, numbersim=8, update="sequential")
+    best, _, _ = brute_force(ex1, N)
+    for h in r.history:
+        assert validate(ex1, h["paths"], N) == []
+        assert h["cost"] >= best - 1e-9
+
+
+def test_our_options_keep_example3s_costs_down_on_example1(ex1):
+    """Example 1 (the file's own starts) at snr 20 and 10 with our options (init='counts',
+    step_rule='replace_new', update='sequential'): the true J of the greedy paths never rises
+    over the iterations and ends no higher than the paper's defaults'; the estimated costs of
+    the last iteration are no higher than those of iteration 2 (docs/ndp.md, "The initial
+    predictor": what the first iterations can and cannot promise)."""
+    N = min_horizon(ex1)
+    for snr in (20.0, 10.0):
+        ours = solve_ndp(ex1, horizon=N, seed=0, snr=snr, iterations=5, numbersim=32, init="counts", step_rule="replace_new", update="sequential")
+        paper = solve_ndp(ex1, horizon=N, seed=0, snr=snr, iterations=5, numbersim=32)
+        J = [h["cost"] for h in ours.history]
+        assert all(b <= a + 1e-9 for a, b in zip(J, J[1:]))
+        assert ours.cost <= paper.cost + 1e-9
+        if len(ours.history) > 2:
+            assert sum(ours.history[-1]["estimated_costs"]) <= sum(ours.history[1]["estimated_costs"]) + 1e-9

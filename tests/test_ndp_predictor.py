@@ -40,3 +40,52 @@ def test_predictor_update_is_the_td_rule(ex1):
     np.testing.assert_allclose(pred.full(1).toarray(), np.eye(Z))  # untouched stage: the initial rule
 
 
+
+
+def test_new_rows_replace_the_initial_rule(ex1):
+    """update(new_rows=1): a row counted for the first time takes its frequencies; a learned
+    row moves by step_size (dense computation)."""
+    model = build_model(ex1, min_horizon(ex1), h=25.0)
+    pred = Predictor(model, "identity")
+    Z = model.size
+    pred.update(0, np.array([0, 0]), np.array([1, 2]), 0.5, new_rows=1.0)
+    pred.update(0, np.array([0, 3]), np.array([4, 5]), 0.5, new_rows=1.0)
+    D = np.eye(Z)
+    D[0] = 0.5 * (0.5 * np.eye(Z)[1] + 0.5 * np.eye(Z)[2]) + 0.5 * np.eye(Z)[4]
+    D[3] = np.eye(Z)[5]
+    np.testing.assert_allclose(pred.full(0).toarray(), D, atol=1e-12)
+
+
+def test_solo_rule_translates_along_the_plans(ex1):
+    """init='solo': Ψ^k(b, ·) = δ(φ(b + c^{k+1} − c^k)), c the others' consensus feature
+    along the no-communication plans, computed here from the positions directly."""
+    N = min_horizon(ex1)
+    model = build_model(ex1, N, h=5.0)
+    plans = solo_plans(model)
+    n = ex1.n_uavs
+    traj = solo_trajectories(model, plans)
+    for i in range(n):
+        others = [j for j in range(n) if j != i]
+        c = np.array([ex1.pos[plans[others, k]].mean(axis=0) for k in range(N + 1)])  # complete graph, T = inf: exact
+        if np.isinf(ex1.scenario.consensus.duration) and ex1.scenario.consensus.topology == "complete":
+            np.testing.assert_allclose(traj[i], c, atol=1e-9)
+        pred = Predictor(model, "solo", traj[i])
+        b = np.array([0, 7, model.size - 1])
+        for k in range(N):
+            want = model.grid.index(model.grid.point(b) + (traj[i][k + 1] - traj[i][k]))
+            np.testing.assert_array_equal(pred.full(k)[b].indices, want)
+
+
+def test_solo_plans_are_each_uavs_solo_optimum(ex1):
+    """solo_plans: each UAV's path is the least Σ_k w_k ||p(x^k) − ω||² over all its walks to
+    its final vertex (the oracle's enumeration); the finals are distinct."""
+    from oracle import walks
+
+    N = min_horizon(ex1)
+    plans = solo_plans(build_model(ex1, N))
+    assert len(set(plans[:, -1].tolist())) == ex1.n_uavs
+    w = np.ones(N + 1)
+    d2 = np.sum((ex1.pos - ex1.target) ** 2, axis=1)
+    for i in range(ex1.n_uavs):
+        best = min(float(d2[p] @ w) for p in walks(ex1, i, N) if p[-1] == plans[i, -1])
+        assert float(d2[plans[i]] @ w) == pytest.approx(best, rel=1e-12)

@@ -76,7 +76,7 @@ def simulate(model: NDPModel, policies: list, *, runs: int = 1, snr=None, explor
         Bt[:, :, k] = model.true_features(Y[:, :, k])
         if snr is not None and normals is not None:
             P = tm.pos[Y[:, :, k]]  # (runs, n, 2)
-            noisy = np.stack([estimates(P[r], model.W, target=tm.target, snr=snr, normal=normals[r, k]) for r in range(runs)])
+            noisy = estimates(P, model.W, target=tm.target, snr=snr, normal=normals[:, k])
             Be[:, :, k] = model.b_index(model.features(P, noisy))
         else:
             Be[:, :, k] = Bt[:, :, k]
