@@ -219,11 +219,11 @@ def solve_ndp(
     M = int(opts["numbersim"])
     new_rows = 1.0 if opts["step_rule"] == "replace_new" else None
 
-    def value_iteration(policies, gamma, uavs=None):
-        """2a-ii and 2a-iii: M runs (QMC, one explorer per run, noisy consensus), then the
-        temporal difference on their counts (of every UAV, or of ``uavs``); the runs' states
-        join the next support."""
-        normals, unif, ue = qmc_draws(model, M, rng)
+    def value_iteration(policies, gamma, uavs=None, draws=None):
+        """2a-ii and 2a-iii: M runs (QMC, one explorer per run, noisy consensus; ``draws``:
+        given (normals, uniforms, explorer uniforms)), then the temporal difference on their
+        counts (of every UAV, or of ``uavs``); the runs' states join the next support."""
+        normals, unif, ue = qmc_draws(model, M, rng) if draws is None else draws
         explorer = np.minimum((ue * n).astype(np.int64), n - 1)
         Ysim, Be, Bt, explored = simulate(model, policies, runs=M, snr=snr, exploration=float(opts["exploration"]), normals=normals, uniforms=unif, explorer=explorer)
         temporal_difference(preds, Be, Bt, explored, explorer, gamma, new_rows, uavs)
@@ -258,8 +258,10 @@ def solve_ndp(
             Ysim, Be = value_iteration(policies, gamma)
         else:  # sequential (ours): each UAV in turn learns from fresh runs of the team as it is, then improves
             policies, est, assign, tcost = list(policies), est.copy(), list(assign), tcost.copy()
+            allnorm, allunif, allue = qmc_draws(model, M * n, rng)  # one Sobol set for the n batches
             for i in range(n):
-                Ysim, Be = value_iteration(policies, gamma, [i])
+                part = slice(i * M, (i + 1) * M)
+                Ysim, Be = value_iteration(policies, gamma, [i], (allnorm[part], allunif[part], allue[part]))
                 one = improve_one(model, i, preds[i], policies, b0, visited[i], cands[i], int(opts["coordinate"]))
                 if one is not None:
                     policies[i], est[i], assign[i], tcost[i] = one

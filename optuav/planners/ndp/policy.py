@@ -24,6 +24,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 from scipy import sparse
+from scipy.spatial import cKDTree
 
 from ...errors import OptuavError
 from ..best_response import stage_weights, successor_min
@@ -57,22 +58,22 @@ class NDPPolicy:
     next: list = field(repr=False)
     explore: list = field(repr=False)
     terminal: int = -1
-    _points: list = field(default=None, repr=False)
+    _slots: list = field(default=None, repr=False)
 
     def state_slot(self, model: NDPModel, k: int, b: np.ndarray) -> np.ndarray:
         """The column of the table for b-state indices ``b`` at stage k: the state itself when
-        it is in S^k, else the nearest state of S^k."""
+        it is in S^k, else the nearest state of S^k (a k-d tree over S^k, built on first use
+        and shared by the policies of one backward pass)."""
         S = self.states[k]
         b = np.asarray(b, dtype=np.int64)
         pos = np.minimum(np.searchsorted(S, b), len(S) - 1)
         miss = S[pos] != b
         if miss.any():
-            if self._points is None:
-                self._points = [None] * len(self.states)
-            if self._points[k] is None:
-                self._points[k] = model.point(S)
-            q = model.point(b[miss])
-            pos[miss] = np.argmin(np.sum((q[:, None, :] - self._points[k][None]) ** 2, axis=2), axis=1)
+            if self._slots is None:
+                self._slots = [None] * len(self.states)
+            if self._slots[k] is None:
+                self._slots[k] = cKDTree(model.point(S))
+            pos[miss] = self._slots[k].query(model.point(b[miss]))[1]
         return pos
 
     def move(self, model: NDPModel, k: int, y: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -121,6 +122,7 @@ class TeamDP:
     finals: np.ndarray
     value: list = field(repr=False)
     policy: list = field(repr=False)
+    _slots: list = field(default=None, repr=False)
 
     def cost(self, y: int, b: int, k: int = 0) -> np.ndarray:
         """J̃^k(y, b; ·) over the finals (inf where a final cannot be reached)."""
@@ -145,7 +147,9 @@ class TeamDP:
             M.eliminate_zeros()
             M.sort_indices()
             moves.append(M)
-        return NDPPolicy(self.nodes, self.states, nxt, moves, int(f))
+        if self._slots is None:  # the state look-up tables depend on S only: shared by the finals' policies
+            self._slots = [None] * len(self.states)
+        return NDPPolicy(self.nodes, self.states, nxt, moves, int(f), _slots=self._slots)
 
 
 def policy_improvement(model: NDPModel, i: int, predictor: Predictor, b0, visited=None, support=None, finals=None) -> TeamDP:
