@@ -106,7 +106,7 @@ def time_vs_n(ns, ns_sim):
 
 
 #: the options of ours that the ring-map table sets beside the paper's defaults (docs/ndp.md)
-OURS = {"update": "sequential", "finish": "nash"}
+OURS = {"update": "sequential", "step_size": 1.0, "grid": 1.0, "finish": "nash"}
 
 
 def ring_ours(ns, ns_sim, iterations=5, snrs=(10.0, None)):

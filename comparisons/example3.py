@@ -30,9 +30,10 @@ import matplotlib.pyplot as plt  # noqa: E402
 from optuav.experiments import example3, markdown_table  # noqa: E402
 
 ROOT = Path(__file__).resolve().parent.parent
-#: our options for the NDP (docs/ndp.md, "The initial predictor"): Ψ from the counts of a first
-#: batch of runs, new rows replaced by their counts, the UAVs improving one at a time
-OURS = {"init": "counts", "step_rule": "replace_new", "update": "sequential"}
+#: our options for the NDP (docs/ndp.md, "Costs that fall"): Ψ from the counts of a first batch
+#: of runs, each row replaced by its latest counts, the UAVs improving one at a time, a change
+#: kept when simulated runs show it does not raise the team's true cost
+OURS = {"init": "counts", "step_size": 1.0, "update": "sequential", "accept": "simulated"}
 COLOURS = ["black", "red", "blue", "magenta", "green", "orange", "cyan"]
 
 

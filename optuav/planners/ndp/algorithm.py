@@ -61,6 +61,7 @@ DEFAULTS = {
     "inertia": 0.0,
     "update": "simultaneous",
     "finish": None,
+    "accept": None,
 }
 
 
@@ -90,6 +91,8 @@ def _check_options(opts: dict) -> None:
         bad("time_limit", "must be a positive number of seconds")
     if opts["step_rule"] not in STEP_RULES:
         bad("step_rule", f"must be one of {', '.join(map(repr, STEP_RULES))}")
+    if opts["accept"] not in (None, "simulated"):
+        bad("accept", "must be None or 'simulated'")
     if opts["finish"] not in (None, "nash"):
         bad("finish", "must be None or 'nash'")
     if opts["update"] not in ("simultaneous", "sequential"):
@@ -245,6 +248,13 @@ def solve_ndp(
     assign = None
     if opts["init"] == "counts":  # Ψ from the counts of a first batch of runs under the solo predictor's policies
         value_iteration(improve_team(model, preds, b0, visited, base_cands, int(opts["coordinate"]))[0], 1.0)
+    seq_draws = None
+
+    def _scores(pols):
+        """(mean true J over the evaluation runs, true J of the greedy paths) of a team."""
+        Yev = simulate(model, pols, runs=M, snr=snr, normals=eval_normals)[0]
+        return float(np.mean([team_cost(tm, Y) for Y in Yev])), team_cost(tm, greedy_paths(model, pols))
+
     for it in range(1, int(opts["iterations"]) + 1):
         ti = time.perf_counter()
         # 2a-i policy improvement (one backward pass per UAV, all finals) and coordination
@@ -258,11 +268,22 @@ def solve_ndp(
             Ysim, Be = value_iteration(policies, gamma)
         else:  # sequential (ours): each UAV in turn learns from fresh runs of the team as it is, then improves
             policies, est, assign, tcost = list(policies), est.copy(), list(assign), tcost.copy()
-            allnorm, allunif, allue = qmc_draws(model, M * n, rng)  # one Sobol set for the n batches
+            if seq_draws is None:  # one Sobol set for the n batches, the same at every iteration
+                seq_draws = qmc_draws(model, M * n, rng)
+            allnorm, allunif, allue = seq_draws
+            current = _scores(policies) if opts["accept"] == "simulated" else None
             for i in range(n):
                 part = slice(i * M, (i + 1) * M)
                 Ysim, Be = value_iteration(policies, gamma, [i], (allnorm[part], allunif[part], allue[part]))
                 one = improve_one(model, i, preds[i], policies, b0, visited[i], cands[i], int(opts["coordinate"]))
+                if one is not None and opts["accept"] == "simulated":
+                    trial = list(policies)
+                    trial[i] = one[0]
+                    score = _scores(trial)
+                    if score[0] > current[0] + 1e-9 * max(1.0, current[0]) or score[1] > current[1] + 1e-9 * max(1.0, current[1]):
+                        one = None
+                    else:
+                        current = score
                 if one is not None:
                     policies[i], est[i], assign[i], tcost[i] = one
         paths = greedy_paths(model, policies)
