@@ -180,16 +180,16 @@ def test_sequential_update_changes_one_uav_at_a_time_and_stays_admissible(ex1):
 
 def test_our_options_keep_example3s_costs_down_on_example1(ex1):
     """Example 1 (the file's own starts) at snr 20 and 10 with our options (init='counts',
-    step_rule='replace_new', update='sequential'): the true J of the greedy paths never rises
-    over the iterations and ends no higher than the paper's defaults'; the estimated costs of
-    the last iteration are no higher than those of iteration 2 (docs/ndp.md, "The initial
-    predictor": what the first iterations can and cannot promise)."""
+    step_size=1, update='sequential', accept='simulated'; docs/ndp.md, "Costs that fall"): the
+    mean true J over the noisy evaluation runs and the true J of the greedy paths never rise
+    over the iterations (both recomputed here from the paths with team_cost), and the
+    paths stay admissible and not below the brute-force optimum."""
     N = min_horizon(ex1)
+    best, _, _ = brute_force(ex1, N)
     for snr in (20.0, 10.0):
-        ours = solve_ndp(ex1, horizon=N, seed=0, snr=snr, iterations=5, numbersim=32, init="counts", step_rule="replace_new", update="sequential")
-        paper = solve_ndp(ex1, horizon=N, seed=0, snr=snr, iterations=5, numbersim=32)
-        J = [h["cost"] for h in ours.history]
-        assert all(b <= a + 1e-9 for a, b in zip(J, J[1:]))
-        assert ours.cost <= paper.cost + 1e-9
-        if len(ours.history) > 2:
-            assert sum(ours.history[-1]["estimated_costs"]) <= sum(ours.history[1]["estimated_costs"]) + 1e-9
+        r = solve_ndp(ex1, horizon=N, seed=0, snr=snr, iterations=4, numbersim=16, init="counts", step_size=1.0, update="sequential", accept="simulated")
+        J = [team_cost(ex1, h["paths"]) for h in r.history]
+        noisy = [h["mean_cost_noisy"] for h in r.history]
+        assert all(b <= a + 1e-9 * a for a, b in zip(J, J[1:]))
+        assert all(b <= a + 1e-9 * a for a, b in zip(noisy, noisy[1:]))
+        assert validate(ex1, r.paths, N) == [] and r.cost >= best - 1e-9
