@@ -131,6 +131,34 @@ def ring_ours(ns, ns_sim, iterations=5, snrs=(10.0, None)):
     return rows
 
 
+#: our options on the random suite (small teams; docs/ndp.md)
+SUITE_OURS = {"init": "counts", "step_size": 1.0, "update": "sequential", "accept": "simulated", "finish": "nash"}
+
+
+def random_suite(count, sizes_n=(3, 4, 5), threats=(12, 24), slacks=(0, 2), seed=0, numbersim=64):
+    """The missions of comparisons/random_suite.py (the same seeds per size; n = 3-5): the
+    NDP with the paper's defaults and with :data:`SUITE_OURS`, beside partial-info, against
+    the integer program's certified optimum."""
+    import functools
+
+    from optuav.api import register_planner
+    from optuav.compare import compare, random_scenarios, summarize
+    from optuav.planners.ndp import solve_ndp
+
+    register_planner("ndp-ours", functools.partial(solve_ndp, **SUITE_OURS))
+    sizes = [(n, m, k) for n in sizes_n for m in threats for k in slacks]
+    scenarios, size_of = [], []
+    for j, (n, m, k) in enumerate(sizes):
+        drawn = random_scenarios(count, seed=seed + 1000 * j, n_uavs=n, n_threats=m)
+        if k:
+            drawn = [sc.with_mission(horizon=min_horizon(build_map(sc)) + k) for sc in drawn]
+        scenarios += drawn
+        size_of += [f"n={n}"] * len(drawn)
+    df = compare(scenarios, ["partial-info", "ndp", "ndp-ours", "milp"], seed=seed, time_limit=60.0, ndp={"numbersim": numbersim}, planner_options={"ndp-ours": {"numbersim": numbersim}})
+    df.insert(2, "size", [size_of[c] for c in df["case"]])
+    return df, summarize
+
+
 def time_vs_grid(hs, n, ns_sim):
     tm, N = ring_map(n, 40, 1)
     rows = []
@@ -164,12 +192,28 @@ def main(argv=None) -> int:
     ap.add_argument("--quick", action="store_true")
     ap.add_argument("--out", type=Path, default=ROOT / "benchmarks" / "results")
     ap.add_argument("--ring-only", action="store_true", help="only the ring-map table of the paper's defaults against ours")
+    ap.add_argument("--suite-only", action="store_true", help="only the random suite (n = 3-5) of the paper's defaults against ours")
+    ap.add_argument("--count", type=int, default=6, help="random-suite missions per size")
     args = ap.parse_args(argv)
     warnings.simplefilter("ignore")
     q = args.quick
     machine = f"{platform.platform()}, {platform.processor() or platform.machine()}, {os.cpu_count()} CPUs, Python {platform.python_version()}"
     text = f"# NDP benchmark{' (quick)' if q else ''}\n\nMachine: {machine}. Other jobs shared the machine: read ratios and medians, not absolutes.\n\n"
     t_start = time.perf_counter()
+    if args.suite_only:
+        df, summarize = random_suite(2 if q else args.count, sizes_n=(3,) if q else (3, 4, 5), numbersim=16 if q else 64)
+        cols = ["planner", "runs", "admissible", "gap_median", "gap_mean", "gap_max", "optimal_share", "regret_median", "regret_max", "nash_share", "runtime_median_s"]
+        text += f"## Random suite (the missions of comparisons/random_suite.py, {df['case'].nunique()} missions), the paper's defaults (`ndp`) against ours (`ndp-ours` = {SUITE_OURS})\n\n"
+        text += "Gap: (J − optimum)/optimum against the integer program's certified optimum; nash_share: the share of runs with regret 0.\n\n### All sizes\n\n"
+        text += markdown_table(summarize(df)[cols])
+        for size, g in df.groupby("size", sort=False):
+            text += f"\n### {size}\n\n" + markdown_table(summarize(g)[cols])
+        text += f"\nTotal benchmark time {time.perf_counter() - t_start:.0f} s.\n"
+        args.out.mkdir(parents=True, exist_ok=True)
+        (args.out / f"ndp_suite{'_quick' if q else ''}.md").write_text(text)
+        df.to_csv(args.out / f"ndp_suite{'_quick' if q else ''}.csv", index=False)
+        print(text)
+        return 0
     ns_ring = [3, 4] if q else [8, 12, 16, 20, 25, 30]
     rr = pd.DataFrame(ring_ours(ns_ring, 32 if q else 100))
     ring_text = f"\n## Ring maps: the paper's defaults against ours ({OURS}), 5 iterations, numbersim {32 if q else 100}\n\n"

@@ -77,12 +77,15 @@ def fig8(df, path: Path) -> None:
 
 def fig7(df, path: Path) -> None:
     """Convergence under noise (cf. the paper's Fig. 7): the mean over the initial states
-    of the global cost against the iteration, per snr, with the certified optimum's mean."""
+    of the global cost, the mean noisy cost and the UAVs' estimated costs against the
+    iteration, per snr, with the certified optimum's mean."""
     fig, ax = plt.subplots(figsize=(5.5, 3.8))
     for j, (snr, d) in enumerate(df.groupby("snr", sort=False)):
-        m = d.groupby("iteration")[["global", "mean_noisy"]].mean()
+        ucols = [c for c in d.columns if c.startswith("J_")]
+        m = d.assign(estimated=d[ucols].mean(axis=1)).groupby("iteration")[["global", "mean_noisy", "estimated"]].mean()
         ax.plot(m.index, m["global"], "o-", color=COLOURS[j + 1], label=f"greedy paths (no noise), trained at snr {snr:g} dB")
         ax.plot(m.index, m["mean_noisy"], "s--", color=COLOURS[j + 1], alpha=0.6, label=f"mean over noisy runs, snr {snr:g} dB")
+        ax.plot(m.index, m["estimated"], "^:", color=COLOURS[j + 1], alpha=0.8, label=f"UAVs' estimated J̃_i (mean), snr {snr:g} dB")
     opt = df.drop_duplicates("state")["optimum"].mean()
     ax.axhline(opt, color="k", lw=0.8, label="certified optimum (milp)")
     ax.set_xticks(sorted(set(df["iteration"])))
