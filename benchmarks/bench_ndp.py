@@ -15,6 +15,12 @@ Tables (Markdown, written to benchmarks/results/ndp[_quick].md):
    the seeded random suite of bench_partial_information.py, without noise and at snr 10,
    beside partial-info's gap.
 
+5. (first) the ring maps n = 8-30: the NDP with the paper's defaults and with our options
+   (:data:`OURS`), beside partial-info, at snr 10 and without noise (``--ring-only`` writes
+   only this table, to ndp_ring[_quick].md);
+6. ``--suite-only``: the random suite of comparisons/random_suite.py at n = 3-5, the paper's
+   defaults against :data:`SUITE_OURS`, against the certified optimum (ndp_suite[_quick].md).
+
 Medians; the machine (platform, CPU count) is printed at the top.  ``--quick``: small sizes
 only (under a minute).
 """

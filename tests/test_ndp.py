@@ -95,7 +95,7 @@ def test_reproducible_and_seed_dependent(ex1, ex1_runs):
 
 def test_bad_options(ex1):
     N = min_horizon(ex1)
-    for kw, name in [({"numbersim": 0}, "numbersim"), ({"exploration": 1.5}, "exploration"), ({"step_size": 0}, "step_size"), ({"iterations": 0}, "iterations"), ({"grid": -1.0}, "grid"), ({"init": "x"}, "init"), ({"patience": 0}, "patience"), ({"bogus": 1}, "bogus"), ({"update": "x"}, "update"), ({"finish": "x"}, "finish"), ({"inertia": 1.0}, "inertia"), ({"step_rule": "x"}, "step_rule")]:
+    for kw, name in [({"numbersim": 0}, "numbersim"), ({"exploration": 1.5}, "exploration"), ({"step_size": 0}, "step_size"), ({"iterations": 0}, "iterations"), ({"grid": -1.0}, "grid"), ({"init": "x"}, "init"), ({"patience": 0}, "patience"), ({"bogus": 1}, "bogus"), ({"update": "x"}, "update"), ({"finish": "x"}, "finish"), ({"step_rule": "x"}, "step_rule")]:
         with pytest.raises(OptuavError, match=name):
             solve_ndp(ex1, horizon=N, **kw)
 

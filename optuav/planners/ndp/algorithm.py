@@ -27,7 +27,7 @@ import numpy as np
 from ...cost import centre_trajectory, team_cost, validate
 from ...errors import OptuavError
 from ...map import ThreatMap
-from ...motion import MotionModel, terminal_compatible
+from ...motion import MotionModel
 from ...result import PlanResult
 from ..best_response import regret
 from ..partial_information import solo_final_costs
@@ -58,7 +58,6 @@ DEFAULTS = {
     "max_finals": 8,
     "coordinate": 64,
     "time_limit": None,
-    "inertia": 0.0,
     "update": "simultaneous",
     "finish": None,
     "accept": None,
@@ -97,23 +96,8 @@ def _check_options(opts: dict) -> None:
         bad("finish", "must be None or 'nash'")
     if opts["update"] not in ("simultaneous", "sequential"):
         bad("update", "must be 'simultaneous' or 'sequential'")
-    i = opts["inertia"]
-    if not (isinstance(i, (int, float)) and 0 <= i < 1):
-        bad("inertia", "must be in [0, 1)")
     if opts["init"] not in INITS:
         bad("init", f"must be one of {', '.join(map(repr, INITS))}")
-
-
-def _hold_back(model, policies, prev, assign, inertia, rng):
-    """Each UAV keeps its previous policy with probability ``inertia`` (seeded), when its
-    previous final vertex stays compatible with the finals of the others (ours)."""
-    C = terminal_compatible(model.map)
-    pol, assign = list(policies), list(assign)
-    for i in np.nonzero(rng.random(model.n) < inertia)[0]:
-        f = prev[i].terminal
-        if all(C[f, assign[j]] for j in range(model.n) if j != i):
-            pol[i], assign[i] = prev[i], f
-    return pol, assign
 
 
 def _resolve_options(tm: ThreatMap, given: dict, options: dict, snr) -> dict:
@@ -171,15 +155,21 @@ def solve_ndp(
     motion : MotionModel, optional
         A prebuilt motion model of horizon N (built when None).
     **options
-        ``init`` (how Ψ starts: ``"target"``, the default, ``"identity"``, or ``"solo"``, ours:
-        the others follow their no-communication plans; :mod:`.predictor`), ``evaluate`` (also
-        simulate the pure policies under noise each iteration, default True), ``patience``
-        (iterations the greedy paths must repeat to stop as converged, default 2),
-        ``step_rule`` ("constant" or "replace_first": γ = 1 at iteration 1), ``max_finals``
-        (candidate final vertices per UAV in the policy improvement, default 8),
-        ``coordinate`` (assignments compared by a simulated greedy run, default 64; 0: the
-        least Σ c only), ``time_limit`` (seconds).  Defaults come from the scenario's
-        ``[planners.ndp]`` table, then :data:`DEFAULTS`.
+        The paper's algorithm: ``evaluate`` (also simulate the pure policies under noise each
+        iteration, default True), ``patience`` (iterations the greedy paths must repeat to
+        stop as converged, default 2), ``step_rule`` (``"constant"``, default, or
+        ``"replace_first"``: γ = 1 at iteration 1), ``max_finals`` (candidate final vertices
+        per UAV in the policy improvement, default 8), ``coordinate`` (assignments compared by
+        a simulated greedy run, default 64; 0: the least Σ c only), ``time_limit`` (seconds),
+        ``init`` (``"target"``, default, or ``"identity"``).  Ours, off by default
+        (docs/ndp.md, "Options of ours"): ``init="solo"`` (the others follow their
+        no-communication plans) or ``"counts"`` (then Ψ from a first batch of runs),
+        ``step_rule="replace_new"`` (rows counted for the first time take their counts),
+        ``update="sequential"`` (from iteration 2 the UAVs improve one at a time, each after
+        a fresh batch), ``accept="simulated"`` (with the sequential update: a change is kept
+        only when the evaluation runs and the greedy run do not get dearer), ``finish="nash"``
+        (exact best responses on the final greedy paths until no UAV gains).  Defaults come
+        from the scenario's ``[planners.ndp]`` table, then :data:`DEFAULTS`.
 
     Returns
     -------
@@ -262,8 +252,6 @@ def solve_ndp(
         gamma = 1.0 if (opts["step_rule"] == "replace_first" and it == 1) else float(opts["step_size"])
         if it == 1 or opts["update"] == "simultaneous":  # the paper's step 2: every UAV commits to Ψ at once
             policies, est, assign, tcost = improve_team(model, preds, b0, visited, cands, int(opts["coordinate"]))
-            if opts["inertia"] > 0 and prev_pol is not None:
-                policies, assign = _hold_back(model, policies, prev_pol, assign, float(opts["inertia"]), rng)
             # 2a-ii value iteration and 2a-iii temporal difference on the on-policy transitions of the noise-free feature
             Ysim, Be = value_iteration(policies, gamma)
         else:  # sequential (ours): each UAV in turn learns from fresh runs of the team as it is, then improves
