@@ -15,6 +15,12 @@ Tables (Markdown, written to benchmarks/results/ndp[_quick].md):
    the seeded random suite of bench_partial_information.py, without noise and at snr 10,
    beside partial-info's gap.
 
+5. (first) the ring maps n = 8-30: the NDP with the paper's defaults and with our options
+   (:data:`OURS`), beside partial-info, at snr 10 and without noise (``--ring-only`` writes
+   only this table, to ndp_ring[_quick].md);
+6. ``--suite-only``: the random suite of comparisons/random_suite.py at n = 3-5, the paper's
+   defaults against :data:`SUITE_OURS`, against the certified optimum (ndp_suite[_quick].md).
+
 Medians; the machine (platform, CPU count) is printed at the top.  ``--quick``: small sizes
 only (under a minute).
 """
@@ -105,6 +111,60 @@ def time_vs_n(ns, ns_sim):
     return rows
 
 
+#: the options of ours that the ring-map table sets beside the paper's defaults (docs/ndp.md)
+OURS = {"update": "sequential", "step_size": 1.0, "grid": 1.0, "finish": "nash"}
+
+
+def ring_ours(ns, ns_sim, iterations=5, snrs=(10.0, None)):
+    """Ring maps: the NDP with the paper's defaults and with :data:`OURS`, beside
+    partial-info (its defaults), the same maps, seeds and iterations."""
+    rows = []
+    for n in ns:
+        m = 100 if n >= 12 else 40
+        tm, N = ring_map(n, m, 1)
+        pi = optuav.solve(tm, "partial-info", horizon=N, seed=0)
+        row = {"n": n, "threats": m, "N": N, "partial-info J": pi.cost}
+        for snr in snrs:
+            key = "none" if snr is None else f"{snr:g}"
+            for name, kw in (("paper", {}), ("ours", OURS)):
+                r = optuav.solve(tm, "ndp", horizon=N, seed=0, snr=snr, iterations=iterations, numbersim=ns_sim, **kw)
+                row[f"{name} J snr={key}"] = r.cost
+                row[f"{name}/pi snr={key}"] = r.cost / pi.cost
+                row[f"{name} s/it snr={key}"] = per_iteration(r)
+                row[f"{name} regret snr={key}"] = r.extras["regret"]
+        rows.append(row)
+        print(rows[-1], flush=True)
+    return rows
+
+
+#: our options on the random suite (small teams; docs/ndp.md)
+SUITE_OURS = {"init": "counts", "step_size": 1.0, "update": "sequential", "accept": "simulated", "finish": "nash"}
+
+
+def random_suite(count, sizes_n=(3, 4, 5), threats=(12, 24), slacks=(0, 2), seed=0, numbersim=64):
+    """The missions of comparisons/random_suite.py (the same seeds per size; n = 3-5): the
+    NDP with the paper's defaults and with :data:`SUITE_OURS`, beside partial-info, against
+    the integer program's certified optimum."""
+    import functools
+
+    from optuav.api import register_planner
+    from optuav.compare import compare, random_scenarios, summarize
+    from optuav.planners.ndp import solve_ndp
+
+    register_planner("ndp-ours", functools.partial(solve_ndp, **SUITE_OURS))
+    sizes = [(n, m, k) for n in sizes_n for m in threats for k in slacks]
+    scenarios, size_of = [], []
+    for j, (n, m, k) in enumerate(sizes):
+        drawn = random_scenarios(count, seed=seed + 1000 * j, n_uavs=n, n_threats=m)
+        if k:
+            drawn = [sc.with_mission(horizon=min_horizon(build_map(sc)) + k) for sc in drawn]
+        scenarios += drawn
+        size_of += [f"n={n}"] * len(drawn)
+    df = compare(scenarios, ["partial-info", "ndp", "ndp-ours", "milp"], seed=seed, time_limit=60.0, ndp={"numbersim": numbersim}, planner_options={"ndp-ours": {"numbersim": numbersim}})
+    df.insert(2, "size", [size_of[c] for c in df["case"]])
+    return df, summarize
+
+
 def time_vs_grid(hs, n, ns_sim):
     tm, N = ring_map(n, 40, 1)
     rows = []
@@ -137,12 +197,44 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true")
     ap.add_argument("--out", type=Path, default=ROOT / "benchmarks" / "results")
+    ap.add_argument("--ring-only", action="store_true", help="only the ring-map table of the paper's defaults against ours")
+    ap.add_argument("--suite-only", action="store_true", help="only the random suite (n = 3-5) of the paper's defaults against ours")
+    ap.add_argument("--count", type=int, default=6, help="random-suite missions per size")
     args = ap.parse_args(argv)
     warnings.simplefilter("ignore")
     q = args.quick
     machine = f"{platform.platform()}, {platform.processor() or platform.machine()}, {os.cpu_count()} CPUs, Python {platform.python_version()}"
     text = f"# NDP benchmark{' (quick)' if q else ''}\n\nMachine: {machine}. Other jobs shared the machine: read ratios and medians, not absolutes.\n\n"
     t_start = time.perf_counter()
+    if args.suite_only:
+        df, summarize = random_suite(2 if q else args.count, sizes_n=(3,) if q else (3, 4, 5), numbersim=16 if q else 64)
+        cols = ["planner", "runs", "admissible", "gap_median", "gap_mean", "gap_max", "optimal_share", "regret_median", "regret_max", "nash_share", "runtime_median_s"]
+        text += f"## Random suite (the missions of comparisons/random_suite.py, {df['case'].nunique()} missions), the paper's defaults (`ndp`) against ours (`ndp-ours` = {SUITE_OURS})\n\n"
+        text += "Gap: (J − optimum)/optimum against the integer program's certified optimum; nash_share: the share of runs with regret 0.\n\n### All sizes\n\n"
+        text += markdown_table(summarize(df)[cols])
+        for size, g in df.groupby("size", sort=False):
+            text += f"\n### {size}\n\n" + markdown_table(summarize(g)[cols])
+        text += f"\nTotal benchmark time {time.perf_counter() - t_start:.0f} s.\n"
+        args.out.mkdir(parents=True, exist_ok=True)
+        (args.out / f"ndp_suite{'_quick' if q else ''}.md").write_text(text)
+        df.to_csv(args.out / f"ndp_suite{'_quick' if q else ''}.csv", index=False)
+        print(text)
+        return 0
+    ns_ring = [3, 4] if q else [8, 12, 16, 20, 25, 30]
+    rr = pd.DataFrame(ring_ours(ns_ring, 32 if q else 100))
+    ring_text = f"\n## Ring maps: the paper's defaults against ours ({OURS}), 5 iterations, numbersim {32 if q else 100}\n\n"
+    ring_text += "Same maps, seeds and runs; partial-info with its defaults (no noise: the ring scenarios have no snr). ratio = NDP J / partial-info J; regret: the most one UAV gains alone (0: a Nash equilibrium).\n\n"
+    ring_text += markdown_table(rr)
+    for c in [c for c in rr.columns if "/pi" in c]:
+        ring_text += f"\nMedian {c} over n = {ns_ring[0]}..{ns_ring[-1]}: {rr[c].median():.3g}."
+    ring_text += "\n"
+    if args.ring_only:
+        text += ring_text + f"\nTotal benchmark time {time.perf_counter() - t_start:.0f} s.\n"
+        args.out.mkdir(parents=True, exist_ok=True)
+        (args.out / f"ndp_ring{'_quick' if q else ''}.md").write_text(text)
+        print(text)
+        return 0
+    text += ring_text
 
     ba = pd.DataFrame(before_after(q))
     text += f"## Before / after (commit {BEFORE} vs this one), snr 10, numbersim 32, 2 iterations\n\n" + markdown_table(ba)

@@ -11,7 +11,8 @@ Writes to ``--out`` (default comparisons/results/):
 * ``example3[_quick]_fig7.png``: convergence under noise, the global cost against the
   iteration per snr, mean over the initial states with the optimum's mean (the paper's Fig. 7).
 
-``--quick``: three initial states, 2 iterations, numbersim 16 (under a minute).
+``--quick``: three initial states, 2 iterations, numbersim 16 (under a minute).  ``--ours``: the
+NDP with our options (:data:`OURS`), files named ``example3[_quick]_ours*``.
 Run headless: ``python comparisons/example3.py --quick``.
 """
 
@@ -30,6 +31,10 @@ from optuav.report.experiments import example3  # noqa: E402
 from optuav.report.tables import markdown_table  # noqa: E402
 
 ROOT = Path(__file__).resolve().parent.parent
+#: our options for the NDP (docs/ndp.md, "Costs that fall"): Ψ from the counts of a first batch
+#: of runs, each row replaced by its latest counts, the UAVs improving one at a time, a change
+#: kept when simulated runs show it does not raise the team's true cost
+OURS = {"init": "counts", "step_size": 1.0, "update": "sequential", "accept": "simulated"}
 COLOURS = ["black", "red", "blue", "magenta", "green", "orange", "cyan"]
 
 
@@ -73,12 +78,15 @@ def fig8(df, path: Path) -> None:
 
 def fig7(df, path: Path) -> None:
     """Convergence under noise (cf. the paper's Fig. 7): the mean over the initial states
-    of the global cost against the iteration, per snr, with the certified optimum's mean."""
+    of the global cost, the mean noisy cost and the UAVs' estimated costs against the
+    iteration, per snr, with the certified optimum's mean."""
     fig, ax = plt.subplots(figsize=(5.5, 3.8))
     for j, (snr, d) in enumerate(df.groupby("snr", sort=False)):
-        m = d.groupby("iteration")[["global", "mean_noisy"]].mean()
+        ucols = [c for c in d.columns if c.startswith("J_")]
+        m = d.assign(estimated=d[ucols].mean(axis=1)).groupby("iteration")[["global", "mean_noisy", "estimated"]].mean()
         ax.plot(m.index, m["global"], "o-", color=COLOURS[j + 1], label=f"greedy paths (no noise), trained at snr {snr:g} dB")
         ax.plot(m.index, m["mean_noisy"], "s--", color=COLOURS[j + 1], alpha=0.6, label=f"mean over noisy runs, snr {snr:g} dB")
+        ax.plot(m.index, m["estimated"], "^:", color=COLOURS[j + 1], alpha=0.8, label=f"UAVs' estimated J̃_i (mean), snr {snr:g} dB")
     opt = df.drop_duplicates("state")["optimum"].mean()
     ax.axhline(opt, color="k", lw=0.8, label="certified optimum (milp)")
     ax.set_xticks(sorted(set(df["iteration"])))
@@ -100,18 +108,21 @@ def main(argv=None) -> int:
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--numbersim", type=int, default=None)
     ap.add_argument("--no-progress", action="store_true")
+    ap.add_argument("--ours", action="store_true", help=f"the NDP with our options {OURS} (docs/ndp.md) instead of the paper's defaults")
     args = ap.parse_args(argv)
     if args.quick:
         kw = dict(states=[0, 13, 26], iterations=2, numbersim=args.numbersim or 16)
     else:
         kw = dict(iterations=5, numbersim=args.numbersim or 64)
+    if args.ours:
+        kw.update(OURS)
     df = example3(args.scenario, seed=args.seed, progress=not args.no_progress, **kw)
     args.out.mkdir(parents=True, exist_ok=True)
-    stem = "example3_quick" if args.quick else "example3"
+    stem = ("example3_quick" if args.quick else "example3") + ("_ours" if args.ours else "")
     df.to_csv(args.out / f"{stem}.csv", index=False)
-    summary = df.groupby(["snr", "iteration"])[["global", "mean_noisy", "optimum", "gap"]].mean().reset_index()
+    summary = df.groupby(["snr", "iteration"])[[c for c in df.columns if c.startswith("J_")] + ["global", "mean_noisy", "optimum", "gap"]].mean().reset_index()
     text = f"# Example 3 (paper Sec. V){' — quick mode' if args.quick else ''}\n\n"
-    text += f"Optimum source: {', '.join(sorted(set(df['optimum_source'])))}; seed {args.seed}; numbersim {kw['numbersim']}.\n\n"
+    text += f"Optimum source: {', '.join(sorted(set(df['optimum_source'])))}; seed {args.seed}; numbersim {kw['numbersim']}; NDP options {OURS if args.ours else 'the paper defaults'}.\n\n"
     text += "## Mean over the initial states\n\n" + markdown_table(summary) + "\n## Per initial state and iteration\n\n"
     cols = [c for c in df.columns if c not in ("runtime_s", "optimum_source")]
     text += markdown_table(df[cols])

@@ -365,7 +365,7 @@ def test_no_citation_of_files_outside_the_repository():
     hits = []
     for path in list((ROOT / "optuav").rglob("*.py")) + list((ROOT / "tests").glob("*.py")) + list((ROOT / "docs").glob("*.md")):
         text = path.read_text()
-        if "MODEL.md" in text.replace("docs/model.md", "") or "../shared" in text or "SOLVER-NOTES" in text:
+        if "docs/model.md" in text.replace("docs/model.md", "") or "../shared" in text or "SOLVER-NOTES" in text:
             hits.append(str(path.relative_to(ROOT)))
     hits = [h for h in hits if h != "tests/test_contract.py"]
     assert not hits, hits

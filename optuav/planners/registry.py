@@ -84,6 +84,8 @@ def _records() -> list[Planner]:
     from .full_information import DEFAULT_BUDGET, solve_full_information
     from .milp import METHODS, solve_milp
     from .ndp import solve_ndp
+    from .ndp.algorithm import STEP_RULES
+    from .ndp.predictor import INITS
     from .partial_information import UPDATES, solve_partial_information
 
     grid = O("grid", "float", None, "step h of the grid Z of centre estimates (None: the planner's default)", low=0, low_open=True, nullable=True)
@@ -124,7 +126,7 @@ def _records() -> list[Planner]:
             solve_ndp,
             exact=False,
             proves_bound=False,
-            supports=frozenset({"loiter", "min_separation", "discount", "noise"}),
+            supports=frozenset(FEATURES),
             options=_specs(
                 O("iterations", "int", 5, "maximum NDP iterations", low=1),
                 O("numbersim", "int", 64, "simulated runs per value iteration", low=1),
@@ -133,10 +135,13 @@ def _records() -> list[Planner]:
                   default_doc="the scenario's consensus.snr"),
                 O("exploration", "float", 0.2, "probability that a run's explorer takes a random admissible move", low=0, high=1),
                 O("step_size", "float", 0.5, "temporal-difference step gamma", low=0, low_open=True, high=1),
-                O("init", "choice", "target", "how the predictor starts", choices=("target", "identity")),
+                O("init", "choice", "target", "how the predictor starts (target, identity: the paper's; solo, counts: ours)", choices=INITS),
                 O("evaluate", "bool", True, "also simulate the pure policies under noise each iteration"),
                 O("patience", "int", 2, "iterations the greedy paths must repeat to stop as converged", low=1),
-                O("step_rule", "choice", "constant", "TD step rule", choices=("constant", "replace_first")),
+                O("step_rule", "choice", "constant", "TD step rule (replace_new: ours)", choices=STEP_RULES),
+                O("update", "choice", "simultaneous", "all UAVs improve at once (the paper's), or one at a time (ours)", choices=("simultaneous", "sequential")),
+                O("accept", "choice", None, "ours, with update=sequential: keep a change only when the simulated costs do not rise", choices=("simulated",), nullable=True),
+                O("finish", "choice", None, "ours: exact best responses on the final greedy paths until no UAV gains", choices=("nash",), nullable=True),
                 O("max_finals", "int", 8, "candidate final vertices per UAV in the policy improvement", low=1),
                 O("coordinate", "int", 64, "final-vertex assignments compared by a simulated greedy run (0: least total cost only)", low=0),
             ),
