@@ -47,18 +47,38 @@ __all__ = ["solve_milp", "solve_formulation", "outer_approximation", "export_mod
 BACKENDS = ("highs", "scip")
 #: "oa": the outer approximation (independent of the planners); "auto": the exact joint DP
 #: of the full-info planner when its tables fit in ``dp_budget`` bytes, else "oa"
-METHODS = ("oa", "auto")
+METHODS = ("oa", "auto", "search")
 
-_DEFAULTS = dict(heuristic_starts=4, rel_gap=1e-6, cutoff=True, abs_gap=1e-9, warm_start=True, ring=16, callback_cuts=True, radii=(0.7, 1.0, 1.4), cut_spread=0.15, stage_bounds=True, stage_lb=True, stage_lb_time=0.25, symmetry=True, restarts=False, method="oa", dp_budget=2.0e8, max_iterations=200, threads=None, highs_options=None, verbose=False)
+_DEFAULTS = dict(heuristic_starts=4, rel_gap=1e-6, cutoff=True, abs_gap=1e-9, warm_start=True, ring=16, callback_cuts=True, radii=(0.7, 1.0, 1.4), cut_spread=0.15, stage_bounds=True, stage_lb=True, stage_lb_time=0.25, symmetry=True, restarts=False, method="oa", dp_budget=2.0e8, max_iterations=200, threads=None, highs_options=None, verbose=False, search_options=None)
 
 
 _BANNER_SHOWN = False
+_SCHEDULER_THREADS = None  # the thread count HiGHS's global scheduler was last set up for
 
 
-def new_highs():
-    """A ``highspy.Highs`` instance; the first one's licence banner (which HiGHS prints to the
-    C-level stdout on construction, ahead of any ``output_flag``) is kept out of stdout so that
-    ``optuav solve --json`` prints pure JSON."""
+def set_threads(h, threads) -> None:
+    """Give ``h`` the thread count ``threads`` (None or 0: HiGHS's default).  HiGHS has one
+    global task scheduler per process and refuses to run ("Not Set") an instance whose
+    ``threads`` differs from the scheduler's, so the scheduler is reset whenever the count
+    changes; every instance of the package goes through here."""
+    global _SCHEDULER_THREADS
+    t = int(threads or 0)
+    if _SCHEDULER_THREADS != t:
+        h.resetGlobalScheduler(True)
+        _SCHEDULER_THREADS = t
+    h.setOptionValue("threads", t)
+
+
+def new_highs(threads=None):
+    """A ``highspy.Highs`` instance with ``threads`` (:func:`set_threads`); the first one's
+    licence banner (which HiGHS prints to the C-level stdout on construction, ahead of any
+    ``output_flag``) is kept out of stdout so that ``optuav solve --json`` prints pure JSON."""
+    h = _new_highs()
+    set_threads(h, threads)
+    return h
+
+
+def _new_highs():
     global _BANNER_SHOWN
     import highspy
 
@@ -87,10 +107,10 @@ def new_highs():
     return h
 
 
-def _highs_model(f: Formulation, verbose: bool):
+def _highs_model(f: Formulation, verbose: bool, threads=None):
     import highspy
 
-    h = new_highs()
+    h = new_highs(threads)
     h.setOptionValue("output_flag", bool(verbose))
     lp = highspy.HighsLp()
     lp.num_col_ = f.n_cols
@@ -114,7 +134,7 @@ def _highs_model(f: Formulation, verbose: bool):
     return h
 
 
-def integer_stage_bounds(f: Formulation, *, directions: int = 32, time_per_stage: float = 0.25, budget: float = 3.0, stop_below: float = 1e-3) -> np.ndarray:
+def integer_stage_bounds(f: Formulation, *, directions: int = 32, time_per_stage: float = 0.25, budget: float = 3.0, stop_below: float = 1e-3, threads=None) -> np.ndarray:
     """Per-stage integer lower bounds LB_k <= min ||a^k − ω||² over one node per UAV in R_i^k.
 
     For each stage k a small MILP picks one reachable node per UAV (and, at k = N, at most one
@@ -150,7 +170,7 @@ def integer_stage_bounds(f: Formulation, *, directions: int = 32, time_per_stage
     def bound(k: int) -> float:
         ii, vv = np.nonzero(R[:, k, :])
         nz = len(ii)
-        h = new_highs()
+        h = new_highs(threads)
         h.setOptionValue("output_flag", False)
         h.setOptionValue("time_limit", float(max(min(time_per_stage, t_end - time.perf_counter()), 0.01)))
         inf = highspy.kHighsInf
@@ -294,16 +314,15 @@ def outer_approximation(f: Formulation, *, time_limit: float | None = None, warm
     t0 = time.perf_counter()
     deadline = math.inf if time_limit is None else t0 + float(time_limit)
     tm = f.map
-    h = _highs_model(f, opts["verbose"])
+    highs_opts = dict(opts["highs_options"] or {})
+    threads = opts["threads"] or highs_opts.pop("threads", None)
+    h = _highs_model(f, opts["verbose"], threads)
     h.setOptionValue("mip_rel_gap", min(1e-4, opts["rel_gap"] / 10))
     h.setOptionValue("mip_abs_gap", opts["abs_gap"])
     h.setOptionValue("mip_allow_restart", bool(opts["restarts"]))  # off: measured 1-2.5x faster, never slower
-    for key, val in (opts["highs_options"] or {}).items():
+    for key, val in highs_opts.items():
         if h.setOptionValue(str(key), val) == highspy.HighsStatus.kError:
             raise OptuavError(f"milp: HiGHS rejected the option {key}={val!r}")
-    if opts["threads"]:
-        h.resetGlobalScheduler(True)
-        h.setOptionValue("threads", int(opts["threads"]))
     l2 = f.objective == "l2"
     scale = float(np.max(np.abs(f.offsets))) if f.offsets.size else 1.0
     cuts = _Cuts(f, scale)
@@ -353,7 +372,7 @@ def outer_approximation(f: Formulation, *, time_limit: float | None = None, warm
     if l2 and opts["stage_lb"]:
         t1 = time.perf_counter()
         budget = min(3.0, 0.1 * (deadline - t1)) if np.isfinite(deadline) else 3.0
-        lbs = integer_stage_bounds(f, time_per_stage=float(opts["stage_lb_time"]), budget=budget)
+        lbs = integer_stage_bounds(f, time_per_stage=float(opts["stage_lb_time"]), budget=budget, threads=threads)
         tcols = np.arange(f.t_offset, f.n_cols, dtype=np.int32)
         col_lo = col_lo.copy()
         col_lo[tcols] = np.maximum(col_lo[tcols], lbs)
@@ -541,6 +560,11 @@ def solve_formulation(f: Formulation, *, backend: str = "highs", time_limit: flo
         out = _joint_dp(f, time_limit=time_limit, budget=dp_budget)
         if out is not None:
             return out
+    if method == "search":  # the exact joint search, optuav.formulation.search
+        from .search import solve_search
+
+        o = {k: options[k] for k in ("heuristic_starts", "rel_gap", "abs_gap", "seed") if k in options}
+        return solve_search(f, time_limit=time_limit, **o, **(options.get("search_options") or {}))
     warm, rounds = (None, 0)
     if warm_start:
         warm, rounds = heuristic_paths(f.motion, f.weights, collision_free=f.collision_free, norm=f.objective, starts=options.pop("heuristic_starts", _DEFAULTS["heuristic_starts"]), seed=options.pop("seed", 0))
@@ -701,6 +725,7 @@ def solve_milp(
     if export:
         record["export"] = export
     extras = {k: out.get(k) for k in ("nodes", "cuts", "solver_time_s", "retries", "stage_lb_time_s", "method", "heuristic_time_s", "heuristic_cost", "heuristic_rounds")}
+    extras.update(out.get("extras") or {})
     extras.update(n_binaries=f.n_x, n_moves=f.n_y, n_rows=f.n_rows, backend=backend, objective=objective)
     P = out["paths"]
     if P is None:

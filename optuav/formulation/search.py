@@ -1,0 +1,461 @@
+"""Exact joint search over multisets of nodes, its beam variant and the threshold proof mode
+(the certificate's search method; MODEL.md sections 2, 4 and 8).
+
+The search runs stage by stage, one UAV moved at a time: between stages k−1 and k there are
+n sub-layers, and after sub-layer j the state is the multiset of the j moved UAVs' nodes at
+stage k beside the multiset of the n − j unmoved UAVs' nodes at stage k−1.  A UAV's future
+moves depend only on the node it stands on and the stage (its reachable set is its start's
+forward set, which it is already in, intersected with the nodes that can still reach D), and
+the cost, the terminal direction rule and ``collision_free`` are symmetric in the UAVs, so
+states that differ by a permutation of UAVs have the same completions: a state is a sorted
+row of node ids, and the unmoved UAV moved next is the one on the smallest node of stage k−1.
+Duplicate rows are merged keeping the least cost so far g (the exact J of the completed
+stages).  The joint rules enter the moves: at stage N a UAV's final vertex must be
+compatible (:func:`optuav.motion.terminal_compatible`) with the finals of the UAVs already
+moved (all of them, by the end of the stage); with ``collision_free``, a UAV may not move
+onto a node another moved UAV holds at that stage (k < N), so every state is a set.
+
+The lower bound h on the rest of a state comes from the identity of
+:mod:`optuav.formulation.lagrangian` at the relaxation's centres λ: a constant, plus a sum of
+per-node cost-to-go values T_k (UAV-independent tables of the linearised per-UAV DP with the
+final-vertex prices σ), plus a lower bound on the quadratic remainder Σ w_k ||d_k − λ_k||²
+over the next ``lookahead`` stages: the squared distance from λ_k to the box of centres the
+state can still reach at stage k (each UAV contributes the box of the nodes it can reach by
+then).  States with g + h >= the incumbent's cost are pruned.  When every layer fits in the
+memory cap and the search ends, the incumbent is optimal; with ``threshold`` θ in place of
+the incumbent, an ended search proves that no joint path costs less than θ (the proof mode
+of :func:`prove_threshold`).  With ``beam`` B, each sub-layer keeps only its B states of least
+g + h: a heuristic that finds incumbents.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .lagrangian import MotionTables, backward_values, stage_linear, vertex_prices
+
+__all__ = ["SearchBounds", "search_bounds", "SearchResult", "joint_search", "labelled_search"]
+
+
+@dataclass
+class SearchBounds:
+    """The tables of the lower bound h (module docstring).
+
+    Attributes
+    ----------
+    lam : ndarray, shape (N+1, 2)
+    ell : ndarray, shape (N+1, V)
+        ℓ_k(v).
+    T : ndarray, shape (N+1, V)
+        Cost-to-go of the linearised per-UAV DP, σ at the final vertices.
+    A : ndarray, shape (N+1, V)
+        ℓ_k(v) + T_k(v).
+    const : ndarray, shape (N+2,)
+        const[k] = −Σ_{k'>=k} w_{k'} ||λ_{k'}||² − Σ_Q σ_Q.
+    box_lo, box_hi : ndarray, shape (L+1, N+1, V, 2)
+        [t, k, v]: corners of the box of o(x) over the nodes x a UAV at v at stage k can reach
+        at stage k + t (t = 0: o(v) itself).
+    """
+
+    lam: np.ndarray
+    ell: np.ndarray
+    T: np.ndarray
+    A: np.ndarray
+    const: np.ndarray
+    box_lo: np.ndarray
+    box_hi: np.ndarray
+    lookahead: int
+
+
+def search_bounds(tb: MotionTables, lam: np.ndarray, sigma_q: np.ndarray, lookahead: int = 2) -> SearchBounds:
+    """The tables of h for centres ``lam`` and clique prices ``sigma_q`` (>= 0)."""
+    N, V = tb.N, tb.V
+    lam = np.asarray(lam, dtype=float).copy()
+    lam[0] = tb.d0
+    ell = stage_linear(tb, lam)
+    sig = vertex_prices(tb, sigma_q) if len(sigma_q) else np.zeros(V)
+    T = backward_values(tb, ell, sig)
+    A = ell + T
+    w = tb.weights
+    tail = np.concatenate([np.cumsum((w * np.sum(lam**2, axis=1))[::-1])[::-1], [0.0]])
+    const = -tail - float(np.sum(sigma_q))
+    L = max(int(lookahead), 0)
+    lo = np.full((L + 1, N + 1, V, 2), np.inf)
+    hi = np.full((L + 1, N + 1, V, 2), -np.inf)
+    lo[0] = tb.offsets[None]
+    hi[0] = tb.offsets[None]
+    for t in range(1, L + 1):
+        for k in range(0, N - t + 1):
+            M = tb.succ[k]
+            nz = np.diff(M.indptr) > 0
+            if not len(M.indices):
+                continue
+            for c in (0, 1):
+                lo[t, k, nz, c] = np.minimum.reduceat(lo[t - 1, k + 1, M.indices, c], M.indptr[:-1][nz])
+                hi[t, k, nz, c] = np.maximum.reduceat(hi[t - 1, k + 1, M.indices, c], M.indptr[:-1][nz])
+    return SearchBounds(lam, ell, T, A, const, lo, hi, L)
+
+
+@dataclass
+class SearchResult:
+    """What :func:`joint_search` found.
+
+    Attributes
+    ----------
+    status : str
+        ``"complete"`` (every state below the bound was explored), ``"memory"`` (a layer
+        exceeded ``max_states``), ``"time"`` (the deadline passed), ``"beam"`` (a beam
+        search: no proof).
+    cost : float
+        Least J of a complete joint path found below the bound (inf when none).
+    paths : ndarray or None
+    expanded : int
+        States generated.
+    peak_states : int
+        Largest layer kept.
+    peak_memory_mb : float
+        Largest memory held by the layers and their back-pointers.
+    boundary_states : list of int
+        States kept at the end of each stage k = 1..N (for the labelled search: the number of
+        distinct multisets among its labelled states).
+    """
+
+    status: str
+    cost: float
+    paths: np.ndarray | None
+    expanded: int
+    peak_states: int
+    peak_memory_mb: float
+    boundary_states: list = field(default_factory=list)
+
+
+def _quad_lb(tb, sb, lo, hi, k):
+    """w_k · (distance from λ_k to the box [lo, hi] / n)², per row; lo, hi (S, 2) are sums."""
+    n = tb.n
+    lam = sb.lam[k]
+    gap = np.maximum(lo / n - lam, 0.0) + np.maximum(lam - hi / n, 0.0)
+    return tb.weights[k] * np.sum(gap * gap, axis=1)
+
+
+def _h(tb: MotionTables, sb: SearchBounds, rows: np.ndarray, k: int, j: int) -> np.ndarray:
+    """Lower bound on the rest of each state: j UAVs (columns < j) at stage k, the others at k−1.
+
+    j = n is the stage-k boundary (g holds stage k's exact cost); j < n: g holds stages < k."""
+    n, N = tb.n, tb.N
+    new, old = rows[:, :j], rows[:, j:]
+    if j == n:
+        h = sb.const[k + 1] + sb.T[k][new].sum(axis=1)
+        for t in range(1, min(sb.lookahead, N - k) + 1):
+            lo = sb.box_lo[t, k][new].sum(axis=1)
+            hi = sb.box_hi[t, k][new].sum(axis=1)
+            h = h + _quad_lb(tb, sb, lo, hi, k + t)
+        return h
+    h = sb.const[k] + sb.A[k][new].sum(axis=1) + sb.T[k - 1][old].sum(axis=1)
+    for t in range(0, min(sb.lookahead - 1, N - k) + 1):
+        lo = sb.box_lo[t, k][new].sum(axis=1) + sb.box_lo[t + 1, k - 1][old].sum(axis=1)
+        hi = sb.box_hi[t, k][new].sum(axis=1) + sb.box_hi[t + 1, k - 1][old].sum(axis=1)
+        h = h + _quad_lb(tb, sb, lo, hi, k + t)
+    return h
+
+
+def _dedup(rows: np.ndarray, g: np.ndarray):
+    """Indices of the distinct rows, each with its least g."""
+    if len(rows) == 0:
+        return np.zeros(0, dtype=np.int64)
+    order = np.argsort(g, kind="stable")
+    r = np.ascontiguousarray(rows[order])
+    key = r.view(np.dtype((np.void, r.dtype.itemsize * r.shape[1]))).ravel()
+    _, first = np.unique(key, return_index=True)
+    return order[first]
+
+
+def _expand(tb: MotionTables, rows: np.ndarray, k: int, j: int, dtype):
+    """Every move of the UAV in column j (at stage k−1) of every row, with the joint rules
+    against the columns < j (at stage k): (parent row index, new node), both filtered."""
+    succ = tb.succ[k - 1]
+    u = rows[:, j].astype(np.int64)
+    cnt = succ.indptr[u + 1] - succ.indptr[u]
+    tot = int(cnt.sum())
+    parent = np.repeat(np.arange(len(rows)), cnt)
+    start = np.repeat(succ.indptr[u] - np.cumsum(cnt) + cnt, cnt)
+    s = succ.indices[start + np.arange(tot)].astype(dtype)
+    if j and tot:
+        moved = rows[parent, :j]
+        if k == tb.N:
+            ok = tb.compatible[s[:, None], moved].all(axis=1)
+        elif tb.collision_free:
+            ok = ~(moved == s[:, None]).any(axis=1)
+        else:
+            ok = None
+        if ok is not None:
+            parent, s = parent[ok], s[ok]
+    return parent, s, tot
+
+
+def joint_search(
+    tb: MotionTables,
+    sb: SearchBounds,
+    bound: float,
+    *,
+    max_states: int = 2_000_000,
+    beam: int | None = None,
+    deadline: float | None = None,
+    margin: float = 0.0,
+) -> SearchResult:
+    """The layered search of the module docstring below ``bound``.
+
+    Parameters
+    ----------
+    tb, sb : MotionTables, SearchBounds
+    bound : float
+        Prune every state with g + h >= bound − margin (the incumbent's cost, or a threshold).
+    max_states : int
+        The memory cap: stop with status ``"memory"`` when a layer keeps more states.
+    beam : int, optional
+        Keep only the ``beam`` states of least g + h per layer (no proof).
+    deadline : float, optional
+        ``time.perf_counter()`` value; status ``"time"`` past it.
+    """
+    n, N = tb.n, tb.N
+    off, w = tb.offsets, tb.weights
+    dtype = np.int16 if tb.V < 32767 else np.int32
+    rows = np.sort(tb.starts).astype(dtype)[None, :]
+    d0 = off[tb.starts].mean(axis=0)
+    g = np.array([w[0] * float(d0 @ d0)])
+    cut = bound - margin
+    back: list[tuple[np.ndarray, np.ndarray]] = []
+    boundary: list[int] = []
+    expanded = 0
+    peak_states = 1
+    held = 0
+    peak_mem = 0.0
+    status = "beam" if beam else "complete"
+    for k in range(1, N + 1):
+        for j in range(n):
+            parent, s, tot = _expand(tb, rows, k, j, dtype)
+            expanded += tot
+            new = rows[parent]
+            new[:, j] = s
+            if j:
+                new[:, : j + 1] = np.sort(new[:, : j + 1], axis=1)
+            gn = g[parent]
+            if j == n - 1:
+                d = off[new].sum(axis=1) / n
+                gn = gn + w[k] * np.sum(d * d, axis=1)
+            f = gn + _h(tb, sb, new, k, j + 1)
+            keep = f < cut
+            parent, s, new, gn, f = parent[keep], s[keep], new[keep], gn[keep], f[keep]
+            idx = _dedup(new, gn)
+            if beam and len(idx) > beam:
+                idx = idx[np.argpartition(f[idx], beam)[:beam]]
+            rows, g = new[idx], gn[idx]
+            back.append((parent[idx].astype(np.int32), s[idx]))
+            if j == n - 1:
+                boundary.append(len(idx))
+            held += len(idx) * (4 + rows.itemsize)
+            peak_states = max(peak_states, len(idx))
+            peak_mem = max(peak_mem, (held + rows.nbytes + g.nbytes) / 2**20)
+            if len(idx) > max_states:
+                return SearchResult("memory", math.inf, None, expanded, peak_states, peak_mem, boundary)
+            if deadline is not None and time.perf_counter() > deadline:
+                return SearchResult("time", math.inf, None, expanded, peak_states, peak_mem, boundary)
+            if not len(rows):
+                break
+        if not len(rows):
+            break
+    if not len(rows):
+        return SearchResult(status, math.inf, None, expanded, peak_states, peak_mem, boundary)
+    b = int(np.argmin(g))
+    return SearchResult(status, float(g[b]), _reconstruct(tb, back, b), expanded, peak_states, peak_mem, boundary)
+
+
+def _reconstruct(tb: MotionTables, back, b: int) -> np.ndarray:
+    """The labelled joint path of final state ``b`` from the layers' back-pointers."""
+    n, N = tb.n, tb.N
+    moves = np.zeros((N + 1, n), dtype=int)
+    idx = b
+    for layer in range(len(back) - 1, -1, -1):
+        k, j = divmod(layer, n)
+        parent, s = back[layer]
+        moves[k + 1, j] = int(s[idx])
+        idx = int(parent[idx])
+    order = np.argsort(tb.starts, kind="stable")  # UAV on each sorted start position
+    P = np.zeros((n, N + 1), dtype=int)
+    P[:, 0] = tb.starts
+    for k in range(1, N + 1):
+        # the UAV at sorted position j of stage k−1 moved to moves[k, j]
+        P[order, k] = moves[k]
+        order = order[np.argsort(moves[k], kind="stable")]
+    return P
+
+
+def labelled_search(tb: MotionTables, sb: SearchBounds, bound: float, *, max_states: int = 2_000_000) -> SearchResult:
+    """The same search over labelled states (UAV i's node in column i, no merging of
+    permutations): slower, for tests of the multiset deduplication."""
+    n, N = tb.n, tb.N
+    off, w = tb.offsets, tb.weights
+    rows = tb.starts.astype(np.int32)[None, :]
+    d0 = off[tb.starts].mean(axis=0)
+    g = np.array([w[0] * float(d0 @ d0)])
+    expanded = 0
+    peak = 1
+    boundary: list[int] = []
+    for k in range(1, N + 1):
+        for j in range(n):
+            parent, s, tot = _expand(tb, rows, k, j, np.int32)
+            expanded += tot
+            new = rows[parent]
+            new[:, j] = s
+            gn = g[parent]
+            if j == n - 1:
+                d = off[new].sum(axis=1) / n
+                gn = gn + w[k] * np.sum(d * d, axis=1)
+            # h on the sorted view (the bound is symmetric in the UAVs)
+            srt = np.concatenate([np.sort(new[:, : j + 1], axis=1), np.sort(new[:, j + 1 :], axis=1)], axis=1)
+            keep = gn + _h(tb, sb, srt, k, j + 1) < bound
+            new, gn = new[keep], gn[keep]
+            idx = _dedup(new, gn)
+            rows, g = new[idx], gn[idx]
+            peak = max(peak, len(rows))
+            if j == n - 1:
+                boundary.append(len(_dedup(np.sort(rows, axis=1), g)))
+            if peak > max_states:
+                return SearchResult("memory", math.inf, None, expanded, peak, 0.0, boundary)
+    if not len(rows):
+        return SearchResult("complete", math.inf, None, expanded, peak, 0.0, boundary)
+    b = int(np.argmin(g))
+    return SearchResult("complete", float(g[b]), rows[b : b + 1].T.copy(), expanded, peak, 0.0, boundary)
+
+
+def prove_threshold(tb: MotionTables, sb: SearchBounds, theta: float, **kw) -> SearchResult:
+    """Try to prove that no joint path costs less than ``theta``: the search with ``theta`` in
+    place of the incumbent.  Status ``"complete"`` with no path is that proof; a complete search
+    that finds a path found the optimum (every path below θ was explored)."""
+    return joint_search(tb, sb, theta, **kw)
+
+
+#: options of ``method="search"`` (``search_options`` of :func:`optuav.formulation.solve_milp`)
+SEARCH_DEFAULTS = dict(max_states=2_000_000, beam=2000, lookahead=2, lns=True, lns_share=0.25, bisection=True, root_iterations=60)
+
+
+def solve_search(f, *, time_limit: float | None = None, warm_paths=None, seed=0, heuristic_starts: int = 4, rel_gap: float = 1e-6, abs_gap: float = 1e-9, **options) -> dict:
+    """The certificate by the exact joint search (``method="search"``).
+
+    1. an incumbent: the warm-start heuristic, a beam search, then pair moves (:mod:`.lns`);
+    2. the root bound and its centres λ by column generation (:func:`.lagrangian.root_bound`);
+    3. the exact search below the incumbent's cost: when it ends, the incumbent is optimal;
+    4. when it cannot (memory cap, deadline), bisection on a threshold θ between the proven
+       bound and the incumbent: every ended :func:`prove_threshold` raises the bound to θ.
+
+    Returns the same dict as :func:`optuav.formulation.solve.outer_approximation`, plus
+    ``extras``: ``certified_by``, ``root_bound``, ``bound_history`` ((seconds, bound) pairs),
+    ``states_expanded``, ``peak_memory_mb``, ``incumbent_history``.
+    """
+    from ..cost import validate
+    from ..errors import OptuavError
+    from ..motion import feasibility, feasible_joint_path
+    from .heuristic import heuristic_paths
+    from .lagrangian import motion_tables, root_bound
+    from .lns import improve_by_groups
+
+    bad = set(options) - set(SEARCH_DEFAULTS)
+    if bad:
+        raise OptuavError(f"milp: unknown search_options {', '.join(sorted(bad))}; known: {', '.join(sorted(SEARCH_DEFAULTS))}")
+    o = {**SEARCH_DEFAULTS, **options}
+    if f.objective != "l2":
+        raise OptuavError(f'milp: method="search" solves objective="l2" only, got objective={f.objective!r}')
+    t0 = time.perf_counter()
+    deadline = None if time_limit is None else t0 + float(time_limit)
+    tm, N = f.map, f.N
+    mm = f.motion
+    base = {"iterations": 0, "nodes": 0, "cuts": 0, "retries": 0, "method": "search"}
+    tb = motion_tables(mm, f.weights, f.cliques, f.collision_free)
+    P = None
+    if warm_paths is not None and not validate(tm, warm_paths, N):
+        P = np.array(warm_paths, dtype=int)
+    if P is None:
+        P, _ = heuristic_paths(mm, f.weights, collision_free=f.collision_free, starts=heuristic_starts, seed=seed)
+        if P is not None and validate(tm, P, N):
+            P = None
+    if P is None:
+        P = feasible_joint_path(tm, N, mm)
+    if P is None:
+        reason = feasibility(tm, N, mm).reason or "no admissible joint path"
+        return {**base, "status": "infeasible", "paths": None, "cost": math.inf, "lower_bound": None, "message": reason, "solver_time_s": time.perf_counter() - t0, "extras": {"certified_by": None}}
+    ub = tb.cost(P)
+    inc_hist = [(time.perf_counter() - t0, ub)]
+
+    def offer(Q, c):
+        nonlocal P, ub
+        if Q is not None and c < ub - 1e-12 * max(1.0, abs(ub)) and not validate(tm, Q, N):
+            P, ub = np.array(Q, dtype=int), tb.cost(Q)
+            inc_hist.append((time.perf_counter() - t0, ub))
+
+    rb = root_bound(tb, P, max_iter=int(o["root_iterations"]), deadline=deadline)
+    lb = rb.bound
+    hist = [(time.perf_counter() - t0, lb)]
+    sb = search_bounds(tb, rb.lam, rb.sigma, lookahead=int(o["lookahead"]))
+    expanded, peak_mem, searches = 0, 0.0, 0
+
+    def tol():
+        return max(abs_gap, rel_gap * abs(ub))
+
+    def run(bound, **kw):
+        nonlocal expanded, peak_mem, searches
+        r = joint_search(tb, sb, bound, deadline=deadline, margin=0.1 * tol(), **kw)
+        expanded += r.expanded
+        peak_mem = max(peak_mem, r.peak_memory_mb)
+        searches += 1
+        if r.paths is not None:
+            offer(r.paths, r.cost)
+        return r
+
+    if o["beam"] and ub - lb > tol():
+        run(ub, beam=int(o["beam"]))
+    if o["lns"] and ub - lb > tol() and tm.n_uavs >= 2:
+        share = None if deadline is None else time.perf_counter() + float(o["lns_share"]) * max(deadline - time.perf_counter(), 0.0)
+        Q, c, _ = improve_by_groups(mm, P, f.weights, deadline=share, seed=seed)
+        offer(Q, c)
+    status, message, certified = "time_limit", "", None
+    if ub - lb <= tol():
+        status, certified = "optimal", "root"
+    else:
+        r = run(ub, max_states=int(o["max_states"]))
+        if r.status == "complete":
+            status, certified = "optimal", "search"
+            lb = max(lb, ub - 0.1 * tol())
+            hist.append((time.perf_counter() - t0, lb))
+        elif o["bisection"]:
+            step = 0.5 * (ub - lb)
+            fails = 0
+            while (deadline is None or time.perf_counter() < deadline) and ub - lb > tol() and fails < (60 if deadline else 8):
+                theta = lb + step
+                r = run(theta, max_states=int(o["max_states"]))
+                if r.status == "complete":
+                    if r.paths is not None:  # every path below θ explored: the best one is optimal
+                        status, certified = "optimal", "threshold"
+                        lb = max(lb, ub - 0.1 * tol())
+                        hist.append((time.perf_counter() - t0, lb))
+                        break
+                    lb = theta - 0.1 * tol()
+                    hist.append((time.perf_counter() - t0, lb))
+                    step = min(2 * step, 0.5 * (ub - lb))
+                    fails = 0
+                else:
+                    if r.status == "time":
+                        break
+                    step *= 0.5
+                    fails += 1
+                    if step < tol():
+                        break
+        if status != "optimal":
+            message = f"search ended without proof ({r.status}); the bound is the root's raised by threshold proofs" if lb > rb.bound else f"search ended without proof ({r.status})"
+    if status == "optimal":
+        lb = min(max(lb, ub - 0.1 * tol()), ub)
+    extras = {"certified_by": certified, "root_bound": rb.bound, "root_time_s": rb.time_s, "root_iterations": rb.iterations, "root_columns": rb.columns,
+              "bound_history": hist, "incumbent_history": inc_hist, "states_expanded": expanded, "peak_memory_mb": peak_mem, "searches": searches}
+    return {**base, "status": status, "paths": P, "cost": ub, "lower_bound": lb, "iterations": searches, "nodes": expanded, "message": message, "solver_time_s": time.perf_counter() - t0, "extras": extras}

@@ -1,0 +1,198 @@
+"""Tests of the certificate's search method (optuav.formulation.lagrangian / search / lns):
+the optimum against the independent brute force of tests/oracle.py and the exact joint DP,
+the root bound's validity, the multiset deduplication against a labelled search, and the
+threshold proof mode."""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import numpy as np
+import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+from oracle import brute_force, random_map, random_scenario, walks
+
+from test_formulation import CASES as FORMULATION_CASES
+from test_formulation import _map
+
+from optuav import build_map, load_scenario
+from optuav.cost import team_cost, validate
+from optuav.errors import OptuavError
+from optuav.formulation import build_model, heuristic_paths, solve_milp
+from optuav.formulation.lagrangian import lagrangian_bound, motion_tables, root_bound
+from optuav.formulation.search import joint_search, labelled_search, prove_threshold, search_bounds
+from optuav.motion import feasible_joint_path, min_horizon
+from optuav.planners.full_information import solve_full_information
+from optuav.scenario import UAV
+
+CASES = [c for c in FORMULATION_CASES if c[0] != 4]  # every mission variant of the certificate's tests
+
+
+def _collision_map(seed):
+    """Two UAVs from the same corner with collision_free: the state must be a set."""
+    sc = random_scenario(seed, n_threats=5, n_uavs=2, collision_free=True, loiter=True)
+    return build_map(dataclasses.replace(sc, uavs=(UAV((0.0, 0.0)), UAV((0.0, 0.0)), UAV((40.0, 40.0)))))
+
+
+def _tables(tm, N):
+    f = build_model(tm, N)
+    P = feasible_joint_path(tm, N, f.motion)
+    tb = motion_tables(f.motion, f.weights, f.cliques, f.collision_free)
+    return f, tb, P
+
+
+def _searchable(tm, N):
+    """(brute-force optimum, tables, search bounds at the root's centres)."""
+    best, _, _ = brute_force(tm, N)
+    f, tb, P = _tables(tm, N)
+    rb = root_bound(tb, P)
+    return best, tb, search_bounds(tb, rb.lam, rb.sigma)
+
+
+@pytest.mark.parametrize("seed,mission", CASES)
+@pytest.mark.parametrize("extra", [0, 1])
+def test_search_optimum_equals_brute_force_and_exact_dp(seed, mission, extra):
+    tm = _map(seed, **mission)
+    N = min_horizon(tm) + extra
+    best, _, _ = brute_force(tm, N)
+    res = solve_milp(tm, horizon=N, method="search")
+    assert res.status == "optimal"
+    assert validate(tm, res.paths, N) == []
+    assert res.cost == pytest.approx(team_cost(tm, res.paths), rel=1e-12)
+    assert res.cost == pytest.approx(best, rel=1e-7, abs=1e-9)
+    assert res.lower_bound <= res.cost + 1e-12 and res.lower_bound >= best * (1 - 1e-6)
+    assert res.extras["certified_by"] in ("root", "search", "threshold")
+    assert res.extras["root_bound"] <= best + 1e-9
+    dp = solve_full_information(tm, horizon=N)
+    assert res.cost == pytest.approx(dp.cost, rel=1e-7, abs=1e-9)
+
+
+def test_collision_free_twins_against_brute_force():
+    tm = _collision_map(3)
+    N = min_horizon(tm)
+    best, _, _ = brute_force(tm, N)
+    res = solve_milp(tm, horizon=N, method="search")
+    assert res.status == "optimal" and validate(tm, res.paths, N) == []
+    assert res.cost == pytest.approx(best, rel=1e-7, abs=1e-9)
+    # without the rule the optimum is lower or equal: the rule is enforced, not ignored
+    free = build_map(dataclasses.replace(tm.scenario, mission=dataclasses.replace(tm.scenario.mission, collision_free=False)))
+    assert solve_milp(free, horizon=N, method="search").cost <= res.cost + 1e-9
+
+
+@settings(max_examples=6, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(seed=st.integers(0, 300), n=st.integers(2, 3), extra=st.integers(0, 1), discount=st.sampled_from([1.0, 0.8]), sep=st.sampled_from([0.0, 45.0]))
+def test_root_bound_never_exceeds_the_optimum(seed, n, extra, discount, sep):
+    mission = dict(discount=discount)
+    if sep:
+        mission.update(direction="min_separation", min_separation_deg=sep)
+    tm = random_map(seed, n_threats=5, n_uavs=n, **mission)
+    N = min_horizon(tm) + extra
+    f, tb, P = _tables(tm, N)
+    if P is None or math.prod(len(walks(tm, i, N)) for i in range(n)) > 3000:
+        return  # N*+1 can be infeasible (parity); the brute force stays small
+    best, _, _ = brute_force(tm, N)
+    rb = root_bound(tb, P)
+    assert rb.bound <= best + 1e-9 * max(1.0, best)
+    assert rb.bound <= rb.master + 1e-6 * max(1.0, rb.master)
+    # any centres give a valid bound too
+    lam = np.random.default_rng(seed).normal(size=(N + 1, 2)) * 5
+    assert lagrangian_bound(tb, lam)[0] <= best + 1e-9 * max(1.0, best)
+
+
+@pytest.mark.parametrize("seed,mission", [(0, {}), (3, dict(direction="min_separation", min_separation_deg=40.0)), (5, dict(loiter=True))])
+def test_multiset_dedup_against_labelled_search(seed, mission):
+    tm = _map(seed, **mission)
+    N = min_horizon(tm) + 1
+    best, tb, sb = _searchable(tm, N)
+    bound = best * 1.5 + 1.0
+    a = joint_search(tb, sb, bound)
+    b = labelled_search(tb, sb, bound)
+    assert a.status == b.status == "complete"
+    assert a.cost == pytest.approx(best, rel=1e-9) and b.cost == pytest.approx(best, rel=1e-9)
+    assert team_cost(tm, a.paths) == pytest.approx(a.cost, rel=1e-12) and validate(tm, a.paths, N) == []
+    a, b = joint_search(tb, sb, np.inf), labelled_search(tb, sb, np.inf)
+    assert a.boundary_states == b.boundary_states and a.cost == pytest.approx(best, rel=1e-9)
+
+
+def test_multiset_dedup_merges_permutations_of_twins():
+    tm = _collision_map(3)
+    tm = build_map(dataclasses.replace(tm.scenario, mission=dataclasses.replace(tm.scenario.mission, collision_free=False)))
+    N = min_horizon(tm) + 1
+    f, tb, P = _tables(tm, N)
+    sb = search_bounds(tb, np.zeros((N + 1, 2)), np.zeros(len(tb.cliques)), lookahead=0)
+    a = joint_search(tb, sb, np.inf)
+    b = labelled_search(tb, sb, np.inf)
+    assert a.cost == pytest.approx(b.cost, rel=1e-12)
+    # without pruning the multiset layers are exactly the distinct multisets of the labelled ones
+    assert a.boundary_states == b.boundary_states
+    assert a.peak_states < b.peak_states  # the two twins' swaps are one multiset
+
+
+@pytest.mark.parametrize("seed,mission", [(2, {}), (7, dict(loiter=True, discount=0.7))])
+def test_threshold_mode_bound_is_below_the_optimum(seed, mission):
+    tm = _map(seed, **mission)
+    N = min_horizon(tm) + 1
+    best, tb, sb = _searchable(tm, N)
+    below = prove_threshold(tb, sb, best * (1 - 1e-6))
+    assert below.status == "complete" and below.paths is None  # nothing cheaper than the optimum
+    above = prove_threshold(tb, sb, best * (1 + 1e-6) + 1e-9)
+    assert above.status == "complete" and above.cost == pytest.approx(best, rel=1e-9)
+    # the solve forced into bisection (tiny memory cap, no incumbent improvement)
+    res = solve_milp(tm, horizon=N, method="search", warm_start=False, search_options=dict(max_states=3, beam=0, lns=False))
+    assert res.lower_bound <= best + 1e-9
+    assert res.lower_bound >= res.extras["root_bound"] - 1e-12
+    assert validate(tm, res.paths, N) == [] and res.cost >= best - 1e-9
+    if res.status == "optimal":
+        assert res.cost == pytest.approx(best, rel=1e-7)
+    else:
+        assert res.status == "time_limit" and res.gap > 0
+
+
+def test_beam_search_gives_admissible_upper_bounds():
+    tm = _map(2, n_uavs=3)
+    N = min_horizon(tm) + 1
+    best, tb, sb = _searchable(tm, N)
+    r = joint_search(tb, sb, np.inf, beam=5)
+    assert r.status == "beam" and validate(tm, r.paths, N) == [] and r.cost >= best - 1e-9
+
+
+def test_search_extras_and_time_limit():
+    tm = build_map(load_scenario("models/example1.toml"))
+    res = solve_milp(tm, horizon=10, method="search")
+    assert res.status == "optimal"
+    for key in ("certified_by", "root_bound", "bound_history", "states_expanded", "peak_memory_mb"):
+        assert key in res.extras
+    assert res.extras["bound_history"][-1][1] == pytest.approx(res.lower_bound)
+    quick = solve_milp(tm, horizon=10, method="search", time_limit=0.0)
+    assert quick.status in ("time_limit", "optimal") and validate(tm, quick.paths, 10) == []
+    assert quick.lower_bound <= res.cost + 1e-9
+
+
+def test_search_refuses_linear_objectives_and_unknown_options():
+    tm = _map(0)
+    N = min_horizon(tm)
+    with pytest.raises(OptuavError, match="objective"):
+        solve_milp(tm, horizon=N, method="search", objective="l1")
+    with pytest.raises(OptuavError, match="search_options"):
+        solve_milp(tm, horizon=N, method="search", search_options=dict(nope=1))
+
+
+def test_single_thread_highs_runs():
+    tm = _map(2)
+    N = min_horizon(tm) + 1
+    best, _, _ = brute_force(tm, N)
+    for opts in (dict(threads=1), dict(highs_options={"threads": 1}), dict()):
+        res = solve_milp(tm, horizon=N, **opts)
+        assert res.status == "optimal", (opts, res.message)
+        assert res.cost == pytest.approx(best, rel=1e-7)
+
+
+def test_heuristic_warm_start_is_used_as_incumbent():
+    tm = _map(0)
+    N = min_horizon(tm) + 1
+    f = build_model(tm, N)
+    P, _ = heuristic_paths(f.motion, f.weights)
+    res = solve_milp(tm, horizon=N, method="search")
+    assert res.extras["incumbent_history"][0][1] <= f.true_cost(P) + 1e-9
