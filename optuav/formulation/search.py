@@ -196,6 +196,26 @@ def _expand(tb: MotionTables, rows: np.ndarray, k: int, j: int, dtype):
     return parent, s, tot
 
 
+def _boundary_acc(tb: MotionTables, sb: SearchBounds, rows: np.ndarray, k: int):
+    """Bound accumulators of rows all at stage k: Σ T_k, and for stages k+1+t (t < L) the
+    summed box corners (lo_x, lo_y, hi_x, hi_y) of the nodes the UAVs can reach then."""
+    L = sb.lookahead
+    lin = sb.T[k][rows].sum(axis=1)
+    box = np.zeros((len(rows), L, 4))
+    for t in range(min(L, tb.N - k)):
+        box[:, t, :2] = sb.box_lo[t + 1, k][rows].sum(axis=1)
+        box[:, t, 2:] = sb.box_hi[t + 1, k][rows].sum(axis=1)
+    return lin, box
+
+
+def _f(tb: MotionTables, sb: SearchBounds, g, lin, box, k: int):
+    """g + h for states whose stages < k are in g: const_k + lin + the box bounds of stages k + t."""
+    f = g + sb.const[k] + lin
+    for t in range(min(sb.lookahead, tb.N - k + 1)):
+        f = f + _quad_lb(tb, sb, box[:, t, :2], box[:, t, 2:], k + t)
+    return f
+
+
 def joint_search(
     tb: MotionTables,
     sb: SearchBounds,
@@ -208,11 +228,16 @@ def joint_search(
 ) -> SearchResult:
     """The layered search of the module docstring below ``bound``.
 
+    The bound h is kept incrementally: a move of the UAV on u (stage k−1) to s (stage k)
+    changes the linear part by A_k(s) − T_{k−1}(u) and each box by the difference of the two
+    nodes' boxes; at the end of a stage the accumulators are rebuilt for the next.
+
     Parameters
     ----------
     tb, sb : MotionTables, SearchBounds
     bound : float
-        Prune every state with g + h >= bound − margin (the incumbent's cost, or a threshold).
+        Prune every state with g + h >= bound − margin (the incumbent's cost, or a threshold);
+        only complete joint paths below it are returned.
     max_states : int
         The memory cap: stop with status ``"memory"`` when a layer keeps more states.
     beam : int, optional
@@ -220,12 +245,13 @@ def joint_search(
     deadline : float, optional
         ``time.perf_counter()`` value; status ``"time"`` past it.
     """
-    n, N = tb.n, tb.N
+    n, N, L = tb.n, tb.N, sb.lookahead
     off, w = tb.offsets, tb.weights
     dtype = np.int16 if tb.V < 32767 else np.int32
     rows = np.sort(tb.starts).astype(dtype)[None, :]
     d0 = off[tb.starts].mean(axis=0)
     g = np.array([w[0] * float(d0 @ d0)])
+    lin, box = _boundary_acc(tb, sb, rows, 0)
     cut = bound - margin
     back: list[tuple[np.ndarray, np.ndarray]] = []
     boundary: list[int] = []
@@ -234,43 +260,54 @@ def joint_search(
     held = 0
     peak_mem = 0.0
     status = "beam" if beam else "complete"
+
+    def result(st, cost=math.inf, paths=None):
+        return SearchResult(st, cost, paths, expanded, peak_states, peak_mem, boundary)
+
     for k in range(1, N + 1):
         for j in range(n):
             parent, s, tot = _expand(tb, rows, k, j, dtype)
             expanded += tot
+            u = rows[parent, j]
             new = rows[parent]
             new[:, j] = s
             if j:
                 new[:, : j + 1] = np.sort(new[:, : j + 1], axis=1)
             gn = g[parent]
-            if j == n - 1:
+            if j == n - 1:  # the stage is complete: its exact cost into g, accumulators for k+1
                 d = off[new].sum(axis=1) / n
                 gn = gn + w[k] * np.sum(d * d, axis=1)
-            f = gn + _h(tb, sb, new, k, j + 1)
+                ln, bx = _boundary_acc(tb, sb, new, k)
+                f = _f(tb, sb, gn, ln, bx, k + 1)
+                if k == N:
+                    f = np.maximum(f, gn)
+            else:
+                ln = lin[parent] - sb.T[k - 1][u] + sb.A[k][s]
+                bx = box[parent]
+                for t in range(min(L, N - k + 1)):
+                    bx[:, t, :2] += sb.box_lo[t, k][s] - sb.box_lo[t + 1, k - 1][u]
+                    bx[:, t, 2:] += sb.box_hi[t, k][s] - sb.box_hi[t + 1, k - 1][u]
+                f = _f(tb, sb, gn, ln, bx, k)
             keep = f < cut
-            parent, s, new, gn, f = parent[keep], s[keep], new[keep], gn[keep], f[keep]
-            idx = _dedup(new, gn)
+            idx = np.nonzero(keep)[0]
+            idx = idx[_dedup(new[idx], gn[idx])]
             if beam and len(idx) > beam:
                 idx = idx[np.argpartition(f[idx], beam)[:beam]]
-            rows, g = new[idx], gn[idx]
+            rows, g, lin, box = new[idx], gn[idx], ln[idx], bx[idx]
             back.append((parent[idx].astype(np.int32), s[idx]))
             if j == n - 1:
                 boundary.append(len(idx))
             held += len(idx) * (4 + rows.itemsize)
             peak_states = max(peak_states, len(idx))
-            peak_mem = max(peak_mem, (held + rows.nbytes + g.nbytes) / 2**20)
+            peak_mem = max(peak_mem, (held + rows.nbytes + g.nbytes + lin.nbytes + box.nbytes) / 2**20)
             if len(idx) > max_states:
-                return SearchResult("memory", math.inf, None, expanded, peak_states, peak_mem, boundary)
+                return result("memory")
             if deadline is not None and time.perf_counter() > deadline:
-                return SearchResult("time", math.inf, None, expanded, peak_states, peak_mem, boundary)
+                return result("time")
             if not len(rows):
-                break
-        if not len(rows):
-            break
-    if not len(rows):
-        return SearchResult(status, math.inf, None, expanded, peak_states, peak_mem, boundary)
+                return result(status)
     b = int(np.argmin(g))
-    return SearchResult(status, float(g[b]), _reconstruct(tb, back, b), expanded, peak_states, peak_mem, boundary)
+    return result(status, float(g[b]), _reconstruct(tb, back, b))
 
 
 def _reconstruct(tb: MotionTables, back, b: int) -> np.ndarray:
@@ -316,7 +353,8 @@ def labelled_search(tb: MotionTables, sb: SearchBounds, bound: float, *, max_sta
                 gn = gn + w[k] * np.sum(d * d, axis=1)
             # h on the sorted view (the bound is symmetric in the UAVs)
             srt = np.concatenate([np.sort(new[:, : j + 1], axis=1), np.sort(new[:, j + 1 :], axis=1)], axis=1)
-            keep = gn + _h(tb, sb, srt, k, j + 1) < bound
+            fl = gn + _h(tb, sb, srt, k, j + 1)
+            keep = (np.maximum(fl, gn) if k == N and j == n - 1 else fl) < bound
             new, gn = new[keep], gn[keep]
             idx = _dedup(new, gn)
             rows, g = new[idx], gn[idx]
@@ -388,6 +426,7 @@ def solve_search(f, *, time_limit: float | None = None, warm_paths=None, seed=0,
         return {**base, "status": "infeasible", "paths": None, "cost": math.inf, "lower_bound": None, "message": reason, "solver_time_s": time.perf_counter() - t0, "extras": {"certified_by": None}}
     ub = tb.cost(P)
     inc_hist = [(time.perf_counter() - t0, ub)]
+    phases = {"heuristic": time.perf_counter() - t0}
 
     def offer(Q, c):
         nonlocal P, ub
@@ -395,7 +434,9 @@ def solve_search(f, *, time_limit: float | None = None, warm_paths=None, seed=0,
             P, ub = np.array(Q, dtype=int), tb.cost(Q)
             inc_hist.append((time.perf_counter() - t0, ub))
 
+    t1 = time.perf_counter()
     rb = root_bound(tb, P, max_iter=int(o["root_iterations"]), deadline=deadline)
+    phases["root"] = time.perf_counter() - t1
     lb = rb.bound
     hist = [(time.perf_counter() - t0, lb)]
     sb = search_bounds(tb, rb.lam, rb.sigma, lookahead=int(o["lookahead"]))
@@ -414,22 +455,35 @@ def solve_search(f, *, time_limit: float | None = None, warm_paths=None, seed=0,
             offer(r.paths, r.cost)
         return r
 
-    if o["beam"] and ub - lb > tol():
-        run(ub, beam=int(o["beam"]))
-    if o["lns"] and ub - lb > tol() and tm.n_uavs >= 2:
-        share = None if deadline is None else time.perf_counter() + float(o["lns_share"]) * max(deadline - time.perf_counter(), 0.0)
-        Q, c, _ = improve_by_groups(mm, P, f.weights, deadline=share, seed=seed)
-        offer(Q, c)
-    status, message, certified = "time_limit", "", None
-    if ub - lb <= tol():
-        status, certified = "optimal", "root"
-    else:
-        r = run(ub, max_states=int(o["max_states"]))
+    status, message, certified, r = "time_limit", "", None, None
+    t1 = time.perf_counter()
+
+    def exact(cap):
+        nonlocal status, certified, lb, r
+        r = run(ub, max_states=int(cap))
         if r.status == "complete":
             status, certified = "optimal", "search"
             lb = max(lb, ub - 0.1 * tol())
             hist.append((time.perf_counter() - t0, lb))
-        elif o["bisection"]:
+        return status == "optimal"
+
+    done = ub - lb <= tol()
+    if done:
+        status, certified = "optimal", "root"
+    # incumbents and proof attempts, cheapest first: a small beam and a small exact search,
+    # then a wide beam and pair moves (LNS) before the exact search at the full memory cap
+    if not done and o["beam"]:
+        run(ub, beam=max(int(o["beam"]) // 10, 16))
+        done = ub - lb <= tol() or exact(min(int(o["max_states"]), 100_000))
+    if not done:
+        if o["beam"]:
+            run(ub, beam=int(o["beam"]))
+        if o["lns"] and ub - lb > tol() and tm.n_uavs >= 2:
+            share = None if deadline is None else time.perf_counter() + float(o["lns_share"]) * max(deadline - time.perf_counter(), 0.0)
+            Q, c, _ = improve_by_groups(mm, P, f.weights, deadline=share, seed=seed)
+            offer(Q, c)
+        done = ub - lb <= tol() or exact(o["max_states"])
+        if not done and o["bisection"] and r is not None and r.status != "time":
             step = 0.5 * (ub - lb)
             fails = 0
             while (deadline is None or time.perf_counter() < deadline) and ub - lb > tol() and fails < (60 if deadline else 8):
@@ -452,10 +506,14 @@ def solve_search(f, *, time_limit: float | None = None, warm_paths=None, seed=0,
                     fails += 1
                     if step < tol():
                         break
-        if status != "optimal":
-            message = f"search ended without proof ({r.status}); the bound is the root's raised by threshold proofs" if lb > rb.bound else f"search ended without proof ({r.status})"
+    if status != "optimal" and ub - lb <= tol():
+        status, certified = "optimal", "root"  # an incumbent met the root bound
+    if status != "optimal":
+        why = r.status if r is not None else "time"
+        message = f"search ended without proof ({why}); the bound is the root's raised by threshold proofs" if lb > rb.bound else f"search ended without proof ({why})"
     if status == "optimal":
         lb = min(max(lb, ub - 0.1 * tol()), ub)
-    extras = {"certified_by": certified, "root_bound": rb.bound, "root_time_s": rb.time_s, "root_iterations": rb.iterations, "root_columns": rb.columns,
+    phases["incumbents_and_search"] = time.perf_counter() - t1
+    extras = {"phase_times_s": phases, "certified_by": certified, "root_bound": rb.bound, "root_time_s": rb.time_s, "root_iterations": rb.iterations, "root_columns": rb.columns,
               "bound_history": hist, "incumbent_history": inc_hist, "states_expanded": expanded, "peak_memory_mb": peak_mem, "searches": searches}
     return {**base, "status": status, "paths": P, "cost": ub, "lower_bound": lb, "iterations": searches, "nodes": expanded, "message": message, "solver_time_s": time.perf_counter() - t0, "extras": extras}
