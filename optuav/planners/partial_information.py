@@ -102,6 +102,7 @@ from ..map import ThreatMap
 from ..motion import MotionModel, compatible_assignment, feasibility, terminal_compatible
 from ..result import PlanResult
 from .best_response import deviation_masks, regret, stage_weights, successor_min
+from .polish import polish_mode, polish_run
 
 __all__ = ["ReducedDP", "reduced_dp", "solo_final_costs", "assign_finals", "protocol_estimates", "default_grid_step", "solve_partial_information"]
 
@@ -607,7 +608,7 @@ def _iteration_one_fallback(team: _Team):
     return P, costs, tm.pos[P].astype(float)
 
 
-_KNOWN = {"time_limit", "local_search_tries", "stretch", "tol", "inertia"}
+_KNOWN = {"time_limit", "local_search_tries", "stretch", "tol", "inertia", "polish"}
 
 
 def _settings(tm: ThreatMap, explicit: dict) -> dict:
@@ -652,7 +653,9 @@ def solve_partial_information(
         least 2), ``tol`` (1e-9, relative improvement a UAV needs to change its path),
         ``inertia`` (0.5: in the simultaneous update, the probability that a UAV holds back
         an improving proposal, which breaks the two-cycles of pure Jacobi updates),
-        ``time_limit`` (seconds, checked between iterations).
+        ``time_limit`` (seconds, checked between iterations), ``polish`` (``"none"``, the
+        paper's algorithm, or ``"pairs"``: after the last iteration, pair moves until no two
+        UAVs can lower J together, :func:`optuav.planners.polish.polish`; our extension).
         Settings under ``[planners.partial-info]`` in the scenario file are defaults.
 
     Returns
@@ -667,7 +670,10 @@ def solve_partial_information(
         ``changed`` (UAVs that changed path), ``local_search`` (record or None),
         ``time_s`` (planning time of the iteration, without the regret).
         ``extras``: ``regret``, ``regret_per_uav``, ``estimated_costs``, ``assigned_finals``,
-        ``grid_step``, ``time_per_iteration``.
+        ``grid_step``, ``time_per_iteration``.  With ``polish="pairs"`` the last history row
+        is the polish (``move="pairs"``, see :func:`~optuav.planners.polish.polish_run`), and
+        ``extras`` adds ``pair_regret`` (the most any two UAVs could still gain together) and
+        ``polish`` (its status, rounds and moves); ``regret`` is then the polished path's.
 
     Raises
     ------
@@ -695,7 +701,8 @@ def solve_partial_information(
     tol = float(opts.get("tol", 1e-9))
     time_limit = opts.get("time_limit")
     do_ls = bool(opts["local_search"])
-    record_opts = {"iterations": iterations, "grid": h, "update": update, "local_search": do_ls, "local_search_tries": tries, "stretch": stretch, "tol": tol, "inertia": inertia}
+    polish = polish_mode(opts.get("polish"), "partial-info")
+    record_opts = {"iterations": iterations, "grid": h, "update": update, "local_search": do_ls, "local_search_tries": tries, "stretch": stretch, "tol": tol, "inertia": inertia, "polish": polish}
     if time_limit is not None:
         record_opts["time_limit"] = float(time_limit)
 
@@ -760,6 +767,10 @@ def solve_partial_information(
             break
     if status == "max_iterations":
         message = f"the paths still changed at iteration {len(history)} (iterations={iterations})"
+    polished, estimated = {}, history[-1]["estimated_costs"]
+    if polish == "pairs":
+        left = None if time_limit is None else max(0.0, float(time_limit) - (time.perf_counter() - t0))
+        P, polished = polish_run(mm, P, history, time_limit=left)
     last = history[-1]
     return PlanResult(
         planner="partial-info",
@@ -778,9 +789,10 @@ def solve_partial_information(
         extras={
             "regret": last["regret"],
             "regret_per_uav": last["regret_per_uav"],
-            "estimated_costs": last["estimated_costs"],
+            "estimated_costs": estimated,
             "assigned_finals": [int(v) for v in assigned],
             "grid_step": h,
             "time_per_iteration": [hh["time_s"] for hh in history],
+            **polished,
         },
     )

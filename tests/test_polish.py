@@ -1,0 +1,138 @@
+"""Pair moves (optuav.planners.polish) against the brute force of tests/oracle.py: the best
+pair deviation over every pair's walks, the stability of the end point, and (hypothesis) that
+the polish never raises J and always returns an admissible joint path."""
+
+from __future__ import annotations
+
+import itertools
+import math
+import warnings
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+import optuav
+from oracle import best_deviation, brute_force, random_map, walks
+from optuav.cost import team_cost, validate
+from optuav.errors import OptuavError, PathError
+from optuav.motion import MotionModel, feasible_joint_path, min_horizon
+from optuav.planners.polish import polish
+
+VARIANTS = [{}, {"loiter": True}, {"collision_free": True}, {"direction": "min_separation", "min_separation_deg": 60.0}, {"discount": 0.8}]
+
+
+def _map(seed, n, **mission):
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        return random_map(seed, n_uavs=n, n_threats=6, **mission)
+
+
+def _random_joint(tm, N, singles, rng, tries=200):
+    """A random admissible joint path: random walks per UAV until the validator accepts one."""
+    for _ in range(tries):
+        P = np.array([s[int(rng.integers(len(s)))] for s in singles])
+        if not validate(tm, P, N):
+            return P
+    return feasible_joint_path(tm, N)
+
+
+def _oracle_best_pair(tm, P, singles):
+    """min over every pair (i, j) and every combination of their walks, others fixed, of J."""
+    N = P.shape[1] - 1
+    best = math.inf
+    for i, j in itertools.combinations(range(P.shape[0]), 2):
+        for wi, wj in itertools.product(singles[i], singles[j]):
+            Q = P.copy()
+            Q[i], Q[j] = wi, wj
+            if not validate(tm, Q, N):
+                best = min(best, team_cost(tm, Q))
+    return best
+
+
+@pytest.mark.parametrize("variant", range(len(VARIANTS)))
+def test_pair_move_is_the_oracle_best_pair_deviation(variant):
+    tm = _map(1, 4, **VARIANTS[variant])
+    N = min_horizon(tm) + 1
+    singles = [walks(tm, i, N) for i in range(tm.n_uavs)]
+    P = _random_joint(tm, N, singles, np.random.default_rng(variant))
+    J = team_cost(tm, P)
+    want = _oracle_best_pair(tm, P, singles)
+    Q, info = polish(tm, P, max_rounds=1)
+    assert not validate(tm, Q, N)
+    if want < J - 1e-9 * max(1.0, J):
+        assert info["rounds"] == 1
+        assert team_cost(tm, Q) == pytest.approx(want, rel=1e-9)
+    else:
+        assert info["rounds"] == 0 and np.array_equal(Q, P)
+
+
+@pytest.mark.parametrize("variant", range(len(VARIANTS)))
+def test_polished_path_is_stable_against_one_and_two_uav_deviations(variant):
+    tm = _map(2, 4, **VARIANTS[variant])
+    N = min_horizon(tm) + 1
+    singles = [walks(tm, i, N) for i in range(tm.n_uavs)]
+    P = _random_joint(tm, N, singles, np.random.default_rng(10 + variant))
+    Q, info = polish(tm, P)
+    J = team_cost(tm, Q)
+    assert info["status"] == "stable" and info["pair_regret"] == 0.0 and info["regret"] == 0.0
+    assert info["cost"] == pytest.approx(J) and J <= team_cost(tm, P) + 1e-12
+    assert _oracle_best_pair(tm, Q, singles) >= J - 1e-9 * max(1.0, J)
+    for i in range(tm.n_uavs):
+        assert best_deviation(tm, Q, i)[0] >= J - 1e-9 * max(1.0, J)
+    assert [h["cost"] for h in info["history"]] == sorted((h["cost"] for h in info["history"]), reverse=True)
+
+
+def test_triples_on_three_uavs_reach_the_optimum():
+    tm = _map(0, 3, collision_free=True)
+    N = min_horizon(tm) + 1
+    P = feasible_joint_path(tm, N)
+    Q, info = polish(tm, P, group_size=3)
+    assert team_cost(tm, Q) == pytest.approx(brute_force(tm, N)[0], rel=1e-9)
+    assert info["group_regret"] == 0.0 and info["pair_regret"] == 0.0
+
+
+@settings(max_examples=12, deadline=None)
+@given(seed=st.integers(0, 40), n=st.integers(2, 4), variant=st.integers(0, len(VARIANTS) - 1), slack=st.integers(0, 2), pick=st.integers(0, 2**16))
+def test_polish_never_raises_J_and_stays_admissible(seed, n, variant, slack, pick):
+    tm = _map(seed, n, **VARIANTS[variant])
+    N = min_horizon(tm) + slack
+    mm = MotionModel(tm, N)
+    if mm.path_counts.max() > 400:
+        P = feasible_joint_path(tm, N, mm)
+    else:
+        P = _random_joint(tm, N, [walks(tm, i, N) for i in range(n)], np.random.default_rng(pick))
+    if P is None:
+        return
+    Q, info = polish(mm, P)
+    assert optuav.cost.validate(tm, Q, N) == []
+    assert team_cost(tm, Q) <= team_cost(tm, P) + 1e-12 * max(1.0, team_cost(tm, P))
+    assert info["pair_regret"] == 0.0 and info["rounds"] == len(info["history"])
+
+
+def test_partial_info_option_pairs():
+    tm = _map(1, 4)
+    base = optuav.solve(tm, "partial-info", seed=0)
+    r = optuav.solve(tm, "partial-info", seed=0, polish="pairs")
+    assert r.cost <= base.cost + 1e-12 and not validate(tm, r.paths, r.horizon)
+    assert r.extras["pair_regret"] == 0.0 and r.extras["regret"] == 0.0
+    assert r.history[-1]["move"] == "pairs" and r.history[-1]["cost"] == pytest.approx(r.cost)
+    assert r.options["polish"] == "pairs" and base.options["polish"] == "none"
+    assert "pair_regret" not in base.extras
+    with pytest.raises(OptuavError, match="polish"):
+        optuav.solve(tm, "partial-info", seed=0, polish="triples")
+
+
+def test_bad_input_raises():
+    tm = _map(0, 3)
+    N = min_horizon(tm)
+    P = feasible_joint_path(tm, N)
+    bad = P.copy()
+    bad[1, -1] = bad[0, -1]
+    with pytest.raises(PathError, match="admissible"):
+        polish(tm, bad)
+    with pytest.raises(OptuavError, match="group_size"):
+        polish(tm, P, group_size=4)
+    with pytest.raises(OptuavError, match="horizon"):
+        polish(MotionModel(tm, N + 1), P)
