@@ -4,7 +4,10 @@ Beyond the paper's single map (Examples 1-3), this asks how far the equilibria o
 full-information DP (Sec. III), the Partial Information Algorithm (Sec. IV.B) and the NDP
 Algorithm (Sec. V) land from the optimum certified by the integer program (MODEL.md
 section 8), and how far from a Nash equilibrium they are (the regret: the most one UAV
-gains by changing its own path alone).  The missions are drawn by
+gains by changing its own path alone; the pair regret: the most two UAVs gain together).
+Beside partial-info and NDP, the rows ``partial-info+pairs`` and ``ndp+pairs`` are the same
+runs' paths polished by pair moves (``polish="pairs"``, our extension past the paper,
+:func:`optuav.planners.polish.polish`); ``--no-polish`` leaves them out.  The missions are drawn by
 :func:`optuav.compare.random_scenarios` (threats uniform in a 100 x 100 square, target near
 the centre, UAVs on the border), ``--count`` per size (n UAVs, m threats).
 
@@ -26,6 +29,7 @@ import _common  # noqa: F401  (sets the Agg backend)
 import numpy as np
 import pandas as pd
 from _common import machine, parser, stem
+from _pairs import POLISHED, add_polished, pair_columns
 
 from optuav import build_map, min_horizon
 from optuav.compare import DEFAULT_PLANNERS, compare, markdown, quiet_stdout, random_scenarios, summarize
@@ -33,7 +37,7 @@ from optuav.experiments import markdown_table
 from optuav.plot import save
 
 SUMMARY = ["planner", "runs", "admissible", "statuses", "gap_median", "gap_mean", "gap_max", "optimal_share",
-           "regret_median", "regret_max", "nash_share", "runtime_median_s"]
+           "regret_median", "regret_max", "nash_share", "pair_regret_max", "pair_stable_share", "runtime_median_s"]
 
 
 def box_plot(df: pd.DataFrame, path, title: str) -> None:
@@ -72,16 +76,17 @@ def box_plot(df: pd.DataFrame, path, title: str) -> None:
 def main(argv=None) -> int:
     ap = parser(__doc__)
     ap.add_argument("--count", type=int, default=None, help="missions per size (default 10; quick 2)")
-    ap.add_argument("--n-uavs", type=int, nargs="+", default=None, help="team sizes (default 3 4; quick 3)")
+    ap.add_argument("--n-uavs", type=int, nargs="+", default=None, help="team sizes (default 3 4 5; quick 3)")
     ap.add_argument("--n-threats", type=int, nargs="+", default=None, help="threat counts (default 12 24; quick 12)")
     ap.add_argument("--slack", type=int, nargs="+", default=None, help="horizons N* + slack (default 0 2)")
     ap.add_argument("--planners", nargs="+", default=list(DEFAULT_PLANNERS))
     ap.add_argument("--numbersim", type=int, default=None, help="NDP runs per value iteration (default 64; quick 8)")
     ap.add_argument("--time-limit", type=float, default=None, help="seconds per planner run (default 60; quick 10)")
+    ap.add_argument("--no-polish", action="store_true", help="no <planner>+pairs rows")
     args = ap.parse_args(argv)
     q = args.quick
     count = args.count or (2 if q else 10)
-    sizes = [(n, m, k) for n in (args.n_uavs or ([3] if q else [3, 4])) for m in (args.n_threats or ([12] if q else [12, 24]))
+    sizes = [(n, m, k) for n in (args.n_uavs or ([3] if q else [3, 4, 5])) for m in (args.n_threats or ([12] if q else [12, 24]))
              for k in (args.slack or [0, 2])]
     ndp = {"numbersim": args.numbersim or (8 if q else 64)}
     if q:
@@ -98,6 +103,8 @@ def main(argv=None) -> int:
     with quiet_stdout():
         df = compare(scenarios, args.planners, seed=args.seed, time_limit=tl, ndp=ndp, jobs=args.jobs,
                      scheduler=args.scheduler, progress=not args.no_progress)
+    if not args.no_polish:
+        df = add_polished(df, scenarios, [p for p in POLISHED if p in args.planners])
     df.insert(2, "size", [size_of[c] for c in df["case"]])
     out = args.out
     out.mkdir(parents=True, exist_ok=True)
@@ -110,12 +117,14 @@ def main(argv=None) -> int:
         f"Wall time {time.perf_counter() - t0:.1f} s (jobs {args.jobs}{', Dask' if args.scheduler else ''}).\n",
         "Gap: (J − optimum)/optimum against the integer program's certified optimum; regret: the most one UAV gains by "
         "changing its own path alone (0: a Nash equilibrium); optimal_share / nash_share: the share of admissible runs "
-        "with gap 0 / regret 0 (up to 1e-9).\n",
+        "with gap 0 / regret 0 (up to 1e-9); pair_regret: the most two UAVs gain by changing their paths together, "
+        "pair_stable_share: the share with pair regret 0. `<planner>+pairs`: that planner's paths polished by pair moves "
+        "(runtime: the planner's plus the polish's).\n",
         "## All sizes\n",
-        markdown(summarize(df), SUMMARY),
+        markdown(pair_columns(summarize(df), df), SUMMARY),
     ]
     for size, g in df.groupby("size", sort=False) if len(sizes) > 1 else ():
-        lines += [f"## {size}\n", markdown(summarize(g), SUMMARY)]
+        lines += [f"## {size}\n", markdown(pair_columns(summarize(g), g), SUMMARY)]
     N = df.groupby("size", sort=False)["N"].agg(["min", "median", "max"]).reset_index()
     lines += ["## Horizons N of the drawn missions\n", markdown_table(N)]
     report = "\n".join(lines)
