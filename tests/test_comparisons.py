@@ -17,6 +17,7 @@ SCRIPTS = {
     "paper_examples": ["--quick"],
     "random_suite": ["--quick"],
     "scaling": ["--quick"],
+    "large_teams": ["--quick"],
     "demo": ["--demo"],
 }
 EXPECTED = {
@@ -26,6 +27,7 @@ EXPECTED = {
                        "paper_example3_quick_fig78.png"],
     "random_suite": ["random_suite_quick.csv", "random_suite_quick.md", "random_suite_quick_box.png"],
     "scaling": ["scaling_quick.csv", "scaling_quick.md", "scaling_quick.png"],
+    "large_teams": ["large_teams_quick.csv", "large_teams_quick.md"],
     "demo": ["example1_compare.csv", "example1_compare.md", "example1_map.png", "example1_fig3.png", "example1_fig4.png",
              "example1_ndp.png", "example1_milp.png"],
 }
@@ -73,6 +75,24 @@ def test_random_suite_rows(runs):
     ok = df[df["admissible"]]
     assert len(ok) == len(df)  # every planner returned an admissible path on every mission
     assert (ok["gap"] >= -1e-9).all() and (ok["regret"] >= 0).all()
+
+
+def test_random_suite_polished_rows(runs):
+    df = pd.read_csv(runs["random_suite"][0] / "random_suite_quick.csv")
+    for p in ("partial-info", "ndp"):
+        base = df[df["planner"] == p].set_index("case")
+        pol = df[df["planner"] == f"{p}+pairs"].set_index("case")
+        assert list(pol.index) == list(base.index) and pol["admissible"].all()
+        assert (pol["cost"] <= base["cost"] * (1 + 1e-12)).all() and (pol["pair_regret"] == 0).all()
+
+
+def test_large_teams_rows(runs):
+    df = pd.read_csv(runs["large_teams"][0] / "large_teams_quick.csv")
+    assert set(df["family"]) == {"random", "ring"}
+    assert {"partial-info", "partial-info+pairs", "ndp", "ndp+pairs", "milp"} <= set(df["planner"])
+    assert df["admissible"].all() and (df["n"] >= 8).all()
+    assert (df["cost"] >= df["LB"] - 1e-9 * df["cost"]).all()  # no planner beats the proven bound
+    assert (df["cost"] >= df["best_J"] * (1 - 1e-12)).all() and (df["gap_to_bound"] >= df["gap_to_best"] / (1 + df["gap_to_best"]) - 1e-9).all()
 
 
 def test_scaling_rows(runs):
