@@ -36,3 +36,20 @@ def machine() -> str:
 
 def stem(name: str, quick: bool) -> str:
     return f"{name}_quick" if quick else name
+
+
+def draw_missions(sizes, count: int, seed: int, **kw):
+    """``count`` missions of :func:`optuav.compare.random_scenarios` per (n, m, slack) of
+    ``sizes`` (seed ``seed + 1000 j`` for the j-th size), at horizon N* + slack (the mission's
+    own "min" when slack is 0).  Returns (scenarios, labels "n=.., m=.., N=N*+..")."""
+    from optuav import build_map, min_horizon
+    from optuav.compare import random_scenarios
+
+    scenarios, labels = [], []
+    for j, (n, m, k) in enumerate(sizes):
+        drawn = random_scenarios(count, seed=seed + 1000 * j, n_uavs=n, n_threats=m, **kw)
+        if k:
+            drawn = [sc.with_mission(horizon=min_horizon(build_map(sc)) + k) for sc in drawn]
+        scenarios += drawn
+        labels += [f"n={n}, m={m}, N=N*+{k}"] * len(drawn)
+    return scenarios, labels

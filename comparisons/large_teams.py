@@ -34,16 +34,15 @@ from __future__ import annotations
 
 import sys
 import time
-from pathlib import Path
 
 import _common  # noqa: F401  (sets the Agg backend)
 import numpy as np
 import pandas as pd
-from _common import ROOT, machine, parser, stem
+from _common import ROOT, draw_missions, machine, parser, stem
 from _pairs import add_polished
 
 from optuav import build_map, min_horizon
-from optuav.compare import compare, quiet_stdout, random_scenarios
+from optuav.compare import compare, quiet_stdout
 from optuav.experiments import markdown_table
 
 sys.path.insert(0, str(ROOT / "benchmarks"))
@@ -144,13 +143,7 @@ def main(argv=None) -> int:
         ndp["iterations"] = 2
     tl = args.time_limit or (5.0 if q else 60.0)
     t0 = time.perf_counter()
-    scenarios, labels = [], []
-    for j, (n, m, k) in enumerate(sizes):
-        drawn = random_scenarios(count, seed=args.seed + 1000 * j, n_uavs=n, n_threats=m, max_horizon=30)
-        if k:
-            drawn = [sc.with_mission(horizon=min_horizon(build_map(sc)) + k) for sc in drawn]
-        scenarios += drawn
-        labels += [f"n={n}, m={m}, N=N*+{k}"] * len(drawn)
+    scenarios, labels = draw_missions(sizes, count, args.seed, max_horizon=30)
     frames = []
     if scenarios:
         frames.append(run_family(scenarios, labels, args, ndp, tl).assign(family="random"))

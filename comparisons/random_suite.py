@@ -28,11 +28,10 @@ import time
 import _common  # noqa: F401  (sets the Agg backend)
 import numpy as np
 import pandas as pd
-from _common import machine, parser, stem
+from _common import draw_missions, machine, parser, stem
 from _pairs import POLISHED, add_polished, pair_columns
 
-from optuav import build_map, min_horizon
-from optuav.compare import DEFAULT_PLANNERS, compare, markdown, quiet_stdout, random_scenarios, summarize
+from optuav.compare import DEFAULT_PLANNERS, compare, markdown, quiet_stdout, summarize
 from optuav.experiments import markdown_table
 from optuav.plot import save
 
@@ -93,13 +92,7 @@ def main(argv=None) -> int:
         ndp["iterations"] = 3
     tl = args.time_limit or (10.0 if q else 60.0)
     t0 = time.perf_counter()
-    scenarios, size_of = [], []
-    for j, (n, m, k) in enumerate(sizes):
-        drawn = random_scenarios(count, seed=args.seed + 1000 * j, n_uavs=n, n_threats=m)
-        if k:
-            drawn = [sc.with_mission(horizon=min_horizon(build_map(sc)) + k) for sc in drawn]
-        scenarios += drawn
-        size_of += [f"n={n}, m={m}, N=N*+{k}"] * len(drawn)
+    scenarios, size_of = draw_missions(sizes, count, args.seed)
     with quiet_stdout():
         df = compare(scenarios, args.planners, seed=args.seed, time_limit=tl, ndp=ndp, jobs=args.jobs,
                      scheduler=args.scheduler, progress=not args.no_progress)
