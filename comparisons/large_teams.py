@@ -11,14 +11,18 @@ minutes on teams spread around the target), so each planner's J is measured agai
 * the best known J: the least cost among every planner's admissible paths on the mission
   (the integer program's incumbent included): ``gap_to_best`` = (J − J_best)/J_best.
 
-Planners: partial information (Sec. IV.B), NDP (Sec. V), the integer program, and the
-partial-info and NDP paths polished by pair moves (``<planner>+pairs``, our extension past
-the paper, :func:`optuav.planners.polish.polish`; the runtime is the planner's plus the
-polish's).  Two families:
+Planners: partial information (Sec. IV.B), NDP (Sec. V), the certificate (the integer
+program's ``method="search"``: the exact joint search with its column-generation bound, run
+to its time limit), and the partial-info and NDP paths polished by pair moves
+(``<planner>+pairs``, our extension past the paper, :func:`optuav.planners.polish.polish`;
+the runtime is the planner's plus the polish's).  Three families:
 
-* ``random``: :func:`optuav.compare.random_scenarios` (threats uniform in a 100 × 100 square,
-  target near the centre, UAVs spread evenly along the border), n = 8, 12, 20, 30 on 40 and
-  100 threats, at N* and N* + 2, ``--count`` missions per size;
+* ``corner`` and ``spread``: the certificate benchmark's maps
+  (``benchmarks/bench_certificate.py``, ``make_scenario``: n + 3 threats on a ring around the
+  centred target, so that its cell has about n + 3 vertices, the rest uniform; a 150 box for
+  n > 20), the UAVs starting together near one corner (the paper's setting) or spread along
+  the whole border; (n, threats) in (8, 40), (12, 100), (20, 100), (30, 100), at N* and
+  N* + 2, ``--count`` missions per size;
 * ``ring``: the ring maps of ``benchmarks/bench_partial_information.py`` (the target's cell
   has max(n + 2, 6) vertices; 40 threats below n = 12, 100 from n = 12), n = 8, 12, 16, 20,
   25, 30 at N*, seed 1 (the maps of ``benchmarks/bench_ndp.py``).
@@ -27,7 +31,7 @@ Writes to --out (``_quick`` in the names in quick mode): ``large_teams.csv`` (ev
 ``large_teams.md`` (the summaries).
 
     python comparisons/large_teams.py --quick        # CI: under a minute
-    python comparisons/large_teams.py                # the full measurement (about 40 min)
+    python comparisons/large_teams.py                # the full measurement (about 40 min, one core)
 """
 
 from __future__ import annotations
@@ -38,7 +42,7 @@ import time
 import _common  # noqa: F401  (sets the Agg backend)
 import numpy as np
 import pandas as pd
-from _common import ROOT, draw_missions, machine, parser, stem
+from _common import ROOT, machine, parser, stem
 from _pairs import add_polished
 
 from optuav import build_map, min_horizon
@@ -46,9 +50,11 @@ from optuav.compare import compare, quiet_stdout
 from optuav.experiments import markdown_table
 
 sys.path.insert(0, str(ROOT / "benchmarks"))
+from bench_certificate import instance  # noqa: E402
 from bench_partial_information import ring_scenario  # noqa: E402
 
 PLANNERS = ["partial-info", "ndp", "milp"]
+FAMILIES = ("corner", "spread", "ring")
 
 
 def ring_scenarios(ns, seed: int = 1):
@@ -67,6 +73,19 @@ def ring_scenarios(ns, seed: int = 1):
             out.append(sc)
             break
     return out
+
+
+def certificate_scenarios(family: str, sizes, slacks, count: int, seed: int):
+    """``count`` maps of the certificate benchmark per (n, m) and slack: (scenarios, labels)."""
+    scenarios, labels = [], []
+    for n, m in sizes:
+        for c in range(count):
+            tm, Nstar, _ = instance(seed + c, m, n, family="ring" if family == "spread" else family)
+            for k in slacks:
+                sc = tm.scenario.with_mission(horizon=Nstar + k) if k else tm.scenario
+                scenarios.append(sc)
+                labels.append(f"n={n}, m={m}, N=N*+{k}")
+    return scenarios, labels
 
 
 def best_columns(df: pd.DataFrame) -> pd.DataFrame:
@@ -116,7 +135,7 @@ def _pct(view: pd.DataFrame, columns=None) -> pd.DataFrame:
 
 def run_family(scenarios, labels, args, ndp, tl) -> pd.DataFrame:
     with quiet_stdout():
-        df = compare(scenarios, PLANNERS, seed=args.seed, time_limit=tl, ndp=ndp, jobs=args.jobs,
+        df = compare(scenarios, PLANNERS, seed=args.seed, time_limit=tl, ndp=ndp, milp={"method": "search"}, jobs=args.jobs,
                      scheduler=args.scheduler, progress=not args.no_progress)
     df = add_polished(df, scenarios)
     df.insert(2, "size", [labels[c] for c in df["case"]])
@@ -125,31 +144,36 @@ def run_family(scenarios, labels, args, ndp, tl) -> pd.DataFrame:
 
 def main(argv=None) -> int:
     ap = parser(__doc__)
-    ap.add_argument("--count", type=int, default=None, help="random missions per size (default 1; quick 1)")
-    ap.add_argument("--n-uavs", type=int, nargs="+", default=None, help="random family team sizes (default 8 12 20 30; quick 8)")
-    ap.add_argument("--n-threats", type=int, nargs="+", default=None, help="random family threat counts (default 40 100; quick 40)")
+    ap.add_argument("--count", type=int, default=1, help="maps per size and family (default 1)")
+    ap.add_argument("--families", nargs="+", choices=FAMILIES, default=None, help="default all three; quick corner ring")
+    ap.add_argument("--sizes", nargs="+", default=None, metavar="N:M",
+                    help="(UAVs, threats) of the corner and spread families (default 8:40 12:100 20:100 30:100; quick 8:40)")
     ap.add_argument("--slack", type=int, nargs="+", default=None, help="horizons N* + slack (default 0 2; quick 0)")
     ap.add_argument("--ring", type=int, nargs="*", default=None, help="ring family team sizes (default 8 12 16 20 25 30; quick 8)")
     ap.add_argument("--numbersim", type=int, default=None, help="NDP runs per value iteration (default 32; quick 8)")
-    ap.add_argument("--time-limit", type=float, default=None, help="seconds per planner run, the integer program's included (default 60; quick 5)")
+    ap.add_argument("--time-limit", type=float, default=None, help="seconds per planner run, the certificate's included (default 60; quick 5)")
     args = ap.parse_args(argv)
     q = args.quick
-    count = args.count or 1
-    sizes = [(n, m, k) for n in (args.n_uavs or ([8] if q else [8, 12, 20, 30])) for m in (args.n_threats or ([40] if q else [40, 100]))
-             for k in (args.slack or ([0] if q else [0, 2]))]
+    families = args.families or (["corner", "ring"] if q else list(FAMILIES))
+    sizes = [tuple(int(x) for x in s.split(":")) for s in (args.sizes or (["8:40"] if q else ["8:40", "12:100", "20:100", "30:100"]))]
+    slacks = args.slack or ([0] if q else [0, 2])
     ring_ns = args.ring if args.ring is not None else ([8] if q else [8, 12, 16, 20, 25, 30])
     ndp = {"numbersim": args.numbersim or (8 if q else 32)}
     if q:
         ndp["iterations"] = 2
     tl = args.time_limit or (5.0 if q else 60.0)
     t0 = time.perf_counter()
-    scenarios, labels = draw_missions(sizes, count, args.seed, max_horizon=30)
     frames = []
-    if scenarios:
-        frames.append(run_family(scenarios, labels, args, ndp, tl).assign(family="random"))
-    if ring_ns:
-        rings = ring_scenarios(ring_ns)
-        frames.append(run_family(rings, [f"ring n={sc.n_uavs}" for sc in rings], args, ndp, tl).assign(family="ring"))
+    for fam in families:
+        if fam == "ring":
+            if not ring_ns:
+                continue
+            scenarios = ring_scenarios(ring_ns)
+            labels = [f"n={sc.n_uavs}" for sc in scenarios]
+        else:
+            scenarios, labels = certificate_scenarios(fam, sizes, slacks, args.count, args.seed)
+        print(f"family {fam}: {len(scenarios)} missions", file=sys.stderr, flush=True)
+        frames.append(run_family(scenarios, labels, args, ndp, tl).assign(family=fam))
     df = pd.concat(frames, ignore_index=True)
     out = args.out
     out.mkdir(parents=True, exist_ok=True)
@@ -159,11 +183,10 @@ def main(argv=None) -> int:
             "gap_to_bound_median", "gap_to_bound_max", "pair_regret_max", "runtime_median_s", "runtime_max_s"]
     lines = [
         f"# Large teams{' (quick mode)' if q else ''}\n",
-        f"Random family: {len(scenarios)} missions ({count} per size; (UAVs, threats, horizon slack) in "
-        f"{', '.join(f'({n}, {m}, {k})' for n, m, k in sizes) or 'none'}); ring family: n in {ring_ns or 'none'}. Seed {args.seed}, "
-        f"NDP {ndp}, time limit {tl:g} s per planner run (the integer program's too). Machine: {machine()}. "
-        f"Wall time {time.perf_counter() - t0:.1f} s.\n",
-        "LB: the integer program's proven lower bound at its time limit; best J: the least admissible J any planner found "
+        f"Families {', '.join(families)}; corner / spread: {args.count} map(s) per (UAVs, threats) in {sizes} at N* + {slacks}; "
+        f"ring: n in {ring_ns}. Seed {args.seed}, NDP {ndp}, time limit {tl:g} s per planner run (the certificate's too). "
+        f"Machine: {machine()}. Wall time {time.perf_counter() - t0:.1f} s.\n",
+        "LB: the certificate's proven lower bound (`milp`, method \"search\") at its time limit; best J: the least admissible J any planner found "
         "(`best_by` names it). gap_to_bound = (J − LB)/J (an upper bound on the true gap); gap_to_best = (J − best J)/best J; "
         "best_share: runs at the best J. `<planner>+pairs`: that planner's paths polished by pair moves (our extension).\n",
     ]
