@@ -136,3 +136,10 @@ def test_bad_input_raises():
         polish(tm, P, group_size=4)
     with pytest.raises(OptuavError, match="horizon"):
         polish(MotionModel(tm, N + 1), P)
+
+
+def test_one_uav_team_polishes_to_its_best_response():
+    tm = _map(0, 1)
+    r = optuav.solve(tm, "partial-info", seed=0, polish="pairs")
+    assert r.extras["pair_regret"] == 0.0 and r.extras["polish"]["status"] == "stable"
+    assert r.cost == pytest.approx(brute_force(tm, r.horizon)[0], rel=1e-9)

@@ -191,7 +191,7 @@ def polish_run(mm: MotionModel, paths, history: list[dict], *, time_limit: float
         ``initial_cost``, ``runtime_s``) plus its ``moves`` (that history).
     """
     P0 = np.asarray(paths)
-    P, info = polish(mm, P0, time_limit=time_limit, discount=discount)
+    P, info = polish(mm, P0, group_size=min(2, P0.shape[0]), time_limit=time_limit, discount=discount)
     changed = np.nonzero(np.any(P != P0, axis=1))[0].tolist()
     history.append(
         {
