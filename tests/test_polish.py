@@ -30,7 +30,10 @@ def _map(seed, n, **mission):
 
 
 def _random_joint(tm, N, singles, rng, tries=200):
-    """A random admissible joint path: random walks per UAV until the validator accepts one."""
+    """A random admissible joint path: random walks per UAV until the validator accepts one
+    (a feasible one when that fails; None when the horizon admits none)."""
+    if any(not s for s in singles):
+        return None
     for _ in range(tries):
         P = np.array([s[int(rng.integers(len(s)))] for s in singles])
         if not validate(tm, P, N):
