@@ -88,7 +88,7 @@ def test_random_suite_polished_rows(runs):
 
 def test_large_teams_rows(runs):
     df = pd.read_csv(runs["large_teams"][0] / "large_teams_quick.csv")
-    assert set(df["family"]) == {"random", "ring"}
+    assert set(df["family"]) == {"corner", "ring"}
     assert {"partial-info", "partial-info+pairs", "ndp", "ndp+pairs", "milp"} <= set(df["planner"])
     assert df["admissible"].all() and (df["n"] >= 8).all()
     assert (df["cost"] >= df["LB"] - 1e-9 * df["cost"]).all()  # no planner beats the proven bound
