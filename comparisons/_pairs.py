@@ -1,10 +1,11 @@
 """Pair moves in the report scripts: each planner's rows beside the same rows polished by pair
-moves (:func:`optuav.planners.polish.polish`, our extension past the paper), and the pair
-regret of every row (the most two UAVs could gain by changing their paths together).
+(or pair and triple) moves (:func:`optuav.planners.polish.polish`, our extension past the
+paper), and the pair regret of every row (the most two UAVs could gain by changing their
+paths together).
 
 The polished row ``<planner>+pairs`` is the planner's own joint path polished afterwards, so
 "before" and "after" come from the same run; this is what the planners' ``polish="pairs"``
-option does at the end of a run.
+option does at the end of a run (``+triples``: ``polish="triples"``).
 """
 
 from __future__ import annotations
@@ -21,7 +22,7 @@ from optuav import build_map
 from optuav.cost import validate
 from optuav.groups import all_groups, group_best_costs
 from optuav.motion import MotionModel
-from optuav.planners.polish import polish
+from optuav.planners.polish import MODE_SIZES, polish
 
 POLISHED = ("partial-info", "ndp")
 
@@ -34,11 +35,12 @@ def pair_regret(mm: MotionModel, P: np.ndarray, J: float) -> float:
     return gain if gain > 1e-9 * max(1.0, abs(J)) else 0.0
 
 
-def add_polished(df: pd.DataFrame, scenarios, planners=POLISHED) -> pd.DataFrame:
+def add_polished(df: pd.DataFrame, scenarios, planners=POLISHED, modes=("pairs",)) -> pd.DataFrame:
     """``df`` (rows of :func:`optuav.compare.compare`, ``case`` indexing ``scenarios``) with a
-    ``pair_regret`` column and, for each admissible row of a planner in ``planners``, a row
-    ``<planner>+pairs`` after it: cost, gap, regret, pair regret and paths of the polished
-    path, ``runtime_s`` the planner's plus the polish's (``polish_s``)."""
+    ``pair_regret`` column and, for each admissible row of a planner in ``planners`` and each
+    polishing mode (``"pairs"``, ``"triples"``), a row ``<planner>+<mode>`` after it: cost,
+    gap, regret, pair regret and paths of the polished path, ``runtime_s`` the planner's plus
+    the polish's (``polish_s``)."""
     out = []
     maps: dict[int, object] = {}
     for _, row in df.iterrows():
@@ -59,14 +61,15 @@ def add_polished(df: pd.DataFrame, scenarios, planners=POLISHED) -> pd.DataFrame
         out.append(row)
         if row["planner"] not in planners:
             continue
-        t0 = time.perf_counter()
-        Q, info = polish(mm, P)
-        dt = time.perf_counter() - t0
-        new = dict(row, planner=f"{row['planner']}+pairs", cost=info["cost"], regret=info["regret"], pair_regret=info["pair_regret"],
-                   admissible=not validate(tm, Q), runtime_s=float(row["runtime_s"]) + dt, polish_s=dt,
-                   iterations=int(row["iterations"]) + 1, paths=json.dumps(Q.tolist()),
-                   message=f"polish: {info['status']}, {info['rounds']} pair moves")
-        out.append(new)
+        for mode in modes:
+            t0 = time.perf_counter()
+            Q, info = polish(mm, P, group_size=tuple(g for g in MODE_SIZES[mode] if g <= mm.n_uavs))
+            dt = time.perf_counter() - t0
+            new = dict(row, planner=f"{row['planner']}+{mode}", cost=info["cost"], regret=info["regret"], pair_regret=info["pair_regret"],
+                       admissible=not validate(tm, Q), runtime_s=float(row["runtime_s"]) + dt, polish_s=dt,
+                       iterations=int(row["iterations"]) + 1, paths=json.dumps(Q.tolist()),
+                       message=f"polish {mode}: {info['status']}, {info['rounds']} moves")
+            out.append(new)
     res = pd.DataFrame(out)
     opt = res["optimum"].astype(float)
     res["gap_abs"] = res["cost"] - opt

@@ -7,7 +7,8 @@ section 8), and how far from a Nash equilibrium they are (the regret: the most o
 gains by changing its own path alone; the pair regret: the most two UAVs gain together).
 Beside partial-info and NDP, the rows ``partial-info+pairs`` and ``ndp+pairs`` are the same
 runs' paths polished by pair moves (``polish="pairs"``, our extension past the paper,
-:func:`optuav.planners.polish.polish`); ``--no-polish`` leaves them out.  The missions are drawn by
+:func:`optuav.planners.polish.polish`), ``+triples`` by pair and triple moves
+(``polish="triples"``); ``--polish`` with no mode leaves them out.  The missions are drawn by
 :func:`optuav.compare.random_scenarios` (threats uniform in a 100 x 100 square, target near
 the centre, UAVs on the border), ``--count`` per size (n UAVs, m threats).
 
@@ -81,7 +82,8 @@ def main(argv=None) -> int:
     ap.add_argument("--planners", nargs="+", default=list(DEFAULT_PLANNERS))
     ap.add_argument("--numbersim", type=int, default=None, help="NDP runs per value iteration (default 64; quick 8)")
     ap.add_argument("--time-limit", type=float, default=None, help="seconds per planner run (default 60; quick 10)")
-    ap.add_argument("--no-polish", action="store_true", help="no <planner>+pairs rows")
+    ap.add_argument("--polish", nargs="*", default=["pairs", "triples"], choices=["pairs", "triples"],
+                    help="polishing modes of the <planner>+<mode> rows (default pairs triples; none: no such rows)")
     args = ap.parse_args(argv)
     q = args.quick
     count = args.count or (2 if q else 10)
@@ -96,8 +98,8 @@ def main(argv=None) -> int:
     with quiet_stdout():
         df = compare(scenarios, args.planners, seed=args.seed, time_limit=tl, ndp=ndp, jobs=args.jobs,
                      scheduler=args.scheduler, progress=not args.no_progress)
-    if not args.no_polish:
-        df = add_polished(df, scenarios, [p for p in POLISHED if p in args.planners])
+    if args.polish:
+        df = add_polished(df, scenarios, [p for p in POLISHED if p in args.planners], args.polish)
     df.insert(2, "size", [size_of[c] for c in df["case"]])
     out = args.out
     out.mkdir(parents=True, exist_ok=True)
@@ -111,8 +113,8 @@ def main(argv=None) -> int:
         "Gap: (J − optimum)/optimum against the integer program's certified optimum; regret: the most one UAV gains by "
         "changing its own path alone (0: a Nash equilibrium); optimal_share / nash_share: the share of admissible runs "
         "with gap 0 / regret 0 (up to 1e-9); pair_regret: the most two UAVs gain by changing their paths together, "
-        "pair_stable_share: the share with pair regret 0. `<planner>+pairs`: that planner's paths polished by pair moves "
-        "(runtime: the planner's plus the polish's).\n",
+        "pair_stable_share: the share with pair regret 0. `<planner>+pairs`: that planner's paths polished by pair moves, "
+        "`+triples` by pair and triple moves (runtime: the planner's plus the polish's).\n",
         "## All sizes\n",
         markdown(pair_columns(summarize(df), df), SUMMARY),
     ]

@@ -124,7 +124,7 @@ def test_partial_info_option_pairs():
     assert r.options["polish"] == "pairs" and base.options["polish"] == "none"
     assert "pair_regret" not in base.extras
     with pytest.raises(OptuavError, match="polish"):
-        optuav.solve(tm, "partial-info", seed=0, polish="triples")
+        optuav.solve(tm, "partial-info", seed=0, polish="quads")
 
 
 def test_bad_input_raises():
@@ -146,3 +146,26 @@ def test_one_uav_team_polishes_to_its_best_response():
     r = optuav.solve(tm, "partial-info", seed=0, polish="pairs")
     assert r.extras["pair_regret"] == 0.0 and r.extras["polish"]["status"] == "stable"
     assert r.cost == pytest.approx(brute_force(tm, r.horizon)[0], rel=1e-9)
+
+
+def test_pairs_then_triples_is_stable_against_triple_deviations():
+    tm = _map(1, 4)
+    N = min_horizon(tm) + 1
+    singles = [walks(tm, i, N) for i in range(4)]
+    P = _random_joint(tm, N, singles, np.random.default_rng(3))
+    Q, info = polish(tm, P, group_size=(2, 3))
+    J = team_cost(tm, Q)
+    assert info["group_regret"] == 0.0 and info["pair_regret"] == 0.0 and not validate(tm, Q, N)
+    for g in itertools.combinations(range(4), 3):
+        for combo in itertools.product(*[singles[i] for i in g]):
+            R = Q.copy()
+            R[list(g)] = combo
+            if not validate(tm, R, N):
+                assert team_cost(tm, R) >= J - 1e-9 * max(1.0, J)
+
+
+def test_partial_info_option_triples_on_three_uavs_is_the_optimum():
+    tm = _map(0, 3, collision_free=True)
+    r = optuav.solve(tm, "partial-info", seed=0, polish="triples")
+    assert r.cost == pytest.approx(brute_force(tm, r.horizon)[0], rel=1e-9)
+    assert r.history[-1]["move"] == "triples" and r.extras["polish"]["mode"] == "triples"

@@ -655,7 +655,8 @@ def solve_partial_information(
         an improving proposal, which breaks the two-cycles of pure Jacobi updates),
         ``time_limit`` (seconds, checked between iterations), ``polish`` (``"none"``, the
         paper's algorithm, or ``"pairs"``: after the last iteration, pair moves until no two
-        UAVs can lower J together, :func:`optuav.planners.polish.polish`; our extension).
+        UAVs can lower J together, :func:`optuav.planners.polish.polish`; ``"triples"``: also
+        three UAVs when no pair improves, for small teams; our extension).
         Settings under ``[planners.partial-info]`` in the scenario file are defaults.
 
     Returns
@@ -671,7 +672,7 @@ def solve_partial_information(
         ``time_s`` (planning time of the iteration, without the regret).
         ``extras``: ``regret``, ``regret_per_uav``, ``estimated_costs``, ``assigned_finals``,
         ``grid_step``, ``time_per_iteration``.  With ``polish="pairs"`` the last history row
-        is the polish (``move="pairs"``, see :func:`~optuav.planners.polish.polish_run`), and
+        is the polish (``move="pairs"`` or ``"triples"``, see :func:`~optuav.planners.polish.polish_run`), and
         ``extras`` adds ``pair_regret`` (the most any two UAVs could still gain together) and
         ``polish`` (its status, rounds and moves); ``regret`` is then the polished path's.
 
@@ -768,9 +769,9 @@ def solve_partial_information(
     if status == "max_iterations":
         message = f"the paths still changed at iteration {len(history)} (iterations={iterations})"
     polished, estimated = {}, history[-1]["estimated_costs"]
-    if polish == "pairs":
+    if polish != "none":
         left = None if time_limit is None else max(0.0, float(time_limit) - (time.perf_counter() - t0))
-        P, polished = polish_run(mm, P, history, time_limit=left)
+        P, polished = polish_run(mm, P, history, mode=polish, time_limit=left)
     last = history[-1]
     return PlanResult(
         planner="partial-info",

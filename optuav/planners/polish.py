@@ -35,10 +35,15 @@ from ..map import ThreatMap
 from ..motion import MotionModel
 from .best_response import regret
 
-__all__ = ["polish", "polish_mode", "polish_run", "POLISH_MODES"]
+__all__ = ["polish", "polish_mode", "polish_run", "POLISH_MODES", "MODE_SIZES"]
 
-#: Values of the planners' ``polish`` option: the paper's method alone, or pair moves after it.
-POLISH_MODES = ("none", "pairs")
+#: Values of the planners' ``polish`` option: the paper's method alone, pair moves after it, or
+#: pair moves and, when no pair improves, triple moves (C(n, 3) DPs over |R|³ states a round:
+#: for small teams).
+POLISH_MODES = ("none", "pairs", "triples")
+
+#: The group sizes of each polishing mode.
+MODE_SIZES = {"pairs": (2,), "triples": (2, 3)}
 
 
 def _gains(mm: MotionModel, P: np.ndarray, groups: np.ndarray, J: float, discount) -> np.ndarray:
@@ -50,7 +55,7 @@ def polish(
     motion_or_map: MotionModel | ThreatMap,
     paths,
     *,
-    group_size: int = 2,
+    group_size: int | tuple[int, ...] = 2,
     max_rounds: int = 1000,
     time_limit: float | None = None,
     discount: float | None = None,
@@ -58,14 +63,19 @@ def polish(
 ) -> tuple[np.ndarray, dict]:
     """Repeat the best improving joint move of ``group_size`` UAVs until none improves.
 
+    With several sizes (``group_size=(2, 3)``), the moves of the smallest size are tried
+    first; a larger size is tried only when no smaller group improves, and after each move
+    the search goes back to the smallest size.
+
     Parameters
     ----------
     motion_or_map : MotionModel or ThreatMap
         The motion model of the paths' horizon N (built from the map when a map is given).
     paths : array_like of int, shape (n, N+1)
         An admissible joint path (e.g. a planner's result).
-    group_size : int
-        UAVs that move together (2: pairs; 3: triples, C(n, 3) DPs over |R|³ states a round).
+    group_size : int or tuple of int
+        UAVs that move together (2: pairs; 3: triples, C(n, 3) DPs over |R|³ states a round;
+        (2, 3): pairs, and triples when no pair improves).
     max_rounds : int
         Most moves made.
     time_limit : float, optional
@@ -82,9 +92,9 @@ def polish(
     info : dict
         ``status`` (``"stable"``: no group gains; ``"max_rounds"``; ``"time_limit"``),
         ``rounds`` (moves made), ``cost`` and ``initial_cost`` (J after and before),
-        ``pair_regret`` (the most any pair could still gain; with ``group_size`` 3,
-        ``group_regret`` is the most any triple could), ``regret`` and ``regret_per_uav``
-        (one UAV alone, :func:`~optuav.planners.best_response.regret`), ``runtime_s`` and
+        ``pair_regret`` (the most any pair could still gain; when the largest group size
+        is not 2, ``group_regret`` is the most any group of that size could), ``regret`` and
+        ``regret_per_uav`` (one UAV alone, :func:`~optuav.planners.best_response.regret`), ``runtime_s`` and
         ``history``: one dict per move (``iteration``, ``group``, ``gain``, ``cost``,
         ``changed``, ``time_s``).
 
@@ -93,7 +103,7 @@ def polish(
     PathError
         When ``paths`` is not an admissible joint path.
     OptuavError
-        When ``group_size`` is not between 1 and n, or the motion model's horizon is not the paths'.
+        When a ``group_size`` is not between 1 and n, or the motion model's horizon is not the paths'.
 
     Examples
     --------
@@ -121,43 +131,50 @@ def polish(
     if bad:
         raise PathError(f"polish needs an admissible joint path: {bad[0]}")
     n = tm.n_uavs
-    g = int(group_size)
-    if not 1 <= g <= n:
-        raise OptuavError(f"polish: group_size must be between 1 and n={n}, got {group_size!r}")
-    groups = all_groups(n, g)
+    sizes = sorted({int(x) for x in (group_size if np.iterable(group_size) else [group_size])})
+    if not sizes or sizes[0] < 1 or sizes[-1] > n:
+        raise OptuavError(f"polish: group_size must be between 1 and n={n} (or a list of such sizes), got {group_size!r}")
+    groups = {g: all_groups(n, g) for g in sizes}
     J0 = J = team_cost(tm, P, discount)
     history: list[dict] = []
     status = "stable"
-    gains = _gains(mm, P, groups, J, discount)  # always those of the current P
+    level = 0  # the group size tried: the smallest, a larger one only when it has no improving move
+    gains = _gains(mm, P, groups[sizes[0]], J, discount)  # always those of the current P at sizes[level]
     while True:
         ti = time.perf_counter()
         thr = tol * max(1.0, abs(J))
         b = int(np.argmax(gains))
         if gains[b] <= thr:
-            break
+            if level + 1 == len(sizes):
+                break
+            level += 1
+            gains = _gains(mm, P, groups[sizes[level]], J, discount)
+            continue
         if len(history) >= max_rounds:
             status = "max_rounds"
             break
         if time_limit is not None and ti - t0 > time_limit:
             status = "time_limit"
             break
-        Q, JQ = group_best_response(mm, P, groups[b], discount=discount)
+        G = groups[sizes[level]][b]
+        Q, JQ = group_best_response(mm, P, G, discount=discount)
         if Q is None or not JQ < J - thr:  # a gain of round-off only (DP sums against J)
             gains[b] = 0.0
             continue
         changed = np.nonzero(np.any(Q != P, axis=1))[0].tolist()
         P, J, gain = Q, JQ, float(gains[b])
-        gains = _gains(mm, P, groups, J, discount)
-        history.append({"iteration": len(history) + 1, "group": groups[b].tolist(), "gain": gain, "cost": J, "changed": changed, "time_s": time.perf_counter() - ti})
+        level = 0
+        gains = _gains(mm, P, groups[sizes[0]], J, discount)
+        history.append({"iteration": len(history) + 1, "group": G.tolist(), "gain": gain, "cost": J, "changed": changed, "time_s": time.perf_counter() - ti})
     thr = tol * max(1.0, abs(J))
-    info: dict = {"status": status, "rounds": len(history), "cost": J, "initial_cost": J0}
-    group_regret = float(np.where(gains <= thr, 0.0, gains).max(initial=0.0))
-    if g == 2:
-        info["pair_regret"] = group_regret
-    else:
-        pg = _gains(mm, P, all_groups(n, 2), J, discount) if n >= 2 else np.zeros(1)
-        info["pair_regret"] = float(np.where(pg <= thr, 0.0, pg).max(initial=0.0))
-        info["group_regret"] = group_regret
+
+    def regret_of(g):
+        v = gains if g == sizes[level] else (_gains(mm, P, all_groups(n, g), J, discount) if n >= g else np.zeros(1))
+        return float(np.where(v <= thr, 0.0, v).max(initial=0.0))
+
+    info: dict = {"status": status, "rounds": len(history), "cost": J, "initial_cost": J0, "pair_regret": regret_of(2) if n >= 2 else 0.0}
+    if sizes[-1] != 2:
+        info["group_regret"] = regret_of(sizes[-1])
     info["regret"], info["regret_per_uav"] = regret(tm, P, mm=mm, discount=discount)
     info["runtime_s"] = time.perf_counter() - t0
     info["history"] = history
@@ -172,11 +189,11 @@ def polish_mode(value, planner: str) -> str:
     return mode
 
 
-def polish_run(mm: MotionModel, paths, history: list[dict], *, time_limit: float | None = None, discount: float | None = None) -> tuple[np.ndarray, dict]:
-    """A planner's ``polish="pairs"`` step: :func:`polish` on its final paths, recorded.
+def polish_run(mm: MotionModel, paths, history: list[dict], *, mode: str = "pairs", time_limit: float | None = None, discount: float | None = None) -> tuple[np.ndarray, dict]:
+    """A planner's ``polish="pairs"`` (or ``"triples"``) step: :func:`polish` on its final paths, recorded.
 
     Appends one row to ``history`` (the planner's, one dict per iteration): ``iteration``
-    (the next), ``move`` (``"pairs"``), ``paths``, ``cost``, ``regret``, ``regret_per_uav``,
+    (the next), ``move`` (the mode), ``paths``, ``cost``, ``regret``, ``regret_per_uav``,
     ``pair_regret``, ``changed`` (UAVs whose paths the polish changed), ``rounds`` (pair moves
     made), ``estimated_costs`` (NaN: no UAV estimates anything in this step), ``local_search``
     (None) and ``time_s``.
@@ -191,12 +208,13 @@ def polish_run(mm: MotionModel, paths, history: list[dict], *, time_limit: float
         ``initial_cost``, ``runtime_s``) plus its ``moves`` (that history).
     """
     P0 = np.asarray(paths)
-    P, info = polish(mm, P0, group_size=min(2, P0.shape[0]), time_limit=time_limit, discount=discount)
+    sizes = tuple(g for g in MODE_SIZES[mode] if g <= P0.shape[0]) or (1,)
+    P, info = polish(mm, P0, group_size=sizes, time_limit=time_limit, discount=discount)
     changed = np.nonzero(np.any(P != P0, axis=1))[0].tolist()
     history.append(
         {
             "iteration": len(history) + 1,
-            "move": "pairs",
+            "move": mode,
             "paths": P.copy(),
             "estimated_costs": np.full(P.shape[0], np.nan),
             "cost": info["cost"],
@@ -210,5 +228,6 @@ def polish_run(mm: MotionModel, paths, history: list[dict], *, time_limit: float
         }
     )
     summary = {k: v for k, v in info.items() if k not in ("history", "regret", "regret_per_uav", "pair_regret")}
+    summary["mode"] = mode
     summary["moves"] = info["history"]
     return P, {"pair_regret": info["pair_regret"], "regret": info["regret"], "regret_per_uav": info["regret_per_uav"], "polish": summary}
