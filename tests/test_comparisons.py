@@ -84,6 +84,8 @@ def test_random_suite_polished_rows(runs):
         pol = df[df["planner"] == f"{p}+pairs"].set_index("case")
         assert list(pol.index) == list(base.index) and pol["admissible"].all()
         assert (pol["cost"] <= base["cost"] * (1 + 1e-12)).all() and (pol["pair_regret"] == 0).all()
+        tri = df[df["planner"] == f"{p}+triples"].set_index("case")  # the same pair moves first, then triples
+        assert tri["admissible"].all() and (tri["cost"] <= pol["cost"] * (1 + 1e-12)).all()
 
 
 def test_large_teams_rows(runs):
