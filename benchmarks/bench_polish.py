@@ -7,7 +7,8 @@ result (every pair's exact joint best response, the best improving move, until n
 its time and the ratio polish / planner, the moves made, the cost before and after and the
 pair regret of the unpolished result (the most two UAVs could gain together).  A second
 table times one round of pair values (all C(n, 2) pair DPs) stacked into one batch against
-the same DPs one pair at a time (the vectorisation's gain).
+the same DPs one pair at a time (the vectorisation's gain); a third, pairs then triples
+(``polish="triples"``) against pairs alone at n = 8 and 12.
 
 Medians are printed under each table; the machine is named at the top.  ``--quick``: n = 8
 and 12 at N* only (a few seconds).
@@ -85,6 +86,26 @@ def batch_rows(ns):
     return rows
 
 
+def triple_rows(ns):
+    """``polish="triples"`` (pairs, then triples when no pair improves) against pairs alone."""
+    rows = []
+    for n in ns:
+        m = 100 if n >= 12 else 40
+        tm, N = ring_map(n, m, 1)
+        mm = MotionModel(tm, N)
+        P = optuav.solve(tm, "partial-info", horizon=N, seed=0).paths
+        t0 = time.perf_counter()
+        _, i2 = polish(mm, P)
+        t2 = time.perf_counter() - t0
+        t0 = time.perf_counter()
+        _, i3 = polish(mm, P, group_size=(2, 3))
+        t3 = time.perf_counter() - t0
+        rows.append({"n": n, "N": N, "triples": n * (n - 1) * (n - 2) // 6, "pairs s": t2, "pairs+triples s": t3, "ratio": t3 / t2,
+                     "J pairs": i2["cost"], "J pairs+triples": i3["cost"], "moves": i3["rounds"]})
+        print(rows[-1], flush=True)
+    return rows
+
+
 def main(argv=None) -> int:
     import pandas as pd
 
@@ -106,6 +127,8 @@ def main(argv=None) -> int:
     br = pd.DataFrame(batch_rows(ns))
     text += "\n## One round of pair values: batched against one pair at a time (N*)\n\n" + markdown_table(br)
     text += f"\nMedian speed-up of the batch × {br['speed-up'].median():.3g}.\n"
+    tr = pd.DataFrame(triple_rows([8] if q else [8, 12]))
+    text += "\n## polish=\"triples\" against pairs alone (N*)\n\n" + markdown_table(tr)
     text += f"\nTotal benchmark time {time.perf_counter() - t_start:.0f} s.\n"
     args.out.mkdir(parents=True, exist_ok=True)
     path = args.out / f"polish{'_quick' if q else ''}.md"
