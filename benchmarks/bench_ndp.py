@@ -148,7 +148,8 @@ def random_suite(count, sizes_n=(3, 4, 5), threats=(12, 24), slacks=(0, 2), seed
     import functools
 
     from optuav.api import register_planner
-    from optuav.compare import compare, random_scenarios, summarize
+    from optuav.report.comparison import compare, summarize
+    from optuav.report.instances import random_scenarios
     from optuav.planners.ndp import solve_ndp
 
     register_planner("ndp-ours", functools.partial(solve_ndp, **SUITE_OURS))

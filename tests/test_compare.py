@@ -1,4 +1,4 @@
-"""Tests of optuav.compare and optuav.parallel.
+"""Tests of optuav.report.comparison and optuav.report.parallel.
 
 The optimum and the regret are checked against the brute-force oracle (tests/oracle.py), not
 against the planners; every row's paths go through the validator again here.

@@ -70,6 +70,33 @@ class Planner:
         }
 
 
+def _ndp(tm, *, horizon: int, seed=None, motion=None, polish: str = "none", time_limit=None, **options) -> PlanResult:
+    """The NDP planner, then (``polish="pairs"`` or ``"triples"``, ours) the pair-move polish of
+    its greedy paths (:func:`optuav.planners.polish.polish_run`), as for partial-info."""
+    import time
+
+    from ..cost import centre_trajectory
+    from ..motion import MotionModel
+    from .ndp import solve_ndp
+    from .polish import polish_mode, polish_run
+
+    mode = polish_mode(polish, "ndp")
+    t0 = time.perf_counter()
+    res = solve_ndp(tm, horizon=horizon, seed=seed, motion=motion, time_limit=time_limit, **options)
+    if mode == "none" or not res.paths.size:
+        return res
+    mm = motion if motion is not None and motion.N == horizon else MotionModel(tm, horizon)
+    left = None if time_limit is None else max(0.0, float(time_limit) - (time.perf_counter() - t0))
+    P, info = polish_run(mm, res.paths, res.history, mode=mode, time_limit=left)
+    res.paths, res.cost = P, float(res.history[-1]["cost"])
+    res.centre = centre_trajectory(tm, P)
+    res.extras.update(info)
+    res.iterations = len(res.history)
+    res.runtime_s = time.perf_counter() - t0
+    res.options = dict(res.options, polish=mode)
+    return res
+
+
 def _specs(*own: OptionSpec) -> Mapping[str, OptionSpec]:
     d = dict(COMMON)
     for s in own:
@@ -83,12 +110,13 @@ O = OptionSpec
 def _records() -> list[Planner]:
     from .full_information import DEFAULT_BUDGET, solve_full_information
     from .milp import METHODS, solve_milp
-    from .ndp import solve_ndp
     from .ndp.algorithm import STEP_RULES
     from .ndp.predictor import INITS
     from .partial_information import UPDATES, solve_partial_information
+    from .polish import POLISH_MODES
 
     grid = O("grid", "float", None, "step h of the grid Z of centre estimates (None: the planner's default)", low=0, low_open=True, nullable=True)
+    polish = O("polish", "choice", "none", "ours: then pair moves (pairs), or pair and triple moves (triples), until no group improves", choices=POLISH_MODES)
     return [
         Planner(
             "full-info",
@@ -118,12 +146,13 @@ def _records() -> list[Planner]:
                 O("stretch", "int", 3, "length of the stretches the local search re-plans", low=2),
                 O("tol", "float", 1e-9, "relative improvement a UAV needs to change its path", low=0),
                 O("inertia", "float", 0.5, "simultaneous update: probability a UAV holds back an improving proposal", low=0, high=1, high_open=True),
+                polish,
             ),
             summary="partial information: iterated best responses on consensus estimates of the centre",
         ),
         Planner(
             "ndp",
-            solve_ndp,
+            _ndp,
             exact=False,
             proves_bound=False,
             supports=frozenset(FEATURES),
@@ -142,6 +171,7 @@ def _records() -> list[Planner]:
                 O("update", "choice", "simultaneous", "all UAVs improve at once (the paper's), or one at a time (ours)", choices=("simultaneous", "sequential")),
                 O("accept", "choice", None, "ours, with update=sequential: keep a change only when the simulated costs do not rise", choices=("simulated",), nullable=True),
                 O("finish", "choice", None, "ours: exact best responses on the final greedy paths until no UAV gains", choices=("nash",), nullable=True),
+                polish,
                 O("max_finals", "int", 8, "candidate final vertices per UAV in the policy improvement", low=1),
                 O("coordinate", "int", 64, "final-vertex assignments compared by a simulated greedy run (0: least total cost only)", low=0),
             ),
@@ -156,7 +186,8 @@ def _records() -> list[Planner]:
             options=_specs(
                 O("objective", "choice", "l2", "the paper's squared distance, or a linear variant (cost is still the true J)", choices=("l2", "l1", "linf")),
                 O("backend", "choice", "highs", "HiGHS outer approximation or cvxpy + SCIP", choices=("highs", "scip")),
-                O("method", "choice", "oa", "oa: outer approximation; auto: the exact joint DP where it fits, else oa", choices=tuple(METHODS)),
+                O("method", "choice", "oa", "oa: outer approximation; search: the exact joint search (Lagrangian bound, multiset states); auto: the exact joint DP where it fits, else oa", choices=tuple(METHODS)),
+                O("search_options", "dict", None, "method=search: settings of the search (optuav.formulation.search)", nullable=True),
                 O("export", "str", None, "also write the integer program to this .mps / .lp file", nullable=True),
                 O("warm_start", "bool", True, "start from the heuristic's joint path"),
                 O("heuristic_starts", "int", 4, "planning orders of the warm-start heuristic", low=1),

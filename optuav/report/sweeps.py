@@ -33,9 +33,9 @@ def example3_sweep(
     progress: bool = False,
     **options: Any,
 ) -> pd.DataFrame:
-    """The paper's Example 3 (:func:`optuav.experiments.example3`) with its initial states as
+    """The paper's Example 3 (:func:`optuav.report.experiments.example3`) with its initial states as
     independent tasks, serially, on local processes or on a Dask cluster; the table is the
-    same as one :func:`~optuav.experiments.example3` call over ``states``.
+    same as one :func:`~optuav.report.experiments.example3` call over ``states``.
 
     Parameters
     ----------
