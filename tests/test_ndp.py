@@ -169,7 +169,7 @@ def test_nash_finish_reaches_an_equilibrium(seed):
         assert best_deviation(tm, r.paths, i)[0] >= r.cost - 1e-9
 
 
-def test_sequential_update_changes_one_uav_at_a_time_and_stays_admissible(ex1):
+def test_sequential_update_stays_admissible_and_not_below_the_optimum(ex1):
     N = min_horizon(ex1)
     r = solve_ndp(ex1, horizon=N, seed=0, snr=20.0, iterations=3, numbersim=8, update="sequential")
     best, _, _ = brute_force(ex1, N)

@@ -39,3 +39,20 @@ def test_simulation_counts_and_exploration_stay_admissible(ex1):
     assert explored.any()
 
 
+
+
+def test_training_set_skips_the_others_exploration():
+    """training_set: UAV i counts (true b^k -> true b^{k+1}) in the runs where no other UAV
+    explored at stage k, plus (noisy b̃^k -> true b^{k+1}) where the estimate differed."""
+    from optuav.planners.ndp import training_set
+
+    # 3 runs, 2 UAVs, stages 0..1
+    b_true = np.array([[[1, 2], [5, 6]], [[1, 3], [5, 7]], [[1, 4], [5, 8]]])
+    b_est = b_true.copy()
+    b_est[1, 0, 0] = 9  # UAV 0's estimate is off in run 1
+    explored = np.array([[False], [False], [True]])
+    explorer = np.array([0, 1, 1])  # run 2: UAV 1 explored at stage 0
+    src, dst = training_set(0, 0, b_est, b_true, explored, explorer)
+    assert sorted(zip(src.tolist(), dst.tolist())) == [(1, 2), (1, 3), (9, 3)]
+    src, dst = training_set(1, 0, b_est, b_true, explored, explorer)  # its own exploration counts
+    assert sorted(zip(src.tolist(), dst.tolist())) == [(5, 6), (5, 7), (5, 8)]
