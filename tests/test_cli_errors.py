@@ -69,3 +69,19 @@ def test_ctrl_c_during_solve_is_exit_130_in_one_line():
     _, err = p.communicate(timeout=30)
     assert p.returncode == 130 and err.strip() == "optuav: interrupted", err
     assert time.time() - t0 < 3.0
+
+
+def test_ndp_size_guard_before_any_work(capfd):
+    import time as _t
+
+    t0 = _t.perf_counter()
+    assert main(["solve", EX1, "--planner", "ndp", "--numbersim", "100000000"]) == 3
+    out = capfd.readouterr().out
+    assert "size_limit" in out and "GiB" in out and "numbersim=100000000" in out
+    assert _t.perf_counter() - t0 < 30  # the estimate comes first: no allocation of 100 GiB
+
+
+def test_snr_that_overflows_is_bad_input(capfd):
+    assert main(["solve", EX1, "--planner", "ndp", "--snr", "1e308"]) == 2
+    err = capfd.readouterr().err
+    assert err.startswith("optuav: error:") and "snr" in err and err.count("\n") == 1

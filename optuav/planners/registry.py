@@ -70,6 +70,39 @@ class Planner:
         }
 
 
+#: memory budget (bytes) of one NDP run; past it the run is refused (status size_limit)
+NDP_BUDGET = 2.0 * 2**30
+
+
+def ndp_size_check(tm, N: int, numbersim: int, grid: float | None, budget: float = NDP_BUDGET) -> float:
+    """Estimate the memory of an NDP run before any work and refuse it past ``budget``.
+
+    The simulations keep numbersim x n x (N+1) positions, estimates and draws (about 64
+    bytes each); the policies one table per UAV and stage over the nodes and the visited
+    grid states (at most min(|Z|, 4 numbersim + 64) of them, 16 bytes per entry).
+
+    Raises
+    ------
+    SizeLimitError
+        With the estimate in the message."""
+    from ..errors import SizeLimitError
+
+    r = tm.scenario.region
+    h = grid if grid else max(r.xmax - r.xmin, r.ymax - r.ymin) / 40.0
+    z = ((r.xmax - r.xmin) / h + 1) * ((r.ymax - r.ymin) / h + 1)
+    n, V = tm.n_uavs, tm.n_nodes
+    sims = 64.0 * numbersim * n * (N + 1)
+    tables = 16.0 * n * (N + 1) * V * min(z, 4 * numbersim + 64)
+    need = sims + tables
+    if need > budget:
+        raise SizeLimitError(
+            f"ndp: a run would need about {need / 2**30:.3g} GiB (simulations {sims / 2**30:.3g} GiB: numbersim={numbersim} x n={n} x N+1={N + 1}; "
+            f"policy tables {tables / 2**30:.3g} GiB over {V} nodes), more than the budget {budget / 2**30:.3g} GiB; "
+            "lower numbersim or the horizon, or raise budget=<bytes>"
+        )
+    return need
+
+
 def _ndp(tm, *, horizon: int, seed=None, motion=None, polish: str = "none", time_limit=None, **options) -> PlanResult:
     """The NDP planner, then (``polish="pairs"`` or ``"triples"``, ours) the pair-move polish of
     its greedy paths (:func:`optuav.planners.polish.polish_run`), as for partial-info."""
@@ -81,6 +114,7 @@ def _ndp(tm, *, horizon: int, seed=None, motion=None, polish: str = "none", time
     from .polish import polish_mode, polish_run
 
     mode = polish_mode(polish, "ndp")
+    ndp_size_check(tm, horizon, options.get("numbersim") or 64, options.get("grid"), float(options.pop("budget", NDP_BUDGET)))
     t0 = time.perf_counter()
     res = solve_ndp(tm, horizon=horizon, seed=seed, motion=motion, time_limit=time_limit, **options)
     if mode == "none" or not res.paths.size:
@@ -174,6 +208,7 @@ def _records() -> list[Planner]:
                 polish,
                 O("max_finals", "int", 8, "candidate final vertices per UAV in the policy improvement", low=1),
                 O("coordinate", "int", 64, "final-vertex assignments compared by a simulated greedy run (0: least total cost only)", low=0),
+                O("budget", "float", NDP_BUDGET, "memory budget of the run, bytes (estimated before any work; refused past it, status size_limit)", low=0, low_open=True),
             ),
             summary="neuro-dynamic programming: a learned predictor of the rest of the team (polynomial in n)",
         ),
