@@ -1,4 +1,4 @@
-"""Reproduce the paper's Examples 1, 2 and 3 (Bauso, Giarré, Pesenti, Secs. III-V; docs/model.md section 9).
+"""Reproduce the paper's Examples 1 and 2 (Bauso, Giarré, Pesenti, Secs. III-IV; docs/model.md section 9).
 
 * Example 1 (Sec. III, Fig. 3): three UAVs on models/example1.toml, |D| = 5, N* = 5; every
   planner against the certified optimum, and the full-information Nash equilibrium paths
@@ -6,18 +6,15 @@
 * Example 2 (Sec. IV.B, Fig. 4): the Partial Information Algorithm on the same mission,
   iteration by iteration (no communication at iteration 1, then aligned paths, then the
   paths repeat).
-* Example 3 (Sec. V, Figs. 7-8): the NDP Algorithm from the 3^3 = 27 initial states with
-  noisy centre estimates (snr 20 and 10), iterations 1 to 5, beside the certified optimum
-  of each initial state.
+* Example 3 (Sec. V, Figs. 7-8) is ``comparisons/example3.py``.
 
 Writes to --out (default comparisons/results/), with ``_quick`` in the names in quick mode:
 ``paper_example1.{csv,md}``, ``paper_example1_map.png``, ``paper_example1_fig3.png``,
-``paper_example2.{csv,md}``, ``paper_example2_fig4.png``, ``paper_example3.{csv,md}``,
-``paper_example3_fig78.png``, and ``paper_examples.md`` (all
+``paper_example2.{csv,md}``, ``paper_example2_fig4.png`` and ``paper_examples.md`` (all
 tables and the published facts beside the reproduced ones).
 
     python comparisons/paper_examples.py --quick        # CI: about 20 s
-    python comparisons/paper_examples.py --jobs 2       # the full run (27 states, numbersim 64)
+    python comparisons/paper_examples.py                # the full run
     python comparisons/paper_examples.py --demo --out out   # `make demo`: Example 1 only
 """
 
@@ -36,7 +33,6 @@ from optuav._stdout import quiet_stdout
 from optuav.report.comparison import compare
 from optuav.report.demo import demo
 from optuav.report.figures import figure_iterations, figure_paths
-from optuav.report.sweeps import example3_sweep
 from optuav.report.tables import markdown, markdown_table, write_table
 from optuav.motion import MotionModel
 from optuav.report.figures import plot_map, save
@@ -101,82 +97,17 @@ def example2(args, out, tm) -> str:
     return text
 
 
-ITERATION_COLOURS = ["black", "red", "blue", "magenta", "green", "orange", "cyan"]  # the paper's Fig. 8 order
-
-
-def figure_example3(df: pd.DataFrame, path) -> None:
-    """Fig. 7 / Fig. 8 of the paper in one figure: left, the team cost against the iteration
-    (mean over the initial states) per snr; right, per snr, each initial state's gap to its
-    certified optimum, one colour per iteration."""
-    import matplotlib.pyplot as plt
-    from matplotlib.ticker import MaxNLocator
-
-    snrs = list(dict.fromkeys(df["snr"]))
-    fig, axes = plt.subplots(1, 1 + len(snrs), figsize=(5.2 * (1 + len(snrs)), 4.2), squeeze=False)
-    ax = axes[0, 0]
-    for j, snr in enumerate(snrs):
-        m = df[df["snr"] == snr].groupby("iteration")[["global", "mean_noisy"]].mean()
-        c = ["tab:red", "tab:blue", "tab:green"][j % 3]
-        ax.plot(m.index, m["global"], "o-", color=c, label=f"greedy paths, snr {snr:g} dB")
-        ax.plot(m.index, m["mean_noisy"], "s--", color=c, alpha=0.6, label=f"mean over noisy runs, snr {snr:g} dB")
-    ax.axhline(df.drop_duplicates("state")["optimum"].mean(), color="k", lw=1, ls=":", label="certified optimum")
-    ax.xaxis.set_major_locator(MaxNLocator(integer=True))
-    ax.set_xlabel("NDP iteration")
-    ax.set_ylabel("team cost J, mean over initial states")
-    ax.set_title("convergence under noise (cf. paper Fig. 7)", fontsize=10)
-    ax.legend(fontsize=7)
-    for j, snr in enumerate(snrs):
-        ax = axes[0, 1 + j]
-        d = df[df["snr"] == snr]
-        its = d["iteration"].nunique()
-        for k, (it, g) in enumerate(d.groupby("iteration")):
-            shift = 0.14 * (k - (its - 1) / 2)  # side by side, so that equal costs stay visible
-            ax.plot(g["state"] + shift, 100 * g["gap"], "*", ms=8, color=ITERATION_COLOURS[k % len(ITERATION_COLOURS)], label=f"iteration {it}")
-        ax.axhline(0, color="k", lw=0.8)
-        ax.xaxis.set_major_locator(MaxNLocator(integer=True))
-        ax.set_xlabel("initial state (index of the 27 start combinations)")
-        ax.set_ylabel("gap to the certified optimum (%)")
-        ax.set_title(f"global cost per initial state, snr {snr:g} dB (cf. paper Fig. 8)", fontsize=10)
-        ax.legend(fontsize=7)
-    fig.suptitle("Example 3: NDP from every initial state of Example 1", fontsize=11)
-    fig.tight_layout()
-    save(fig, path)
-
-
-def example3(args, out) -> str:
-    """Example 3: NDP over the initial states, Figs. 7 and 8."""
-    if args.quick:
-        kw = dict(states=[0, 26], iterations=2, numbersim=8)
-    else:
-        kw = dict(states=None, iterations=5, numbersim=64)
-    df = example3_sweep(MODELS / "example1.toml", seed=args.seed, jobs=args.jobs, scheduler=args.scheduler,
-                        progress=not args.no_progress, **kw)
-    s = stem("paper_example3", args.quick)
-    df.to_csv(out / f"{s}.csv", index=False)
-    figure_example3(df, out / f"{s}_fig78.png")
-    summary = df.groupby(["snr", "iteration"])[["global", "mean_noisy", "optimum", "gap"]].mean().reset_index()
-    summary["gap"] = [f"{100 * g:.3g} %" for g in summary["gap"]]
-    text = (
-        "## Example 3 (Sec. V, Figs. 7-8)\n\n"
-        f"{df['state'].nunique()} initial states, snr {', '.join(f'{x:g}' for x in df['snr'].unique())}, "
-        f"iterations {df['iteration'].max()}, numbersim {kw['numbersim']}; mean over the initial states:\n\n"
-        + markdown_table(summary)
-    )
-    (out / f"{s}.md").write_text("# " + text[3:] + "\n## Per initial state and iteration\n\n" + markdown_table(df.drop(columns=["runtime_s"])))
-    return text
-
-
 def main(argv=None) -> int:
     ap = parser(__doc__)
     ap.add_argument("--demo", action="store_true", help="`make demo`: Example 1 with every planner, its table and figures")
-    ap.add_argument("--only", choices=["1", "2", "3"], action="append", help="run only these examples")
+    ap.add_argument("--only", choices=["1", "2"], action="append", help="run only these examples")
     args = ap.parse_args(argv)
     if args.demo:
         demo(args.out if args.out != _common.RESULTS else _common.ROOT / "out", MODELS / "example1.toml", seed=args.seed)
         return 0
     out = args.out
     out.mkdir(parents=True, exist_ok=True)
-    only = set(args.only or ["1", "2", "3"])
+    only = set(args.only or ["1", "2"])
     t0 = time.perf_counter()
     parts = [f"# The paper's examples{' (quick mode)' if args.quick else ''}\n\nMachine: {machine()}; seed {args.seed}.\n"]
     with quiet_stdout():  # solver banners
@@ -186,8 +117,7 @@ def main(argv=None) -> int:
                 parts.append(text)
         if "2" in only:
             parts.append(example2(args, out, tm))
-        if "3" in only:
-            parts.append(example3(args, out))
+    parts.append("Example 3 (Sec. V, Figs. 7-8): `python comparisons/example3.py` (its own script).\n")
     parts.append(f"Total time {time.perf_counter() - t0:.1f} s.\n")
     report = "\n".join(parts)
     (out / f"{stem('paper_examples', args.quick)}.md").write_text(report)

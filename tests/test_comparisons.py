@@ -23,8 +23,7 @@ SCRIPTS = {
 EXPECTED = {
     "paper_examples": ["paper_examples_quick.md", "paper_example1_quick.csv", "paper_example1_quick.md", "paper_example1_quick_map.png",
                        "paper_example1_quick_fig3.png", "paper_example2_quick.csv", "paper_example2_quick.md",
-                       "paper_example2_quick_fig4.png", "paper_example3_quick.csv", "paper_example3_quick.md",
-                       "paper_example3_quick_fig78.png"],
+                       "paper_example2_quick_fig4.png"],
     "random_suite": ["random_suite_quick.csv", "random_suite_quick.md", "random_suite_quick_box.png"],
     "scaling": ["scaling_quick.csv", "scaling_quick.md", "scaling_quick.png"],
     "large_teams": ["large_teams_quick.csv", "large_teams_quick.md"],
@@ -66,8 +65,6 @@ def test_paper_example1_facts_and_gaps(runs):
     assert df["admissible"].all() and (df["gap"] >= -1e-9).all()
     assert (df["n"] == 3).all() and (df["N"] == 5).all()  # the paper's Example 1: n = 3, N* = 5
     assert "| vertices of the final domain |D| | 5 | 5 |" in (out / "paper_examples_quick.md").read_text()
-    ex3 = pd.read_csv(out / "paper_example3_quick.csv")
-    assert set(ex3["snr"]) == {20.0, 10.0} and (ex3["gap"] >= -1e-9).all()
 
 
 def test_random_suite_rows(runs):

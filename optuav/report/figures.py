@@ -20,9 +20,12 @@ from matplotlib.patches import Circle, Rectangle
 from ..cost import centre_trajectory
 from ..map import ThreatMap
 
-__all__ = ["plot_map", "plot_paths", "plot_result", "plot_iterations", "plot_equilibria", "figure_paths", "figure_iterations", "new_figure", "save", "FIGURE_FORMATS"]
+__all__ = ["plot_map", "plot_paths", "plot_result", "plot_iterations", "plot_equilibria", "plot_example3_costs", "plot_example3_convergence", "figure_paths", "figure_iterations", "new_figure", "save", "FIGURE_FORMATS"]
 
 UAV_COLOURS = rcParams["axes.prop_cycle"].by_key()["color"]
+
+#: the paper's Fig. 8 colours of iterations 1, 2, ...
+ITERATION_COLOURS = ["black", "red", "blue", "magenta", "green", "orange", "cyan"]
 
 #: file suffixes :func:`save` writes
 FIGURE_FORMATS = (".png", ".pdf", ".svg")
@@ -197,3 +200,64 @@ def save(fig, path: str | Path, dpi: int = 130) -> Path:
     buf = io.BytesIO()
     fig.savefig(buf, format=path.suffix.lower()[1:], dpi=dpi, bbox_inches="tight")
     return atomic_write_bytes(path, buf.getvalue())  # a temporary file, then a rename
+
+
+def plot_example3_costs(df):
+    """Example 3's costs against the initial state, one colour per iteration (cf. the paper's Fig. 8), from the table of :func:`optuav.report.experiments.example3`:
+    one row per snr, one panel per UAV's estimated cost-to-go and one for the true global J
+    with the certified optimum; markers of successive iterations are offset slightly so
+    that later iterations do not hide earlier ones; one legend for the figure."""
+    snrs = list(dict.fromkeys(df["snr"]))
+    ucols = [c for c in df.columns if c.startswith("J_")]
+    panels = ucols + ["global"]
+    its = sorted(set(df["iteration"]))
+    off = {it: 0.5 * (j - (len(its) - 1) / 2) / max(len(its), 1) for j, it in enumerate(its)}
+    fig, axes = new_figure(len(snrs), len(panels), figsize=(3.3 * len(panels), 2.9 * len(snrs) + 0.7))
+    handles = {}
+    for r, snr in enumerate(snrs):
+        d = df[df["snr"] == snr]
+        for c, col in enumerate(panels):
+            ax = axes[r, c]
+            for j, it in enumerate(its):
+                g = d[d["iteration"] == it]
+                (h,) = ax.plot(g["state"] + off[it], g[col], "*", ms=6, color=ITERATION_COLOURS[j % len(ITERATION_COLOURS)], label=f"iteration {it}")
+                handles.setdefault(f"iteration {it}", h)
+            if col == "global":
+                o = d.drop_duplicates("state")
+                (h,) = ax.plot(o["state"], o["optimum"], "_", color="grey", ms=12, mew=2, label="certified optimum (milp)")
+                handles.setdefault("certified optimum (milp)", h)
+            title = f"UAV {col[2:]}: estimated J̃" if col != "global" else "team: true J of the greedy paths"
+            ax.set_title(f"{title}, snr {snr:g} dB", fontsize=9)
+            ax.grid(alpha=0.3)
+            if c == 0:
+                ax.set_ylabel("cost")
+            if r == len(snrs) - 1:
+                ax.set_xlabel("initial state (0..26)")
+    fig.legend(list(handles.values()), list(handles.keys()), loc="lower center", ncol=len(handles), fontsize=8, frameon=False)
+    fig.suptitle("Example 3, NDP: individual and global costs against the initial state (cf. paper Fig. 8)", fontsize=10)
+    fig.tight_layout(rect=(0, 0.06, 1, 1))
+    return fig
+
+
+def plot_example3_convergence(df):
+    """Example 3's convergence under noise (cf. the paper's Fig. 7), from the table of :func:`optuav.report.experiments.example3`: the mean over the initial states
+    of the global cost, the mean noisy cost and the UAVs' estimated costs against the
+    iteration, per snr, with the certified optimum's mean."""
+    fig, axes = new_figure(figsize=(5.5, 3.8))
+    ax = axes[0, 0]
+    for j, (snr, d) in enumerate(df.groupby("snr", sort=False)):
+        ucols = [c for c in d.columns if c.startswith("J_")]
+        m = d.assign(estimated=d[ucols].mean(axis=1)).groupby("iteration")[["global", "mean_noisy", "estimated"]].mean()
+        ax.plot(m.index, m["global"], "o-", color=ITERATION_COLOURS[j + 1], label=f"greedy paths (no noise), trained at snr {snr:g} dB")
+        ax.plot(m.index, m["mean_noisy"], "s--", color=ITERATION_COLOURS[j + 1], alpha=0.6, label=f"mean over noisy runs, snr {snr:g} dB")
+        ax.plot(m.index, m["estimated"], "^:", color=ITERATION_COLOURS[j + 1], alpha=0.8, label=f"UAVs' estimated J̃_i (mean), snr {snr:g} dB")
+    opt = df.drop_duplicates("state")["optimum"].mean()
+    ax.axhline(opt, color="k", lw=0.8, label="certified optimum (milp)")
+    ax.set_xticks(sorted(set(df["iteration"])))
+    ax.set_xlabel("iteration")
+    ax.set_ylabel(f"team cost J (mean over {df['state'].nunique()} initial states)")
+    ax.set_title("Example 3, NDP: convergence under noise (cf. paper Fig. 7)", fontsize=10)
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=7)
+    fig.tight_layout()
+    return fig
