@@ -40,7 +40,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .cost import team_cost
+from .cost import team_cost, stage_weights
 from .errors import PathError
 from .motion import MotionModel, terminal_compatible
 
@@ -237,9 +237,7 @@ def _rest(gt: GroupTables, P: np.ndarray, G: np.ndarray) -> np.ndarray:
 
 def _weights(motion: MotionModel, discount: float | None) -> np.ndarray:
     alpha = motion.map.scenario.mission.discount if discount is None else float(discount)
-    w = alpha ** np.arange(motion.N + 1, dtype=float)
-    w[motion.N] = 1.0
-    return w
+    return stage_weights(motion.N, alpha)
 
 
 def _chunk_values(gt, P, G, w, keep=False):
