@@ -172,6 +172,10 @@ def _cmd_compare(args) -> int:
     from .report.comparison import compare
     from .report.tables import markdown, to_json
 
+    if args.planners is None:
+        from .planners import names
+
+        args.planners = names()
     planners = [p.strip() for item in args.planners for p in item.split(",") if p.strip()]
     if not planners:
         raise OptuavError("--planners: no planner given")
@@ -290,8 +294,8 @@ def build_parser() -> argparse.ArgumentParser:
 
     pc = sub.add_parser("compare", help="every planner against the certified optimum: cost, gap, regret, validity")
     pc.add_argument("scenarios", nargs="+", metavar="SCENARIO", help="scenario TOML files")
-    pc.add_argument("--planners", nargs="+", default=["full-info", "partial-info", "ndp", "milp"],
-                    help="planner names (space or comma separated; default all four)")
+    pc.add_argument("--planners", nargs="+", default=None,
+                    help="planner names (space or comma separated; default every planner of `optuav planners`)")
     pc.add_argument("--out", metavar="DIR", help="commit every finished row to DIR/results.sqlite (a rerun reuses them) and write the table as CSV, Markdown and JSON into DIR")
     pc.add_argument("--fresh", action="store_true", help="with --out: recompute every row instead of reusing the stored ones")
     pc.add_argument("--format", choices=["csv", "md", "json"], default="md", help="table format on stdout (default md)")

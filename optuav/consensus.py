@@ -24,7 +24,6 @@ from dataclasses import dataclass
 
 import networkx as nx
 import numpy as np
-from scipy.linalg import expm
 
 from .errors import ConsensusError, ConsensusWarning
 from .scenario import TOPOLOGIES
@@ -89,6 +88,8 @@ def consensus_matrix(L: np.ndarray, duration: float) -> np.ndarray:
             idx = np.array(sorted(comp))
             W[np.ix_(idx, idx)] = 1.0 / len(idx)
         return W
+    from scipy.linalg import expm  # scipy.linalg loads only when a finite duration needs it
+
     with np.errstate(over="ignore", invalid="ignore"):
         W = expm(-L * duration)
     if not np.all(np.isfinite(W)):  # L T beyond expm's range: exp(-L T) = V exp(-Λ T) V^T (L symmetric)

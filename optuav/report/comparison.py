@@ -58,7 +58,8 @@ __all__ = [
     "as_scenario",
 ]
 
-DEFAULT_PLANNERS = ("full-info", "partial-info", "ndp", "milp")
+#: every registered planner, in the registry's order
+DEFAULT_PLANNERS = tuple(registry.names())
 
 #: statuses of a row: those of :class:`~optuav.result.PlanResult`
 ROW_STATUSES = tuple(STATUSES)
