@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import re
 import warnings
 from pathlib import Path
 
@@ -11,6 +12,7 @@ import pandas as pd
 from .._stdout import quiet_stdout
 from ..map import build_map
 from .comparison import COLUMNS, DEFAULT_PLANNERS, as_scenario, evaluate, optimum_columns
+from .files import scenario_hash, slug
 from .figures import figure_iterations, figure_paths, plot_map, save
 from .tables import markdown, write_table
 
@@ -37,7 +39,8 @@ def demo(out_dir: str | Path = "out", scenario: str | Path = "models/example1.to
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         tm = build_map(sc)
-    stem = sc.name
+    # a safe file stem: the name itself when it is one, else a slug with the content's hash
+    stem = sc.name if re.fullmatch(r"[A-Za-z0-9][A-Za-z0-9._-]{0,79}", sc.name) and ".." not in sc.name else slug(sc.name, scenario_hash(sc))
     save(plot_map(tm).figure, out / f"{stem}_map.png")
     rows, results = [], {}
     with quiet_stdout():
