@@ -112,7 +112,7 @@ def test_multiset_dedup_against_labelled_search(seed, mission):
     assert a.status == b.status == "complete"
     assert a.cost == pytest.approx(best, rel=1e-9) and b.cost == pytest.approx(best, rel=1e-9)
     assert team_cost(tm, a.paths) == pytest.approx(a.cost, rel=1e-12) and validate(tm, a.paths, N) == []
-    a, b = joint_search(tb, sb, np.inf), labelled_search(tb, sb, np.inf)
+    a, b = joint_search(tb, sb, np.inf, hall_stages=0), labelled_search(tb, sb, np.inf)
     assert a.boundary_states == b.boundary_states and a.cost == pytest.approx(best, rel=1e-9)
 
 
@@ -122,7 +122,7 @@ def test_multiset_dedup_merges_permutations_of_twins():
     N = min_horizon(tm) + 1
     f, tb, P = _tables(tm, N)
     sb = search_bounds(tb, np.zeros((N + 1, 2)), np.zeros(len(tb.cliques)), lookahead=0)
-    a = joint_search(tb, sb, np.inf)
+    a = joint_search(tb, sb, np.inf, hall_stages=0)
     b = labelled_search(tb, sb, np.inf)
     assert a.cost == pytest.approx(b.cost, rel=1e-12)
     # without pruning the multiset layers are exactly the distinct multisets of the labelled ones

@@ -3,106 +3,92 @@ exactly with the others fixed, keep every improvement, until no group improves.
 
 With the UAVs outside a group G fixed, the team cost J (paper eqs. (4)-(5)) depends on the
 group's joint node alone, so the group's best joint change is an exact DP over the product
-of its members' reachable sets (the joint rules as masks): the group kernel.  Every accepted
-move lowers J, so the loop ends; the result is stable against every change of one group.
+of its members' reachable sets with the joint rules as masks: the shared kernel
+:func:`optuav.groups.group_best_costs` / :func:`optuav.groups.group_best_response`.  Each round
+evaluates every pair at once and moves the pair with the largest gain; when no pair gains,
+batches of triples drawn with ``seed`` are tried the same way (all triples of a large team
+cost too much per round), and after a triple move the pairs are tried again.  Every accepted
+move lowers J, so the search ends; at its end no pair (and no triple tried) can gain.
 """
 
 from __future__ import annotations
 
-import itertools
 import time
 
 import numpy as np
 
-from ..motion import MotionModel, terminal_compatible
+from ..groups import all_groups, group_best_costs, group_best_response
+from ..motion import MotionModel
 
-__all__ = ["pair_best_response", "improve_by_groups"]
+__all__ = ["improve_by_groups"]
 
 
-def pair_best_response(mm: MotionModel, paths, group, weights) -> tuple[np.ndarray | None, float]:
-    """The exact joint best response of two UAVs with the others fixed: a backward DP over
-    R_a^k × R_b^k with V_N(u, v) = w_N ||a^N − ω||² on compatible final pairs and
-    V_k(u, v) = w_k ||a^k − ω||² + min over (u', v') ∈ U_a(u) × U_b(v) of V_{k+1}(u', v')
-    (collision_free: the members avoid each other and the others at stages 1..N−1; finals
-    compatible with the others').  Returns the new joint path and its J (None, inf if none)."""
-    tm, N = mm.map, mm.N
+def improve_by_groups(mm: MotionModel, paths, *, discount: float | None = None, deadline: float | None = None, seed=0, triples: bool = True, batch: int = 64, max_moves: int = 10_000) -> tuple[np.ndarray, float, int]:
+    """Group moves from ``paths`` (module docstring) until none improves J or the deadline passes.
+
+    Parameters
+    ----------
+    mm : MotionModel
+    paths : ndarray, shape (n, N+1)
+        An admissible joint path.
+    discount : float, optional
+    deadline : float, optional
+        ``time.perf_counter()`` value after which no new batch starts.
+    seed : int
+        Seeds the order of the triple batches.
+    triples : bool
+        Also try triples once no pair improves.
+    batch : int
+        Triples per batch.
+
+    Returns
+    -------
+    paths : ndarray
+    cost : float
+        J of the returned joint path.
+    moves : int
+        Accepted moves.
+    """
+    from ..cost import team_cost
+
     P = np.array(paths, dtype=int)
-    a, b = (int(x) for x in group)
-    n, V = P.shape[0], tm.n_nodes
-    off = tm.pos - tm.target
-    rest = np.array([i for i in range(n) if i not in (a, b)], dtype=int)
-    S = off[P[rest]].sum(axis=0) if len(rest) else np.zeros((N + 1, 2))
-    C = terminal_compatible(tm)
-    cf = tm.scenario.mission.collision_free
-    Ra, Rb = mm.reachable[a].copy(), mm.reachable[b].copy()
-    okN = np.ones(V, dtype=bool)
-    for j in rest:
-        okN &= C[P[j, N]]
-    Ra[N] &= okN
-    Rb[N] &= okN
-    if cf:
-        for j in rest:
-            Ra[np.arange(1, N), P[j, 1:N]] = False
-            Rb[np.arange(1, N), P[j, 1:N]] = False
-    tables = [None] * (N + 1)
-
-    def stage_cost(k):
-        x = off[:, None, :] + off[None, :, :] + S[k][None, None, :]
-        return weights[k] * np.sum((x / n) ** 2, axis=2)
-
-    val = np.where(Ra[N][:, None] & Rb[N][None, :] & C, stage_cost(N), np.inf)
-    tables[N] = val
-    for k in range(N - 1, -1, -1):
-        M = mm.moves[k + 1].tocsr()
-        nz = np.diff(M.indptr) > 0
-        t1 = np.full((V, V), np.inf)  # t1[u', v] = min_{v' ∈ U(v)} val[u', v']
-        if len(M.indices):
-            t1[:, nz] = np.minimum.reduceat(val[:, M.indices], M.indptr[:-1][nz], axis=1)
-        t2 = np.full((V, V), np.inf)  # t2[u, v] = min_{u' ∈ U(u)} t1[u', v]
-        if len(M.indices):
-            t2[nz, :] = np.minimum.reduceat(t1[M.indices, :], M.indptr[:-1][nz], axis=0)
-        mask = Ra[k][:, None] & Rb[k][None, :]
-        if cf and 1 <= k < N:
-            np.fill_diagonal(mask, False)
-        val = np.where(mask & np.isfinite(t2), stage_cost(k) + t2, np.inf)
-        tables[k] = val
-    sa, sb = P[a, 0], P[b, 0]
-    if not np.isfinite(val[sa, sb]):
-        return None, np.inf
-    Q = P.copy()
-    u, v = sa, sb
-    for k in range(1, N + 1):
-        M = mm.moves[k]
-        us = M.indices[M.indptr[u] : M.indptr[u + 1]]
-        vs = M.indices[M.indptr[v] : M.indptr[v + 1]]
-        sub = tables[k][np.ix_(us, vs)]
-        r, c = np.unravel_index(np.argmin(sub), sub.shape)
-        u, v = int(us[r]), int(vs[c])
-        Q[a, k], Q[b, k] = u, v
-    return Q, float(weights @ np.sum((off[Q].mean(axis=0)) ** 2, axis=1))
-
-
-def improve_by_groups(mm: MotionModel, paths, weights, *, deadline: float | None = None, seed=0, max_sweeps: int = 20) -> tuple[np.ndarray, float, int]:
-    """Pair moves from ``paths`` until no pair improves J (or the deadline passes).
-
-    Returns the improved joint path, its J and the number of accepted moves."""
-    P = np.array(paths, dtype=int)
-    w = np.asarray(weights, dtype=float)
-    off = mm.map.pos - mm.map.target
-    cost = float(w @ np.sum(off[P].mean(axis=0) ** 2, axis=1))
+    n = P.shape[0]
+    J = team_cost(mm.map, P, discount)
     rng = np.random.default_rng(seed)
-    pairs = list(itertools.combinations(range(P.shape[0]), 2))
+    pairs = all_groups(n, 2) if n >= 2 else np.zeros((0, 2), dtype=int)
+    trip = all_groups(n, 3) if triples and n >= 3 else np.zeros((0, 3), dtype=int)
+    trip = trip[rng.permutation(len(trip))]
+    cursor = 0  # next triple batch
+    tried = 0  # triples tried since the last move
     moves = 0
-    for _ in range(max_sweeps):
-        improved = False
-        for idx in rng.permutation(len(pairs)):
-            if deadline is not None and time.perf_counter() > deadline:
-                return P, cost, moves
-            Q, c = pair_best_response(mm, P, pairs[idx], w)
-            if Q is not None and c < cost - 1e-12 * max(1.0, abs(cost)):
-                P, cost = Q, c
-                moves += 1
-                improved = True
-        if not improved:
+
+    def late() -> bool:
+        return deadline is not None and time.perf_counter() > deadline
+
+    def step(groups) -> bool:
+        nonlocal P, J, moves
+        if not len(groups):
+            return False
+        best = group_best_costs(mm, P, groups, discount=discount)
+        b = int(np.argmin(best))
+        if not best[b] < J - 1e-12 * max(1.0, abs(J)):
+            return False
+        Q, c = group_best_response(mm, P, groups[b], discount=discount)
+        if Q is None or not c < J:
+            return False
+        P, J = Q, c
+        moves += 1
+        return True
+
+    while moves < max_moves and not late():
+        if step(pairs):
+            continue
+        if not len(trip) or tried >= len(trip):
             break
-    return P, cost, moves
+        chunk = trip[cursor : cursor + batch]
+        cursor = (cursor + batch) % len(trip)
+        if step(chunk):
+            tried = 0
+        else:
+            tried += len(chunk)
+    return P, J, moves

@@ -59,6 +59,10 @@ class SearchBounds:
     box_lo, box_hi : ndarray, shape (L+1, N+1, V, 2)
         [t, k, v]: corners of the box of o(x) over the nodes x a UAV at v at stage k can reach
         at stage k + t (t = 0: o(v) itself).
+    finals : ndarray of uint64, shape (N+1, V), or None
+        Bit b set when a UAV at v at stage k can end at the b-th vertex of D (None when D has
+        more than 64 vertices): a state whose UAVs together reach fewer distinct final vertices
+        than there are UAVs cannot finish (a necessary condition of Hall's theorem).
     """
 
     lam: np.ndarray
@@ -69,6 +73,7 @@ class SearchBounds:
     box_lo: np.ndarray
     box_hi: np.ndarray
     lookahead: int
+    finals: np.ndarray | None = None
 
 
 def search_bounds(tb: MotionTables, lam: np.ndarray, sigma_q: np.ndarray, lookahead: int = 2) -> SearchBounds:
@@ -97,7 +102,42 @@ def search_bounds(tb: MotionTables, lam: np.ndarray, sigma_q: np.ndarray, lookah
             for c in (0, 1):
                 lo[t, k, nz, c] = np.minimum.reduceat(lo[t - 1, k + 1, M.indices, c], M.indptr[:-1][nz])
                 hi[t, k, nz, c] = np.maximum.reduceat(hi[t - 1, k + 1, M.indices, c], M.indptr[:-1][nz])
-    return SearchBounds(lam, ell, T, A, const, lo, hi, L)
+    fin = None
+    D = tb.domain
+    if len(D) <= 64:
+        fin = np.zeros((N + 1, V), dtype=np.uint64)
+        fin[N, D] = np.left_shift(np.uint64(1), np.arange(len(D), dtype=np.uint64))
+        for k in range(N - 1, -1, -1):
+            M = tb.succ[k]
+            nz = np.diff(M.indptr) > 0
+            if len(M.indices):
+                fin[k, nz] = np.bitwise_or.reduceat(fin[k + 1, M.indices], M.indptr[:-1][nz])
+    return SearchBounds(lam, ell, T, A, const, lo, hi, L, fin)
+
+
+def _hall_ok(tb: MotionTables, sb: SearchBounds, rows: np.ndarray, k: int, j: int, chunk: int = 20_000) -> np.ndarray:
+    """Per row (columns < j at stage k, the others at k−1): a necessary condition for the UAVs
+    to reach distinct final vertices (Hall's theorem on the sets F_u of final vertices each can
+    still reach): for every UAV i, the UAVs u with F_u ⊆ F_i are at most |F_i|, and all together
+    reach at least n.  At stage N the moved UAVs hold their final vertices, and the conditions
+    apply to the others with those vertices removed."""
+    n = tb.n
+    fin = sb.finals
+    if j == n:
+        F = fin[k][rows]
+    elif k == tb.N:
+        taken = np.bitwise_or.reduce(fin[k][rows[:, :j]], axis=1) if j else np.zeros(len(rows), np.uint64)
+        F = fin[k - 1][rows[:, j:]] & ~taken[:, None]
+    else:
+        F = np.concatenate([fin[k][rows[:, :j]], fin[k - 1][rows[:, j:]]], axis=1)
+    m = F.shape[1]
+    ok = np.bitwise_count(np.bitwise_or.reduce(F, axis=1)) >= m
+    size = np.bitwise_count(F)
+    for a in range(0, len(F), chunk):
+        Fa = F[a : a + chunk]
+        sub = (Fa[:, None, :] & ~Fa[:, :, None]) == 0  # sub[s, i, u]: F_u ⊆ F_i
+        ok[a : a + chunk] &= (sub.sum(axis=2) <= size[a : a + chunk]).all(axis=1)
+    return ok
 
 
 @dataclass
@@ -225,6 +265,7 @@ def joint_search(
     beam: int | None = None,
     deadline: float | None = None,
     margin: float = 0.0,
+    hall_stages: int = 4,
 ) -> SearchResult:
     """The layered search of the module docstring below ``bound``.
 
@@ -244,6 +285,8 @@ def joint_search(
         Keep only the ``beam`` states of least g + h per layer (no proof).
     deadline : float, optional
         ``time.perf_counter()`` value; status ``"time"`` past it.
+    hall_stages : int
+        Check the final-vertex count (:func:`_hall_ok`) in the last that many stages.
     """
     n, N, L = tb.n, tb.N, sb.lookahead
     off, w = tb.offsets, tb.weights
@@ -261,10 +304,15 @@ def joint_search(
     peak_mem = 0.0
     status = "beam" if beam else "complete"
 
+    t_layer = time.perf_counter()
+
     def result(st, cost=math.inf, paths=None):
         return SearchResult(st, cost, paths, expanded, peak_states, peak_mem, boundary)
 
+    completed = (math.inf, None)
     for k in range(1, N + 1):
+        if beam and k == N and len(rows):
+            completed = _complete(tb, sb, back, _f(tb, sb, g, lin, box, N), cut)
         for j in range(n):
             parent, s, tot = _expand(tb, rows, k, j, dtype)
             expanded += tot
@@ -288,9 +336,12 @@ def joint_search(
                     bx[:, t, :2] += sb.box_lo[t, k][s] - sb.box_lo[t + 1, k - 1][u]
                     bx[:, t, 2:] += sb.box_hi[t, k][s] - sb.box_hi[t + 1, k - 1][u]
                 f = _f(tb, sb, gn, ln, bx, k)
-            keep = f < cut
-            idx = np.nonzero(keep)[0]
+            idx = np.nonzero(f < cut)[0]
             idx = idx[_dedup(new[idx], gn[idx])]
+            if beam and len(idx) > 2 * beam:
+                idx = idx[np.argpartition(f[idx], 2 * beam)[: 2 * beam]]
+            if sb.finals is not None and k >= N - hall_stages:
+                idx = idx[_hall_ok(tb, sb, new[idx], k, j + 1)]
             if beam and len(idx) > beam:
                 idx = idx[np.argpartition(f[idx], beam)[:beam]]
             rows, g, lin, box = new[idx], gn[idx], ln[idx], bx[idx]
@@ -302,17 +353,53 @@ def joint_search(
             peak_mem = max(peak_mem, (held + rows.nbytes + g.nbytes + lin.nbytes + box.nbytes) / 2**20)
             if len(idx) > max_states:
                 return result("memory")
-            if deadline is not None and time.perf_counter() > deadline:
+            now = time.perf_counter()
+            if deadline is not None and now + (now - t_layer) > deadline:  # the next layer would end past it
                 return result("time")
+            t_layer = now
             if not len(rows):
-                return result(status)
+                return result(status, *completed)
     b = int(np.argmin(g))
+    if completed[0] < g[b]:
+        return result(status, *completed)
     return result(status, float(g[b]), _reconstruct(tb, back, b))
+
+
+def _complete(tb: MotionTables, sb: SearchBounds, back, f: np.ndarray, cut: float, top: int = 32):
+    """Beam mode, at the end of stage N−1: finish the ``top`` states of least f by an
+    assignment of final vertices (the linearised terminal cost ℓ_N, distinct finals), so that
+    a beam whose states all die at the terminal rule still returns joint paths; (J, paths) of
+    the best admissible one below ``cut``."""
+    from scipy.optimize import linear_sum_assignment
+
+    N, n = tb.N, tb.n
+    D = tb.domain
+    M = tb.succ[N - 1]
+    best = (math.inf, None)
+    for b in np.argsort(f, kind="stable")[:top]:
+        P = _reconstruct(tb, back, int(b))
+        cost = np.full((n, len(D)), 1e18)
+        for i in range(n):
+            nxt = M.indices[M.indptr[P[i, -1]] : M.indptr[P[i, -1] + 1]]
+            ok = np.isin(D, nxt)
+            cost[i, ok] = sb.ell[N][D[ok]]
+        r, c = linear_sum_assignment(cost)
+        if np.any(cost[r, c] >= 1e18):
+            continue
+        fin = D[c[np.argsort(r)]]
+        if not all(tb.compatible[fin[a], fin[b2]] for a in range(n) for b2 in range(a + 1, n)):
+            continue
+        Q = np.concatenate([P, fin[:, None]], axis=1)
+        J = tb.cost(Q)
+        if J < min(best[0], cut):
+            best = (J, Q)
+    return best
 
 
 def _reconstruct(tb: MotionTables, back, b: int) -> np.ndarray:
     """The labelled joint path of final state ``b`` from the layers' back-pointers."""
-    n, N = tb.n, tb.N
+    n = tb.n
+    N = len(back) // n  # stages done
     moves = np.zeros((N + 1, n), dtype=int)
     idx = b
     for layer in range(len(back) - 1, -1, -1):
@@ -377,7 +464,7 @@ def prove_threshold(tb: MotionTables, sb: SearchBounds, theta: float, **kw) -> S
 
 
 #: options of ``method="search"`` (``search_options`` of :func:`optuav.formulation.solve_milp`)
-SEARCH_DEFAULTS = dict(max_states=2_000_000, beam=2000, lookahead=2, lns=True, lns_share=0.25, bisection=True, root_iterations=60)
+SEARCH_DEFAULTS = dict(max_states=2_000_000, beam=8192, lookahead=2, lns=True, lns_share=0.1, bisection=True, root_iterations=60)
 
 
 def solve_search(f, *, time_limit: float | None = None, warm_paths=None, seed=0, heuristic_starts: int = 4, rel_gap: float = 1e-6, abs_gap: float = 1e-9, **options) -> dict:
@@ -445,9 +532,9 @@ def solve_search(f, *, time_limit: float | None = None, warm_paths=None, seed=0,
     def tol():
         return max(abs_gap, rel_gap * abs(ub))
 
-    def run(bound, **kw):
+    def run(bound, until=None, **kw):
         nonlocal expanded, peak_mem, searches
-        r = joint_search(tb, sb, bound, deadline=deadline, margin=0.1 * tol(), **kw)
+        r = joint_search(tb, sb, bound, deadline=deadline if until is None or deadline is None else min(until, deadline), margin=0.1 * tol(), **kw)
         expanded += r.expanded
         peak_mem = max(peak_mem, r.peak_memory_mb)
         searches += 1
@@ -458,9 +545,9 @@ def solve_search(f, *, time_limit: float | None = None, warm_paths=None, seed=0,
     status, message, certified, r = "time_limit", "", None, None
     t1 = time.perf_counter()
 
-    def exact(cap):
+    def exact(cap, until=None):
         nonlocal status, certified, lb, r
-        r = run(ub, max_states=int(cap))
+        r = run(ub, max_states=int(cap), until=until)
         if r.status == "complete":
             status, certified = "optimal", "search"
             lb = max(lb, ub - 0.1 * tol())
@@ -470,20 +557,36 @@ def solve_search(f, *, time_limit: float | None = None, warm_paths=None, seed=0,
     done = ub - lb <= tol()
     if done:
         status, certified = "optimal", "root"
-    # incumbents and proof attempts, cheapest first: a small beam and a small exact search,
-    # then a wide beam and pair moves (LNS) before the exact search at the full memory cap
-    if not done and o["beam"]:
-        run(ub, beam=max(int(o["beam"]) // 10, 16))
-        done = ub - lb <= tol() or exact(min(int(o["max_states"]), 100_000))
-    if not done:
-        if o["beam"]:
-            run(ub, beam=int(o["beam"]))
+    # incumbents and proof attempts, cheapest first: a small beam, group moves (LNS) and a
+    # small exact search; then a wide beam and group moves again before the exact search at
+    # the full memory cap (half the time left), then threshold bisection
+    def lns():
         if o["lns"] and ub - lb > tol() and tm.n_uavs >= 2:
             share = None if deadline is None else time.perf_counter() + float(o["lns_share"]) * max(deadline - time.perf_counter(), 0.0)
-            Q, c, _ = improve_by_groups(mm, P, f.weights, deadline=share, seed=seed)
+            Q, c, _ = improve_by_groups(mm, P, discount=f.discount, deadline=share, seed=seed)
             offer(Q, c)
-        done = ub - lb <= tol() or exact(o["max_states"])
-        if not done and o["bisection"] and r is not None and r.status != "time":
+
+    if not done:
+        width = min(128, int(o["beam"])) if o["beam"] else 0
+        if width:
+            run(ub, beam=width)
+        lns()
+        done = ub - lb <= tol() or exact(min(int(o["max_states"]), 100_000))
+    if not done:
+        # wider beams (x8 each) while the next one is expected to take under 30% of the time left
+        t_prev = None
+        while width and width < int(o["beam"]) and ub - lb > tol():
+            width = min(8 * width, int(o["beam"]))
+            if deadline is not None and t_prev is not None and 10 * t_prev > 0.3 * (deadline - time.perf_counter()):
+                break
+            t1b, before = time.perf_counter(), ub
+            run(ub, beam=width)
+            t_prev = time.perf_counter() - t1b
+            if ub < before:
+                lns()
+        share = None if deadline is None else time.perf_counter() + 0.5 * max(deadline - time.perf_counter(), 0.0)
+        done = ub - lb <= tol() or exact(o["max_states"], share)
+        if not done and o["bisection"] and r is not None and (deadline is None or time.perf_counter() < deadline):
             step = 0.5 * (ub - lb)
             fails = 0
             while (deadline is None or time.perf_counter() < deadline) and ub - lb > tol() and fails < (60 if deadline else 8):
