@@ -108,15 +108,15 @@ class _Crashed:
         self.extras = {"nodes": None}
 
 
-def run_isolated(seed, m, n, dN, backend, time_limit, **opts):
+def run_isolated(seed, m, n, dN, backend, time_limit, family="ring", grace=60.0, **opts):
     """``run_one`` in a child process: a native crash of the solver (SCIP aborted with
     "malloc(): invalid size (unsorted)" on 100 threats, n = 12, N*+2, then hung) costs that one
     solve, not the whole run.  The child is killed 60 s after its time limit."""
-    cmd = [sys.executable, __file__, "--child", json.dumps(dict(seed=seed, m=m, n=n, dN=dN, backend=backend, time_limit=time_limit, opts=opts))]
+    cmd = [sys.executable, __file__, "--child", json.dumps(dict(seed=seed, m=m, n=n, dN=dN, backend=backend, time_limit=time_limit, opts=opts, family=family))]
     try:
-        p = subprocess.run(cmd, capture_output=True, text=True, timeout=time_limit + 60)
+        p = subprocess.run(cmd, capture_output=True, text=True, timeout=time_limit + grace)
     except subprocess.TimeoutExpired:
-        return _Crashed(f"{backend}: no answer {time_limit + 60:g} s after the start (hung)"), float(time_limit)
+        return _Crashed(f"{backend}: no answer {time_limit + grace:g} s after the start (hung)"), float(time_limit)
     if p.returncode != 0 or not p.stdout.strip():
         tail = (p.stderr.strip().splitlines() or ["?"])[-1]
         return _Crashed(f"{backend}: process died (return code {p.returncode}): {tail}"), float(time_limit)
@@ -134,7 +134,7 @@ def run_isolated(seed, m, n, dN, backend, time_limit, **opts):
 
 def _child(spec: str) -> int:
     d = json.loads(spec)
-    tm, Nstar, _ = instance(d["seed"], d["m"], d["n"])
+    tm, Nstar, _ = instance(d["seed"], d["m"], d["n"], d.get("family", "ring"))
     r, wall = run_one(tm, Nstar + d["dN"], d["backend"], d["time_limit"], **d["opts"])
     cost = None if r.cost is None or (isinstance(r.cost, float) and math.isnan(r.cost)) else float(r.cost)
     extras = {k: (v if isinstance(v, (int, float, str, bool, type(None))) else str(v)) for k, v in r.extras.items()}
@@ -152,15 +152,21 @@ def main(argv=None) -> int:
     ap.add_argument("--time-limit", type=float, default=None, help="per solve, seconds (default 60; quick 8)")
     ap.add_argument("--ablation", action="store_true", help="also time optuav with each tightening off")
     ap.add_argument("--ab", action="store_true", help="also time optuav's earlier defaults ('before': no integer stage bounds, no symmetry rows, HiGHS restarts on), restarts on alone, and method='auto' (the exact joint DP where it fits)")
-    ap.add_argument("--grid", choices=("quick", "harder", "goal", "full"), default=None, help="instance set (default: full, or quick with --quick); 'harder': 40/5/N*, 40/5/N*+2, 100/3/N*+2, 40/8/N*; 'goal': 100/20/N*+2")
+    ap.add_argument("--grid", choices=("quick", "harder", "goal", "full", "issue12"), default=None, help="instance set (default: full, or quick with --quick); 'harder': 40/5/N*, 40/5/N*+2, 100/3/N*+2, 40/8/N*; 'goal': 100/20/N*+2")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--budget", type=float, default=None, help="stop starting new instances after this many seconds")
     ap.add_argument("--render", action="store_true", help="only rewrite the .md table from the existing .csv")
     ap.add_argument("--in-process", action="store_true", help="run SCIP in this process (default: a child process per solve, see run_isolated)")
     ap.add_argument("--child", default=None, help=argparse.SUPPRESS)
+    ap.add_argument("--ns", default=None, help="issue12 grid: comma-separated team sizes (default 3,5,8,12,20,30)")
+    ap.add_argument("--families", default="corner,ring", help="issue12 grid: corner and/or ring")
     args = ap.parse_args(argv)
     if args.child:
         return _child(args.child)
+    if args.grid == "issue12":
+        from bench_search import run_issue12
+
+        return run_issue12(args)
     if args.render:
         return render(args)
     try:

@@ -1,0 +1,196 @@
+"""The certificate's search method (``solve_milp(..., method="search")``) against the outer
+approximation (``method="oa"``, one HiGHS thread), cvxpy + SCIP (a child process per solve)
+and the exact joint DP (``method="auto"`` where its tables fit in 200 MB), side by side in one
+run: ``bench_certificate.py --grid issue12``.
+
+Instances: the seeded maps of :func:`bench_certificate.make_scenario` in two families,
+"corner" (the team starts together near one corner: the paper's setting) and "ring" (the team
+starts spread around the whole border of a centred target); 40 and 100 threats; n from
+``--ns`` (default 3, 5, 8, 12, 20, 30; n = 30 in a 150 x 150 box); N* and N*+2.  Writes
+``benchmarks/results/certificate.issue12.md`` / ``.csv`` (one row per instance, appended to
+the CSV as it goes) and a summary against each goal of the issue.
+"""
+
+from __future__ import annotations
+
+import csv
+import math
+import statistics
+import time
+import warnings
+from pathlib import Path
+
+from bench_certificate import OUT, _fmt, _parse, instance, machine, run_isolated
+
+from optuav import build_map, load_scenario
+from optuav.formulation import solve_milp
+from optuav.motion import MotionModel
+from optuav.planners.full_information import dp_size
+
+STEM = "certificate.issue12"
+
+
+def _solve(tm, N, tl, **opts):
+    t0 = time.perf_counter()
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        r = solve_milp(tm, horizon=N, time_limit=tl, **opts)
+    return r, time.perf_counter() - t0
+
+
+def _cols(prefix, r, t):
+    cost = None if r.cost is None or (isinstance(r.cost, float) and math.isnan(r.cost)) else float(r.cost)
+    lb = r.lower_bound
+    gap = None if cost is None or lb is None else max(cost - lb, 0.0) / max(abs(cost), 1e-12)
+    return {f"{prefix}_s": round(t, 3), f"{prefix}_status": r.status, f"{prefix}_cost": cost, f"{prefix}_lb": lb, f"{prefix}_gap": gap}
+
+
+def run_issue12(args) -> int:
+    try:
+        import pyscipopt  # noqa: F401
+
+        have_scip = True
+    except ImportError:
+        have_scip = False
+    tl = args.time_limit or 20.0
+    ns = [int(x) for x in (args.ns or "3,5,8,12,20,30").split(",")]
+    fams = args.families.split(",")
+    grid = [(fam, m, n, dN) for fam in fams for n in ns for m in (40, 100) for dN in (0, 2)]
+    OUT.mkdir(parents=True, exist_ok=True)
+    rows = []
+    t_start = time.perf_counter()
+    csv_path = OUT / f"{STEM}.csv"
+    for fam, m, n, dN in grid:
+        if args.budget and time.perf_counter() - t_start > args.budget:
+            print(f"budget used up: skipping {fam} m={m} n={n} N*+{dN}", flush=True)
+            continue
+        tm, Nstar, s = instance(args.seed, m, n, fam)
+        N = Nstar + dN
+        row = dict(family=fam, threats=m, n=n, N=N, horizon=f"N*+{dN}" if dN else "N*", seed=s, nodes_map=tm.n_nodes, D=len(tm.final_domain))
+        r, t = _solve(tm, N, tl, method="search")
+        row.update(_cols("search", r, t))
+        row.update(certified_by=r.extras.get("certified_by"), root_bound=r.extras.get("root_bound"), states=r.extras.get("states_expanded"), peak_mb=round(r.extras.get("peak_memory_mb") or 0.0, 1))
+        r, t = _solve(tm, N, tl, method="oa", threads=1)
+        row.update(_cols("oa", r, t))
+        if dp_size(MotionModel(tm, N)).bytes <= 2e8:
+            r, t = _solve(tm, N, tl, method="auto")
+            if r.extras.get("method") == "dp":
+                row.update(_cols("dp", r, t))
+        if have_scip:
+            q, t = run_isolated(args.seed, m, n, dN, "scip", tl, family=fam, grace=30.0)
+            row.update(_cols("scip", q, t))
+            if q.status == "crashed":
+                row["scip_message"] = q.message
+        certs = [row[f"{p}_cost"] for p in ("search", "oa", "dp", "scip") if row.get(f"{p}_status") == "optimal"]
+        row["agree"] = (max(certs) - min(certs) <= 1e-5 * max(1.0, abs(min(certs)))) if len(certs) > 1 else None
+        # no certificate may claim less than another's feasible cost, no incumbent below a proven bound
+        lbs = [row[f"{p}_lb"] for p in ("search", "oa", "dp", "scip") if row.get(f"{p}_lb") is not None]
+        costs = [row[f"{p}_cost"] for p in ("search", "oa", "dp", "scip") if row.get(f"{p}_cost") is not None]
+        row["consistent"] = bool(not lbs or not costs or max(lbs) <= min(costs) * (1 + 1e-6) + 1e-9)
+        rows.append(row)
+        print(" ".join(f"{k}={v}" for k, v in row.items()), flush=True)
+        _write_csv(rows, csv_path)
+    ex = _example1(tl)
+    write_md(rows, tl, ex)
+    return 0
+
+
+def _example1(tl):
+    tm = build_map(load_scenario(Path(__file__).resolve().parent.parent / "models" / "example1.toml"))
+    out = {}
+    for name, opts in (("search", dict(method="search")), ("oa", dict(method="oa", threads=1)), ("dp", dict(method="auto"))):
+        r, t = _solve(tm, 10, tl, **opts)
+        out[name] = (round(t, 3), r.status, r.cost)
+    return out
+
+
+def _write_csv(rows, path):
+    keys = []
+    for r in rows:
+        keys += [k for k in r if k not in keys]
+    with open(path, "w", newline="") as fh:
+        w = csv.DictWriter(fh, fieldnames=keys)
+        w.writeheader()
+        w.writerows(rows)
+
+
+def _cell(r, p):
+    if r.get(f"{p}_status") is None:
+        return "-"
+    st = r[f"{p}_status"]
+    mark = "" if st == "optimal" else ("*" if st == "time_limit" else f" ({st})")
+    gap = r.get(f"{p}_gap")
+    g = "" if st == "optimal" or gap is None else f", gap {100 * gap:.2f}%"
+    return f"{r[f'{p}_s']:.2f}{mark} (J {_fmt(r.get(f'{p}_cost'), 4)}{g})"
+
+
+def write_md(rows, tl, ex=None):
+    lines = [
+        "# Certificate: the search method against the outer approximation, SCIP and the exact DP (issue 12)",
+        "",
+        f"Machine: {machine()}, shared with other jobs (load varied). One run, per-solve time limit {tl:g} s",
+        "(the issue's goals are stated at 60 s; this reduced run uses the shorter limit on the shared cores).",
+        "Times are wall seconds; * = stopped at the limit (then J is the incumbent and the gap (J − LB)/J the proven one).",
+        "Search and OA run in this process, one thread; SCIP in a child process; DP = the exact joint-state DP where its tables fit in 200 MB.",
+        "",
+        "| family | threats | n | N | search | certified by | OA | SCIP | DP | agree |",
+        "|---|---|---|---|---|---|---|---|---|---|",
+    ]
+    for r in rows:
+        lines.append(f"| {r['family']} | {r['threats']} | {r['n']} | {r['N']} ({r['horizon']}) | {_cell(r, 'search')} | {r.get('certified_by') or '-'} | {_cell(r, 'oa')} | {_cell(r, 'scip')} | {_cell(r, 'dp')} | {_fmt(r.get('agree'))} |")
+    lines += ["", "## Against the goals", ""] + summary(rows, ex, tl)
+    (OUT / f"{STEM}.md").write_text("\n".join(lines) + "\n")
+    print(f"wrote {OUT / (STEM + '.md')} and .csv")
+
+
+def _t(r, p, tl):
+    """A solve's time, the limit when it did not certify (so ratios are bounds)."""
+    return r[f"{p}_s"] if r.get(f"{p}_status") == "optimal" else max(r.get(f"{p}_s") or tl, tl)
+
+
+def summary(rows, ex=None, tl=20.0):
+    out = []
+    if not rows:
+        return out
+
+
+    def sel(**kw):
+        return [r for r in rows if all(r[k] == v for k, v in kw.items())]
+
+    def fmt_list(rs):
+        return "; ".join(f"{r['threats']}/{r['n']}/{r['horizon']}: {r['search_status']} {r['search_s']:.1f} s" + ("" if r["search_status"] == "optimal" else f" gap {100 * (r['search_gap'] or 0):.2f}%") for r in rs) or "(not run)"
+
+    corner = [r for r in sel(family="corner") if r["n"] <= 20 and r["horizon"] == "N*+2"]
+    out.append(f"- Corner family, n <= 20 at N*+2, certified: {sum(r['search_status'] == 'optimal' for r in corner)}/{len(corner)} ({fmt_list(corner)}).")
+    c30 = [r for r in sel(family="corner") if r["n"] == 30]
+    out.append(f"- Corner family, n = 30 (goal: gap <= 0.1%): {fmt_list(c30)}.")
+    ring = sel(family="ring")
+    out.append(f"- Ring, n = 8 at N*+2 (goal: certified): {fmt_list([r for r in ring if r['n'] == 8 and r['horizon'] == 'N*+2'])}.")
+    out.append(f"- Ring, n = 12 at N*, 40 threats (goal: certified): {fmt_list([r for r in ring if r['n'] == 12 and r['horizon'] == 'N*' and r['threats'] == 40])}.")
+    out.append(f"- Ring, n = 12, 100 threats (goal: gap <= 5%): {fmt_list([r for r in ring if r['n'] == 12 and r['threats'] == 100])}.")
+    out.append(f"- Ring, n = 20 at N*+2 (goal: gap <= 1%): {fmt_list([r for r in ring if r['n'] == 20 and r['horizon'] == 'N*+2'])}.")
+    out.append(f"- Ring, n = 30: {fmt_list([r for r in ring if r['n'] == 30])}.")
+    dp = [r for r in rows if r.get("dp_status") == "optimal"]
+    if dp:
+        ratios = [_t(r, "search", tl) / max(r["dp_s"], 1e-9) for r in dp]
+        out.append(f"- Against the exact DP where it fits ({len(dp)} instances; goal: search <= 2x the DP): search/DP median {statistics.median(ratios):.2f}, max {max(ratios):.2f}; within 2x on {sum(x <= 2 for x in ratios)}/{len(dp)}.")
+    sc = [r for r in rows if r.get("scip_status") is not None]
+    if sc:
+        ratios = [_t(r, "scip", tl) / max(_t(r, "search", tl), 1e-9) for r in sc]
+        out.append(f"- Against SCIP ({len(sc)} instances; goal: median >= 3x): SCIP/search median {statistics.median(ratios):.2f} (times at the limit count as the limit: a bound); SCIP certified {sum(r['scip_status'] == 'optimal' for r in sc)}/{len(sc)}, search {sum(r['search_status'] == 'optimal' for r in sc)}/{len(sc)}.")
+    ratios = [_t(r, "oa", tl) / max(_t(r, "search", tl), 1e-9) for r in rows]
+    out.append(f"- Against the OA ({len(rows)} instances): OA/search median {statistics.median(ratios):.2f}; OA certified {sum(r['oa_status'] == 'optimal' for r in rows)}/{len(rows)}, search {sum(r['search_status'] == 'optimal' for r in rows)}/{len(rows)}.")
+    slower = [r for r in rows if any(r.get(f"{p}_status") == "optimal" and _t(r, "search", tl) > r[f"{p}_s"] for p in ("oa", "scip", "dp"))]
+    out.append(f"- Search slower than a method that certified: {len(slower)}/{len(rows)} instances" + (" (" + "; ".join(f"{r['family']} {r['threats']}/{r['n']}/{r['horizon']}: search {r['search_s']:.2f} s, " + ", ".join(f"{p} {r[f'{p}_s']:.2f} s" for p in ('oa', 'scip', 'dp') if r.get(f'{p}_status') == 'optimal') for r in slower) + ")" if slower else "") + ".")
+    bad = [r for r in rows if r.get("agree") is False or not r.get("consistent", True)]
+    out.append(f"- Cross-checks: certified optima agree on every instance where two or more methods certify; no incumbent below another method's proven bound: {'yes' if not bad else 'NO: ' + ', '.join(str((r['family'], r['threats'], r['n'], r['horizon'])) for r in bad)}.")
+    if ex:
+        out.append("- example1 at N = 10 (goal: certified within 5 s): " + ", ".join(f"{k} {v[0]:.2f} s ({v[1]}, J {v[2]:.4f})" for k, v in ex.items()) + ".")
+    return out
+
+
+def render() -> int:
+    with open(OUT / f"{STEM}.csv") as fh:
+        rows = [{k: _parse(v) for k, v in r.items()} for r in csv.DictReader(fh)]
+    write_md(rows, max(r["search_s"] for r in rows))
+    return 0
