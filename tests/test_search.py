@@ -22,6 +22,7 @@ from optuav.cost import team_cost, validate
 from optuav.errors import OptuavError
 from optuav.formulation import build_model, heuristic_paths, solve_milp
 from optuav.formulation.lagrangian import lagrangian_bound, motion_tables, root_bound
+from optuav.formulation.lns import improve_by_groups
 from optuav.formulation.search import joint_search, labelled_search, prove_threshold, search_bounds
 from optuav.motion import feasible_joint_path, min_horizon
 from optuav.planners.full_information import solve_full_information
@@ -196,3 +197,30 @@ def test_heuristic_warm_start_is_used_as_incumbent():
     P, _ = heuristic_paths(f.motion, f.weights)
     res = solve_milp(tm, horizon=N, method="search")
     assert res.extras["incumbent_history"][0][1] <= f.true_cost(P) + 1e-9
+
+
+@pytest.mark.parametrize("seed,mission", [(0, {}), (1, dict(collision_free=True, loiter=True))])
+def test_lns_pair_move_of_a_two_uav_team_is_its_optimum(seed, mission):
+    tm = _map(seed, n_uavs=2, **mission)
+    N = min_horizon(tm) + 1
+    f, tb, P = _tables(tm, N)
+    if P is None:
+        N -= 1
+        f, tb, P = _tables(tm, N)
+    best, _, _ = brute_force(tm, N)
+    Q, c, moves = improve_by_groups(f.motion, P)
+    assert validate(tm, Q, N) == [] and c == pytest.approx(team_cost(tm, Q), rel=1e-12)
+    assert c <= team_cost(tm, P) + 1e-12
+    assert c == pytest.approx(best, rel=1e-9)  # the only pair is the whole team
+
+
+def test_hall_pruning_keeps_the_optimum_and_cuts_states():
+    tm = _map(2, n_uavs=4)
+    N = min_horizon(tm) + 1
+    f, tb, P = _tables(tm, N)
+    rb = root_bound(tb, P)
+    sb = search_bounds(tb, rb.lam, rb.sigma)
+    a = joint_search(tb, sb, np.inf, hall_stages=N)
+    b = joint_search(tb, sb, np.inf, hall_stages=0)
+    assert a.cost == pytest.approx(b.cost, rel=1e-12) and validate(tm, a.paths, N) == []
+    assert sum(a.boundary_states) <= sum(b.boundary_states)

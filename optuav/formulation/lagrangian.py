@@ -19,7 +19,7 @@ the value of the convex relaxation of the integer program, reached at its optima
 
 :func:`root_bound` finds them by column generation (Dantzig-Wolfe over each UAV's paths): a
 restricted master QP over path weights μ_ip >= 0 (Σ_p μ_ip = 1 for each UAV, Σ_i Σ_{p ends in Q}
-μ_ip <= 1 for each clique Q; objective Σ_k w_k ||d_k(μ)||²) solved by Clarabel through cvxpy,
+μ_ip <= 1 for each clique Q; objective Σ_k w_k ||d_k(μ)||²) solved by Clarabel,
 priced by each UAV's exact single-path DP with the stage costs linearised at the master's
 centres (the gradient of the objective is c_i at λ = d(μ)).  The master's value is an upper
 bound on the relaxation's, L(λ) a lower bound: they meet at convergence.
@@ -257,7 +257,7 @@ class RootBound:
 
 
 def _solve_master(tb: MotionTables, cols: list, owner: np.ndarray):
-    import cvxpy as cp
+    import clarabel
 
     N, n = tb.N, tb.n
     Pm = np.array(cols, dtype=int)  # (m, N+1)
@@ -276,18 +276,29 @@ def _solve_master(tb: MotionTables, cols: list, owner: np.ndarray):
             rr.append(r)
             cc.append(j)
     cl = sparse.csr_matrix((np.ones(len(rr)), (rr, cc)), shape=(len(tb.cliques), m))
-    mu = cp.Variable(m, nonneg=True)
-    cons = [conv @ mu == 1]
-    if len(tb.cliques):
-        cons.append(cl @ mu <= 1)
-    prob = cp.Problem(cp.Minimize(cp.sum_squares(Mq @ mu)), cons)
-    prob.solve(solver=cp.CLARABEL)
-    x = np.maximum(np.asarray(mu.value, dtype=float), 0.0)
+    nq = len(tb.cliques)
+    # Clarabel's form: min ½ x'Px s.t. Ax + s = b, s in the cones; x = (μ, z), z = Mq μ
+    P = sparse.block_diag([sparse.csc_matrix((m, m)), 2.0 * sparse.identity(2 * N)], format="csc")
+    A = sparse.vstack(
+        [
+            sparse.hstack([sparse.csr_matrix(Mq), -sparse.identity(2 * N)]),
+            sparse.hstack([conv, sparse.csr_matrix((n, 2 * N))]),
+            sparse.hstack([cl, sparse.csr_matrix((nq, 2 * N))]),
+            sparse.hstack([-sparse.identity(m), sparse.csr_matrix((m, 2 * N))]),
+        ],
+        format="csc",
+    )
+    b = np.concatenate([np.zeros(2 * N), np.ones(n), np.ones(nq), np.zeros(m)])
+    settings = clarabel.DefaultSettings()
+    settings.verbose = False
+    sol = clarabel.DefaultSolver(P, np.zeros(m + 2 * N), A, b, [clarabel.ZeroConeT(2 * N + n), clarabel.NonnegativeConeT(nq + m)], settings).solve()
+    x = np.maximum(np.asarray(sol.x[:m], dtype=float), 0.0)
     d = np.zeros((N + 1, 2))
     d[0] = tb.d0
     d[1:] = np.einsum("m,mkc->kc", x, O) / n
-    sig = np.maximum(np.asarray(cons[1].dual_value, dtype=float), 0.0) if len(cons) > 1 else np.zeros(0)
-    val = float(tb.weights[0] * tb.d0 @ tb.d0 + prob.value)
+    z = np.asarray(sol.z, dtype=float)
+    sig = np.maximum(z[2 * N + n : 2 * N + n + nq], 0.0)
+    val = float(tb.weights[0] * tb.d0 @ tb.d0 + np.sum((Mq @ x) ** 2))
     return val, d, sig
 
 
