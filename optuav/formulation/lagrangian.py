@@ -363,3 +363,60 @@ def root_bound(tb: MotionTables, init_paths, *, max_iter: int = 60, rel_tol: flo
             break
     L, lam_b, sig_b = best
     return RootBound(float(L), float(master), lam_b, sig_b, it, len(cols), time.perf_counter() - t0, history)
+
+
+def terminal_subsets(tb: MotionTables, limit: int = 20_000) -> np.ndarray | None:
+    """Every set S of n final vertices the team can end on together: |S| = n vertices of D,
+    pairwise compatible (:func:`optuav.motion.terminal_compatible`), with a perfect matching of
+    the UAVs to S among the vertices each can reach at stage N.  Shape (count, n), or None when
+    there are more than ``limit`` candidate sets C(|D|, n).
+
+    The stage-N centre depends on S alone (d_N = mean of o over S), which gives the terminal
+    bounds of :func:`subset_bound`."""
+    import itertools
+
+    from scipy.sparse.csgraph import maximum_bipartite_matching
+
+    n, N = tb.n, tb.N
+    D = tb.domain
+    if math.comb(len(D), n) > limit:
+        return None
+    reach = tb.motion.reachable[:, N, :][:, D]  # (n, |D|)
+    C = tb.compatible[np.ix_(D, D)]
+    out = []
+    for S in itertools.combinations(range(len(D)), n):
+        S = list(S)
+        if n > 1 and not C[np.ix_(S, S)][np.triu_indices(n, 1)].all():
+            continue
+        m = maximum_bipartite_matching(sparse.csr_matrix(reach[:, S].astype(np.int8)), perm_type="column")
+        if np.all(m >= 0):
+            out.append(D[S])
+    return np.array(out, dtype=int).reshape(-1, n)
+
+
+def subset_bound(tb: MotionTables, lam: np.ndarray, subsets: np.ndarray) -> tuple[float, float]:
+    """Terminal bounds from the final vertex sets (:func:`terminal_subsets`), at centres λ.
+
+    Returns (L_S, q_N): L_S = const(λ) + min over S of [the assignment of the UAVs to S under
+    their path costs (an exact single-path DP to each vertex) + w_N ||mean_S o − λ_N||²], a
+    lower bound on J at least the Lagrangian one (the stage-N remainder is exact given S, the
+    assignment restricted to S); and q_N = min over S of w_N ||mean_S o − λ_N||², a lower
+    bound on the stage-N remainder of every joint path."""
+    from scipy.optimize import linear_sum_assignment
+
+    lam = np.asarray(lam, dtype=float).copy()
+    lam[0] = tb.d0
+    N = tb.N
+    ell = stage_linear(tb, lam)
+    F = forward_values(tb, ell)[N]  # (n, V)
+    q = tb.weights[N] * np.sum((tb.offsets[subsets].mean(axis=1) - lam[N]) ** 2, axis=1)
+    const = float(tb.weights[0] * tb.d0 @ tb.d0 - np.sum(tb.weights[1:] * np.sum(lam[1:] ** 2, axis=1)))
+    best = math.inf
+    for S, qs in zip(subsets, q):
+        c = F[:, S]
+        c = np.where(np.isfinite(c), c, 1e18)
+        r, col = linear_sum_assignment(c)
+        v = float(c[r, col].sum())
+        if v < 1e17:
+            best = min(best, v + qs)
+    return const + best, float(q.min()) if len(q) else 0.0

@@ -74,10 +74,14 @@ class SearchBounds:
     box_hi: np.ndarray
     lookahead: int
     finals: np.ndarray | None = None
+    terminal: float = 0.0
 
 
-def search_bounds(tb: MotionTables, lam: np.ndarray, sigma_q: np.ndarray, lookahead: int = 2) -> SearchBounds:
-    """The tables of h for centres ``lam`` and clique prices ``sigma_q`` (>= 0)."""
+def search_bounds(tb: MotionTables, lam: np.ndarray, sigma_q: np.ndarray, lookahead: int = 2, terminal: float = 0.0) -> SearchBounds:
+    """The tables of h for centres ``lam`` and clique prices ``sigma_q`` (>= 0); ``terminal``:
+    a lower bound q_N on the stage-N remainder w_N ||d_N − λ_N||² of every joint path
+    (:func:`optuav.formulation.lagrangian.subset_bound`), counted for every state before stage N
+    (in place of the box bound of stage N where that is smaller)."""
     N, V = tb.N, tb.V
     lam = np.asarray(lam, dtype=float).copy()
     lam[0] = tb.d0
@@ -88,6 +92,7 @@ def search_bounds(tb: MotionTables, lam: np.ndarray, sigma_q: np.ndarray, lookah
     w = tb.weights
     tail = np.concatenate([np.cumsum((w * np.sum(lam**2, axis=1))[::-1])[::-1], [0.0]])
     const = -tail - float(np.sum(sigma_q))
+    const[: N + 1] += float(terminal)  # stage N's remainder is still ahead of these states
     L = max(int(lookahead), 0)
     lo = np.full((L + 1, N + 1, V, 2), np.inf)
     hi = np.full((L + 1, N + 1, V, 2), -np.inf)
@@ -112,7 +117,7 @@ def search_bounds(tb: MotionTables, lam: np.ndarray, sigma_q: np.ndarray, lookah
             nz = np.diff(M.indptr) > 0
             if len(M.indices):
                 fin[k, nz] = np.bitwise_or.reduceat(fin[k + 1, M.indices], M.indptr[:-1][nz])
-    return SearchBounds(lam, ell, T, A, const, lo, hi, L, fin)
+    return SearchBounds(lam, ell, T, A, const, lo, hi, L, fin, float(terminal))
 
 
 def _hall_ok(tb: MotionTables, sb: SearchBounds, rows: np.ndarray, k: int, j: int, chunk: int = 20_000) -> np.ndarray:
@@ -174,11 +179,13 @@ class SearchResult:
 
 
 def _quad_lb(tb, sb, lo, hi, k):
-    """w_k · (distance from λ_k to the box [lo, hi] / n)², per row; lo, hi (S, 2) are sums."""
+    """w_k · (distance from λ_k to the box [lo, hi] / n)², per row; lo, hi (S, 2) are sums.
+    At k = N only its excess over the terminal bound already in ``const`` is returned."""
     n = tb.n
     lam = sb.lam[k]
     gap = np.maximum(lo / n - lam, 0.0) + np.maximum(lam - hi / n, 0.0)
-    return tb.weights[k] * np.sum(gap * gap, axis=1)
+    q = tb.weights[k] * np.sum(gap * gap, axis=1)
+    return np.maximum(q - sb.terminal, 0.0) if k == tb.N else q
 
 
 def _h(tb: MotionTables, sb: SearchBounds, rows: np.ndarray, k: int, j: int) -> np.ndarray:
@@ -464,7 +471,7 @@ def prove_threshold(tb: MotionTables, sb: SearchBounds, theta: float, **kw) -> S
 
 
 #: options of ``method="search"`` (``search_options`` of :func:`optuav.formulation.solve_milp`)
-SEARCH_DEFAULTS = dict(max_states=2_000_000, beam=8192, lookahead=2, lns=True, lns_share=0.1, bisection=True, root_iterations=60)
+SEARCH_DEFAULTS = dict(max_states=2_000_000, beam=8192, lookahead=2, lns=True, lns_share=0.1, bisection=True, root_iterations=60, terminal_subsets=True)
 
 
 def solve_search(f, *, time_limit: float | None = None, warm_paths=None, seed=0, heuristic_starts: int = 4, rel_gap: float = 1e-6, abs_gap: float = 1e-9, **options) -> dict:
@@ -484,7 +491,7 @@ def solve_search(f, *, time_limit: float | None = None, warm_paths=None, seed=0,
     from ..errors import OptuavError
     from ..motion import feasibility, feasible_joint_path
     from .heuristic import heuristic_paths
-    from .lagrangian import motion_tables, root_bound
+    from .lagrangian import motion_tables, root_bound, subset_bound, terminal_subsets
     from .lns import improve_by_groups
 
     bad = set(options) - set(SEARCH_DEFAULTS)
@@ -523,10 +530,17 @@ def solve_search(f, *, time_limit: float | None = None, warm_paths=None, seed=0,
 
     t1 = time.perf_counter()
     rb = root_bound(tb, P, max_iter=int(o["root_iterations"]), deadline=deadline)
-    phases["root"] = time.perf_counter() - t1
     lb = rb.bound
     hist = [(time.perf_counter() - t0, lb)]
-    sb = search_bounds(tb, rb.lam, rb.sigma, lookahead=int(o["lookahead"]))
+    qN = 0.0
+    subsets = terminal_subsets(tb) if o["terminal_subsets"] else None
+    if subsets is not None and len(subsets):
+        ls, qN = subset_bound(tb, rb.lam, subsets)
+        if ls > lb:
+            lb = ls
+            hist.append((time.perf_counter() - t0, lb))
+    phases["root"] = time.perf_counter() - t1
+    sb = search_bounds(tb, rb.lam, rb.sigma, lookahead=int(o["lookahead"]), terminal=qN)
     expanded, peak_mem, searches = 0, 0.0, 0
 
     def tol():
