@@ -21,7 +21,7 @@ from optuav import build_map, load_scenario
 from optuav.cost import team_cost, validate
 from optuav.errors import OptuavError
 from optuav.formulation import build_model, heuristic_paths, solve_milp
-from optuav.formulation.lagrangian import lagrangian_bound, motion_tables, root_bound
+from optuav.formulation.lagrangian import lagrangian_bound, motion_tables, root_bound, subset_bound, terminal_subsets
 from optuav.formulation.lns import improve_by_groups
 from optuav.formulation.search import joint_search, labelled_search, prove_threshold, search_bounds
 from optuav.motion import feasible_joint_path, min_horizon
@@ -93,13 +93,18 @@ def test_root_bound_never_exceeds_the_optimum(seed, n, extra, discount, sep):
     f, tb, P = _tables(tm, N)
     if P is None or math.prod(len(walks(tm, i, N)) for i in range(n)) > 3000:
         return  # N*+1 can be infeasible (parity); the brute force stays small
-    best, _, _ = brute_force(tm, N)
+    best, best_p, _ = brute_force(tm, N)
     rb = root_bound(tb, P)
     assert rb.bound <= best + 1e-9 * max(1.0, best)
     assert rb.bound <= rb.master + 1e-6 * max(1.0, rb.master)
     # any centres give a valid bound too
     lam = np.random.default_rng(seed).normal(size=(N + 1, 2)) * 5
     assert lagrangian_bound(tb, lam)[0] <= best + 1e-9 * max(1.0, best)
+    # the terminal subset bound: valid, at least the Lagrangian one, and the optimum's final set is listed
+    S = terminal_subsets(tb)
+    ls, qN = subset_bound(tb, rb.lam, S)
+    assert rb.bound - 1e-9 * max(1.0, best) <= ls <= best + 1e-9 * max(1.0, best)
+    assert sorted(best_p[:, N].tolist()) in [sorted(x) for x in S.tolist()]
 
 
 @pytest.mark.parametrize("seed,mission", [(0, {}), (3, dict(direction="min_separation", min_separation_deg=40.0)), (5, dict(loiter=True))])

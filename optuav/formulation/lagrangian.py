@@ -214,6 +214,11 @@ def vertex_prices(tb: MotionTables, sigma_q: np.ndarray) -> np.ndarray:
     return s
 
 
+def _const(tb: MotionTables, lam: np.ndarray) -> float:
+    """const(λ) = w_0 ||d_0||² − Σ_{k>=1} w_k ||λ_k||²."""
+    return float(tb.weights[0] * tb.d0 @ tb.d0 - np.sum(tb.weights[1:] * np.sum(lam[1:] ** 2, axis=1)))
+
+
 def lagrangian_bound(tb: MotionTables, lam: np.ndarray) -> tuple[float, np.ndarray, np.ndarray]:
     """L(λ) = const(λ) + the final-vertex assignment of the per-UAV path costs (a valid lower
     bound on J for any λ), with the cliques' dual prices σ_Q and the forward tables F."""
@@ -222,8 +227,7 @@ def lagrangian_bound(tb: MotionTables, lam: np.ndarray) -> tuple[float, np.ndarr
     ell = stage_linear(tb, lam)
     F = forward_values(tb, ell)
     val, sigma, _ = _assignment_lp(F[tb.N], tb.domain, tb.cliques)
-    const = float(tb.weights[0] * tb.d0 @ tb.d0 - np.sum(tb.weights[1:] * np.sum(lam[1:] ** 2, axis=1)))
-    return const + val, sigma, F
+    return _const(tb, lam) + val, sigma, F
 
 
 @dataclass
@@ -410,7 +414,7 @@ def subset_bound(tb: MotionTables, lam: np.ndarray, subsets: np.ndarray) -> tupl
     ell = stage_linear(tb, lam)
     F = forward_values(tb, ell)[N]  # (n, V)
     q = tb.weights[N] * np.sum((tb.offsets[subsets].mean(axis=1) - lam[N]) ** 2, axis=1)
-    const = float(tb.weights[0] * tb.d0 @ tb.d0 - np.sum(tb.weights[1:] * np.sum(lam[1:] ** 2, axis=1)))
+    const = _const(tb, lam)
     best = math.inf
     for S, qs in zip(subsets, q):
         c = F[:, S]
