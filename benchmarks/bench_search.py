@@ -53,6 +53,8 @@ def run_issue12(args) -> int:
     except ImportError:
         have_scip = False
     tl = args.time_limit or 20.0
+    if args.render:
+        return render(tl)
     ns = [int(x) for x in (args.ns or "3,5,8,12,20,30").split(",")]
     fams = args.families.split(",")
     grid = [(fam, m, n, dN) for fam in fams for n in ns for m in (40, 100) for dN in (0, 2)]
@@ -182,6 +184,11 @@ def summary(rows, ex=None, tl=20.0):
     out.append(f"- Against the OA ({len(rows)} instances): OA/search median {statistics.median(ratios):.2f}; OA certified {sum(r['oa_status'] == 'optimal' for r in rows)}/{len(rows)}, search {sum(r['search_status'] == 'optimal' for r in rows)}/{len(rows)}.")
     slower = [r for r in rows if any(r.get(f"{p}_status") == "optimal" and _t(r, "search", tl) > r[f"{p}_s"] for p in ("oa", "scip", "dp"))]
     out.append(f"- Search slower than a method that certified: {len(slower)}/{len(rows)} instances" + (" (" + "; ".join(f"{r['family']} {r['threats']}/{r['n']}/{r['horizon']}: search {r['search_s']:.2f} s, " + ", ".join(f"{p} {r[f'{p}_s']:.2f} s" for p in ('oa', 'scip', 'dp') if r.get(f'{p}_status') == 'optimal') for r in slower) + ")" if slower else "") + ".")
+    # what method="auto" would do if it chose the DP where it fits and the search elsewhere
+    auto = [(r["dp_s"] if r.get("dp_status") == "optimal" else _t(r, "search", tl), r) for r in rows]
+    worse = [(a, r) for a, r in auto if any(r.get(f"{p}_status") == "optimal" and a > r[f"{p}_s"] for p in ("oa", "scip"))]
+    sc_ratio = [_t(r, "scip", tl) / max(a, 1e-9) for a, r in auto if r.get("scip_status") is not None]
+    out.append(f"- DP where it fits, else the search (a possible `method=\"auto\"`): slower than the OA or SCIP on {len(worse)}/{len(rows)} instances" + (" (" + "; ".join(f"{r['family']} {r['threats']}/{r['n']}/{r['horizon']}: {a:.2f} s against " + ", ".join(f"{p} {r[f'{p}_s']:.2f} s" for p in ('oa', 'scip') if r.get(f'{p}_status') == 'optimal') for a, r in worse) + ")" if worse else "") + (f"; SCIP/it median {statistics.median(sc_ratio):.2f}" if sc_ratio else "") + ".")
     bad = [r for r in rows if r.get("agree") is False or not r.get("consistent", True)]
     out.append(f"- Cross-checks: certified optima agree on every instance where two or more methods certify; no incumbent below another method's proven bound: {'yes' if not bad else 'NO: ' + ', '.join(str((r['family'], r['threats'], r['n'], r['horizon'])) for r in bad)}.")
     if ex:
@@ -189,8 +196,10 @@ def summary(rows, ex=None, tl=20.0):
     return out
 
 
-def render() -> int:
+def render(tl: float) -> int:
+    """Rewrite the markdown from the CSV (e.g. after merging the CSVs of runs over one family
+    each); example1 is solved again."""
     with open(OUT / f"{STEM}.csv") as fh:
         rows = [{k: _parse(v) for k, v in r.items()} for r in csv.DictReader(fh)]
-    write_md(rows, max(r["search_s"] for r in rows))
+    write_md(rows, tl, _example1(tl))
     return 0
