@@ -229,3 +229,18 @@ def test_hall_pruning_keeps_the_optimum_and_cuts_states():
     b = joint_search(tb, sb, np.inf, hall_stages=0)
     assert a.cost == pytest.approx(b.cost, rel=1e-12) and validate(tm, a.paths, N) == []
     assert sum(a.boundary_states) <= sum(b.boundary_states)
+
+
+def test_through_optuav_solve_and_the_cli(capsys):
+    import json
+
+    import optuav
+    from optuav.cli import main as cli_main
+
+    r = optuav.solve("models/example1.toml", planner="milp", method="search")
+    ref = optuav.solve("models/example1.toml", planner="milp")
+    assert r.status == "optimal" and r.cost == pytest.approx(ref.cost, rel=1e-7)
+    assert cli_main(["solve", "models/example1.toml", "--planner", "milp", "--json", "-o", 'method="search"']) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert out["status"] == "optimal" and out["cost"] == pytest.approx(ref.cost, rel=1e-7)
+    assert out["extras"]["certified_by"] in ("root", "search", "threshold")
