@@ -62,14 +62,18 @@ def improve_by_groups(mm: MotionModel, paths, *, discount: float | None = None, 
     tried = 0  # triples tried since the last move
     moves = 0
 
+    last = [0.0]  # seconds of the last step: no step starts that would end past the deadline
+
     def late() -> bool:
-        return deadline is not None and time.perf_counter() > deadline
+        return deadline is not None and time.perf_counter() + last[0] > deadline
 
     def step(groups) -> bool:
         nonlocal P, J, moves
-        if not len(groups):
+        if not len(groups) or late():
             return False
+        t0 = time.perf_counter()
         best = group_best_costs(mm, P, groups, discount=discount)
+        last[0] = time.perf_counter() - t0
         b = int(np.argmin(best))
         if not best[b] < J - 1e-12 * max(1.0, abs(J)):
             return False
@@ -83,7 +87,7 @@ def improve_by_groups(mm: MotionModel, paths, *, discount: float | None = None, 
     while moves < max_moves and not late():
         if step(pairs):
             continue
-        if not len(trip) or tried >= len(trip):
+        if not len(trip) or tried >= len(trip) or late():
             break
         chunk = trip[cursor : cursor + batch]
         cursor = (cursor + batch) % len(trip)
