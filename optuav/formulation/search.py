@@ -475,17 +475,44 @@ SEARCH_DEFAULTS = dict(max_states=2_000_000, beam=8192, lookahead=2, lns=True, l
 
 
 def solve_search(f, *, time_limit: float | None = None, warm_paths=None, seed=0, heuristic_starts: int = 4, rel_gap: float = 1e-6, abs_gap: float = 1e-9, **options) -> dict:
-    """The certificate by the exact joint search (``method="search"``).
+    """The certificate by the exact joint search (``method="search"``), for objective "l2".
 
-    1. an incumbent: the warm-start heuristic, a beam search, then pair moves (:mod:`.lns`);
-    2. the root bound and its centres λ by column generation (:func:`.lagrangian.root_bound`);
-    3. the exact search below the incumbent's cost: when it ends, the incumbent is optimal;
-    4. when it cannot (memory cap, deadline), bisection on a threshold θ between the proven
-       bound and the incumbent: every ended :func:`prove_threshold` raises the bound to θ.
+    In order: the warm-start heuristic (:func:`.heuristic.heuristic_paths`); the root bound
+    and its centres λ by column generation (:func:`.lagrangian.root_bound`), lifted by the
+    terminal vertex sets (:func:`.lagrangian.subset_bound`) where C(|D|, n) is small; a beam of
+    128, group moves (:func:`.lns.improve_by_groups`) and the exact search capped at 1e5
+    states per layer; wider beams (x8, up to ``beam``) while the next fits in 30 % of the time
+    left, group moves after each improvement; the exact search at ``max_states`` for half the
+    time left (when it ends, the incumbent is optimal); then bisection on a threshold θ
+    between the proven bound and the incumbent, each ended :func:`prove_threshold` raising the
+    bound to θ.
 
-    Returns the same dict as :func:`optuav.formulation.solve.outer_approximation`, plus
-    ``extras``: ``certified_by``, ``root_bound``, ``bound_history`` ((seconds, bound) pairs),
-    ``states_expanded``, ``peak_memory_mb``, ``incumbent_history``.
+    Parameters
+    ----------
+    f : Formulation
+    time_limit : float, optional
+        Seconds; status ``"time_limit"`` with the best incumbent and the best proven bound.
+    warm_paths : array_like, optional
+        An admissible joint path to start from (else the heuristic's).
+    seed : int
+        Seeds the heuristic's planning orders and the order of the triple moves.
+    heuristic_starts, rel_gap, abs_gap
+        As for :func:`optuav.formulation.solve.solve_milp`.
+    **options
+        :data:`SEARCH_DEFAULTS` (``search_options`` of ``solve_milp``).
+
+    Returns
+    -------
+    dict
+        The keys of :func:`optuav.formulation.solve.outer_approximation`'s result, plus
+        ``extras``: ``certified_by`` ("root", "search", "threshold" or None), ``root_bound``,
+        ``bound_history`` and ``incumbent_history`` ((seconds, value) pairs),
+        ``states_expanded``, ``peak_memory_mb``, ``phase_times_s``, ``searches``.
+
+    Raises
+    ------
+    OptuavError
+        For another objective or an unknown search option.
     """
     from ..cost import validate
     from ..errors import OptuavError
