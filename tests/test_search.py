@@ -21,7 +21,8 @@ from optuav import build_map, load_scenario
 from optuav.cost import team_cost, validate
 from optuav.errors import OptuavError
 from optuav.formulation import build_model, heuristic_paths, solve_milp
-from optuav.formulation.lagrangian import lagrangian_bound, motion_tables, root_bound
+from optuav.formulation.lagrangian import lagrangian_bound, motion_tables, root_bound, subset_bound, terminal_subsets
+from optuav.formulation.lns import improve_by_groups
 from optuav.formulation.search import joint_search, labelled_search, prove_threshold, search_bounds
 from optuav.motion import feasible_joint_path, min_horizon
 from optuav.planners.full_information import solve_full_information
@@ -92,13 +93,18 @@ def test_root_bound_never_exceeds_the_optimum(seed, n, extra, discount, sep):
     f, tb, P = _tables(tm, N)
     if P is None or math.prod(len(walks(tm, i, N)) for i in range(n)) > 3000:
         return  # N*+1 can be infeasible (parity); the brute force stays small
-    best, _, _ = brute_force(tm, N)
+    best, best_p, _ = brute_force(tm, N)
     rb = root_bound(tb, P)
     assert rb.bound <= best + 1e-9 * max(1.0, best)
     assert rb.bound <= rb.master + 1e-6 * max(1.0, rb.master)
     # any centres give a valid bound too
     lam = np.random.default_rng(seed).normal(size=(N + 1, 2)) * 5
     assert lagrangian_bound(tb, lam)[0] <= best + 1e-9 * max(1.0, best)
+    # the terminal subset bound: valid, at least the Lagrangian one, and the optimum's final set is listed
+    S = terminal_subsets(tb)
+    ls, qN = subset_bound(tb, rb.lam, S)
+    assert rb.bound - 1e-9 * max(1.0, best) <= ls <= best + 1e-9 * max(1.0, best)
+    assert sorted(best_p[:, N].tolist()) in [sorted(x) for x in S.tolist()]
 
 
 @pytest.mark.parametrize("seed,mission", [(0, {}), (3, dict(direction="min_separation", min_separation_deg=40.0)), (5, dict(loiter=True))])
@@ -112,7 +118,7 @@ def test_multiset_dedup_against_labelled_search(seed, mission):
     assert a.status == b.status == "complete"
     assert a.cost == pytest.approx(best, rel=1e-9) and b.cost == pytest.approx(best, rel=1e-9)
     assert team_cost(tm, a.paths) == pytest.approx(a.cost, rel=1e-12) and validate(tm, a.paths, N) == []
-    a, b = joint_search(tb, sb, np.inf), labelled_search(tb, sb, np.inf)
+    a, b = joint_search(tb, sb, np.inf, hall_stages=0), labelled_search(tb, sb, np.inf)
     assert a.boundary_states == b.boundary_states and a.cost == pytest.approx(best, rel=1e-9)
 
 
@@ -122,7 +128,7 @@ def test_multiset_dedup_merges_permutations_of_twins():
     N = min_horizon(tm) + 1
     f, tb, P = _tables(tm, N)
     sb = search_bounds(tb, np.zeros((N + 1, 2)), np.zeros(len(tb.cliques)), lookahead=0)
-    a = joint_search(tb, sb, np.inf)
+    a = joint_search(tb, sb, np.inf, hall_stages=0)
     b = labelled_search(tb, sb, np.inf)
     assert a.cost == pytest.approx(b.cost, rel=1e-12)
     # without pruning the multiset layers are exactly the distinct multisets of the labelled ones
@@ -196,3 +202,45 @@ def test_heuristic_warm_start_is_used_as_incumbent():
     P, _ = heuristic_paths(f.motion, f.weights)
     res = solve_milp(tm, horizon=N, method="search")
     assert res.extras["incumbent_history"][0][1] <= f.true_cost(P) + 1e-9
+
+
+@pytest.mark.parametrize("seed,mission", [(0, {}), (1, dict(collision_free=True, loiter=True))])
+def test_lns_pair_move_of_a_two_uav_team_is_its_optimum(seed, mission):
+    tm = _map(seed, n_uavs=2, **mission)
+    N = min_horizon(tm) + 1
+    f, tb, P = _tables(tm, N)
+    if P is None:
+        N -= 1
+        f, tb, P = _tables(tm, N)
+    best, _, _ = brute_force(tm, N)
+    Q, c, moves = improve_by_groups(f.motion, P)
+    assert validate(tm, Q, N) == [] and c == pytest.approx(team_cost(tm, Q), rel=1e-12)
+    assert c <= team_cost(tm, P) + 1e-12
+    assert c == pytest.approx(best, rel=1e-9)  # the only pair is the whole team
+
+
+def test_hall_pruning_keeps_the_optimum_and_cuts_states():
+    tm = _map(2, n_uavs=4)
+    N = min_horizon(tm) + 1
+    f, tb, P = _tables(tm, N)
+    rb = root_bound(tb, P)
+    sb = search_bounds(tb, rb.lam, rb.sigma)
+    a = joint_search(tb, sb, np.inf, hall_stages=N)
+    b = joint_search(tb, sb, np.inf, hall_stages=0)
+    assert a.cost == pytest.approx(b.cost, rel=1e-12) and validate(tm, a.paths, N) == []
+    assert sum(a.boundary_states) <= sum(b.boundary_states)
+
+
+def test_through_optuav_solve_and_the_cli(capsys):
+    import json
+
+    import optuav
+    from optuav.cli import main as cli_main
+
+    r = optuav.solve("models/example1.toml", planner="milp", method="search")
+    ref = optuav.solve("models/example1.toml", planner="milp")
+    assert r.status == "optimal" and r.cost == pytest.approx(ref.cost, rel=1e-7)
+    assert cli_main(["solve", "models/example1.toml", "--planner", "milp", "--json", "-o", 'method="search"']) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert out["status"] == "optimal" and out["cost"] == pytest.approx(ref.cost, rel=1e-7)
+    assert out["extras"]["certified_by"] in ("root", "search", "threshold")

@@ -19,7 +19,7 @@ the value of the convex relaxation of the integer program, reached at its optima
 
 :func:`root_bound` finds them by column generation (Dantzig-Wolfe over each UAV's paths): a
 restricted master QP over path weights μ_ip >= 0 (Σ_p μ_ip = 1 for each UAV, Σ_i Σ_{p ends in Q}
-μ_ip <= 1 for each clique Q; objective Σ_k w_k ||d_k(μ)||²) solved by Clarabel through cvxpy,
+μ_ip <= 1 for each clique Q; objective Σ_k w_k ||d_k(μ)||²) solved by Clarabel,
 priced by each UAV's exact single-path DP with the stage costs linearised at the master's
 centres (the gradient of the objective is c_i at λ = d(μ)).  The master's value is an upper
 bound on the relaxation's, L(λ) a lower bound: they meet at convergence.
@@ -214,6 +214,11 @@ def vertex_prices(tb: MotionTables, sigma_q: np.ndarray) -> np.ndarray:
     return s
 
 
+def _const(tb: MotionTables, lam: np.ndarray) -> float:
+    """const(λ) = w_0 ||d_0||² − Σ_{k>=1} w_k ||λ_k||²."""
+    return float(tb.weights[0] * tb.d0 @ tb.d0 - np.sum(tb.weights[1:] * np.sum(lam[1:] ** 2, axis=1)))
+
+
 def lagrangian_bound(tb: MotionTables, lam: np.ndarray) -> tuple[float, np.ndarray, np.ndarray]:
     """L(λ) = const(λ) + the final-vertex assignment of the per-UAV path costs (a valid lower
     bound on J for any λ), with the cliques' dual prices σ_Q and the forward tables F."""
@@ -222,8 +227,7 @@ def lagrangian_bound(tb: MotionTables, lam: np.ndarray) -> tuple[float, np.ndarr
     ell = stage_linear(tb, lam)
     F = forward_values(tb, ell)
     val, sigma, _ = _assignment_lp(F[tb.N], tb.domain, tb.cliques)
-    const = float(tb.weights[0] * tb.d0 @ tb.d0 - np.sum(tb.weights[1:] * np.sum(lam[1:] ** 2, axis=1)))
-    return const + val, sigma, F
+    return _const(tb, lam) + val, sigma, F
 
 
 @dataclass
@@ -257,7 +261,7 @@ class RootBound:
 
 
 def _solve_master(tb: MotionTables, cols: list, owner: np.ndarray):
-    import cvxpy as cp
+    import clarabel
 
     N, n = tb.N, tb.n
     Pm = np.array(cols, dtype=int)  # (m, N+1)
@@ -276,18 +280,29 @@ def _solve_master(tb: MotionTables, cols: list, owner: np.ndarray):
             rr.append(r)
             cc.append(j)
     cl = sparse.csr_matrix((np.ones(len(rr)), (rr, cc)), shape=(len(tb.cliques), m))
-    mu = cp.Variable(m, nonneg=True)
-    cons = [conv @ mu == 1]
-    if len(tb.cliques):
-        cons.append(cl @ mu <= 1)
-    prob = cp.Problem(cp.Minimize(cp.sum_squares(Mq @ mu)), cons)
-    prob.solve(solver=cp.CLARABEL)
-    x = np.maximum(np.asarray(mu.value, dtype=float), 0.0)
+    nq = len(tb.cliques)
+    # Clarabel's form: min ½ x'Px s.t. Ax + s = b, s in the cones; x = (μ, z), z = Mq μ
+    P = sparse.block_diag([sparse.csc_matrix((m, m)), 2.0 * sparse.identity(2 * N)], format="csc")
+    A = sparse.vstack(
+        [
+            sparse.hstack([sparse.csr_matrix(Mq), -sparse.identity(2 * N)]),
+            sparse.hstack([conv, sparse.csr_matrix((n, 2 * N))]),
+            sparse.hstack([cl, sparse.csr_matrix((nq, 2 * N))]),
+            sparse.hstack([-sparse.identity(m), sparse.csr_matrix((m, 2 * N))]),
+        ],
+        format="csc",
+    )
+    b = np.concatenate([np.zeros(2 * N), np.ones(n), np.ones(nq), np.zeros(m)])
+    settings = clarabel.DefaultSettings()
+    settings.verbose = False
+    sol = clarabel.DefaultSolver(P, np.zeros(m + 2 * N), A, b, [clarabel.ZeroConeT(2 * N + n), clarabel.NonnegativeConeT(nq + m)], settings).solve()
+    x = np.maximum(np.asarray(sol.x[:m], dtype=float), 0.0)
     d = np.zeros((N + 1, 2))
     d[0] = tb.d0
     d[1:] = np.einsum("m,mkc->kc", x, O) / n
-    sig = np.maximum(np.asarray(cons[1].dual_value, dtype=float), 0.0) if len(cons) > 1 else np.zeros(0)
-    val = float(tb.weights[0] * tb.d0 @ tb.d0 + prob.value)
+    z = np.asarray(sol.z, dtype=float)
+    sig = np.maximum(z[2 * N + n : 2 * N + n + nq], 0.0)
+    val = float(tb.weights[0] * tb.d0 @ tb.d0 + np.sum((Mq @ x) ** 2))
     return val, d, sig
 
 
@@ -352,3 +367,60 @@ def root_bound(tb: MotionTables, init_paths, *, max_iter: int = 60, rel_tol: flo
             break
     L, lam_b, sig_b = best
     return RootBound(float(L), float(master), lam_b, sig_b, it, len(cols), time.perf_counter() - t0, history)
+
+
+def terminal_subsets(tb: MotionTables, limit: int = 20_000) -> np.ndarray | None:
+    """Every set S of n final vertices the team can end on together: |S| = n vertices of D,
+    pairwise compatible (:func:`optuav.motion.terminal_compatible`), with a perfect matching of
+    the UAVs to S among the vertices each can reach at stage N.  Shape (count, n), or None when
+    there are more than ``limit`` candidate sets C(|D|, n).
+
+    The stage-N centre depends on S alone (d_N = mean of o over S), which gives the terminal
+    bounds of :func:`subset_bound`."""
+    import itertools
+
+    from scipy.sparse.csgraph import maximum_bipartite_matching
+
+    n, N = tb.n, tb.N
+    D = tb.domain
+    if math.comb(len(D), n) > limit:
+        return None
+    reach = tb.motion.reachable[:, N, :][:, D]  # (n, |D|)
+    C = tb.compatible[np.ix_(D, D)]
+    out = []
+    for S in itertools.combinations(range(len(D)), n):
+        S = list(S)
+        if n > 1 and not C[np.ix_(S, S)][np.triu_indices(n, 1)].all():
+            continue
+        m = maximum_bipartite_matching(sparse.csr_matrix(reach[:, S].astype(np.int8)), perm_type="column")
+        if np.all(m >= 0):
+            out.append(D[S])
+    return np.array(out, dtype=int).reshape(-1, n)
+
+
+def subset_bound(tb: MotionTables, lam: np.ndarray, subsets: np.ndarray) -> tuple[float, float]:
+    """Terminal bounds from the final vertex sets (:func:`terminal_subsets`), at centres λ.
+
+    Returns (L_S, q_N): L_S = const(λ) + min over S of [the assignment of the UAVs to S under
+    their path costs (an exact single-path DP to each vertex) + w_N ||mean_S o − λ_N||²], a
+    lower bound on J at least the Lagrangian one (the stage-N remainder is exact given S, the
+    assignment restricted to S); and q_N = min over S of w_N ||mean_S o − λ_N||², a lower
+    bound on the stage-N remainder of every joint path."""
+    from scipy.optimize import linear_sum_assignment
+
+    lam = np.asarray(lam, dtype=float).copy()
+    lam[0] = tb.d0
+    N = tb.N
+    ell = stage_linear(tb, lam)
+    F = forward_values(tb, ell)[N]  # (n, V)
+    q = tb.weights[N] * np.sum((tb.offsets[subsets].mean(axis=1) - lam[N]) ** 2, axis=1)
+    const = _const(tb, lam)
+    best = math.inf
+    for S, qs in zip(subsets, q):
+        c = F[:, S]
+        c = np.where(np.isfinite(c), c, 1e18)
+        r, col = linear_sum_assignment(c)
+        v = float(c[r, col].sum())
+        if v < 1e17:
+            best = min(best, v + qs)
+    return const + best, float(q.min()) if len(q) else 0.0
