@@ -369,3 +369,13 @@ def test_no_citation_of_files_outside_the_repository():
             hits.append(str(path.relative_to(ROOT)))
     hits = [h for h in hits if h != "tests/test_contract.py"]
     assert not hits, hits
+
+
+def test_milp_default_method_is_the_search_and_oa_for_linear_objectives(ex1):
+    r = optuav.solve(ex1, "milp")
+    assert r.extras["method"] == "search" and r.options["method"] == "search" and r.status == "optimal"
+    assert r.cost == pytest.approx(OPT_EX1)
+    r1 = optuav.solve(ex1, "milp", objective="l1")
+    assert r1.extras["method"] == "oa" and r1.options["method"] == "oa"
+    with pytest.raises(OptuavError, match="objective"):
+        optuav.solve(ex1, "milp", objective="l1", method="search")  # an explicit request is never changed

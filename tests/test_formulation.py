@@ -149,9 +149,9 @@ def test_method_auto_joint_dp_against_brute_force(seed, mission):
     assert validate(tm, res.paths, N) == []
     assert res.cost == pytest.approx(best, rel=1e-9, abs=1e-12)
     assert res.lower_bound == pytest.approx(res.cost)
-    # too small a table budget falls back to the outer approximation, same optimum
+    # too small a table budget falls back to the exact search, same optimum
     res2 = solve_milp_auto(tm, horizon=N, method="auto", dp_budget=1.0)
-    assert res2.extras["method"] == "oa" and res2.cost == pytest.approx(best, rel=1e-7)
+    assert res2.extras["method"] == "search" and res2.cost == pytest.approx(best, rel=1e-7)
     with pytest.raises(OptuavError, match="method"):
         solve_milp(tm, horizon=N, method="bogus")
 

@@ -125,6 +125,8 @@ def certify(problem, paths, *, discount: float | None = None, time_limit: float 
         return cert
     if discount is not None:
         options["discount"] = discount
+    # the exact joint search by default (it reaches large teams); "oa" for the linear objectives
+    options.setdefault("method", "search" if options.get("objective", "l2") == "l2" else "oa")
     res = solve_milp(tm, horizon=N, time_limit=time_limit, **options)
     cert.result = res
     cert.status = res.status

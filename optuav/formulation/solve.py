@@ -532,10 +532,12 @@ def _scip_solve(f: Formulation, *, time_limit: float | None = None, verbose: boo
 def solve_formulation(f: Formulation, *, backend: str = "highs", time_limit: float | None = None, warm_start: bool = True, joint_solver=None, **options) -> SolveOutcome:
     """Solve a built :class:`~optuav.formulation.model.Formulation` with the chosen backend.
 
-    ``method="auto"`` first tries ``joint_solver(f, time_limit=, budget=)`` (an exact solver
-    of the whole joint problem that returns a :class:`SolveOutcome`, or None when it does not
-    fit); the formulation layer has none of its own (the milp planner adapter,
-    :mod:`optuav.planners.milp`, supplies the full-information DP)."""
+    ``method``: ``"oa"`` the outer approximation; ``"search"`` the exact joint search
+    (:mod:`optuav.formulation.search`; the squared objective only); ``"auto"``
+    first tries ``joint_solver(f, time_limit=, budget=)`` (an exact solver of the whole joint
+    problem that returns a :class:`SolveOutcome`, or None when it does not fit), then the
+    search.  The formulation layer has no joint solver of its own: the milp planner adapter
+    (:mod:`optuav.planners.milp`) supplies the full-information DP."""
     if backend not in BACKENDS:
         raise OptuavError(f"backend must be one of {', '.join(BACKENDS)}, got {backend!r}")
     t0 = time.perf_counter()
@@ -545,10 +547,14 @@ def solve_formulation(f: Formulation, *, backend: str = "highs", time_limit: flo
     dp_budget = float(options.pop("dp_budget", _DEFAULTS["dp_budget"]))
     if method not in METHODS:
         raise OptuavError(f"milp: method must be one of {', '.join(METHODS)}, got {method!r}")
-    if method == "auto" and f.objective == "l2" and joint_solver is not None:
-        out = joint_solver(f, time_limit=time_limit, budget=dp_budget)
+    t_auto = time.perf_counter()
+    if method == "auto" and f.objective == "l2":  # the exact joint DP where it fits, else the search
+        out = joint_solver(f, time_limit=time_limit, budget=dp_budget) if joint_solver is not None else None
         if out is not None:
             return out
+        method = "search"
+        if time_limit is not None:
+            time_limit = max(float(time_limit) - (time.perf_counter() - t_auto), 0.0)
     if method == "search":  # the exact joint search, optuav.formulation.search
         from .search import solve_search
 

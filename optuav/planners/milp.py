@@ -42,7 +42,12 @@ def joint_dp(f, *, time_limit: float | None, budget: float) -> SolveOutcome | No
     return SolveOutcome("optimal", P, c, c, "exact joint-state DP", method="dp", solver_time_s=elapsed)
 
 
-def solve_milp(tm, *, horizon: int, seed: int | None = None, motion=None, method: str = "oa", **options: Any):
+def solve_milp(tm, *, horizon: int, seed: int | None = None, motion=None, method: str | None = None, **options: Any):
     """The certified optimum of the mission (see :func:`optuav.formulation.solve.solve_milp`
-    for the options); ``method="auto"`` uses :func:`joint_dp` where it fits."""
+    for the options).  The planner's default (``method=None``) is ``"search"``, the exact
+    joint search, independent of the other planners (``"oa"`` for the linear objectives, which
+    the search does not bound); ``method="auto"`` uses :func:`joint_dp` where it fits,
+    else the search; ``method="oa"`` the outer approximation of the integer program."""
+    if method is None:
+        method = "search" if options.get("objective", "l2") == "l2" else "oa"
     return _solve_milp(tm, horizon=horizon, seed=seed, motion=motion, method=method, joint_solver=joint_dp if method == "auto" else None, **options)

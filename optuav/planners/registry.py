@@ -221,7 +221,8 @@ def _records() -> list[Planner]:
             options=_specs(
                 O("objective", "choice", "l2", "the paper's squared distance, or a linear variant (cost is still the true J)", choices=("l2", "l1", "linf")),
                 O("backend", "choice", "highs", "HiGHS outer approximation or cvxpy + SCIP", choices=("highs", "scip")),
-                O("method", "choice", "oa", "oa: outer approximation; search: the exact joint search (Lagrangian bound, multiset states); auto: the exact joint DP where it fits, else oa", choices=tuple(METHODS)),
+                O("method", "choice", None, "search: the exact joint search (Lagrangian bound, multiset states); oa: the outer approximation; auto: the full-info joint DP where it fits, else search (not independent of full-info)", choices=tuple(METHODS), nullable=True,
+                  default_doc="search (oa for objective l1/linf)"),
                 O("search_options", "dict", None, "method=search: settings of the search (optuav.formulation.search)", nullable=True),
                 O("export", "str", None, "also write the integer program to this .mps / .lp file", nullable=True),
                 O("warm_start", "bool", True, "start from the heuristic's joint path"),
