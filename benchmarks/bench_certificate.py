@@ -37,47 +37,20 @@ import sys
 import time
 from pathlib import Path
 
-import numpy as np
 
 from optuav.errors import OptuavError
 from optuav.map import build_map
 from optuav.motion import min_horizon
 from optuav.formulation import solve_milp
-from optuav.scenario import UAV, Mission, Region, Scenario, Threat
+from optuav.report.instances import certificate_scenario
+from optuav.scenario import Scenario
 
 OUT = Path(__file__).resolve().parent / "results"
 
 
 def make_scenario(seed: int, n_threats: int, n_uavs: int, size: float = 100.0, family: str = "ring") -> Scenario:
-    """A seeded random benchmark scenario (see the module docstring).  ``family="ring"``: the
-    UAVs start spread around the whole border; ``"corner"``: they start together on the
-    border near the corner (0, 0), within 40 of it (the paper's setting: one side, a far target)."""
-    rng = np.random.default_rng([seed, n_threats, n_uavs])
-    c = size / 2
-    threats = []
-    big = n_uavs > 20  # larger teams: more ring threats, less radial jitter, so that D keeps >= n vertices
-    n_ring = min(n_uavs + (6 if big else 3), n_threats)
-    phase = rng.uniform(0, 2 * math.pi)
-    R = max(16.0, n_ring * 7.0 / (2 * math.pi))  # ring threats >= 7 apart: the passages between them stay flyable
-    for j in range(n_ring):
-        ang = phase + 2 * math.pi * j / n_ring + rng.uniform(-0.15, 0.15) * 2 * math.pi / n_ring
-        r = rng.uniform(R - 0.5, R + 0.5) if big else rng.uniform(R - 2, R + 2)
-        threats.append(Threat(round(c + r * math.cos(ang), 3), round(c + r * math.sin(ang), 3), round(rng.uniform(1.5, 2.5), 3)))
-    while len(threats) < n_threats:
-        x, y = rng.uniform(1, size - 1, 2)
-        rad = rng.uniform(1.0, 4.0)
-        if math.hypot(x - c, y - c) > R + 6 + rad:
-            threats.append(Threat(round(float(x), 3), round(float(y), 3), round(float(rad), 3)))
-    uavs = []
-    for j in range(n_uavs):
-        t = (j + rng.uniform(0, 0.5)) / n_uavs * 4 * size  # a point on the border, by perimeter length
-        if family == "corner":  # perimeter positions in [-0.4 size, 0.4 size] around the corner (0, 0)
-            t = (((j + rng.uniform(0, 0.5)) / n_uavs) * 0.8 - 0.4) * size % (4 * size)
-        side, s = divmod(t, size)
-        pt = [(s, 0.0), (size, s), (size - s, size), (0.0, size - s)][int(side) % 4]
-        uavs.append(UAV((round(float(pt[0]), 3), round(float(pt[1]), 3))))
-    name = f"bench_m{n_threats}_n{n_uavs}_s{seed}" + ("_corner" if family == "corner" else "")
-    return Scenario(name, Region(0.0, size, 0.0, size), (c, c), tuple(threats), tuple(uavs), Mission())
+    """A seeded random benchmark scenario: :func:`optuav.report.instances.certificate_scenario`."""
+    return certificate_scenario(seed, n_threats, n_uavs, size=size, family=family)
 
 
 def instance(seed: int, m: int, n: int, family: str = "ring"):
