@@ -59,7 +59,7 @@ def test_internal_error_is_one_line_and_debug_shows_the_traceback(monkeypatch, c
 
 def test_ctrl_c_during_solve_is_exit_130_in_one_line():
     # a long integer program: Ctrl-C must act while the solver is inside its C code
-    cmd = [sys.executable, "-m", "optuav.cli", "solve", EX1, "--planner", "milp", "--horizon", "16"]
+    cmd = [sys.executable, "-m", "optuav.cli", "solve", EX1, "--planner", "milp", "--horizon", "16", "-o", 'method="oa"']
     p = subprocess.Popen(cmd, cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True)
     time.sleep(6.0)  # past the imports, even on a loaded machine
     if p.poll() is not None:
