@@ -495,8 +495,7 @@ def _equilibria_frame(P: np.ndarray, costs: np.ndarray, optimum: float):
 
 
 def _options(tm: ThreatMap, options: dict[str, Any]) -> dict[str, Any]:
-    file_opts = dict(tm.scenario.planners.get(_PLANNER, {}) or tm.scenario.planners.get("full_information", {}))
-    opts = {**file_opts, **options}
+    opts = dict(options)  # the scenario's [planners.full-info] table is applied by optuav.solve's resolver
     unknown = sorted(set(opts) - set(_OPTIONS))
     if unknown:
         raise OptuavError(f"full-info: unknown option(s) {', '.join(map(repr, unknown))}; it accepts {', '.join(_OPTIONS)}")
@@ -527,15 +526,15 @@ def solve_full_information(tm: ThreatMap, *, horizon: int, seed: int | None = No
     seed : int, optional
         Recorded only: the algorithm is deterministic (ties go to the smallest node index).
     equilibria : {"best", "all"}, optional
-        Default ``"best"`` (or the scenario's ``[planners.full-info]`` setting); ``"all"`` also lists every pure Nash equilibrium of the path game (see
+        Default ``"best"``; ``"all"`` also lists every pure Nash equilibrium of the path game (see
         :func:`all_equilibria`).
     budget : float, optional
         Memory budget in bytes (default :data:`DEFAULT_BUDGET`, 1 GiB, or the scenario's setting).  The DP and the
         equilibrium tensor are sized before allocation and refused past it.
     **options
         ``discount`` (override α), ``time_limit`` (seconds; checked between DP stages),
-        ``tol`` (relative tolerance of the equilibrium test, default 1e-9).  Settings under
-        ``[planners.full-info]`` in the scenario file are defaults for these.
+        ``tol`` (relative tolerance of the equilibrium test, default 1e-9).  Through
+        :func:`optuav.solve`, the scenario's ``[planners.full-info]`` table gives the defaults.
 
     Returns
     -------

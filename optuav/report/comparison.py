@@ -121,9 +121,6 @@ def evaluate(
             tm = problem if isinstance(problem, ThreatMap) else build_map(sc)
             if motion is not None:
                 row["N"] = int(motion.N)
-            else:
-                with contextlib.suppress(OptuavError):  # N of the rows of planners that refuse the instance
-                    row["N"] = int(resolve_horizon(tm, horizon))
             res = solve(tm, planner, horizon=horizon, seed=seed, motion=motion, **opts)
     except UnsupportedError as exc:
         row.update(status="unsupported", message=str(exc))
@@ -134,6 +131,10 @@ def evaluate(
     except Exception as exc:  # a planner crash must not end the sweep
         row.update(status="error", message=f"{type(exc).__name__}: {exc}")
     if res is None:
+        if motion is None and tm is not None:  # N of the rows of planners that refused the instance
+            with warnings.catch_warnings(), contextlib.suppress(OptuavError):
+                warnings.simplefilter("ignore")
+                row["N"] = int(resolve_horizon(tm, horizon))
         row["runtime_s"] = time.perf_counter() - t0
         return row, None
     P = np.asarray(res.paths, dtype=int)
@@ -217,7 +218,7 @@ def optimum_columns(df: pd.DataFrame) -> pd.DataFrame:
     return df
 
 
-def check_runs(problems: Sequence[Any], planners: Sequence[str], per: dict[str, dict[str, Any]], *, horizon=None, seed=None, time_limit=None, option_source: str = "keyword") -> dict[tuple[int, str], dict[str, Any]]:
+def check_runs(maps: Sequence[ThreatMap], planners: Sequence[str], per: dict[str, dict[str, Any]], *, horizon=None, seed=None, time_limit=None, option_source: str = "keyword") -> dict[tuple[int, str], dict[str, Any]]:
     """Refuse bad input before any work: an empty planner list, unknown planners, bad
     options (for every planner named, on every scenario), a bad horizon, seed or time limit.
     A mission feature a planner does not support is not bad input: its row says
@@ -232,10 +233,7 @@ def check_runs(problems: Sequence[Any], planners: Sequence[str], per: dict[str, 
         raise OptuavError("compare: no planner given; choose among " + ", ".join(registry.names()))
     recs = [registry.get(p) for p in planners]
     out: dict[tuple[int, str], dict[str, Any]] = {}
-    for case, prob in enumerate(problems):
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore")
-            tm = prob if isinstance(prob, ThreatMap) else build_map(prob)
+    for case, tm in enumerate(maps):
         for rec in recs:
             opts = dict(per.get(rec.name, {}))
             if time_limit is not None:
@@ -346,39 +344,39 @@ def compare(
         raise OptuavError("compare: no planner given; choose among " + ", ".join(registry.names()))
     per = split_options(planners, dict(planner_options or {}, **options))
     run = planners + (["milp"] if certify and "milp" not in planners else [])
-    resolved = check_runs(problems, run, per, horizon=horizon, seed=seed, time_limit=time_limit, option_source=option_source)
+    with warnings.catch_warnings():  # each scenario's map, built once
+        warnings.simplefilter("ignore")
+        maps = [p if isinstance(p, ThreatMap) else build_map(p) for p in problems]
+    resolved = check_runs(maps, run, per, horizon=horizon, seed=seed, time_limit=time_limit, option_source=option_source)
     st = None if store is None else (store if isinstance(store, ResultStore) else ResultStore(store))
     rows: dict[tuple[int, str], dict[str, Any]] = {}
-    tasks, slots, keys = [], [], []
+    keys: dict[tuple[int, str], Any] = {}  # (case, planner) -> the store's key
+    tasks, slots = [], []
     for case, prob in enumerate(problems):
-        sc = prob.scenario if isinstance(prob, ThreatMap) else prob
-        case_keys = {}
         if st is not None:
             for p in run:
                 opts = {k: v for k, v in resolved[(case, p)].items() if k not in ("horizon", "seed")}
-                case_keys[p] = ResultKey.of(sc, p, horizon=horizon, seed=seed, options=opts)
-                old = None if fresh else st.get(case_keys[p])
+                keys[(case, p)] = ResultKey.of(maps[case].scenario, p, horizon=horizon, seed=seed, options=opts)
+                old = None if fresh else st.get(keys[(case, p)])
                 if old is not None:
                     rows[(case, p)] = dict(old, case=case, planner=p, reused=True)
         todo = [p for p in run if (case, p) not in rows]
         motion = None
         if serial and todo:  # one map and one motion model per scenario, shared by its planners
-            with warnings.catch_warnings():
+            prob = maps[case]
+            with warnings.catch_warnings(), contextlib.suppress(OptuavError):
                 warnings.simplefilter("ignore")
-                prob = prob if isinstance(prob, ThreatMap) else build_map(prob)
-                with contextlib.suppress(OptuavError):
-                    motion = plan_horizon(prob, horizon)
+                motion = plan_horizon(prob, horizon)
         for p in todo:
             kw = dict(horizon=horizon, seed=seed, time_limit=time_limit, options=per.get(p, {}), regret=regret, motion=motion)
             tasks.append((prob, p, kw))
             slots.append((case, p))
-            keys.append(case_keys.get(p))
 
     def finished(j: int, row: dict[str, Any]) -> None:
         row = dict(row, case=slots[j][0], computed_at=now_iso(), reused=False)
         rows[slots[j]] = row
         if st is not None:
-            st.put(keys[j], row)  # committed now: an interrupted sweep keeps it
+            st.put(keys[slots[j]], row)  # committed now: an interrupted sweep keeps it
 
     run_tasks(_task, tasks, jobs=jobs, scheduler=scheduler, progress=progress, desc="compare", on_result=finished)
     ordered = [rows[(case, p)] for case in range(len(problems)) for p in run if (case, p) in rows]
@@ -389,12 +387,9 @@ def compare(
         return pd.DataFrame({c: pd.Series(dtype=t) for c, t in {**COLUMNS, **EXTRA_COLUMNS}.items()})
     df = optimum_columns(df)
     if st is not None:  # the optimum columns, known now, go into the stored rows too
-        for j, rec in df.iterrows():
-            case, p = int(rec["case"]), str(rec["planner"])
-            opts = {k: v for k, v in resolved[(case, p)].items() if k not in ("horizon", "seed")}
-            sc = problems[case].scenario if isinstance(problems[case], ThreatMap) else problems[case]
-            key = ResultKey.of(sc, p, horizon=horizon, seed=seed, options=opts)
-            st.put(key, {**rows[(case, p)], **{c: rec[c] for c in ("optimum", "optimum_source", "lower_bound", "gap_abs", "gap")}})
+        for _, rec in df.iterrows():
+            slot = (int(rec["case"]), str(rec["planner"]))
+            st.put(keys[slot], {**rows[slot], **{c: rec[c] for c in ("optimum", "optimum_source", "lower_bound", "gap_abs", "gap")}})
     df = df[df["planner"].isin(planners)].reset_index(drop=True)
     return df[list(COLUMNS) + list(EXTRA_COLUMNS)].astype({**COLUMNS, **EXTRA_COLUMNS})
 

@@ -45,7 +45,7 @@ STEP_RULES = ("constant", "replace_first", "replace_new")
 
 _SCENARIO = object()  # sentinel: "take the scenario's consensus.snr"
 
-#: default options of :func:`solve_ndp` (a scenario's ``[planners.ndp]`` table overrides them)
+#: default options of :func:`solve_ndp` (through :func:`optuav.solve`, a scenario's ``[planners.ndp]`` table overrides them)
 DEFAULTS = {
     "iterations": 5,
     "numbersim": 64,
@@ -104,17 +104,16 @@ def _check_options(opts: dict, diameter: float | None = None) -> None:
 
 
 def _resolve_options(tm: ThreatMap, given: dict, options: dict, snr) -> dict:
-    """DEFAULTS, then the scenario's ``[planners.ndp]`` table, then the call's options."""
-    file_opts = dict(tm.scenario.planners.get("ndp", {}) or {})
+    """DEFAULTS, then the call's options (the scenario's ``[planners.ndp]`` table is applied by
+    the resolver of :func:`optuav.solve`, ``optuav.planners.options``)."""
     opts = dict(DEFAULTS)
-    unknown = (set(options) | set(file_opts)) - set(DEFAULTS) - {"snr"}
+    unknown = set(options) - set(DEFAULTS) - {"snr"}
     if unknown:
         raise OptuavError(f"ndp: unknown option(s) {', '.join(sorted(unknown))}; known: {', '.join(sorted(set(DEFAULTS) | {'snr'}))}")
-    opts.update({k: v for k, v in file_opts.items() if k != "snr"})
     opts.update({k: v for k, v in given.items() if v is not None})
     opts.update(options)
     if snr is _SCENARIO:
-        snr = file_opts.get("snr", tm.scenario.consensus.snr)
+        snr = tm.scenario.consensus.snr
     opts["snr"] = snr
     _check_options(opts, tm.scenario.region.diameter)
     return opts
@@ -171,8 +170,8 @@ def solve_ndp(
         ``update="sequential"`` (from iteration 2 the UAVs improve one at a time, each after
         a fresh batch), ``accept="simulated"`` (with the sequential update: a change is kept
         only when the evaluation runs and the greedy run do not get dearer), ``finish="nash"``
-        (exact best responses on the final greedy paths until no UAV gains).  Defaults come
-        from the scenario's ``[planners.ndp]`` table, then :data:`DEFAULTS`.
+        (exact best responses on the final greedy paths until no UAV gains).  Defaults: :data:`DEFAULTS`
+        (through :func:`optuav.solve`, the scenario's ``[planners.ndp]`` table first).
 
     Returns
     -------

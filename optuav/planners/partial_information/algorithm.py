@@ -25,12 +25,9 @@ __all__ = ["solve_partial_information"]
 
 
 def _settings(tm: ThreatMap, explicit: dict) -> dict:
-    file_opts = {}
-    for key in ("partial-info", "partial_info", "partial_information"):
-        file_opts.update(tm.scenario.planners.get(key, {}) or {})
-    opts = {k.replace("-", "_"): v for k, v in file_opts.items()}
-    opts.update({k: v for k, v in explicit.items() if v is not None})
-    return opts
+    """The options given (None: the default); the scenario's ``[planners.partial-info]`` table
+    is applied by the resolver of :func:`optuav.solve` (``optuav.planners.options``)."""
+    return {k: v for k, v in explicit.items() if v is not None}
 
 
 def solve_partial_information(
@@ -71,7 +68,7 @@ def solve_partial_information(
         paper's algorithm, or ``"pairs"``: after the last iteration, pair moves until no two
         UAVs can lower J together, :func:`optuav.planners.polish.polish`; ``"triples"``: also
         three UAVs when no pair improves, for small teams; our extension).
-        Settings under ``[planners.partial-info]`` in the scenario file are defaults.
+        Through :func:`optuav.solve`, the scenario's ``[planners.partial-info]`` table gives the defaults.
 
     Returns
     -------
