@@ -1,12 +1,13 @@
 """The partial-information planner against independent answers: the validator, the brute-force
 optimum and best deviation of tests/oracle.py, and the closed-form consensus limit."""
 
+import dataclasses
 import json
 import warnings
 
 import numpy as np
 import pytest
-from hypothesis import given, settings
+from hypothesis import example, given, settings
 from hypothesis import strategies as st
 from oracle import best_deviation, brute_force, random_map
 
@@ -18,7 +19,7 @@ from optuav.map import build_map
 from optuav.motion import MotionModel, min_horizon
 from optuav.planners.best_response import deviation_masks
 from optuav.planners.partial_information import assign_finals, reduced_dp, solo_final_costs, solve_partial_information
-from optuav.scenario import Consensus, load_scenario
+from optuav.scenario import UAV, Consensus, load_scenario
 
 MISSIONS = [
     {},
@@ -39,6 +40,8 @@ def _with_consensus(tm, **kw):
 
 @settings(max_examples=8, deadline=None)
 @given(seed=st.integers(0, 5000), mission=st.sampled_from(range(len(MISSIONS))), update=st.sampled_from(["sequential", "simultaneous"]))
+@example(seed=2029, mission=1, update="sequential")  # entered the collision-free fallback (once a crash)
+@example(seed=2029, mission=1, update="simultaneous")
 def test_random_instances_admissible_above_optimum_and_regret_exact(seed, mission, update):
     tm = random_map(seed, n_threats=5, n_uavs=3, **MISSIONS[mission])
     N = min_horizon(tm)
@@ -192,3 +195,25 @@ def test_cli_json_and_plot(ex1, tmp_path, capsys):
     assert out["planner"] == "partial-info" and out["status"] in ("converged", "max_iterations")
     assert out["options"]["grid"] == 0.5
     assert png.exists() and png.stat().st_size > 0
+
+
+@pytest.mark.parametrize("update", ["sequential", "simultaneous"])
+def test_collision_free_twin_starts_take_the_joint_fallback(update):
+    """Two UAVs starting on one node with ``collision_free``: the greedy repair of iteration 1
+    leaves the second without a path, so the team starts from a feasible collision-free joint
+    plan.  The answer is admissible and its cost is the brute-force optimum's or above."""
+    sc = load_scenario("models/example1.toml")
+    sc = sc.replace(
+        uavs=(sc.uavs[0], UAV(start=sc.uavs[0].start), sc.uavs[2]),
+        mission=dataclasses.replace(sc.mission, collision_free=True),
+    )
+    tm = build_map(sc)
+    assert tm.starts[0] == tm.starts[1]
+    N = min_horizon(tm)
+    best, _, _ = brute_force(tm, N)
+    res = solve_partial_information(tm, horizon=N, seed=0, update=update, iterations=6)
+    assert res.status in ("converged", "max_iterations")
+    assert validate(tm, res.paths, N) == []
+    assert res.cost == pytest.approx(team_cost(tm, res.paths)) and res.cost >= best - 1e-9
+    first = res.history[0]["paths"]
+    assert validate(tm, first, N) == []  # the fallback's plan itself is admissible

@@ -204,7 +204,7 @@ def _iteration_one(team: _Team, assigned: list[int]):
 
 
 def _iteration_one_fallback(team: _Team):
-    from ..motion import feasible_joint_path
+    from ...motion import feasible_joint_path
 
     tm, mm, N = team.tm, team.mm, team.N
     P = feasible_joint_path(tm, N, mm)
