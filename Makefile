@@ -23,8 +23,16 @@ demo: $(STAMP)
 	$(BIN)/optuav solve models/example1.toml --planner full-info --mission out/example1_mission \
 		--geojson out/example1.geojson --animate out/example1.gif
 
+# coverage floors of optuav/, percent (lines and branches checked separately; see README "Development")
+COV_LINES    ?= 80
+COV_BRANCHES ?= 70
+COV_JSON     := build/coverage.json
+
+# the tests, the docstring examples and the Markdown examples, under line + branch coverage
 test: $(STAMP)
-	$(BIN)/python -m pytest tests optuav
+	$(BIN)/python -m pytest tests optuav README.md docs models --cov --cov-report=term-missing:skip-covered \
+		--cov-report=json:$(COV_JSON) --cov-fail-under=$(COV_BRANCHES)
+	$(BIN)/python tests/coverage_floor.py $(COV_JSON) --lines $(COV_LINES) --branches $(COV_BRANCHES)
 
 # fresh random hypothesis examples (the tests' own counts); keep every failing one as an @example
 fuzz: $(STAMP)

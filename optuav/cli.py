@@ -29,6 +29,7 @@ import warnings
 from typing import Any
 
 from .errors import InfeasibleMissionError, OptuavError
+from .jsonutil import dumps
 
 __all__ = ["main", "map_json", "build_parser", "EXIT_BAD_INPUT", "EXIT_INTERNAL", "EXIT_INTERRUPTED"]
 
@@ -99,7 +100,7 @@ def _cmd_map(args) -> int:
         ax = plot_map(tm)
         save(ax.figure, args.plot)
     if args.json:
-        print(json.dumps(info))
+        print(dumps(info))
         return 0
     print(tm.summary())
     how = "minimum time over target N*" if tm.scenario.mission.horizon == "min" else "horizon (fixed)"
@@ -141,7 +142,7 @@ def _cmd_solve(args) -> int:
         except (OSError, ValueError) as exc:  # the result is printed all the same
             plot_error = f"--plot: {args.plot}: {exc}"
     if args.json:
-        print(json.dumps(res.to_json()))
+        print(dumps(res.to_json()))
     else:
         _print_result(tm, res)
         if args.plot and res.paths.size and plot_error is None:

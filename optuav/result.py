@@ -3,11 +3,13 @@ the integer program), so that comparison code never special-cases a planner."""
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
+
+from .jsonutil import finite_or_none
+from .jsonutil import jsonable as _jsonable
 
 __all__ = ["PlanResult", "STATUSES", "EXIT_CODES", "exit_code"]
 
@@ -41,23 +43,6 @@ EXIT_CODES: dict[str, int] = {
 def exit_code(status: str) -> int:
     """The CLI exit code of a result with this status (see :data:`EXIT_CODES`)."""
     return EXIT_CODES[status]
-
-
-def _jsonable(x: Any) -> Any:
-    if isinstance(x, np.ndarray):
-        return x.tolist()
-    if isinstance(x, (np.integer,)):
-        return int(x)
-    if isinstance(x, (np.floating,)):
-        v = float(x)
-        return None if math.isnan(v) else v
-    if isinstance(x, float) and (math.isnan(x) or math.isinf(x)):
-        return None if math.isnan(x) else str(x)
-    if isinstance(x, dict):
-        return {str(k): _jsonable(v) for k, v in x.items()}
-    if isinstance(x, (list, tuple)):
-        return [_jsonable(v) for v in x]
-    return x
 
 
 def _history_row(row: dict[str, Any]) -> dict[str, Any]:
@@ -163,9 +148,9 @@ class PlanResult:
             "scenario": self.scenario,
             "horizon": int(self.horizon),
             "paths": np.asarray(self.paths, dtype=int).tolist(),
-            "cost": None if self.cost is None or (isinstance(self.cost, float) and math.isnan(self.cost)) else float(self.cost),
-            "lower_bound": None if self.lower_bound is None else float(self.lower_bound),
-            "gap": None if self.gap is None else float(self.gap),
+            "cost": finite_or_none(self.cost),
+            "lower_bound": finite_or_none(self.lower_bound),
+            "gap": finite_or_none(self.gap),
             "status": self.status,
             "iterations": int(self.iterations),
             "runtime_s": float(self.runtime_s),

@@ -244,7 +244,7 @@ def test_compare_shares_one_motion_model(count_models):
 # ------------------------------------------------------------------ layering and imports
 
 LAYERS = [
-    {"errors", "result", "_stdout"},
+    {"errors", "result", "_stdout", "jsonutil"},
     {"scenario"},
     {"directions"},
     {"map"},

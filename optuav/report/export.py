@@ -56,7 +56,6 @@ from __future__ import annotations
 import contextlib
 import csv
 import importlib
-import json
 import math
 import sys
 import tempfile
@@ -67,6 +66,7 @@ from typing import Any
 import numpy as np
 
 from ..errors import OptuavError, PathError, ScenarioError
+from ..jsonutil import dumps, finite_or_none
 from ..scenario import Geo, Scenario
 
 __all__ = [
@@ -309,10 +309,6 @@ def _write_waypoints(items: list[_Item], path: Path) -> None:
     loader.save(str(path))
 
 
-def _json_number(x: float):
-    return None if math.isnan(x) else x
-
-
 def _plan(items: list[_Item], tm, frame: GeoFrame, speeds: list[float]) -> dict[str, Any]:
     """A QGroundControl plan (file version 1, mission version 2) of one UAV's items."""
     home, rest = items[0], items[1:]
@@ -323,7 +319,7 @@ def _plan(items: list[_Item], tm, frame: GeoFrame, speeds: list[float]) -> dict[
             "command": it.command,
             "doJumpId": jump_id,
             "frame": it.frame,
-            "params": [_json_number(p) for p in it.params] + [it.lat, it.lon, it.alt],
+            "params": [finite_or_none(p) for p in it.params] + [it.lat, it.lon, it.alt],
             "type": "SimpleItem",
         }
         if it.has_position:
@@ -406,7 +402,7 @@ def export_mission(tm, result, directory: str | Path, *, strict: bool = False) -
         _write_waypoints(items, wp)
         plan = directory / f"uav{i}.plan"
         speeds = [leg.speed_ms for leg in mine if not leg.hold]
-        plan.write_text(json.dumps(_plan(items, tm, frame, speeds), indent=2) + "\n", encoding="utf-8")
+        plan.write_text(dumps(_plan(items, tm, frame, speeds), indent=2) + "\n", encoding="utf-8")
         out.files += [wp, plan]
     table = directory / "legs.csv"
     with table.open("w", newline="", encoding="utf-8") as fh:
@@ -453,7 +449,7 @@ def geojson(tm, result) -> dict[str, Any]:
     feats.append(_feature("MultiPoint", _coords(frame.lonlat(tm.pos[D])), kind="final_domain", nodes=[int(v) for v in D]))
     legs, _ = mission_legs(tm, result, frame)
     n_stages = P.shape[1] - 1
-    cost = result.cost if result.cost is not None and math.isfinite(result.cost) else None
+    cost = finite_or_none(result.cost)
     for i, path in enumerate(P):
         mine = legs[i * n_stages : (i + 1) * n_stages]
         feats.append(_feature(
@@ -471,7 +467,7 @@ def export_geojson(tm, result, path: str | Path) -> Path:
     data = geojson(tm, result)
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    path.write_text(json.dumps(data) + "\n", encoding="utf-8")
+    path.write_text(dumps(data) + "\n", encoding="utf-8")
     return path
 
 

@@ -57,6 +57,7 @@ from typing import Any, Iterable, Mapping, Sequence
 import numpy as np
 
 from ..errors import OptuavError
+from ..jsonutil import dumps, jsonable
 from ..scenario import Scenario
 from .files import atomic_write_text, check_output_dir, scenario_hash
 
@@ -115,8 +116,8 @@ def _plain(value: Any, canonical: bool = False) -> Any:
 
 def canonical_json(value: Any) -> str:
     """JSON text with sorted keys and no spaces (NumPy values as Python ones, integral floats
-    as integers): equal values give equal text.  Non-finite floats are written
-    ``NaN``/``Infinity``.
+    as integers): equal values give equal text.  This is a key, not an output: non-finite
+    floats stay distinct (``NaN``/``Infinity``), unlike the outputs' null (:mod:`optuav.jsonutil`).
 
     Examples
     --------
@@ -423,20 +424,9 @@ class ResultStore:
             elif fmt == "md":
                 text = _markdown(df)
             else:
-                text = json.dumps([_json_row(r) for r in self.rows()], allow_nan=False, default=str) + "\n"
+                text = dumps([_json_row(r) for r in self.rows()], default=str) + "\n"
             written.append(atomic_write_text(path, text))
         return written
-
-
-def _json_safe(value: Any) -> Any:
-    """``value`` with every non-finite float replaced by None (JSON has no NaN)."""
-    if isinstance(value, float):
-        return value if math.isfinite(value) else None
-    if isinstance(value, dict):
-        return {k: _json_safe(v) for k, v in value.items()}
-    if isinstance(value, list):
-        return [_json_safe(v) for v in value]
-    return value
 
 
 def _json_row(row: dict[str, Any]) -> dict[str, Any]:
@@ -447,7 +437,7 @@ def _json_row(row: dict[str, Any]) -> dict[str, Any]:
         elif c == "paths":
             out[c] = json.loads(v) if v else []
         else:
-            out[c] = _json_safe(v)
+            out[c] = jsonable(v)
     return out
 
 

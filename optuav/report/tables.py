@@ -12,6 +12,7 @@ import numpy as np
 import pandas as pd
 
 from ..errors import OptuavError
+from ..jsonutil import dumps
 
 __all__ = ["markdown", "markdown_table", "write_table", "to_json", "TABLE_COLUMNS"]
 
@@ -76,4 +77,4 @@ def to_json(df: pd.DataFrame) -> str:
     for rec in records:
         if isinstance(rec.get("paths"), str):
             rec["paths"] = json.loads(rec["paths"]) if rec["paths"] else []
-    return json.dumps(records)
+    return dumps(records)
