@@ -318,6 +318,16 @@ def test_layering_has_no_back_edges():
     assert not bad, bad
 
 
+# modules below the planner packages inside the planners layer: they import no planner package
+PLANNER_KERNELS = {"optuav.planners.kernels"}
+
+
+def test_planner_kernels_import_no_planner_package():
+    mods = dict(_modules())
+    bad = [(m, t) for m in PLANNER_KERNELS for t in _imports(mods[m], m) if t.startswith("optuav.planners")]
+    assert not bad, bad
+
+
 def test_no_import_cycles_between_modules():
     import networkx as nx
 

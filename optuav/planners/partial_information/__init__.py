@@ -82,14 +82,15 @@ With h = 1 at n = 30 the snapping error made UAVs "improve" on ties and the path
 repeated (measured on the benchmark's ring maps; h = 1/30 converged in 9 iterations).  Only
 the grid points in use are enumerated, so |Z_k| stays small and the run time does not
 depend on h.
-The package's modules follow these steps: :mod:`.reduced_dp` (the best response on (y, b)),
-:mod:`.finals` (the assignment of final vertices), :mod:`.protocol` (the consensus estimates),
+The package's modules follow these steps: :mod:`optuav.planners.kernels` (the best response on (y, b) and
+the assignment of final vertices, shared with NDP), :mod:`.settings` (update rules, grid),
+:mod:`.protocol` (the consensus estimates),
 :mod:`.team` (re-planning, repair, local search) and :mod:`.algorithm` (the loop).
 """
 
+from ..kernels import ReducedDP, assign_finals, reduced_dp, solo_final_costs
 from .algorithm import solve_partial_information
-from .finals import assign_finals, solo_final_costs
 from .protocol import protocol_estimates
-from .reduced_dp import UPDATES, ReducedDP, default_grid_step, reduced_dp
+from .settings import UPDATES, default_grid_step
 
 __all__ = ["ReducedDP", "reduced_dp", "solo_final_costs", "assign_finals", "protocol_estimates", "default_grid_step", "solve_partial_information", "UPDATES"]

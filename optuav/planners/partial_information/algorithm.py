@@ -15,8 +15,8 @@ from ...result import PlanResult
 from ..best_response import regret
 from ..polish import polish_mode, polish_run
 
-from .finals import assign_finals, solo_final_costs
-from .reduced_dp import UPDATES, default_grid_step
+from ..kernels import assign_finals, solo_final_costs
+from .settings import UPDATES, default_grid_step
 from .team import _iteration_one, _Team
 
 _KNOWN = {"time_limit", "local_search_tries", "stretch", "tol", "inertia", "polish"}

@@ -13,7 +13,7 @@ from ...dp import stage_weights
 from ..best_response import deviation_masks
 
 from .protocol import _estimated_team_cost, _others_feature, protocol_estimates
-from .reduced_dp import reduced_dp
+from ..kernels import reduced_dp
 
 def _sub_paths(mm: MotionModel, i: int, k0: int, k1: int, u: int, v: int) -> list[list[int]]:
     """All admissible stretches x^{k0} = u .. x^{k1} = v of UAV i (within its reachable sets)."""
