@@ -101,6 +101,52 @@ def default_max_horizon(tm: ThreatMap) -> int:
     return int(mh) if mh is not None else 2 * tm.n_nodes + 4
 
 
+def _periodic_fill(X: np.ndarray, k: int, stop: int, step: int) -> bool:
+    """Stages k-1, k-2 (or k+1, k+2 with ``step`` = -1) of ``X`` along axis 1 were made by one
+    move matrix: when stage k repeats stage k-step (period 1) or k-2 step (period 2), every
+    later stage up to ``stop`` repeats with that period (the same map applied to the same set).
+    Fills them and returns True; else False."""
+    for p in (1, 2):
+        prev = k - p * step
+        if (stop - prev) * step >= 0 and 0 <= prev < X.shape[1] and np.array_equal(X[:, k], X[:, prev]):
+            idx = np.arange(k + step, stop + step, step)
+            if len(idx):
+                X[:, idx] = X[:, prev + ((idx - prev) * step % p) * step] if p == 2 else X[:, [k]]
+            return True
+    return False
+
+
+def _propagate_forward(F: np.ndarray, moves: list, N: int) -> None:
+    """F[:, k] = the nodes reachable at stage k (from F[:, 0]), in place, shape (n, N+1, V).
+    Stages 1..N-2 share one move matrix, so once the sets repeat (period 1 or 2) they are
+    filled without further products."""
+    transposed: dict[int, sparse.csr_matrix] = {}
+    k = 1
+    while k <= N:
+        M = moves[k]
+        MT = transposed.get(id(M))
+        if MT is None:
+            MT = transposed[id(M)] = M.T.tocsr()
+        F[:, k, :] = (MT @ F[:, k - 1, :].T.astype(np.int32)).T > 0
+        if 3 <= k <= N - 2 and moves[k - 2] is M and _periodic_fill(F, k, N - 2, 1):
+            k = N - 1
+            continue
+        k += 1
+
+
+def _propagate_backward(B: np.ndarray, moves: list, N: int) -> None:
+    """B[k] = the nodes from which D can be reached at stage N, in place, shape (N+1, V);
+    stages N-3..0 all step back through the shared matrix of stages 1..N-2, so once the sets
+    repeat they are filled without further products."""
+    k = N
+    while k >= 1:
+        B[k - 1] = (moves[k] @ B[k].astype(np.int32)) > 0
+        j = k - 1  # the stage just made; stages j-1 .. 0 use moves[j] .. moves[1], all the shared one
+        if j <= N - 5 and j >= 1 and _periodic_fill(B[None], j, 0, -1):
+            return
+        k -= 1
+
+
 @dataclass
 class MotionModel:
     """Stage-by-stage admissible moves and pruned reachable sets for horizon ``N``.
@@ -142,17 +188,10 @@ class MotionModel:
         self.moves = [None] + [inner if k <= N - 2 else stage_moves(tm, k, N, self.loiter) for k in range(1, N + 1)]
         F = np.zeros((n, N + 1, V), dtype=bool)
         F[np.arange(n), 0, tm.starts] = True
-        transposed: dict[int, sparse.csr_matrix] = {}
-        for k in range(1, N + 1):
-            M = self.moves[k]
-            MT = transposed.get(id(M))
-            if MT is None:
-                MT = transposed[id(M)] = M.T.tocsr()
-            F[:, k, :] = (MT @ F[:, k - 1, :].T.astype(np.int32)).T > 0
+        _propagate_forward(F, self.moves, N)
         B = np.zeros((N + 1, V), dtype=bool)
         B[N] = tm.in_domain
-        for k in range(N, 0, -1):
-            B[k - 1] = (self.moves[k] @ B[k].astype(np.int32)) > 0
+        _propagate_backward(B, self.moves, N)
         self.forward = F
         self.reachable = F & B[None, :, :]
 

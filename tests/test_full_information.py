@@ -107,7 +107,7 @@ def test_best_equals_brute_force_hypothesis(seed, n, discount, loiter):
 def test_discount_option_overrides_mission():
     tm = random_map(1, n_threats=5, n_uavs=2)
     N = min_horizon(tm) + 1
-    r = solve_full_information(tm, horizon=N, discount=0.5)
+    r = optuav.solve(tm, "full-info", horizon=N, discount=0.5)  # solve hands the planner the map with α = 0.5
     assert r.cost == pytest.approx(brute_force(tm, N, discount=0.5)[0], rel=1e-9)
     assert r.cost == pytest.approx(team_cost(tm, r.paths, 0.5))
 
@@ -239,12 +239,13 @@ def test_size_guard_via_scenario_planner_table():
 
 @pytest.mark.parametrize(
     "opts, match",
-    [({"grid": 2.0}, "unknown option.*'grid'"), ({"equilibria": "some"}, "equilibria must be"), ({"budget": -1}, "budget must be positive"), ({"budget": "x"}, "budget must be a number"), ({"discount": 1.5}, "discount must be in")],
+    [({"grid": 2.0}, "'grid' belongs to partial-info"), ({"equilibria": "some"}, "equilibria: must be one of"), ({"budget": -1}, r"budget: must be float > 0"), ({"budget": "x"}, "budget: must be a number"), ({"discount": 1.5}, r"discount: must be float in \(0, 1\]")],
 )
 def test_bad_options(opts, match):
+    """The registry's option specs are full-info's only check (the planner function trusts its arguments)."""
     tm = build_map(load_scenario(EXAMPLE1))
     with pytest.raises(OptuavError, match=match):
-        solve_full_information(tm, horizon=5, **opts)
+        optuav.solve(tm, "full-info", horizon=5, **opts)
 
 
 def test_time_limit_and_infeasible_horizon():

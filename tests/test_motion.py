@@ -115,3 +115,61 @@ def test_feasible_joint_path_validates(seed, mission):
     assert P is not None and validate(tm, P, N) == []
     if N > 1:
         assert feasible_joint_path(tm, N - 1) is None
+
+
+def _naive_reachable(tm, i, N):
+    """R_i^k by sets, straight from docs/model.md section 2 (forward from the start, backward
+    from D at stage N), one stage at a time: no shared matrices, no periodic shortcut."""
+    m = tm.scenario.mission
+    D = set(tm.final_domain.tolist())
+    nb = [set(x.tolist()) for x in tm.neighbors]
+
+    def moves(u, k):  # admissible x^k from x^{k-1} = u
+        out = set(nb[u]) | ({u} if m.loiter else set())
+        if k <= N - 2:
+            return out - D
+        if k == N - 1:
+            return out
+        return (out | (D if u in D else set())) & D
+
+    fwd = [{int(tm.starts[i])}]
+    for k in range(1, N + 1):
+        fwd.append(set().union(*(moves(u, k) for u in fwd[-1])) if fwd[-1] else set())
+    back = [set() for _ in range(N + 1)]
+    back[N] = D
+    for k in range(N, 0, -1):
+        back[k - 1] = {u for u in range(tm.n_nodes) if moves(u, k) & back[k]}
+    return [fwd[k] & back[k] for k in range(N + 1)]
+
+
+@pytest.mark.parametrize("loiter", [False, True])
+@pytest.mark.parametrize("seed", [0, 3, 7])
+def test_long_horizons_reachable_sets_match_stage_by_stage_sets(seed, loiter):
+    """Long horizons fill the repeating stages (period 1 or 2) without products: the sets
+    still equal the stage-by-stage ones, at every stage, for horizons well past the period."""
+    tm = random_map(seed, n_threats=6, n_uavs=3, loiter=loiter)
+    for N in (3, 4, 5, 8, 17, 40):
+        mm = MotionModel(tm, N)
+        for i in range(tm.n_uavs):
+            want = _naive_reachable(tm, i, N)
+            got = [set(np.nonzero(mm.reachable[i, k])[0].tolist()) for k in range(N + 1)]
+            assert got == want, (seed, loiter, N, i)
+
+
+@pytest.mark.parametrize("step", [1, -1])
+def test_periodic_fill_by_hand(step):
+    """The fill rule on a hand-made table: a stage equal to the one 2 steps back repeats the
+    pair (a, b) to the end; equal to the one before, repeats itself; else nothing is filled."""
+    from optuav.motion import _periodic_fill
+
+    a, b, c = [1, 0, 0], [0, 1, 0], [0, 0, 1]
+    rows = [c, a, b, a] + [[0, 0, 0]] * 4  # stages 0..7 forward; 7..0 backward
+    X = np.array(rows if step == 1 else rows[::-1], dtype=bool)[None]
+    k = 3 if step == 1 else 4
+    assert _periodic_fill(X, k, 7 if step == 1 else 0, step)
+    got = X[0] if step == 1 else X[0][::-1]
+    assert got.astype(int).tolist() == [c, a, b, a, b, a, b, a]
+    Y = np.array([c, a, a] + [[0, 0, 0]] * 3, dtype=bool)[None]
+    assert _periodic_fill(Y, 2, 5, 1) and Y[0, 3:].astype(int).tolist() == [a, a, a]
+    Z = np.array([c, a, b] + [[0, 0, 0]] * 3, dtype=bool)[None]
+    assert not _periodic_fill(Z, 2, 5, 1) and not Z[0, 3:].any()

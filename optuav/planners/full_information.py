@@ -77,7 +77,6 @@ DEFAULT_BUDGET = 2**30
 
 _PLANNER = "full-info"
 _DENSE_NODES = 3000  # maps up to this many nodes slice the move matrices densely
-_OPTIONS = ("equilibria", "budget", "discount", "time_limit", "tol")
 
 
 # ============================================================================ size estimates
@@ -140,14 +139,14 @@ def dp_size(mm: MotionModel) -> SizeEstimate:
     N, n = mm.N, mm.n_uavs
     deg = _max_out_degree(mm)
     tables = float(S.prod(axis=1).sum())
-    peak, work = 0.0, 0.0
-    for k in range(N):
-        for i in range(n + 1):
-            shape = np.concatenate([S[k, :i], S[k + 1, i:]])
-            cells = float(shape.prod())
-            peak = max(peak, cells)
-            if i < n:
-                work += cells / max(S[k + 1, i], 1) * S[k, i] * deg[k + 1]
+    # while contracting axis i of stage k the work array has shape S[k, :i] + S[k+1, i:]:
+    # cells[k, i] = (prefix product of S[k] up to i) x (suffix product of S[k+1] from i)
+    one = np.ones((N, 1))
+    pre = np.hstack([one, np.cumprod(S[:-1], axis=1)])  # (N, n+1)
+    suf = np.hstack([np.cumprod(S[1:, ::-1], axis=1)[:, ::-1], one])  # (N, n+1)
+    cells = pre * suf
+    peak = float(cells.max()) if cells.size else 0.0
+    work = float((cells[:, :n] / np.maximum(S[1:], 1) * S[:-1] * deg[1:, None]).sum())
     big = int(np.argmax(S.prod(axis=1)))
     detail = (
         f"{tables:.3g} joint states over N+1={N + 1} stages, the largest stage k={big} with "
@@ -170,11 +169,16 @@ def equilibria_size(mm: MotionModel) -> SizeEstimate:
 
 
 def _max_out_degree(mm: MotionModel) -> np.ndarray:
-    """(N+1,) max number of admissible moves out of one node into stage k (0 for k = 0)."""
+    """(N+1,) max number of admissible moves out of one node into stage k (0 for k = 0).
+    Stages sharing one move matrix share the figure (computed once per matrix)."""
     out = np.zeros(mm.N + 1, dtype=float)
+    seen: dict[int, float] = {}
     for k in range(1, mm.N + 1):
         M = mm.moves[k]
-        out[k] = float(np.diff(M.indptr).max()) if M.nnz else 0.0
+        d = seen.get(id(M))
+        if d is None:
+            d = seen[id(M)] = float(np.diff(M.indptr).max()) if M.nnz else 0.0
+        out[k] = d
     return out
 
 
@@ -494,28 +498,17 @@ def _equilibria_frame(P: np.ndarray, costs: np.ndarray, optimum: float):
 # ============================================================================ the planner
 
 
-def _options(tm: ThreatMap, options: dict[str, Any]) -> dict[str, Any]:
-    opts = dict(options)  # the scenario's [planners.full-info] table is applied by optuav.solve's resolver
-    unknown = sorted(set(opts) - set(_OPTIONS))
-    if unknown:
-        raise OptuavError(f"full-info: unknown option(s) {', '.join(map(repr, unknown))}; it accepts {', '.join(_OPTIONS)}")
-    eqm = opts.get("equilibria", "best")
-    if eqm not in ("best", "all"):
-        raise OptuavError(f'full-info: option equilibria must be "best" or "all", got {eqm!r}')
-    for key in ("budget", "time_limit", "tol", "discount"):
-        if key in opts and opts[key] is not None:
-            try:
-                opts[key] = float(opts[key])
-            except (TypeError, ValueError):
-                raise OptuavError(f"full-info: option {key} must be a number, got {opts[key]!r}") from None
-    if opts.get("budget", 1.0) <= 0:
-        raise OptuavError(f"full-info: option budget must be positive (bytes), got {opts['budget']!r}")
-    if opts.get("discount") is not None and not 0 < opts["discount"] <= 1:
-        raise OptuavError(f"full-info: option discount must be in (0, 1], got {opts['discount']!r}")
-    return opts
-
-
-def solve_full_information(tm: ThreatMap, *, horizon: int, seed: int | None = None, equilibria: str | None = None, budget: float | None = None, motion: MotionModel | None = None, **options: Any) -> PlanResult:
+def solve_full_information(
+    tm: ThreatMap,
+    *,
+    horizon: int,
+    seed: int | None = None,
+    motion: MotionModel | None = None,
+    equilibria: str = "best",
+    budget: float = DEFAULT_BUDGET,
+    tol: float = 1e-9,
+    time_limit: float | None = None,
+) -> PlanResult:
     """Plan with full information: the best Nash equilibrium (the team optimum) by backward DP.
 
     Parameters
@@ -525,16 +518,23 @@ def solve_full_information(tm: ThreatMap, *, horizon: int, seed: int | None = No
         N, the time over target (a feasible one; :func:`optuav.solve` resolves ``"min"``).
     seed : int, optional
         Recorded only: the algorithm is deterministic (ties go to the smallest node index).
-    equilibria : {"best", "all"}, optional
-        Default ``"best"``; ``"all"`` also lists every pure Nash equilibrium of the path game (see
+    motion : MotionModel, optional
+        The motion model at ``horizon`` (built when not given).
+    equilibria : {"best", "all"}
+        ``"all"`` also lists every pure Nash equilibrium of the path game (see
         :func:`all_equilibria`).
-    budget : float, optional
-        Memory budget in bytes (default :data:`DEFAULT_BUDGET`, 1 GiB, or the scenario's setting).  The DP and the
-        equilibrium tensor are sized before allocation and refused past it.
-    **options
-        ``discount`` (override α), ``time_limit`` (seconds; checked between DP stages),
-        ``tol`` (relative tolerance of the equilibrium test, default 1e-9).  Through
-        :func:`optuav.solve`, the scenario's ``[planners.full-info]`` table gives the defaults.
+    budget : float
+        Memory budget in bytes (:data:`DEFAULT_BUDGET`, 1 GiB).  The DP and the equilibrium
+        tensor are sized before allocation and refused past it.
+    tol : float
+        Relative tolerance of the equilibrium test.
+    time_limit : float, optional
+        Seconds; checked between DP stages.
+
+    The arguments are trusted: :func:`optuav.solve` checks them against the registry's option
+    specs (``optuav planners``) and applies the scenario's ``[planners.full-info]`` table; the
+    mission's discount α is ``tm.scenario.mission.discount`` (``solve``'s ``discount`` option
+    replaces it on the map it hands over).
 
     Returns
     -------
@@ -552,8 +552,6 @@ def solve_full_information(tm: ThreatMap, *, horizon: int, seed: int | None = No
     ------
     SizeLimitError
         When the estimate exceeds ``budget``.
-    OptuavError
-        For an unknown or malformed option.
 
     Examples
     --------
@@ -563,20 +561,10 @@ def solve_full_information(tm: ThreatMap, *, horizon: int, seed: int | None = No
     ('optimal', 5)
     """
     t0 = time.perf_counter()
-    explicit = dict(options)
-    if equilibria is not None:
-        explicit["equilibria"] = equilibria
-    if budget is not None:
-        explicit["budget"] = budget
-    opts = _options(tm, explicit)
-    mode = opts.get("equilibria", "best")
-    budget = opts.get("budget", DEFAULT_BUDGET)
-    discount = opts.get("discount")
-    alpha = tm.scenario.mission.discount if discount is None else discount
-    tol = opts.get("tol", 1e-9)
-    time_limit = opts.get("time_limit")
+    mode = equilibria
+    alpha = tm.scenario.mission.discount
     N = int(horizon)
-    record = dict(opts, equilibria=mode, budget=budget, horizon=N)
+    record = dict(equilibria=mode, budget=budget, tol=tol, time_limit=time_limit, horizon=N)
 
     def result(status, paths, cost, message="", extras=None, centre=None):
         return PlanResult(
