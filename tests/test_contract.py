@@ -244,7 +244,7 @@ def test_compare_shares_one_motion_model(count_models):
 # ------------------------------------------------------------------ layering and imports
 
 LAYERS = [
-    {"errors", "result", "_stdout"},
+    {"errors", "result", "_stdout", "_atomic"},
     {"scenario"},
     {"directions"},
     {"map"},
@@ -256,6 +256,10 @@ LAYERS = [
     {"report"},
     {"cli"},
 ]
+
+
+SCENARIO_LAYERS = [{"schema"}, {"parser"}, {"reader", "writer"}]
+"""The scenario package's own floors: the dataclasses, the parser, then the reader and writer."""
 
 
 def _layer(mod: str) -> int:
@@ -315,6 +319,20 @@ def test_layering_has_no_back_edges():
             if me == t and mod.split(".")[1] != target.split(".")[1] and LAYERS[me] >= {"formulation", "planners"}:
                 if mod.startswith("optuav.formulation") and target.startswith("optuav.planners"):
                     bad.append((mod, target))
+    assert not bad, bad
+
+
+def test_scenario_package_layers():
+    pkg = ROOT / "optuav" / "scenario"
+    found = {p.stem for p in pkg.glob("*.py")} - {"__init__"}
+    assert found == set().union(*SCENARIO_LAYERS), found
+    floor = {name: i for i, group in enumerate(SCENARIO_LAYERS) for name in group}
+    bad = []
+    for name, i in floor.items():
+        for target in _imports(pkg / f"{name}.py", f"optuav.scenario.{name}"):
+            head = target.split(".")
+            if head[:2] == ["optuav", "scenario"] and (len(head) < 3 or floor[head[2]] >= i) and head[2:3] != [name]:
+                bad.append((name, target))
     assert not bad, bad
 
 

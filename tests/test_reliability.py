@@ -190,7 +190,7 @@ def test_fifo_with_a_scenario_loads(tmp_path):
 
 
 def test_silent_fifo_is_refused(tmp_path, monkeypatch):
-    import optuav.scenario as scen
+    import optuav.scenario.reader as scen
 
     monkeypatch.setattr(scen, "_SPECIAL_IDLE_S", 0.2)
     fifo = tmp_path / "silent.toml"
