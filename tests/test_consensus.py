@@ -1,10 +1,15 @@
+"""optuav.consensus: Laplacians, exp(-LT), noisy estimates, the grid Z, and the noise level and
+consensus duration at their limits."""
+
 import math
 import warnings
 
 import numpy as np
 import pytest
+from badinput import SMALL, one_line_error
 
-from optuav import ConsensusError, ConsensusWarning
+import optuav
+from optuav import ConsensusError, ConsensusWarning, OptuavError, build_map, loads_scenario
 from optuav.consensus import Grid, consensus_matrix, estimates, laplacian, noise_sigma
 from optuav.scenario import Region
 
@@ -95,3 +100,33 @@ def test_batched_estimates_equal_one_stage_at_a_time():
     for r in range(5):
         sig = noise_sigma(P[r], (50.0, 50.0), 10.0)
         np.testing.assert_allclose(got[r], W @ P[r] + sig * Z[r], rtol=1e-12)
+
+
+# ============================================================ noise levels and consensus durations at the limits
+
+
+@pytest.mark.parametrize("snr", [1e308, -1e308])
+def test_ndp_snr_option_that_makes_the_noise_level_infinite_is_refused(snr):
+    tm = build_map(loads_scenario(SMALL, "n.toml"))
+    with pytest.raises(OptuavError) as exc:
+        optuav.solve(tm, "ndp", snr=snr)
+    one_line_error(exc, "snr", "noise")
+
+
+def test_finite_noise_levels_pass_and_match_the_formula():
+    from optuav.consensus import noise_sigma
+
+    s = loads_scenario(SMALL + "[consensus]\nsnr = 3000.0\n", "n.toml")
+    assert s.consensus.snr == 3000.0
+    # sigma^2 = P_s / 10^(snr/10): positions (0,0),(10,10) around (5,5) give P_s = 25
+    assert noise_sigma(np.array([[0.0, 0.0], [10.0, 10.0]]), (5.0, 5.0), 20.0) == pytest.approx(math.sqrt(25 / 100))
+
+
+def test_huge_consensus_duration_is_the_averaging_limit():
+    from optuav.consensus import consensus_matrix, laplacian
+
+    L = laplacian(4, "line")
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        W = consensus_matrix(L, 1e308)
+    assert np.allclose(W, np.full((4, 4), 0.25), atol=1e-12)

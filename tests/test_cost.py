@@ -1,9 +1,17 @@
+"""optuav.cost: the team cost J and its stage costs against the brute force, the validator, and
+malformed or inadmissible joint paths (PathError with one line, or Violations)."""
+
+import math
+import warnings
+
 import numpy as np
 import pytest
+from badinput import EX1, one_line_error
 from oracle import brute_force, random_map, walks
 
-from optuav import PathError, build_map
-from optuav.cost import as_paths, centre_trajectory, stage_costs, team_cost, validate
+import optuav
+from optuav import OptuavError, PathError, build_map, load_scenario
+from optuav.cost import as_paths, centre_trajectory, check_paths, stage_costs, team_cost, validate
 from optuav.motion import min_horizon
 from optuav.scenario import Mission, Region, Scenario, Threat, UAV
 
@@ -86,3 +94,65 @@ def test_brute_force_paths_validate_and_cost_is_minimum(seed):
     assert best == pytest.approx(costs[0])
     assert best == pytest.approx(team_cost(tm, P))
     assert all(len(walks(tm, i, N)) >= 1 for i in range(tm.n_uavs))
+
+
+# ============================================================ malformed and inadmissible joint paths
+
+
+@pytest.fixture(scope="module")
+def ex1_map():
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        return build_map(load_scenario(EX1))
+
+
+BAD_PATHS = {
+    "one path for three UAVs": [[1, 2]],
+    "two paths for three UAVs": [[1, 2], [3, 4]],
+    "four paths": [[1, 2]] * 4,
+    "a flat list": [1, 2, 3],
+    "a 3-D array": [[[1, 2]], [[1, 2]], [[1, 2]]],
+    "ragged": [[1, 2], [3], [4, 5]],
+    "empty": [],
+    "no stages": [[], [], []],
+    "one stage": [[1], [25], [4]],
+    "fractional ids": [[1.5, 2], [25, 22], [4, 31]],
+    "nan": [[math.nan, 2], [25, 22], [4, 31]],
+    "inf": [[math.inf, 2], [25, 22], [4, 31]],
+    "strings": [["a", "b"], ["c", "d"], ["e", "f"]],
+    "a string": "abc",
+    "booleans": [[True, False], [True, False], [True, False]],
+    "None": None,
+    "objects": [[None, 1], [2, 3], [4, 5]],
+    "unknown id": [[1, 2], [25, 22], [4, 999]],
+    "negative id": [[1, 2], [25, 22], [4, -1]],
+    "huge id": [[1, 2], [25, 22], [4, 2**70]],
+    "huge float id": [[1, 2], [25, 22], [4, 1e300]],
+}
+
+
+@pytest.mark.parametrize("what", list(BAD_PATHS))
+def test_team_cost_validate_and_certify_agree_on_bad_paths(ex1_map, what):
+    paths = BAD_PATHS[what]
+    for fn in (team_cost, validate, optuav.certify, check_paths):
+        with pytest.raises(PathError) as exc:
+            fn(ex1_map, paths)
+        one_line_error(exc)
+
+
+@pytest.mark.parametrize("discount", ["0.5", True, 0.0, 1.5, math.nan, None])
+def test_team_cost_refuses_a_bad_discount(ex1_map, discount):
+    P = [[1, 2], [25, 22], [4, 31]]
+    if discount is None:
+        assert team_cost(ex1_map, P, None) == team_cost(ex1_map, P, 1.0)  # example1's discount is 1
+        return
+    with pytest.raises(OptuavError) as exc:
+        team_cost(ex1_map, P, discount)
+    one_line_error(exc, "discount")
+
+
+def test_wellformed_inadmissible_paths_are_violations_not_errors(ex1_map):
+    P = [[1, 2], [25, 22], [4, 31]]  # right shape, ids exist: rules broken, cost defined
+    assert validate(ex1_map, P)
+    assert math.isfinite(team_cost(ex1_map, P))
+    np.testing.assert_array_equal(check_paths(ex1_map, np.array(P, dtype=float)), P)

@@ -240,3 +240,52 @@ def test_far_snap_warns():
     with pytest.warns(SnapWarning, match=r"far: uavs\[0\]\.start: \(95, 10\) snapped .* away"):
         tm = build_map(s)
     assert tm.start_snaps[0].distance > 14
+
+
+# ============================================================ numbers at the limits and map errors
+
+from badinput import MODELS, SMALL, one_line_error  # noqa: E402
+
+from optuav import ScenarioError, loads_scenario  # noqa: E402
+
+
+def test_largest_allowed_coordinates_build_a_map_without_warnings():
+    big = SMALL
+    for a, b in (("10.0", "1e150"), ("5.0", "5e149"), ("2.0", "2e149"), ("8.0", "8e149")):
+        big = big.replace(a, b)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", RuntimeWarning)
+        tm = build_map(loads_scenario(big, "big.toml"))
+    assert np.all(np.isfinite(tm.pos)) and len(tm.final_domain) == 4
+
+
+def test_map_errors_name_the_file_without_numpy_reprs_or_warnings():
+    # a hand-built scenario gets the checks of a file, naming the scenario
+    wild = Scenario("wild", Region(-1e308, 1e308, -1e308, 1e308), (0.0, 0.0), (Threat(1e307, 0.0),), (UAV((-1e308, -1e308)),))
+    with pytest.raises(ScenarioError) as exc:
+        build_map(wild)
+    one_line_error(exc, "wild: region.xmin: must lie within")
+    for bad in (None, "models/example1.toml", {"name": "x"}):
+        with pytest.raises(ScenarioError) as exc:
+            build_map(bad)
+        one_line_error(exc, "expected a Scenario")
+    # generators 1e-300 apart in a region of size 100: NumPy's divide-by-zero is a MapError
+    tiny = Scenario("tiny", Region(0.0, 100.0, 0.0, 100.0), (50.0, 50.0), (Threat(1e-300, 1e-300), Threat(2e-300, 1e-300)), (UAV((100.0, 100.0)),))
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        with pytest.raises(MapError) as exc:
+            build_map(tiny)
+    one_line_error(exc, "tiny: ", "floating-point")
+    # a Voronoi cell that degenerates: the message prints plain coordinates
+    from optuav.map import voronoi_cells
+
+    with pytest.raises(MapError) as exc:
+        voronoi_cells(np.array([[1e15 + 0.5, 1e15 + 0.5], [1e15 + 0.75, 1e15 + 0.5]]), Region(1e15, 1e15 + 1, 1e15, 1e15 + 1), 1e-9, source="f.toml")
+    one_line_error(exc, "f.toml: the Voronoi cell of generator (1e+15, 1e+15)")
+
+
+def test_shipped_scenarios_still_load_and_build():
+    for path in sorted(MODELS.glob("*.toml")):
+        with warnings.catch_warnings():
+            warnings.simplefilter("error", RuntimeWarning)
+            build_map(load_scenario(path))
