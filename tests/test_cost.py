@@ -156,3 +156,22 @@ def test_wellformed_inadmissible_paths_are_violations_not_errors(ex1_map):
     assert validate(ex1_map, P)
     assert math.isfinite(team_cost(ex1_map, P))
     np.testing.assert_array_equal(check_paths(ex1_map, np.array(P, dtype=float)), P)
+
+
+# ============================================================ the validator's messages, one rule at a time
+
+
+def test_entering_the_final_domain_early_is_a_move_violation(ex1_map):
+    # example1 at N = 7: UAV 0 reaches D (node 8) at stage 4 < N-1 = 6 along the map's edges
+    from optuav.cost import Violation, is_admissible
+
+    P = [[1, 2, 5, 7, 8, 8, 8, 11], [25, 22, 20, 19, 17, 13, 13, 13], [4, 31, 30, 23, 11, 14, 14, 14]]
+    got = validate(ex1_map, P)
+    early = [v for v in got if v.rule == "move" and "enters the final domain" in v.message]
+    D = {int(v) for v in ex1_map.final_domain}  # {8, 10, 11, 13, 14}
+    N = len(P[0]) - 1
+    assert {(0, 4), (1, 5), (2, 4)} <= {(v.uav, v.stage) for v in early}  # 7->8, 17->13, 23->11
+    assert all(P[v.uav][v.stage] in D and v.stage <= N - 2 for v in early)
+    assert early and all(isinstance(v, Violation) and str(v) == v.message for v in got)
+    assert not is_admissible(ex1_map, P)
+    assert is_admissible(ex1_map, [[1, 2, 5, 7, 8, 11], [25, 22, 20, 19, 17, 13], [4, 31, 30, 23, 11, 14]])
