@@ -10,7 +10,8 @@ import json
 
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
-from test_reliability import BASE_DICTS, CUTS, ENCODINGS, OPS, _dump, _mutate, deadline
+from badinput import deadline
+from test_scenario_reader import BASE_DICTS, CUTS, ENCODINGS, OPS, _dump, _mutate
 
 from optuav.cli import main
 
