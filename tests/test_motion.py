@@ -173,3 +173,67 @@ def test_periodic_fill_by_hand(step):
     assert _periodic_fill(Y, 2, 5, 1) and Y[0, 3:].astype(int).tolist() == [a, a, a]
     Z = np.array([c, a, b] + [[0, 0, 0]] * 3, dtype=bool)[None]
     assert not _periodic_fill(Z, 2, 5, 1) and not Z[0, 3:].any()
+
+
+# ============================================================ bad arguments, empty path sets and infeasible horizons
+
+from badinput import EX1  # noqa: E402
+from oracle import walks  # noqa: E402
+
+from optuav import InfeasibleMissionError, SizeLimitError, load_scenario  # noqa: E402
+from optuav.motion import MotionModel, feasibility, min_horizon, plan_horizon, stage_moves  # noqa: E402
+
+
+@pytest.fixture(scope="module")
+def ex1():
+    return build_map(load_scenario(EX1))
+
+
+def test_stage_and_horizon_arguments_are_checked(ex1):
+    for k in (0, 6):
+        with pytest.raises(ValueError, match=f"stage k={k} outside 1..N=5"):
+            stage_moves(ex1, k, 5)
+    for N in (0, True, 2.5, "5"):
+        with pytest.raises(ValueError, match="horizon N must be an integer >= 1"):
+            MotionModel(ex1, N)
+
+
+def test_paths_are_the_enumerated_walks_empty_or_refused_past_the_limit(ex1):
+    mm = MotionModel(ex1, 1)  # too short for UAVs 0 and 1
+    for i in range(ex1.n_uavs):
+        got = mm.paths(i)
+        assert got.shape[1] == 2 and sorted(map(list, got)) == sorted(map(list, walks(ex1, i, 1)))
+    assert mm.paths(0).shape == (0, 2)
+    mm5 = MotionModel(ex1, 5)
+    n2 = len(walks(ex1, 2, 5))
+    assert mm5.path_counts[2] == n2 == len(mm5.paths(2, limit=n2))
+    with pytest.raises(SizeLimitError, match=f"UAV 2 has {n2} admissible paths at N=5, more than the limit {n2 - 1}"):
+        mm5.paths(2, limit=n2 - 1)
+
+
+@pytest.mark.parametrize("bound", [2, 4])
+def test_min_horizon_names_the_uavs_that_cannot_reach_the_final_domain(ex1, bound):
+    stuck = [i for i in range(ex1.n_uavs) if not any(walks(ex1, i, N) for N in range(1, bound + 1))]
+    assert stuck  # example1's N* is 5
+    with pytest.raises(InfeasibleMissionError) as exc:
+        min_horizon(ex1, bound)
+    msg = str(exc.value)
+    assert msg.startswith("example1.toml: ") and f"at any N <= {bound}" in msg
+    assert msg.count("UAV ") == len(stuck) and all(f"UAV {i}" in msg for i in stuck)
+
+
+def test_a_fixed_infeasible_horizon_quotes_the_minimum(ex1):
+    with pytest.raises(InfeasibleMissionError, match=r"mission.horizon=4 is infeasible: UAV 1 cannot reach .* \(the minimum time over target is N\*=5\)"):
+        plan_horizon(ex1, 4)
+    assert plan_horizon(ex1, 5).N == 5
+
+
+def test_feasibility_is_kept_on_the_motion_model(ex1):
+    mm = MotionModel(ex1, 5)
+    f = feasibility(ex1, 5, mm)
+    assert f.feasible and feasibility(ex1, 5, mm) is f
+    D = {int(v) for v in ex1.final_domain}
+    assert len(set(f.finals)) == ex1.n_uavs and set(f.finals) <= D  # distinct final vertices of D
+    assert all(any(p[-1] == v for p in walks(ex1, i, 5)) for i, v in enumerate(f.finals))  # each reachable
+    g = feasibility(ex1, 3)
+    assert not g.feasible and "UAV 0, UAV 1 cannot reach the final domain at stage N=3" in g.reason
