@@ -61,7 +61,12 @@ def test_ctrl_c_during_solve_is_exit_130_in_one_line():
     # a long integer program: Ctrl-C must act while the solver is inside its C code
     cmd = [sys.executable, "-m", "optuav.cli", "solve", EX1, "--planner", "milp", "--horizon", "16", "-o", 'method="oa"']
     p = subprocess.Popen(cmd, cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True)
-    time.sleep(6.0)  # past the imports, even on a loaded machine
+    # wait until the solver library is loaded (past the imports, whatever the machine's load:
+    # a Ctrl-C during `python -m`'s imports is Python's own, before optuav's handler exists)
+    t_end = time.time() + 120
+    while p.poll() is None and time.time() < t_end and "highspy" not in Path(f"/proc/{p.pid}/maps").read_text():
+        time.sleep(0.2)
+    time.sleep(1.0)  # inside the solve
     if p.poll() is not None:
         pytest.skip("solve finished before the interrupt")
     t0 = time.time()
