@@ -130,3 +130,23 @@ def test_huge_consensus_duration_is_the_averaging_limit():
         warnings.simplefilter("error")
         W = consensus_matrix(L, 1e308)
     assert np.allclose(W, np.full((4, 4), 0.25), atol=1e-12)
+
+
+def test_a_team_of_no_uavs_has_no_communication_graph():
+    from optuav.consensus import communication_graph
+
+    with pytest.raises(ConsensusError, match="need at least one UAV, got n=0"):
+        communication_graph(0)
+    assert communication_graph(1).number_of_nodes() == 1
+
+
+@pytest.mark.parametrize("h,nx,ny", [(10.0, 11, 6), (3.0, 5, 3), (100.0, 2, 2)])
+def test_grid_size_covers_the_region(h, nx, ny):
+    # ceil(side / h) + 1 points per axis: 100 x 50 at h = 10 and 100, 12 x 5 at h = 3
+    region = Region(0.0, 100.0, 0.0, 50.0) if h != 3.0 else Region(0.0, 12.0, 0.0, 5.0)
+    g = Grid.over(region, h)
+    assert (g.nx, g.ny) == (nx, ny) and g.size == nx * ny
+    assert g.xmin + h * (g.nx - 1) >= region.xmax and g.ymin + h * (g.ny - 1) >= region.ymax  # reaches the far sides
+    for bad in (0.0, -1.0, math.inf, math.nan):
+        with pytest.raises(ConsensusError, match="grid step must be positive"):
+            Grid.over(region, bad)

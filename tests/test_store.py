@@ -68,6 +68,7 @@ def test_store_export_writes_every_format_atomically(tmp_path):
     records = json.loads((out / "compare.json").read_text())
     assert [r["case"] for r in records] == [0, 1, 2]
     assert all(datetime.fromisoformat(r["computed_at"]) for r in records)
+    assert all("key" in r and "reused" not in r for r in records)  # as the README says of DIR/compare.json
     assert records[0]["optimum"] is None and records[0]["result"]["x"] is None and records[0]["paths"] == [[1, 2], [3, 4], [5, 6]]
     assert "note 2" in (out / "compare.md").read_text()
     import pandas as pd
