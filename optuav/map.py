@@ -29,6 +29,7 @@ for hot code.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass, field
 from typing import Any
@@ -38,10 +39,21 @@ import numpy as np
 from scipy import sparse
 
 from .directions import max_separated_set
-from .errors import MapError, ScenarioError, StartError
+from .errors import MapError, ScenarioError, SizeLimitError, StartError
 from .scenario import Scenario, load_scenario
 
-__all__ = ["ThreatMap", "StartSnap", "build_map", "as_map", "voronoi_cells", "segment_point_distance"]
+__all__ = [
+    "ThreatMap",
+    "StartSnap",
+    "build_map",
+    "as_map",
+    "voronoi_cells",
+    "segment_point_distance",
+    "MapEstimate",
+    "map_size_estimate",
+    "MAP_BUDGET",
+    "MAP_WORK_BUDGET",
+]
 
 
 @dataclass(frozen=True)
@@ -109,6 +121,11 @@ class ThreatMap:
     graph: nx.Graph = field(init=False, repr=False)
 
     def __post_init__(self):
+        self.pos = np.asarray(self.pos, dtype=float)
+        if not np.all(np.isfinite(self.pos)):
+            bad = int(np.nonzero(~np.isfinite(self.pos).all(axis=1))[0][0])
+            raise MapError(f"{self.scenario.source or self.scenario.name}: node {bad} has the position {self.pos[bad].tolist()}: "
+                           "every node position must be finite")
         V = len(self.pos)
         e = self.edges
         data = np.ones(2 * len(e), dtype=bool)
@@ -285,22 +302,34 @@ def voronoi_cells(generators: np.ndarray, region, tol: float, *, source: str | N
     polygons (arrays of shape (k, 2)).  Generators must be distinct; ``source`` names the
     scenario in error messages."""
     G = np.asarray(generators, dtype=float)
-    rect = [(region.xmin, region.ymin), (region.xmax, region.ymin), (region.xmax, region.ymax), (region.xmin, region.ymax)]
-    cells = []
-    for i, p in enumerate(G):
-        d = np.linalg.norm(G - p, axis=1)
-        order = np.argsort(d, kind="stable")
-        poly = list(rect)
-        rmax = max(math.hypot(x - p[0], y - p[1]) for x, y in poly)
-        for j in order:
+    tree = _tree(G)
+    return [_voronoi_cell(G, i, tree, region, tol, source)[0] for i in range(len(G))]
+
+
+def _tree(G: np.ndarray):
+    from scipy.spatial import cKDTree
+
+    return cKDTree(G)
+
+
+def _voronoi_cell(G: np.ndarray, i: int, tree, region, tol: float, source: str | None) -> tuple[np.ndarray, int]:
+    """Generator ``i``'s clipped cell and the number of half-planes it was clipped by.
+
+    Other generators are taken nearest first (ties by index), in batches from the KD-tree,
+    until one lies farther than twice the cell's radius: no farther one can cut the cell."""
+    p = G[i]
+    poly = [(region.xmin, region.ymin), (region.xmax, region.ymin), (region.xmax, region.ymax), (region.xmin, region.ymax)]
+    rmax = max(math.hypot(x - p[0], y - p[1]) for x, y in poly)
+    clips, done, k = 0, 0, min(len(G), 16)
+    while done < len(G):
+        batch, complete = _nearest_batch(G, p, tree, k, done)
+        for j, dj in batch:
             if j == i:
                 continue
-            if d[j] > 2.0 * rmax + tol:
-                break
-            q = G[j]
-            nrm = (q - p) / d[j]
-            off = float((q @ q - p @ p) / (2.0 * d[j]))
-            poly = _clip(poly, nrm, off, tol)
+            if dj > 2.0 * rmax + tol:
+                return np.array(poly, dtype=float), clips
+            poly = _clip(poly, (G[j] - p) / dj, float((G[j] @ G[j] - p @ p) / (2.0 * dj)), tol)
+            clips += 1
             if len(poly) < 3:
                 where = f"{source}: " if source else ""
                 raise MapError(
@@ -308,8 +337,28 @@ def voronoi_cells(generators: np.ndarray, region, tol: float, *, source: str | N
                     "(generators too close to each other or to the border for floating point, relative to the region's size)"
                 )
             rmax = max(math.hypot(x - p[0], y - p[1]) for x, y in poly)
-        cells.append(np.array(poly, dtype=float))
-    return cells
+        done += len(batch)
+        k = len(G) if complete else min(len(G), 4 * k)
+    return np.array(poly, dtype=float), clips
+
+
+def _nearest_batch(G: np.ndarray, p: np.ndarray, tree, k: int, done: int) -> tuple[list[tuple[int, float]], bool]:
+    """The generators ranked ``done``.. in (distance to ``p``, index) order that the ``k``
+    nearest settle: all of them when k covers every generator, else those strictly nearer
+    than the k-th (a tie at the k-th distance may continue past it)."""
+    if k >= len(G):
+        cand = np.arange(len(G))
+        d = np.linalg.norm(G - p, axis=1)
+    else:
+        _, idx = tree.query(p, k=k)
+        cand = np.sort(idx)
+        d = np.linalg.norm(G[cand] - p, axis=1)
+    order = np.argsort(d, kind="stable")
+    ranked = [(int(cand[o]), float(d[o])) for o in order]
+    if k < len(G):
+        last = ranked[-1][1]
+        ranked = [r for r in ranked if r[1] < last]
+    return ranked[done:], k >= len(G)
 
 
 class _UnionFind:
@@ -346,12 +395,18 @@ def _generators(scenario: Scenario):
 def build_map(scenario: Scenario) -> ThreatMap:
     """Build the threat map of a scenario (docs/model.md section 1).
 
+    The map's size is estimated from the counts (and a sample of cells) before any work:
+    see :func:`map_size_estimate`.
+
     Raises
     ------
     MapError
         When no vertex of the target's cell survives the threat rule, or the geometry leaves
         floating-point range (NumPy's overflow, division and invalid-value conditions are
         errors here, never warnings).
+    SizeLimitError
+        When the map would need more memory than :data:`MAP_BUDGET` or more clipping work
+        than :data:`MAP_WORK_BUDGET` (the message names the file, the field and the estimate).
     StartError
         When a UAV's start is in D, is not a node id, or cannot reach D.
     ScenarioError
@@ -371,6 +426,7 @@ def build_map(scenario: Scenario) -> ThreatMap:
     if not isinstance(scenario, Scenario):
         raise ScenarioError(f"build_map: expected a Scenario, got {type(scenario).__name__}")
     src = scenario.source or scenario.name
+    _check_counts(scenario, src)
     Scenario.from_dict(scenario.to_dict(), source=src)  # a hand-built scenario gets a file's checks
     try:
         with np.errstate(over="raise", divide="raise", invalid="raise"):
@@ -382,17 +438,144 @@ def build_map(scenario: Scenario) -> ThreatMap:
         ) from None
 
 
-def _build_map(scenario: Scenario) -> ThreatMap:
+# ---------------------------------------------------------------------------- size guard
+
+MAP_BUDGET = 2 * 2**30
+"""Memory budget (bytes) of building one map; past the estimate the map is refused
+(:class:`~optuav.errors.SizeLimitError`) before any work."""
+MAP_WORK_BUDGET = 400_000
+"""Clipping budget of one map: half-plane clips of all cells together (about 20 s)."""
+_SAMPLE_CELLS = 16  # cells clipped to estimate the clipping work
+#: bytes per node and per generator in the memory estimate (arrays, the graph, the cells)
+_BYTES_PER_NODE = 6_000
+_BYTES_PER_GENERATOR = 4_000
+
+
+@dataclass(frozen=True)
+class MapEstimate:
+    """What building a map will take, estimated before the work: ``generators`` (target and
+    distinct threat centres), ``nodes`` (an upper bound, 3 per generator and the corners),
+    ``bytes`` (peak memory) and ``clips`` (half-plane clips; None before the sample)."""
+
+    generators: int
+    nodes: int
+    bytes: float
+    clips: float | None = None
+
+
+def map_size_estimate(scenario: Scenario, sample: bool = True) -> MapEstimate:
+    """The estimate behind the map's size guard.
+
+    ``nodes`` bounds the clipped diagram's vertices (at most 2 g Voronoi vertices, g border
+    points and 4 corners for g generators); ``bytes`` is the dense chord table (nodes²
+    booleans) plus a per-node and per-generator allowance; with ``sample`` the clipping work
+    is extrapolated from :data:`_SAMPLE_CELLS` cells spread over the generators (collinear or
+    clustered generators make every cell meet many others)."""
+    gens = _generators(scenario)
+    g = len(gens)
+    V = 3 * g + 4
+    est = MapEstimate(g, V, float(V) ** 2 + _BYTES_PER_NODE * V + _BYTES_PER_GENERATOR * g)
+    if not sample or est.bytes > MAP_BUDGET:
+        return est
     region = scenario.region
     tol = 1e-9 * region.diameter
-    gens = _generators(scenario)
-    cells = voronoi_cells(gens, region, tol, source=scenario.source or scenario.name)
+    tree = _tree(gens)
+    picks = np.unique(np.linspace(0, g - 1, min(g, _SAMPLE_CELLS)).round().astype(int))
+    with np.errstate(over="raise", divide="raise", invalid="raise"):
+        clips = [_voronoi_cell(gens, int(i), tree, region, tol, scenario.source or scenario.name)[1] for i in picks]
+    return dataclasses.replace(est, clips=float(np.mean(clips)) * g)
 
-    # -- merge polygon vertices into nodes
-    all_pts = np.concatenate(cells)
-    owner = np.concatenate([np.full(len(c), i) for i, c in enumerate(cells)])
+
+def _check_counts(scenario: Scenario, src: str) -> None:
+    """Refusals from the counts alone, before the scenario is re-checked or any array built."""
+    g_max = len(scenario.threats) + 1
+    if scenario.n_uavs > g_max + 3:
+        raise ScenarioError(
+            f"{scenario.n_uavs} UAVs but the final domain has at most {g_max + 3} vertices (the target's cell has "
+            f"one side per other generator, {g_max - 1}, and four from the region); each UAV needs its own",
+            source=src,
+            field="uavs",
+        )
+    est = map_size_estimate(scenario, sample=False)
+    _refuse_over_budget(est, src)
+
+
+def _refuse_over_budget(est: MapEstimate, src: str) -> None:
+    if est.bytes > MAP_BUDGET:
+        raise SizeLimitError(
+            f"{src}: threats: the map of {est.generators} generators needs about {est.bytes / 2**30:.3g} GiB "
+            f"(up to {est.nodes} nodes, a nodes x nodes chord table), more than the budget {MAP_BUDGET / 2**30:.3g} GiB"
+        )
+    if est.clips is not None and est.clips > MAP_WORK_BUDGET:
+        raise SizeLimitError(
+            f"{src}: threats: the map of {est.generators} generators needs about {est.clips:.3g} half-plane clips "
+            f"(from {_SAMPLE_CELLS} sampled cells: collinear or clustered threats make each cell meet many others), "
+            f"more than the budget {MAP_WORK_BUDGET:g}"
+        )
+
+
+# ---------------------------------------------------------------------------- build steps
+
+
+@dataclass
+class _ThreatRule:
+    """What the threat rule keeps: node mask, surviving edges (with their cells), the number
+    of edges cut while both ends survive, and every removed segment (for drawing)."""
+
+    node_ok: np.ndarray
+    keep_edges: dict[tuple[int, int], set[int]]
+    n_threat_edges: int
+    cut: list
+
+
+@dataclass
+class _Numbering:
+    """The final node numbering: kept old ids in new order, old -> new ids, edges and D."""
+
+    kept: np.ndarray
+    new_id: np.ndarray
+    edges: np.ndarray
+    kinds: list[str]
+    cells_of: list[tuple[int, ...]]
+    D: np.ndarray
+
+
+def _build_map(scenario: Scenario) -> ThreatMap:
+    region, src = scenario.region, scenario.source or scenario.name
+    tol = 1e-9 * region.diameter
+    gens = _generators(scenario)
+    _refuse_over_budget(map_size_estimate(scenario), src)
+    cells = voronoi_cells(gens, region, tol, source=src)
+    pos, node_of = _merge_vertices(cells, region, tol)
+    edge_cells, cell_nodes = _cell_edges(cells, node_of)
+    edge_cells = _split_t_junctions(edge_cells, pos, tol)
+    threats = _threat_array(scenario)
+    rule = _threat_rule(pos, edge_cells, threats, tol)
+    D0 = _surviving_target_vertices(cell_nodes[0], rule.node_ok, src)
+    reach = _reachable(rule, D0)
+    provisional = _snap_point_starts(scenario, pos, rule.node_ok, D0, reach, src)
+    num = _renumber(pos, reach, rule.keep_edges, D0)
+    starts, snaps = _final_starts(provisional, num, src)
+    tm = ThreatMap(
+        scenario=scenario, pos=pos[num.kept], edges=num.edges, edge_kind=num.kinds, edge_cells=num.cells_of,
+        final_domain=num.D, starts=np.array(starts, dtype=int), start_snaps=snaps, generators=gens, cells=cells,
+        removed={
+            "threat_nodes": int((~rule.node_ok).sum()),
+            "threat_edges": rule.n_threat_edges,
+            "unreachable_nodes": int(rule.node_ok.sum() - len(num.kept)),
+        },
+        tol=tol, cut_segments=np.array(rule.cut, dtype=float).reshape(-1, 2, 2),
+    )
+    _check_capacity(tm)
+    return tm
+
+
+def _merge_vertices(cells: list[np.ndarray], region, tol: float) -> tuple[np.ndarray, np.ndarray]:
+    """Merge the polygons' vertices within ``10 tol`` into nodes (positions averaged, border
+    coordinates snapped exactly onto the border); ``node_of`` maps each vertex to its node."""
     from scipy.spatial import cKDTree
 
+    all_pts = np.concatenate(cells)
     uf = _UnionFind(len(all_pts))
     for a, b in cKDTree(all_pts).query_pairs(10 * tol):
         uf.union(a, b)
@@ -401,74 +584,97 @@ def _build_map(scenario: Scenario) -> ThreatMap:
     pos = np.zeros((len(uniq), 2))
     np.add.at(pos, node_of, all_pts)
     pos /= np.bincount(node_of)[:, None]
-    # snap border coordinates exactly onto the border
     for col, lo, hi in ((0, region.xmin, region.xmax), (1, region.ymin, region.ymax)):
         pos[np.abs(pos[:, col] - lo) <= 10 * tol, col] = lo
         pos[np.abs(pos[:, col] - hi) <= 10 * tol, col] = hi
+    return pos, node_of
 
-    # -- edges: polygon sides, recorded with the cells they bound
+
+def _cell_edges(cells: list[np.ndarray], node_of: np.ndarray) -> tuple[dict[tuple[int, int], set[int]], list[np.ndarray]]:
+    """The polygons' sides as node pairs ``u < v`` with the cells they bound, and each
+    cell's node sequence (consecutive duplicates left by merging dropped)."""
     edge_cells: dict[tuple[int, int], set[int]] = {}
     start = 0
     cell_nodes = []
     for ci, c in enumerate(cells):
         ids = node_of[start : start + len(c)]
         start += len(c)
-        # drop consecutive duplicates after merging
         seq = [int(v) for k, v in enumerate(ids) if v != ids[k - 1]] if len(ids) > 1 else [int(ids[0])]
         cell_nodes.append(np.array(seq))
         for k in range(len(seq)):
             u, v = seq[k], seq[(k + 1) % len(seq)]
             if u != v:
                 edge_cells.setdefault((min(u, v), max(u, v)), set()).add(ci)
-    # split edges at nodes lying inside them (T-junctions from merging)
-    edge_cells = _split_t_junctions(edge_cells, pos, tol)
-    V0 = len(pos)
+    return edge_cells, cell_nodes
 
-    # -- threat rule
-    threats = np.array([[t.x, t.y, t.radius] for t in scenario.threats], dtype=float).reshape(-1, 3)
-    node_ok = np.ones(V0, dtype=bool)
-    if len(threats):
-        dist = np.linalg.norm(pos[:, None, :] - threats[None, :, :2], axis=2)
-        node_ok = np.all(dist >= threats[None, :, 2] - tol, axis=1)
-    keep_edges = {}
-    n_threat_edges = 0
-    cut = []  # segments removed by the threat rule, kept for drawing
+
+def _threat_array(scenario: Scenario) -> np.ndarray:
+    return np.array([[t.x, t.y, t.radius] for t in scenario.threats], dtype=float).reshape(-1, 3)
+
+
+def _nodes_clear(pos: np.ndarray, threats: np.ndarray, tol: float) -> np.ndarray:
+    """Per node: at least each threat's radius (less tol) from its centre (KD-tree pairs
+    within the largest radius, so memory grows with the pairs, not nodes x threats)."""
+    ok = np.ones(len(pos), dtype=bool)
+    if len(threats) == 0:
+        return ok
+    from scipy.spatial import cKDTree
+
+    hits = cKDTree(threats[:, :2]).query_ball_point(pos, float(threats[:, 2].max()))
+    node = np.repeat(np.arange(len(pos)), [len(h) for h in hits])
+    th = np.fromiter((j for h in hits for j in h), dtype=int, count=len(node))
+    d = np.linalg.norm(pos[node] - threats[th, :2], axis=1)
+    ok[node[d < threats[th, 2] - tol]] = False
+    return ok
+
+
+def _threat_rule(pos: np.ndarray, edge_cells: dict, threats: np.ndarray, tol: float) -> _ThreatRule:
+    """Remove nodes strictly inside a threat circle and edges that come nearer a centre than
+    its radius (docs/model.md section 1)."""
+    node_ok = _nodes_clear(pos, threats, tol)
     ekeys = list(edge_cells)
     eu = np.array([u for u, _ in ekeys], dtype=int)
     ev = np.array([v for _, v in ekeys], dtype=int)
     clear = _segments_clear(pos[eu], pos[ev], threats, tol) if ekeys else np.zeros(0, bool)
+    rule = _ThreatRule(node_ok, {}, 0, [])
     for j, (u, v) in enumerate(ekeys):
         if not (node_ok[u] and node_ok[v]):
-            cut.append((pos[u], pos[v]))
+            rule.cut.append((pos[u], pos[v]))
         elif not clear[j]:
-            n_threat_edges += 1
-            cut.append((pos[u], pos[v]))
+            rule.n_threat_edges += 1
+            rule.cut.append((pos[u], pos[v]))
         else:
-            keep_edges[(u, v)] = edge_cells[(u, v)]
-    target_cell = set(cell_nodes[0].tolist())
-    D0 = sorted(v for v in target_cell if node_ok[v])
+            rule.keep_edges[(u, v)] = edge_cells[(u, v)]
+    return rule
+
+
+def _surviving_target_vertices(target_cell: np.ndarray, node_ok: np.ndarray, src: str) -> list[int]:
+    D0 = sorted(v for v in set(target_cell.tolist()) if node_ok[v])
     if not D0:
-        raise MapError(
-            f"{scenario.source or scenario.name}: every vertex of the target's Voronoi cell lies inside a threat zone: "
-            "the final domain is empty"
-        )
+        raise MapError(f"{src}: every vertex of the target's Voronoi cell lies inside a threat zone: the final domain is empty")
+    return D0
 
-    # -- reachability of D (graph edges, plus chords inside D)
+
+def _reachable(rule: _ThreatRule, D0: list[int]) -> set[int]:
+    """Surviving nodes connected to D by surviving edges (chords inside D join D itself)."""
     g0 = nx.Graph()
-    g0.add_nodes_from(np.nonzero(node_ok)[0].tolist())
-    g0.add_edges_from(keep_edges)
-    reach = set()
+    g0.add_nodes_from(np.nonzero(rule.node_ok)[0].tolist())
+    g0.add_edges_from(rule.keep_edges)
+    reach = set(D0)
     for comp in nx.connected_components(g0):
-        if comp & set(D0):
+        if comp & reach:
             reach |= comp
-    reach |= set(D0)
-    in_D0 = np.zeros(V0, dtype=bool)
-    in_D0[D0] = True
+    return reach
 
-    # -- starts given as points snap before the drop; ids refer to the final numbering
-    src = scenario.source or scenario.name
-    provisional: list[tuple[int, Any, int | None, float]] = []
+
+def _snap_point_starts(scenario: Scenario, pos: np.ndarray, node_ok: np.ndarray, D0: list[int], reach: set[int], src: str):
+    """``(uav, given, old node or None, distance)`` per UAV: starts given as points snap to
+    the nearest surviving node outside D before unreachable nodes are dropped; node ids are
+    kept for the final numbering."""
+    in_D0 = np.zeros(len(pos), dtype=bool)
+    in_D0[D0] = True
     candidates = np.nonzero(node_ok & ~in_D0)[0]
+    provisional: list[tuple[int, Any, int | None, float]] = []
     for i, u in enumerate(scenario.uavs):
         if u.start_is_node:
             provisional.append((i, u.start, None, 0.0))
@@ -481,76 +687,67 @@ def _build_map(scenario: Scenario) -> ThreatMap:
         if node not in reach:
             raise StartError(
                 f"{src}: uavs[{i}].start: {_fmt_pt(u.start)} snaps to the node at {_fmt_pt(pos[node])}, "
-                "which threat zones cut off from the final domain: UAV {i} cannot reach the target".replace("{i}", str(i)),
+                f"which threat zones cut off from the final domain: UAV {i} cannot reach the target",
                 uav=i,
             )
         provisional.append((i, u.start, node, float(d[k])))
-        if d[k] > 0.1 * region.diameter:
-            import warnings
+        if d[k] > 0.1 * scenario.region.diameter:
+            _warn_far_snap(src, i, u.start, pos[node], float(d[k]))
+    return provisional
 
-            from .errors import SnapWarning
 
-            warnings.warn(
-                f"{src}: uavs[{i}].start: {_fmt_pt(u.start)} snapped to the node at {_fmt_pt(pos[node])}, "
-                f"{d[k]:.4g} away (more than 10% of the region's diameter): the map has few nodes outside the final domain there",
-                SnapWarning,
-                stacklevel=3,
-            )
+def _warn_far_snap(src: str, i: int, given, at, dist: float) -> None:
+    import warnings
 
+    from .errors import SnapWarning
+
+    warnings.warn(
+        f"{src}: uavs[{i}].start: {_fmt_pt(given)} snapped to the node at {_fmt_pt(at)}, "
+        f"{dist:.4g} away (more than 10% of the region's diameter): the map has few nodes outside the final domain there",
+        SnapWarning,
+        stacklevel=5,
+    )
+
+
+def _renumber(pos: np.ndarray, reach: set[int], keep_edges: dict, D0: list[int]) -> _Numbering:
+    """Drop the nodes that cannot reach D and number the rest in lexicographic order of
+    their coordinates; edges sorted, ``"voronoi"`` between two cells, else ``"border"``."""
     kept = np.array(sorted(reach, key=lambda v: (pos[v, 0], pos[v, 1])), dtype=int)
-    new_id = -np.ones(V0, dtype=int)
+    new_id = -np.ones(len(pos), dtype=int)
     new_id[kept] = np.arange(len(kept))
-    pos_final = pos[kept]
     edges_final = []
-    kinds, cells_of = [], []
     for (u, v), cs in keep_edges.items():
-        if new_id[u] < 0 or new_id[v] < 0:
-            continue
-        a, b = sorted((int(new_id[u]), int(new_id[v])))
-        edges_final.append((a, b, tuple(sorted(cs))))
+        if new_id[u] >= 0 and new_id[v] >= 0:
+            a, b = sorted((int(new_id[u]), int(new_id[v])))
+            edges_final.append((a, b, tuple(sorted(cs))))
     edges_final.sort()
-    for a, b, cs in edges_final:
-        kinds.append("voronoi" if len(cs) >= 2 else "border")
-        cells_of.append(cs)
-    edges_arr = np.array([(a, b) for a, b, _ in edges_final], dtype=int).reshape(-1, 2)
-    D = np.sort(new_id[D0])
+    return _Numbering(
+        kept=kept,
+        new_id=new_id,
+        edges=np.array([(a, b) for a, b, _ in edges_final], dtype=int).reshape(-1, 2),
+        kinds=["voronoi" if len(cs) >= 2 else "border" for _, _, cs in edges_final],
+        cells_of=[cs for _, _, cs in edges_final],
+        D=np.sort(new_id[D0]),
+    )
 
+
+def _final_starts(provisional, num: _Numbering, src: str) -> tuple[list[int], list[StartSnap]]:
+    """Start nodes in the final numbering; node-id starts checked against it."""
+    in_D = np.zeros(len(num.kept), dtype=bool)
+    in_D[num.D] = True
     starts, snaps = [], []
-    in_D = np.zeros(len(kept), dtype=bool)
-    in_D[D] = True
     for i, given, node, dist in provisional:
         if node is None:
-            if given >= len(kept):
-                raise StartError(f"{src}: uavs[{i}].start: node id {given} out of range (the map has nodes 0..{len(kept) - 1})", uav=i)
+            if given >= len(num.kept):
+                raise StartError(f"{src}: uavs[{i}].start: node id {given} out of range (the map has nodes 0..{len(num.kept) - 1})", uav=i)
             if in_D[given]:
                 raise StartError(f"{src}: uavs[{i}].start: node {given} is in the final domain; a UAV must start outside it", uav=i)
             node_final = int(given)
         else:
-            node_final = int(new_id[node])
+            node_final = int(num.new_id[node])
         starts.append(node_final)
         snaps.append(StartSnap(i, given, node_final, dist))
-
-    tm = ThreatMap(
-        scenario=scenario,
-        pos=pos_final,
-        edges=edges_arr,
-        edge_kind=kinds,
-        edge_cells=cells_of,
-        final_domain=D,
-        starts=np.array(starts, dtype=int),
-        start_snaps=snaps,
-        generators=gens,
-        cells=cells,
-        removed={
-            "threat_nodes": int((~node_ok).sum()),
-            "threat_edges": n_threat_edges,
-            "unreachable_nodes": int(node_ok.sum() - len(kept)),
-        },
-        tol=tol,
-        cut_segments=np.array(cut, dtype=float).reshape(-1, 2, 2),
-    )
-    _check_capacity(tm)
-    return tm
+    return starts, snaps
 
 
 def _split_t_junctions(edge_cells, pos, tol):

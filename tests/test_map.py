@@ -240,3 +240,130 @@ def test_far_snap_warns():
     with pytest.warns(SnapWarning, match=r"far: uavs\[0\]\.start: \(95, 10\) snapped .* away"):
         tm = build_map(s)
     assert tm.start_snaps[0].distance > 14
+
+
+# ------------------------------------------------------------------ the size guard
+
+
+def _forbid(monkeypatch, *names):
+    """Make the named steps of optuav.map fail if reached (a refusal must come first)."""
+    import optuav.map as m
+
+    for name in names:
+        monkeypatch.setattr(m, name, lambda *a, _name=name, **k: pytest.fail(f"{_name} reached"))
+
+
+def test_memory_estimate_refuses_from_the_counts_before_any_work(monkeypatch):
+    from optuav import SizeLimitError
+    from optuav.map import MAP_BUDGET, map_size_estimate
+
+    rng = np.random.default_rng(5)
+    pts = rng.uniform(0, 100, (20_000, 2))
+    pts = pts[np.hypot(pts[:, 0] - 50, pts[:, 1] - 50) > 1]
+    s = Scenario("many", Region(0, 100, 0, 100), (50.0, 50.0), tuple(Threat(x, y, 0.01) for x, y in pts), (UAV((0.0, 0.0)),), source="many.toml")
+    est = map_size_estimate(s, sample=False)
+    assert est.generators == len(pts) + 1 and est.nodes == 3 * est.generators + 4 and est.bytes > MAP_BUDGET
+    _forbid(monkeypatch, "voronoi_cells", "_voronoi_cell", "_build_map")
+    monkeypatch.setattr(Scenario, "from_dict", lambda *a, **k: pytest.fail("re-checked before the refusal"))
+    with pytest.raises(SizeLimitError) as exc:
+        build_map(s)
+    msg = str(exc.value)
+    assert msg.startswith("many.toml: threats: ") and f"{est.bytes / 2**30:.3g} GiB" in msg and "budget 2 GiB" in msg
+    assert map_size_estimate(s).clips is None  # over the memory budget: no sample is clipped
+
+
+def test_collinear_threats_refused_from_the_sampled_work(monkeypatch):
+    from optuav import SizeLimitError
+    from optuav.map import MAP_WORK_BUDGET, map_size_estimate
+
+    threats = tuple(Threat(0.05 + i * 0.0999, 10.0, 0.01) for i in range(1000))
+    s = Scenario("line", Region(0, 100, 0, 100), (50.0, 50.0), threats, (UAV((0.0, 0.0)),), source="line.toml")
+    est = map_size_estimate(s)
+    # a strip cell meets nearly every other generator: about g^2 clips in all
+    assert 0.5 * 1001**2 < est.clips < 1001**2 and est.clips > MAP_WORK_BUDGET
+    _forbid(monkeypatch, "voronoi_cells", "_merge_vertices")
+    with pytest.raises(SizeLimitError, match=r"^line\.toml: threats: the map of 1001 generators needs about .* half-plane clips"):
+        build_map(s)
+
+
+def test_uavs_beyond_the_target_cells_vertex_bound_refused_before_any_work(monkeypatch):
+    from optuav import ScenarioError
+
+    # 2 threats: the target's cell has at most 2 + 4 sides, so 7 UAVs can never fit
+    s = Scenario("crowd", Region(0, 10, 0, 10), (5.0, 5.0), (Threat(1, 1), Threat(9, 9)), tuple(UAV(i) for i in range(7)), source="crowd.toml")
+    _forbid(monkeypatch, "map_size_estimate", "_build_map")
+    with pytest.raises(ScenarioError, match=r"^crowd\.toml: uavs: 7 UAVs but the final domain has at most 6 vertices"):
+        build_map(s)
+    monkeypatch.undo()
+    # the bound is tight here: the target's cell is the hexagon between the two bisectors
+    tm = build_map(s.replace(uavs=tuple(UAV((0.0, float(i))) for i in range(6))))
+    assert len(tm.final_domain) == 6 and tm.n_uavs == 6
+
+
+def test_peak_memory_and_clips_within_the_estimate():
+    import tracemalloc
+
+    import optuav.map as m
+
+    rng = np.random.default_rng(11)
+    pts = rng.uniform(0, 100, (600, 2))
+    pts = pts[np.hypot(pts[:, 0] - 50, pts[:, 1] - 50) > 3]
+    s = Scenario("field", Region(0, 100, 0, 100), (50.0, 50.0), tuple(Threat(x, y, 0.3) for x, y in pts), (UAV((0.0, 0.0)),))
+    est = m.map_size_estimate(s)
+    tracemalloc.start()
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            tm = build_map(s)
+        _, peak = tracemalloc.get_traced_memory()
+    finally:
+        tracemalloc.stop()
+    assert tm.n_nodes <= est.nodes and peak <= est.bytes <= m.MAP_BUDGET, (peak, est)
+    gens = m._generators(s)
+    tree = m._tree(gens)
+    tol = 1e-9 * s.region.diameter
+    actual = sum(m._voronoi_cell(gens, i, tree, s.region, tol, None)[1] for i in range(len(gens)))
+    assert 0.5 * actual <= est.clips <= 2.0 * actual
+
+
+def _cell_by_all_half_planes(G, i, region, tol):
+    """Reference: the cell as the intersection of every bisector half-plane (no early stop)."""
+    import optuav.map as m
+
+    poly = [(region.xmin, region.ymin), (region.xmax, region.ymin), (region.xmax, region.ymax), (region.xmin, region.ymax)]
+    for j in range(len(G)):
+        if j != i:
+            d = np.linalg.norm(G[j] - G[i])
+            poly = m._clip(poly, (G[j] - G[i]) / d, float((G[j] @ G[j] - G[i] @ G[i]) / (2 * d)), tol)
+    return {tuple(np.round(p, 7)) for p in poly}
+
+
+@pytest.mark.parametrize("layout", ["grid", "random", "few"])
+def test_voronoi_cells_equal_the_intersection_of_all_half_planes(layout):
+    from optuav.map import voronoi_cells
+
+    region = Region(0, 10, 0, 10)
+    rng = np.random.default_rng(3)
+    if layout == "grid":  # cocircular ties at every batch boundary
+        G = np.array([(0.5 + 1.5 * a, 0.5 + 1.5 * b) for a in range(7) for b in range(7)], dtype=float)
+    elif layout == "random":
+        G = rng.uniform(0, 10, (80, 2))
+    else:  # fewer generators than one batch
+        G = rng.uniform(0, 10, (5, 2))
+    tol = 1e-9 * region.diameter
+    cells = voronoi_cells(G, region, tol)
+    for i, c in enumerate(cells):
+        assert {tuple(np.round(p, 7)) for p in c} == _cell_by_all_half_planes(G, i, region, tol)
+
+
+def test_a_non_finite_node_position_is_a_map_error():
+    import dataclasses
+
+    from optuav.map import ThreatMap
+
+    tm = build_map(scen(SQUARE))
+    fields = {f.name: getattr(tm, f.name) for f in dataclasses.fields(ThreatMap) if f.init}
+    pos = tm.pos.copy()
+    pos[3, 1] = np.nan
+    with pytest.raises(MapError, match=r"^t: node 3 has the position \[.*nan\]: every node position must be finite"):
+        ThreatMap(**(fields | {"pos": pos}))

@@ -15,6 +15,9 @@ from .schema import (
     DIRECTIONS,
     GEO_MAX_EXTENT_M,
     MAX_COORDINATE,
+    MAX_HORIZON,
+    MAX_THREATS,
+    MAX_UAVS,
     MIN_REGION_SIDE,
     TOPOLOGIES,
     UAV,
@@ -222,6 +225,8 @@ def _parse_threats(top: _Table, region: Region, target: tuple[float, float]) -> 
     raw_threats = top.data.get("threats", [])
     if not isinstance(raw_threats, list):
         top.fail(f"must be an array of tables ([[threats]]), got {_type(raw_threats)}", "threats")
+    if len(raw_threats) > MAX_THREATS:
+        top.fail(f"{len(raw_threats)} threats, more than the {MAX_THREATS} a scenario may have", "threats")
     return tuple(_parse_threat(_Table(raw, top.source, f"threats[{i}]"), region, target) for i, raw in enumerate(raw_threats))
 
 
@@ -250,6 +255,8 @@ def _parse_uavs(top: _Table, region: Region) -> tuple[UAV, ...]:
         top.fail(f"must be an array of tables ([[uavs]]), got {_type(raw_uavs)}", "uavs")
     if not raw_uavs:
         top.fail("no UAVs: at least one [[uavs]] table is needed", "uavs")
+    if len(raw_uavs) > MAX_UAVS:
+        top.fail(f"{len(raw_uavs)} UAVs, more than the {MAX_UAVS} a scenario may have", "uavs")
     return tuple(_parse_uav(_Table(raw, top.source, f"uavs[{i}]"), region) for i, raw in enumerate(raw_uavs))
 
 
@@ -295,8 +302,8 @@ def _parse_mission(top: _Table) -> Mission:
     loiter = m.get("loiter", "bool", False)
     collision_free = m.get("collision_free", "bool", False)
     max_horizon = m.get("max_horizon", "int", None)
-    if max_horizon is not None and max_horizon < 1:
-        m.fail(f"must be at least 1, got {max_horizon}", "max_horizon")
+    if max_horizon is not None and not 1 <= max_horizon <= MAX_HORIZON:
+        m.fail(f"must lie in [1, {MAX_HORIZON}], got {_short(max_horizon)}", "max_horizon")
     if isinstance(horizon, int) and max_horizon is not None and horizon > max_horizon:
         m.fail(f"horizon {horizon} exceeds max_horizon {max_horizon}", "horizon")
     m.finish()
@@ -312,6 +319,8 @@ def _parse_horizon(m: _Table) -> str | int:
         m.fail(f'must be "min" or a positive integer, got {_type(horizon)} {_short(horizon)}', "horizon")
     elif horizon < 1:
         m.fail(f"must be at least 1, got {horizon}", "horizon")
+    elif horizon > MAX_HORIZON:
+        m.fail(f"must be at most {MAX_HORIZON} stages, got {_short(horizon)}", "horizon")
     return horizon
 
 

@@ -8,17 +8,36 @@ ends (``/dev/zero``, a FIFO), is refused, as is UTF-16/32 or binary content.
 from __future__ import annotations
 
 import os
+import re
 import stat
 import tomllib
 from pathlib import Path
 
 from ..errors import ScenarioError
 from .parser import _from_dict
-from .schema import Scenario
+from .schema import MAX_THREATS, MAX_UAVS, Scenario
 
 MAX_SCENARIO_BYTES = 16 * 2**20
 """The largest scenario file read (bytes)."""
 _SPECIAL_IDLE_S = 10.0  # a special file silent this long (no data, no end) is refused
+# every UAV entry needs a start key and every threat a y key (as the target does), however
+# the TOML spells them: counting the keys bounds the entries
+_COUNTED = (
+    ("uavs", re.compile(r"(?<![\w-])[\"']?start[\"']?\s*="), MAX_UAVS, 0),
+    ("threats", re.compile(r"(?<![\w-])[\"']?y[\"']?\s*="), MAX_THREATS, 1),
+)
+
+
+def _prescan(text: str, source: str | None) -> None:
+    """Refuse, before the (slow) TOML parser runs, a text with more UAVs or threats than a
+    scenario may have."""
+    for name, pattern, limit, others in _COUNTED:
+        count = 0
+        for _ in pattern.finditer(text):
+            count += 1
+            if count > limit + others:
+                raise ScenarioError(f"more than {limit} {name} (counted in the text before parsing), more than a scenario may have",
+                                    source=source, field=name)
 
 
 def loads_scenario(text: str, source: str | None = None) -> Scenario:
@@ -29,6 +48,7 @@ def loads_scenario(text: str, source: str | None = None) -> Scenario:
     text = text.removeprefix("\ufeff")
     if not text.strip():
         raise ScenarioError("the scenario is empty", source=source)
+    _prescan(text, source)
     try:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:

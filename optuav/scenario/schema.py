@@ -8,8 +8,11 @@ builds and checks them from a mapping, :mod:`optuav.scenario.reader` from a file
 from __future__ import annotations
 
 import math
+import numbers
 from dataclasses import dataclass, field
 from typing import Any, Callable
+
+from ..errors import ScenarioError
 
 DIRECTIONS = ("distinct_vertices", "min_separation")
 TOPOLOGIES = ("complete", "ring", "line", "star")
@@ -18,6 +21,25 @@ MAX_COORDINATE = 1e150
 """The largest magnitude of a coordinate or a radius: squares of differences stay finite."""
 MIN_REGION_SIDE = 1e-100
 """The smallest width or height of the region: squares of distances stay normal floats."""
+MAX_THREATS = 20_000
+"""The most threats a scenario may list (the map's budget, :data:`optuav.map.MAP_BUDGET`,
+admits about 15 000)."""
+MAX_UAVS = 10_000
+"""The most UAVs a scenario may list."""
+MAX_HORIZON = 100_000
+"""The largest horizon (and max_horizon) a scenario may ask for."""
+
+
+def _is_number(v: Any) -> bool:
+    return isinstance(v, numbers.Real) and not isinstance(v, bool)
+
+
+def _require_numbers(obj: Any, table: str, names: tuple[str, ...]) -> None:
+    """Hand-built objects get the file's type rule: each named field is a real number."""
+    for name in names:
+        v = getattr(obj, name)
+        if not _is_number(v):
+            raise ScenarioError(f"must be a number, got {type(v).__name__} {v!r:.60}", field=f"{table}.{name}")
 
 _parser: Callable[[Any, str | None], "Scenario"] | None = None
 
@@ -44,6 +66,9 @@ class Region:
     ymin: float
     ymax: float
 
+    def __post_init__(self):
+        _require_numbers(self, "region", ("xmin", "xmax", "ymin", "ymax"))
+
     def contains(self, x: float, y: float, tol: float = 0.0) -> bool:
         return (self.xmin - tol <= x <= self.xmax + tol) and (self.ymin - tol <= y <= self.ymax + tol)
 
@@ -63,6 +88,9 @@ class Threat:
     y: float
     radius: float = 0.0
 
+    def __post_init__(self):
+        _require_numbers(self, "threats[]", ("x", "y", "radius"))
+
 
 @dataclass(frozen=True)
 class UAV:
@@ -70,6 +98,17 @@ class UAV:
 
     start: tuple[float, float] | int
     name: str | None = None
+
+    def __post_init__(self):
+        st = self.start
+        node = isinstance(st, numbers.Integral) and not isinstance(st, bool)
+        point = isinstance(st, (tuple, list)) and len(st) == 2 and all(_is_number(c) for c in st)
+        if not (node or point):
+            raise ScenarioError(f"must be (x, y) or a node id, got {type(st).__name__} {st!r:.60}", field="uavs[].start")
+        if node and not isinstance(st, int):
+            object.__setattr__(self, "start", int(st))
+        if self.name is not None and not isinstance(self.name, str):
+            raise ScenarioError(f"must be a string, got {type(self.name).__name__}", field="uavs[].name")
 
     @property
     def start_is_node(self) -> bool:
@@ -142,6 +181,11 @@ class Scenario:
     planners: dict[str, dict[str, Any]] = field(default_factory=dict, compare=True, hash=False)
     geo: Geo | None = None
     source: str | None = field(default=None, compare=False)
+
+    def __post_init__(self):
+        t = self.target
+        if not (isinstance(t, (tuple, list)) and len(t) == 2 and all(_is_number(c) for c in t)):
+            raise ScenarioError(f"must be (x, y), two numbers, got {type(t).__name__} {t!r:.60}", source=self.source, field="target")
 
     @property
     def n_uavs(self) -> int:
