@@ -233,3 +233,118 @@ def test_round_trip_property(threats, starts, horizon, discount, direction, sep,
     ).validated()
     assert loads_scenario(dumps_scenario(s), "p.toml") == s
     assert s.geo == geo
+
+
+# ------------------------------------------------------------------ hand-built objects, sizes, the writer
+
+
+@pytest.mark.parametrize(
+    "build, field",
+    [
+        (lambda: Region("0", "10", 0, 10), "region.xmin"),
+        (lambda: Region(0, 10, True, 10), "region.ymin"),
+        (lambda: Threat(1.0, None), "threats[].y"),
+        (lambda: UAV("a"), "uavs[].start"),
+        (lambda: UAV((1.0, "2")), "uavs[].start"),
+        (lambda: UAV((1.0, 2.0, 3.0)), "uavs[].start"),
+        (lambda: UAV(True), "uavs[].start"),
+        (lambda: UAV(3, name=7), "uavs[].name"),
+        (lambda: Scenario("s", Region(0, 10, 0, 10), ("5", 5)), "target"),
+    ],
+)
+def test_hand_built_objects_of_wrong_types_raise_scenario_errors(build, field):
+    with pytest.raises(ScenarioError) as exc:
+        build()
+    assert exc.value.field == field and str(exc.value).startswith(f"{field}: must be")
+    assert "\n" not in str(exc.value)
+
+
+def test_hand_built_objects_accept_numpy_numbers_and_lists():
+    import numpy as np
+
+    assert Region(np.float64(0), np.int64(10), 0, 10.0).diameter == pytest.approx(math.hypot(10, 10))
+    u = UAV(np.int64(4))
+    assert u.start == 4 and type(u.start) is int and u.start_is_node
+    assert not UAV([1.0, np.float32(2.0)]).start_is_node
+    assert Scenario("s", Region(0, 10, 0, 10), [5, 5.0]).target == [5, 5.0]
+
+
+def test_huge_horizons_are_refused_naming_file_and_field():
+    from optuav.scenario import MAX_HORIZON
+
+    with pytest.raises(ScenarioError, match=r"^example1\.toml: mission\.horizon: must be at most 100000 stages, got 1000000$"):
+        parse("[mission]\nhorizon = 1000000\n")
+    with pytest.raises(ScenarioError, match=r"^example1\.toml: mission\.max_horizon: must lie in \[1, 100000\], got 100001$"):
+        parse("[mission]\nmax_horizon = 100001\n")
+    assert parse(f"[mission]\nhorizon = {MAX_HORIZON}\n").mission.horizon == MAX_HORIZON
+
+
+def test_too_many_threats_or_uavs_in_a_mapping():
+    from optuav.scenario import MAX_THREATS, MAX_UAVS
+
+    data = parse().to_dict()
+    many = dict(data, threats=[{"x": 1.0, "y": 1.0}] * (MAX_THREATS + 1))
+    with pytest.raises(ScenarioError, match=rf"^m\.toml: threats: {MAX_THREATS + 1} threats, more than the {MAX_THREATS}"):
+        Scenario.from_dict(many, "m.toml")
+    crowd = dict(data, uavs=[{"start": 0}] * (MAX_UAVS + 1))
+    with pytest.raises(ScenarioError, match=rf"^m\.toml: uavs: {MAX_UAVS + 1} UAVs, more than the {MAX_UAVS}"):
+        Scenario.from_dict(crowd, "m.toml")
+
+
+UAV_TABLES = BASE[: BASE.index("[[uavs]]")]
+
+
+@pytest.mark.parametrize(
+    "text, field",
+    [
+        (lambda k: UAV_TABLES + "[[uavs]]\nstart = 0\n" * k, "uavs"),
+        (lambda k: 'name = "example1"\nuavs = [' + ", ".join(["{ 'start' = 1 }"] * k) + "]\n" + UAV_TABLES.replace('name = "example1"', ""), "uavs"),
+        (lambda k: BASE + '[[threats]]\nx = 1.0\n"y" = 2.0\n' * (k - 2), "threats"),
+    ],
+)
+def test_text_with_too_many_entries_is_refused_before_the_toml_parser(monkeypatch, text, field):
+    import optuav.scenario.reader as reader
+
+    # the shipped limits (MAX_UAVS, MAX_THREATS) scaled down to 40 to keep the test short
+    limit = 40
+    monkeypatch.setattr(reader, "_COUNTED", tuple((n, pat, limit, others) for n, pat, _, others in reader._COUNTED))
+    loads = reader.tomllib.loads
+    monkeypatch.setattr(reader.tomllib, "loads", lambda *a: pytest.fail("the TOML parser ran"))
+    with pytest.raises(ScenarioError, match=rf"^big\.toml: {field}: more than {limit} {field} \(counted in the text"):
+        loads_scenario(text(limit + 1), source="big.toml")
+    monkeypatch.setattr(reader.tomllib, "loads", loads)
+    # at the limit the text goes on to the parser (and its own checks)
+    with pytest.raises(ScenarioError, match=r"mission\.horizon: must be at least 1"):
+        loads_scenario(text(limit) + "[mission]\nhorizon = 0\n", source="big.toml")
+
+
+def test_shipped_entry_limits():
+    import optuav.scenario as scen
+    import optuav.scenario.reader as reader
+
+    assert [(n, lim, o) for n, _, lim, o in reader._COUNTED] == [("uavs", scen.MAX_UAVS, 0), ("threats", scen.MAX_THREATS, 1)]
+
+
+def test_save_scenario_is_atomic(tmp_path, monkeypatch):
+    import os
+
+    from optuav import OptuavError
+
+    s = parse()
+    path = tmp_path / "s.toml"
+    path.write_text("old")
+    save_scenario(s, path)
+    assert loads_scenario(path.read_text(), source="example1.toml") == s
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["s.toml"]
+
+    def broken(*a, **k):
+        raise OSError(28, "No space left on device")
+
+    monkeypatch.setattr(os, "replace", broken)
+    with pytest.raises(OptuavError, match=r"s\.toml: cannot write: No space left on device$"):
+        save_scenario(s.replace(name="other"), path)
+    monkeypatch.undo()
+    assert loads_scenario(path.read_text()).name == "example1"  # the old file is whole
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["s.toml"]  # no temporary left
+    with pytest.raises(OptuavError, match=r"nowhere/s\.toml: cannot write"):
+        save_scenario(s, tmp_path / "nowhere" / "s.toml")
