@@ -38,6 +38,15 @@ names ignore case, so ``n`` and ``N`` would clash); then
 
 Missing floats are NULL in the database and NaN in :meth:`ResultStore.rows`.  A
 ``schema_version`` in table ``meta`` names the layout (:data:`SCHEMA_VERSION`).
+
+Marks
+-----
+The file is created at the first :meth:`~ResultStore.put` (a store that is only opened,
+or a run refused before its first row, leaves no file), whole: built in a temporary file
+and linked into place.  It carries SQLite's ``application_id`` :data:`APPLICATION_ID` and
+``user_version`` :data:`SCHEMA_VERSION`; any existing file without both marks (another
+program's database, a file that is not SQLite) is refused with
+:class:`~optuav.errors.OptuavError` naming it, before anything is written into it.
 """
 
 from __future__ import annotations
@@ -48,6 +57,7 @@ import math
 import os
 import sqlite3
 import sys
+import tempfile
 import threading
 import time
 from dataclasses import dataclass
@@ -56,13 +66,16 @@ from typing import Any, Iterable, Mapping, Sequence
 
 import numpy as np
 
+from .._atomic import _new_file_mode
 from ..errors import OptuavError
 from ..scenario import Scenario
 from .files import atomic_write_text, check_output_dir, scenario_hash
 
-__all__ = ["SCHEMA_VERSION", "KEY_COLUMNS", "ROW_COLUMNS", "EXPORT_FORMATS", "ResultKey", "ResultStore", "canonical_json", "now_iso"]
+__all__ = ["SCHEMA_VERSION", "APPLICATION_ID", "KEY_COLUMNS", "ROW_COLUMNS", "EXPORT_FORMATS", "ResultKey", "ResultStore", "canonical_json", "now_iso"]
 
 SCHEMA_VERSION = 1
+APPLICATION_ID = 0x6F707561
+"""SQLite ``application_id`` of an optuav results store (``"opua"`` in ASCII)."""
 KEY_COLUMNS = ("scenario_hash", "planner", "horizon", "seed", "options", "version")
 #: row column -> SQLite type (the fields of a compare row, then computed_at and result)
 ROW_COLUMNS: dict[str, str] = {
@@ -235,23 +248,71 @@ class ResultStore:
         self._lock = threading.RLock()
         if not create and not self.path.is_file():
             raise OptuavError(f"{self.path}: no results store here (run optuav compare --out first)")
-        check_output_dir(self.path.parent if str(self.path.parent) else Path("."))
-        self._connect()
+        if os.path.lexists(self.path):
+            self._connect()  # an existing file is checked now, before any work
+        else:
+            check_output_dir(self.path.parent if str(self.path.parent) else Path("."), create=False)
 
     # -- connection ---------------------------------------------------------------------
-    def _connect(self) -> sqlite3.Connection:
+    def _connect(self, create: bool = False) -> sqlite3.Connection | None:
+        """The connection of this process; None while the file does not exist (unless
+        ``create``: then the file is made first)."""
         if self._conn is not None and self._pid == os.getpid():
             return self._conn
+        if not os.path.lexists(self.path):
+            if not create:
+                return None
+            self._create_file()
         try:
-            conn = sqlite3.connect(self.path, timeout=self.timeout, isolation_level=None, check_same_thread=False)
-            conn.execute(f"PRAGMA busy_timeout = {int(self.timeout * 1000)}")
-            self._retry(lambda: conn.execute("PRAGMA journal_mode = WAL").fetchone())
-            conn.execute("PRAGMA synchronous = FULL")
-            self._retry(lambda: self._create(conn))
+            conn = sqlite3.connect(f"{self.path.resolve().as_uri()}?mode=rw", uri=True, timeout=self.timeout,
+                                   isolation_level=None, check_same_thread=False)
         except sqlite3.DatabaseError as exc:
             raise OptuavError(f"{self.path}: cannot open the results store: {exc}") from None
+        try:
+            self._check_marks(conn)
+            conn.execute(f"PRAGMA busy_timeout = {int(self.timeout * 1000)}")
+            conn.execute("PRAGMA synchronous = FULL")
+        except BaseException:
+            conn.close()
+            raise
         self._conn, self._pid = conn, os.getpid()
         return conn
+
+    def _check_marks(self, conn: sqlite3.Connection) -> None:
+        """Refuse a file this module did not create (read-only queries: nothing is written)."""
+        try:
+            app = self._retry(lambda: conn.execute("PRAGMA application_id").fetchone()[0])
+            version = conn.execute("PRAGMA user_version").fetchone()[0]
+        except sqlite3.DatabaseError as exc:
+            raise OptuavError(f"{self.path}: not an optuav results store ({exc}); optuav leaves it untouched") from None
+        if app != APPLICATION_ID:
+            raise OptuavError(f"{self.path}: not an optuav results store (SQLite application_id {app}, "
+                              f"an optuav store has {APPLICATION_ID}); optuav leaves it untouched")
+        if version != SCHEMA_VERSION:
+            raise OptuavError(f"{self.path}: results store schema {version}, this optuav reads schema {SCHEMA_VERSION}")
+
+    def _create_file(self) -> None:
+        """Build an empty, marked store in a temporary file and link it into place (a store
+        another process linked first is kept)."""
+        directory = check_output_dir(self.path.parent if str(self.path.parent) else Path("."))
+        fd, tmp = tempfile.mkstemp(dir=directory, prefix=f".{self.path.name[:100]}.", suffix=".tmp")
+        os.close(fd)
+        try:
+            os.chmod(tmp, _new_file_mode())
+            conn = sqlite3.connect(tmp, isolation_level=None)
+            try:
+                conn.execute(f"PRAGMA application_id = {APPLICATION_ID}")
+                conn.execute(f"PRAGMA user_version = {SCHEMA_VERSION}")
+                conn.execute("PRAGMA journal_mode = WAL")
+                _create_tables(conn)
+            finally:
+                conn.close()
+            _link_new(tmp, self.path)
+        except (OSError, sqlite3.DatabaseError) as exc:
+            raise OptuavError(f"{self.path}: cannot create the results store: {getattr(exc, 'strerror', None) or exc}") from None
+        finally:
+            if os.path.lexists(tmp):
+                os.unlink(tmp)
 
     def _retry(self, fn):
         """Run ``fn``, retrying while another process holds a lock the busy handler does not wait for."""
@@ -263,23 +324,6 @@ class ResultStore:
                 if "locked" not in str(exc) and "busy" not in str(exc) or time.monotonic() > deadline:
                     raise
                 time.sleep(0.01)
-
-    def _create(self, conn: sqlite3.Connection) -> None:
-        keys = ", ".join(f"{c} TEXT NOT NULL" for c in KEY_COLUMNS)
-        cols = ", ".join(f'"{_SQL_NAME[c]}" {t}' for c, t in ROW_COLUMNS.items())
-        conn.execute("BEGIN IMMEDIATE")
-        try:
-            conn.execute(f"CREATE TABLE IF NOT EXISTS results ({keys}, {cols}, PRIMARY KEY ({', '.join(KEY_COLUMNS)}))")
-            conn.execute("CREATE TABLE IF NOT EXISTS meta (name TEXT PRIMARY KEY, value TEXT)")
-            conn.execute("INSERT OR IGNORE INTO meta VALUES ('schema_version', ?)", (str(SCHEMA_VERSION),))
-            found = conn.execute("SELECT value FROM meta WHERE name = 'schema_version'").fetchone()[0]
-            conn.execute("COMMIT")
-        except BaseException:
-            if conn.in_transaction:
-                conn.execute("ROLLBACK")
-            raise
-        if found != str(SCHEMA_VERSION):
-            raise OptuavError(f"{self.path}: results store schema {found}, this optuav reads schema {SCHEMA_VERSION}")
 
     def close(self) -> None:
         with self._lock:
@@ -339,7 +383,7 @@ class ResultStore:
 
         try:
             with self._lock:
-                conn = self._connect()
+                conn = self._connect(create=True)
                 return self._retry(lambda: write(conn)) > 0
         except sqlite3.DatabaseError as exc:
             raise OptuavError(f"{self.path}: cannot write to the results store: {exc}") from None
@@ -349,7 +393,8 @@ class ResultStore:
         names = ", ".join(f'"{c}"' for c in KEY_COLUMNS) + ", " + ", ".join(f'"{_SQL_NAME[c]}"' for c in ROW_COLUMNS)
         try:
             with self._lock:
-                fetched = self._connect().execute(f"SELECT {names} FROM results {where} ORDER BY rowid", params).fetchall()
+                conn = self._connect()
+                fetched = [] if conn is None else conn.execute(f"SELECT {names} FROM results {where} ORDER BY rowid", params).fetchall()
         except sqlite3.DatabaseError as exc:
             raise OptuavError(f"{self.path}: cannot read the results store: {exc}") from None
         out = []
@@ -375,12 +420,14 @@ class ResultStore:
     def keys(self) -> set[ResultKey]:
         """The keys of every stored row (one query: what a rerun need not compute)."""
         with self._lock:
-            found = self._connect().execute(f"SELECT {', '.join(KEY_COLUMNS)} FROM results").fetchall()
+            conn = self._connect()
+            found = [] if conn is None else conn.execute(f"SELECT {', '.join(KEY_COLUMNS)} FROM results").fetchall()
         return {ResultKey(*rec) for rec in found}
 
     def __len__(self) -> int:
         with self._lock:
-            return int(self._connect().execute("SELECT COUNT(*) FROM results").fetchone()[0])
+            conn = self._connect()
+            return 0 if conn is None else int(conn.execute("SELECT COUNT(*) FROM results").fetchone()[0])
 
     def __contains__(self, key: ResultKey) -> bool:
         return self.get(key) is not None
@@ -426,6 +473,25 @@ class ResultStore:
                 text = json.dumps([_json_row(r) for r in self.rows()], allow_nan=False, default=str) + "\n"
             written.append(atomic_write_text(path, text))
         return written
+
+
+def _create_tables(conn: sqlite3.Connection) -> None:
+    keys = ", ".join(f"{c} TEXT NOT NULL" for c in KEY_COLUMNS)
+    cols = ", ".join(f'"{_SQL_NAME[c]}" {t}' for c, t in ROW_COLUMNS.items())
+    conn.execute(f"CREATE TABLE results ({keys}, {cols}, PRIMARY KEY ({', '.join(KEY_COLUMNS)}))")
+    conn.execute("CREATE TABLE meta (name TEXT PRIMARY KEY, value TEXT)")
+    conn.execute("INSERT INTO meta VALUES ('schema_version', ?)", (str(SCHEMA_VERSION),))
+
+
+def _link_new(tmp: str, path: Path) -> None:
+    """Give the finished file ``tmp`` the name ``path`` unless ``path`` exists by then."""
+    try:
+        os.link(tmp, path)
+    except FileExistsError:
+        pass  # another process created the store first: use it
+    except OSError:  # no hard links on this file system
+        if not os.path.lexists(path):
+            os.rename(tmp, path)
 
 
 def _json_safe(value: Any) -> Any:
