@@ -14,12 +14,22 @@ the initial states of the paper's Example 3) is a list of independent tasks ``fn
 
 Results come back in task order whatever the order of completion, so a parallel run gives
 the same list as a serial one.  A tqdm progress bar (on stderr) counts finished tasks.
+
+Local workers end when their parent process ends, however it ends (``kill -9`` included):
+on Linux the kernel sends them SIGKILL (``prctl(PR_SET_PDEATHSIG)``), and everywhere a
+daemon thread in each worker polls its parent's pid and exits when it changes.  With the
+workers gone, multiprocessing's resource tracker ends too (its pipe closes).
 """
 
 from __future__ import annotations
 
+import ctypes
 import multiprocessing
 import os
+import signal
+import sys
+import threading
+import time
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from typing import Any, Callable, Iterable
 
@@ -151,7 +161,7 @@ def run_tasks(
                 bar.update(1)
         return out
     ctx = multiprocessing.get_context("spawn")
-    pool = ProcessPoolExecutor(max_workers=n, mp_context=ctx, initializer=_ignore_sigint)
+    pool = ProcessPoolExecutor(max_workers=n, mp_context=ctx, initializer=_worker_init, initargs=(os.getpid(), _PDEATHSIG))
     try:
         with _bar(len(tasks), progress, desc) as bar:
             futures = {pool.submit(fn, t): j for j, t in enumerate(tasks)}
@@ -165,11 +175,37 @@ def run_tasks(
     return out
 
 
-def _ignore_sigint() -> None:
-    """Workers leave Ctrl-C to the parent, which ends them (no traceback from each worker)."""
-    import signal
+_PDEATHSIG = True  # arm PR_SET_PDEATHSIG in local workers (Linux); the pid watch runs always
+_WATCH_INTERVAL_S = 0.5
+_PR_SET_PDEATHSIG = 1
 
+
+def _worker_init(parent: int, pdeathsig: bool = True) -> None:
+    """A local worker's start: leave Ctrl-C to the parent, which ends the workers (no
+    traceback from each), and end with the parent however it ends."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)
+    if pdeathsig and sys.platform.startswith("linux"):
+        _set_pdeathsig()
+    if os.getppid() != parent:  # the parent died before the signal was armed
+        os._exit(1)
+    threading.Thread(target=_watch_parent, args=(parent, _WATCH_INTERVAL_S), daemon=True, name="optuav-parent-watch").start()
+
+
+def _set_pdeathsig() -> bool:
+    """Ask Linux to SIGKILL this process when its parent ends; whether it was armed."""
+    try:
+        libc = ctypes.CDLL(None, use_errno=True)
+        return libc.prctl(_PR_SET_PDEATHSIG, int(signal.SIGKILL), 0, 0, 0) == 0
+    except (OSError, AttributeError):  # no C library or no prctl: the pid watch remains
+        return False
+
+
+def _watch_parent(parent: int, interval: float, exit_now: Callable[[int], Any] = os._exit) -> None:
+    """Poll the parent's pid every ``interval`` seconds; exit at once when it changes (the
+    parent ended and this process was handed to another)."""
+    while os.getppid() == parent:
+        time.sleep(interval)
+    exit_now(1)
 
 
 def _end_pool(pool: ProcessPoolExecutor) -> None:
