@@ -69,7 +69,7 @@ import numpy as np
 from .._atomic import _new_file_mode
 from ..errors import OptuavError
 from ..scenario import Scenario
-from .files import atomic_write_text, check_output_dir, scenario_hash
+from .files import check_output_dir, scenario_hash
 
 __all__ = ["SCHEMA_VERSION", "APPLICATION_ID", "KEY_COLUMNS", "ROW_COLUMNS", "EXPORT_FORMATS", "ResultKey", "ResultStore", "canonical_json", "now_iso"]
 
@@ -99,7 +99,7 @@ ROW_COLUMNS: dict[str, str] = {
     "computed_at": "TEXT",
     "result": "TEXT",
 }
-EXPORT_FORMATS = ("csv", "md", "json")
+EXPORT_FORMATS = ("csv", "md", "json")  # optuav.report.tables.TABLE_FORMATS
 _SQL_NAME = {c: ("n_uavs" if c == "n" else c) for c in ROW_COLUMNS}
 _BUSY_TIMEOUT_S = 60.0
 
@@ -456,23 +456,16 @@ class ResultStore:
         """Write the table as ``<stem>.csv`` (every column but ``result``), ``<stem>.md``
         (the main columns and ``message``) and/or ``<stem>.json`` (one object per row, with
         the key and the run's result), each atomically.  Returns the paths written."""
-        formats = list(formats)
-        bad = [f for f in formats if f not in EXPORT_FORMATS]
-        if bad:
-            raise OptuavError(f"unsupported table format {bad[0]!r} (choose {', '.join(EXPORT_FORMATS)})")
-        out = check_output_dir(directory)
+        from .tables import check_formats, write_tables
+
+        formats = check_formats(formats)
         df = self.frame()
-        written = []
-        for fmt in formats:
-            path = out / f"{stem}.{fmt}"
-            if fmt == "csv":
-                text = df.to_csv(index=False)
-            elif fmt == "md":
-                text = _markdown(df)
-            else:
-                text = json.dumps([_json_row(r) for r in self.rows()], allow_nan=False, default=str) + "\n"
-            written.append(atomic_write_text(path, text))
-        return written
+        render = {
+            "csv": lambda: df.to_csv(index=False),
+            "md": lambda: _markdown(df),
+            "json": lambda: json.dumps([_json_row(r) for r in self.rows()], allow_nan=False, default=str) + "\n",
+        }
+        return write_tables(directory, stem, {fmt: render[fmt]() for fmt in formats})
 
 
 def _create_tables(conn: sqlite3.Connection) -> None:

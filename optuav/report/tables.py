@@ -6,14 +6,15 @@ from __future__ import annotations
 import json
 import math
 from pathlib import Path
-from typing import Sequence
+from typing import Iterable, Mapping, Sequence
 
 import numpy as np
 import pandas as pd
 
 from ..errors import OptuavError
+from .files import atomic_write_text, check_output_dir
 
-__all__ = ["markdown", "markdown_table", "write_table", "to_json", "TABLE_COLUMNS"]
+__all__ = ["markdown", "markdown_table", "write_table", "write_tables", "table_text", "to_json", "check_formats", "TABLE_COLUMNS", "TABLE_FORMATS"]
 
 
 def markdown_table(df: pd.DataFrame, floatfmt: str = ".4g") -> str:
@@ -50,23 +51,42 @@ def markdown(df: pd.DataFrame, columns: Sequence[str] | None = None) -> str:
     return markdown_table(view, floatfmt=".6g")
 
 
+TABLE_FORMATS = ("csv", "md", "json")
+
+
+def check_formats(formats: Iterable[str]) -> list[str]:
+    """``formats`` as a list, each one of :data:`TABLE_FORMATS` (else one-line OptuavError)."""
+    formats = list(formats)
+    bad = [f for f in formats if f not in TABLE_FORMATS]
+    if bad:
+        raise OptuavError(f"unsupported table format {bad[0]!r} (choose {', '.join(TABLE_FORMATS)})")
+    return formats
+
+
+def write_tables(out_dir: str | Path, stem: str, texts: Mapping[str, str]) -> list[Path]:
+    """The one table writer: each ``{format: text}`` as ``<stem>.<format>`` in ``out_dir``
+    (checked, and created when missing, before anything is written), each file atomically
+    (a temporary file, then a rename).  Returns the paths written."""
+    check_formats(texts)
+    out = check_output_dir(out_dir)
+    return [atomic_write_text(out / f"{stem}.{fmt}", text) for fmt, text in texts.items()]
+
+
+def table_text(df: pd.DataFrame, fmt: str, title: str | None = None) -> str:
+    """The text of ``<stem>.<fmt>``: CSV of every column, the Markdown table (under a title)
+    or the ``--format json`` rows."""
+    check_formats([fmt])
+    if fmt == "csv":
+        return df.to_csv(index=False)
+    if fmt == "md":
+        return (f"# {title}\n\n" if title else "") + markdown(df)
+    return to_json(df) + "\n"
+
+
 def write_table(df: pd.DataFrame, out_dir: str | Path, stem: str, formats: Sequence[str] = ("csv", "md"), title: str | None = None) -> list[Path]:
-    """Write the table as ``<stem>.csv`` (every column), ``<stem>.md`` and/or ``<stem>.json``."""
-    out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
-    written = []
-    for fmt in formats:
-        path = out / f"{stem}.{fmt}"
-        if fmt == "csv":
-            df.to_csv(path, index=False)
-        elif fmt == "md":
-            path.write_text((f"# {title}\n\n" if title else "") + markdown(df))
-        elif fmt == "json":
-            path.write_text(to_json(df) + "\n")
-        else:
-            raise OptuavError(f"unknown table format {fmt!r}; choose csv, md or json")
-        written.append(path)
-    return written
+    """Write the table as ``<stem>.csv`` (every column), ``<stem>.md`` and/or ``<stem>.json``
+    (:func:`write_tables`: atomic files)."""
+    return write_tables(out_dir, stem, {fmt: table_text(df, fmt, title) for fmt in formats})
 
 
 def to_json(df: pd.DataFrame) -> str:
