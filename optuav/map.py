@@ -25,6 +25,15 @@ their coordinates (x, then y); these are the node ids everywhere else.
 
 The map is exposed as a :class:`networkx.Graph` (node attribute ``pos``) and as NumPy arrays
 for hot code.
+
+Size guard
+----------
+Before any array is built, :func:`build_map` refuses (one line naming the file and the field)
+more UAVs than the target's cell can have vertices (g + 3 for g generators) and a map whose
+estimated memory (:func:`map_size_estimate`: at most 3 g + 4 nodes and a dense nodes x nodes
+chord table) exceeds :data:`MAP_BUDGET`; then the clipping work is extrapolated from a few
+sampled cells and refused past :data:`MAP_WORK_BUDGET` (collinear threats make every cell
+meet every other one).
 """
 
 from __future__ import annotations

@@ -134,36 +134,47 @@ def run_tasks(
         if on_result is not None:
             on_result(j, value)
 
-    if scheduler is not None:
-        client, owned = dask_client(scheduler)
-        futures = []
-        try:
-            from distributed import as_completed as dask_completed
-
-            futures = client.map(fn, tasks, pure=False)
-            index = {f.key: j for j, f in enumerate(futures)}
-            with _bar(len(tasks), progress, desc) as bar:
-                for fut in dask_completed(futures):
-                    done(index[fut.key], fut.result())
-                    bar.update(1)
-        except KeyboardInterrupt:
-            client.cancel(futures)
-            raise
-        finally:
-            if owned:
-                client.close()
-        return out
-    n = min(resolve_jobs(jobs), max(len(tasks), 1))
-    if n <= 1:
+    n = None if scheduler is not None else min(resolve_jobs(jobs), max(len(tasks), 1))
+    if n is None:
+        _run_dask(fn, tasks, scheduler, done, _bar(len(tasks), progress, desc))
+    elif n <= 1:
         with _bar(len(tasks), progress, desc) as bar:
             for j, t in enumerate(tasks):
                 done(j, fn(t))
                 bar.update(1)
-        return out
+    else:
+        _run_local(fn, tasks, n, done, _bar(len(tasks), progress, desc))
+    return out
+
+
+def _run_dask(fn, tasks: list, scheduler: Any, done: Callable[[int, Any], None], bar) -> None:
+    """The tasks on a Dask cluster, ``done(j, result)`` as each finishes; Ctrl-C cancels them."""
+    client, owned = dask_client(scheduler)
+    futures = []
+    try:
+        from distributed import as_completed as dask_completed
+
+        futures = client.map(fn, tasks, pure=False)
+        index = {f.key: j for j, f in enumerate(futures)}
+        with bar:
+            for fut in dask_completed(futures):
+                done(index[fut.key], fut.result())
+                bar.update(1)
+    except KeyboardInterrupt:
+        client.cancel(futures)
+        raise
+    finally:
+        if owned:
+            client.close()
+
+
+def _run_local(fn, tasks: list, n: int, done: Callable[[int, Any], None], bar) -> None:
+    """The tasks on ``n`` spawned worker processes that end with this one; on any exception
+    (Ctrl-C included) the pending tasks are cancelled and the workers ended at once."""
     ctx = multiprocessing.get_context("spawn")
     pool = ProcessPoolExecutor(max_workers=n, mp_context=ctx, initializer=_worker_init, initargs=(os.getpid(), _PDEATHSIG))
     try:
-        with _bar(len(tasks), progress, desc) as bar:
+        with bar:
             futures = {pool.submit(fn, t): j for j, t in enumerate(tasks)}
             for fut in as_completed(futures):
                 done(futures[fut], fut.result())
@@ -172,7 +183,6 @@ def run_tasks(
         _end_pool(pool)
         raise
     pool.shutdown(wait=True)
-    return out
 
 
 _PDEATHSIG = True  # arm PR_SET_PDEATHSIG in local workers (Linux); the pid watch runs always
