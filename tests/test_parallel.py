@@ -113,3 +113,13 @@ def test_workers_and_the_resource_tracker_end_when_the_parent_is_killed(tmp_path
         for f in tmp_path.glob("*.pid"):
             if _alive(int(f.stem)):
                 os.kill(int(f.stem), signal.SIGKILL)
+
+
+def test_a_worker_whose_parent_is_already_gone_exits_at_once():
+    code = "from optuav.report.parallel import _worker_init\n_worker_init(-1)\nprint('still here')"
+    p = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True, timeout=120)
+    assert p.returncode == 1 and p.stdout == ""
+    code = "import os, threading\nfrom optuav.report.parallel import _worker_init\n_worker_init(os.getppid())\n" \
+           "print(sorted(t.name for t in threading.enumerate()))"
+    p = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True, timeout=120)
+    assert p.returncode == 0 and "optuav-parent-watch" in p.stdout
