@@ -14,12 +14,22 @@ the initial states of the paper's Example 3) is a list of independent tasks ``fn
 
 Results come back in task order whatever the order of completion, so a parallel run gives
 the same list as a serial one.  A tqdm progress bar (on stderr) counts finished tasks.
+
+Local workers end when their parent process ends, however it ends (``kill -9`` included):
+on Linux the kernel sends them SIGKILL (``prctl(PR_SET_PDEATHSIG)``), and everywhere a
+daemon thread in each worker polls its parent's pid and exits when it changes.  With the
+workers gone, multiprocessing's resource tracker ends too (its pipe closes).
 """
 
 from __future__ import annotations
 
+import ctypes
 import multiprocessing
 import os
+import signal
+import sys
+import threading
+import time
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from typing import Any, Callable, Iterable
 
@@ -124,36 +134,47 @@ def run_tasks(
         if on_result is not None:
             on_result(j, value)
 
-    if scheduler is not None:
-        client, owned = dask_client(scheduler)
-        futures = []
-        try:
-            from distributed import as_completed as dask_completed
-
-            futures = client.map(fn, tasks, pure=False)
-            index = {f.key: j for j, f in enumerate(futures)}
-            with _bar(len(tasks), progress, desc) as bar:
-                for fut in dask_completed(futures):
-                    done(index[fut.key], fut.result())
-                    bar.update(1)
-        except KeyboardInterrupt:
-            client.cancel(futures)
-            raise
-        finally:
-            if owned:
-                client.close()
-        return out
-    n = min(resolve_jobs(jobs), max(len(tasks), 1))
-    if n <= 1:
+    n = None if scheduler is not None else min(resolve_jobs(jobs), max(len(tasks), 1))
+    if n is None:
+        _run_dask(fn, tasks, scheduler, done, _bar(len(tasks), progress, desc))
+    elif n <= 1:
         with _bar(len(tasks), progress, desc) as bar:
             for j, t in enumerate(tasks):
                 done(j, fn(t))
                 bar.update(1)
-        return out
-    ctx = multiprocessing.get_context("spawn")
-    pool = ProcessPoolExecutor(max_workers=n, mp_context=ctx, initializer=_ignore_sigint)
+    else:
+        _run_local(fn, tasks, n, done, _bar(len(tasks), progress, desc))
+    return out
+
+
+def _run_dask(fn, tasks: list, scheduler: Any, done: Callable[[int, Any], None], bar) -> None:
+    """The tasks on a Dask cluster, ``done(j, result)`` as each finishes; Ctrl-C cancels them."""
+    client, owned = dask_client(scheduler)
+    futures = []
     try:
-        with _bar(len(tasks), progress, desc) as bar:
+        from distributed import as_completed as dask_completed
+
+        futures = client.map(fn, tasks, pure=False)
+        index = {f.key: j for j, f in enumerate(futures)}
+        with bar:
+            for fut in dask_completed(futures):
+                done(index[fut.key], fut.result())
+                bar.update(1)
+    except KeyboardInterrupt:
+        client.cancel(futures)
+        raise
+    finally:
+        if owned:
+            client.close()
+
+
+def _run_local(fn, tasks: list, n: int, done: Callable[[int, Any], None], bar) -> None:
+    """The tasks on ``n`` spawned worker processes that end with this one; on any exception
+    (Ctrl-C included) the pending tasks are cancelled and the workers ended at once."""
+    ctx = multiprocessing.get_context("spawn")
+    pool = ProcessPoolExecutor(max_workers=n, mp_context=ctx, initializer=_worker_init, initargs=(os.getpid(), _PDEATHSIG))
+    try:
+        with bar:
             futures = {pool.submit(fn, t): j for j, t in enumerate(tasks)}
             for fut in as_completed(futures):
                 done(futures[fut], fut.result())
@@ -162,14 +183,39 @@ def run_tasks(
         _end_pool(pool)
         raise
     pool.shutdown(wait=True)
-    return out
 
 
-def _ignore_sigint() -> None:
-    """Workers leave Ctrl-C to the parent, which ends them (no traceback from each worker)."""
-    import signal
+_PDEATHSIG = True  # arm PR_SET_PDEATHSIG in local workers (Linux); the pid watch runs always
+_WATCH_INTERVAL_S = 0.5
+_PR_SET_PDEATHSIG = 1
 
+
+def _worker_init(parent: int, pdeathsig: bool = True) -> None:
+    """A local worker's start: leave Ctrl-C to the parent, which ends the workers (no
+    traceback from each), and end with the parent however it ends."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)
+    if pdeathsig and sys.platform.startswith("linux"):
+        _set_pdeathsig()
+    if os.getppid() != parent:  # the parent died before the signal was armed
+        os._exit(1)
+    threading.Thread(target=_watch_parent, args=(parent, _WATCH_INTERVAL_S), daemon=True, name="optuav-parent-watch").start()
+
+
+def _set_pdeathsig() -> bool:
+    """Ask Linux to SIGKILL this process when its parent ends; whether it was armed."""
+    try:
+        libc = ctypes.CDLL(None, use_errno=True)
+        return libc.prctl(_PR_SET_PDEATHSIG, int(signal.SIGKILL), 0, 0, 0) == 0
+    except (OSError, AttributeError):  # no C library or no prctl: the pid watch remains
+        return False
+
+
+def _watch_parent(parent: int, interval: float, exit_now: Callable[[int], Any] = os._exit) -> None:
+    """Poll the parent's pid every ``interval`` seconds; exit at once when it changes (the
+    parent ended and this process was handed to another)."""
+    while os.getppid() == parent:
+        time.sleep(interval)
+    exit_now(1)
 
 
 def _end_pool(pool: ProcessPoolExecutor) -> None:
