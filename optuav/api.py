@@ -3,36 +3,38 @@ model (built once) -> planner -> :class:`~optuav.result.PlanResult`.
 
 The planners are the records of :mod:`optuav.planners.registry` (``optuav planners`` lists
 them).  :func:`solve` validates everything up front, the same way for every planner
-(networkx's habit: check ``method`` once, then dispatch): bad input raises an
+(:func:`prepare`: the record, the map, the resolved options), then :func:`run` resolves the
+horizon, builds the motion model and calls the planner through
+:func:`optuav.planners.registry.run_planner`.  Bad input raises an
 :class:`~optuav.errors.OptuavError`; outcomes (infeasible, time limit, size limit) come back
-as statuses.
+as statuses (:func:`optuav.result.status_of`).
 """
 
 from __future__ import annotations
 
 import dataclasses
+import os
 import time
 from pathlib import Path
-from typing import Any
+from typing import Any, Mapping
 
-import numpy as np
-
-from .errors import InfeasibleMissionError, SizeLimitError
+from .errors import InfeasibleMissionError, ScenarioError, SizeLimitError
 from .map import ThreatMap, as_map
 from .motion import MotionModel, feasibility, plan_horizon
 from .planners import registry
 from .planners.options import COMMON
-from .result import PlanResult
+from .result import PlanResult, status_of
 from .scenario import Scenario
 
-__all__ = ["as_map", "solve", "outcome_result", "prepare"]
+__all__ = ["as_map", "solve", "outcome_result", "prepare", "run"]
 
 
 def outcome_result(tm: ThreatMap, planner: str, status: str, message: str, options: dict[str, Any], runtime_s: float = 0.0) -> PlanResult:
-    """A result without paths: the mission is infeasible, or the run hit a size limit."""
+    """A result without paths (:meth:`PlanResult.without_paths`), its horizon and seed read from
+    ``options``."""
     h = options.get("horizon")
-    N = int(h) if isinstance(h, (int, np.integer)) and not isinstance(h, bool) else 0
-    return PlanResult.without_paths(tm, planner, status, message, options, horizon=N, seed=options.get("seed"), runtime_s=runtime_s)
+    return PlanResult.without_paths(tm, planner, status, message, options, horizon=h if isinstance(h, int) and not isinstance(h, bool) else 0,
+                                    seed=options.get("seed"), runtime_s=runtime_s)
 
 
 def _with_discount(tm: ThreatMap, discount: float | None) -> ThreatMap:
@@ -44,16 +46,56 @@ def _with_discount(tm: ThreatMap, discount: float | None) -> ThreatMap:
     return dataclasses.replace(tm, scenario=new)
 
 
-def prepare(problem, planner: str = "milp", *, option_source: str = "keyword", **options: Any):
+def _problem_map(problem) -> ThreatMap:
+    """:func:`as_map`, refusing a string that names no file with its first 40 characters only
+    (a scenario's text given in place of its path)."""
+    if isinstance(problem, str) and ("\n" in problem or len(problem) > 200) and not os.path.exists(problem):
+        raise ScenarioError(f"not a file: {problem[:40]!r}... (pass the scenario's path, or optuav.loads_scenario(text))")
+    return as_map(problem)
+
+
+def prepare(problem, planner: str = "milp", *, option_source: str | Mapping[str, str] = "keyword", **options: Any):
     """Validate a planner run without running it: ``(record, tm, resolved options)``.
 
     Raises the same errors as :func:`solve` for bad input (unknown planner, bad options, a
     feature the planner does not support)."""
     rec = registry.get(planner)
-    tm = as_map(problem)
+    tm = _problem_map(problem)
     opts = registry.resolve_options(rec, tm, {k: v for k, v in options.items() if v is not None or k not in COMMON}, source=option_source)
-    registry.check_supports(rec, tm, opts.get("discount"))
+    registry.check_supports(rec, tm, opts)
     return rec, _with_discount(tm, opts.get("discount")), opts
+
+
+def _motion(tm: ThreatMap, horizon, motion: MotionModel | None) -> MotionModel:
+    """The motion model of the run: ``motion`` when it is one of ``tm`` at the horizon asked
+    (checked for feasibility), else :func:`plan_horizon`'s.
+
+    Raises
+    ------
+    InfeasibleMissionError, SizeLimitError
+    """
+    if motion is None or motion.map is not tm or (horizon not in (None, "min") and motion.N != horizon):
+        return plan_horizon(tm, horizon)
+    f = feasibility(tm, motion.N, motion)
+    if not f.feasible:
+        raise InfeasibleMissionError(f"{tm.scenario.source or tm.scenario.name}: horizon {motion.N} is infeasible: {f.reason}")
+    return motion
+
+
+def run(rec: registry.Planner, tm: ThreatMap, opts: Mapping[str, Any], *, motion: MotionModel | None = None) -> PlanResult:
+    """Run a prepared planner (:func:`prepare`'s record, map and resolved options): the
+    horizon and its motion model (``motion`` reused when it fits), then
+    :func:`~optuav.planners.registry.run_planner`.  An outcome exception (infeasible, size
+    limit, time out) comes back as a result without paths with its status."""
+    t0 = time.perf_counter()
+    record = dict(opts)
+    try:
+        mm = _motion(tm, opts["horizon"], motion)
+        record["horizon"] = mm.N
+        return registry.run_planner(rec, tm, mm, opts)
+    except (InfeasibleMissionError, SizeLimitError, TimeoutError) as exc:
+        record.pop("start", None)
+        return outcome_result(tm, rec.name, status_of(exc), str(exc), record, time.perf_counter() - t0)
 
 
 def solve(
@@ -63,7 +105,7 @@ def solve(
     horizon: int | str | None = None,
     seed: int | None = None,
     motion: MotionModel | None = None,
-    option_source: str = "keyword",
+    option_source: str | Mapping[str, str] = "keyword",
     **options: Any,
 ) -> PlanResult:
     """Plan the mission with the named planner.
@@ -77,11 +119,12 @@ def solve(
     horizon : int or "min", optional
         Overrides the scenario's ``mission.horizon``; an int >= 1 or ``"min"`` (N*).
     seed : int, optional
-        Seed of every random step of the planner (a non-negative int).
+        Seed of every random step of the planner (a non-negative int; None: 0).
     motion : MotionModel, optional
         A motion model of this map at the resolved horizon, to reuse (e.g. across planners).
-    option_source : str
-        How messages name where ``options`` came from (``"keyword"``; the CLI says ``"-o"``).
+    option_source : str or mapping
+        How messages name where ``options`` came from (``"keyword"``; the CLI says ``"-o"``
+        and names its flags: a mapping of option to label, ``""`` for the rest).
     **options
         The planner's options (``time_limit``, ``discount`` and its own; see
         ``optuav planners``).  Defaults come from the scenario's ``[planners.<name>]`` table.
@@ -99,32 +142,5 @@ def solve(
         Bad input: an unknown planner, a bad option or horizon (:class:`OptionError`), a
         mission feature the planner does not support (:class:`UnsupportedError`).
     """
-    t0 = time.perf_counter()
     rec, tm, opts = prepare(problem, planner, option_source=option_source, horizon=horizon, seed=seed, **options)
-    try:
-        if motion is not None and motion.map is not tm:
-            motion = None  # another map (or another discount): build our own
-        if motion is not None and opts["horizon"] not in (None, "min") and motion.N != opts["horizon"]:
-            motion = None
-        if motion is None:
-            mm = plan_horizon(tm, opts["horizon"])
-        else:
-            mm = motion
-            f = feasibility(tm, mm.N, mm)
-            if not f.feasible:
-                raise InfeasibleMissionError(f"{tm.scenario.source or tm.scenario.name}: horizon {mm.N} is infeasible: {f.reason}")
-    except InfeasibleMissionError as exc:
-        return outcome_result(tm, rec.name, "infeasible", str(exc), opts, time.perf_counter() - t0)
-    except SizeLimitError as exc:
-        return outcome_result(tm, rec.name, "size_limit", str(exc), opts, time.perf_counter() - t0)
-    record = dict(opts, horizon=mm.N)
-    run_opts = {k: v for k, v in opts.items() if k not in ("horizon", "seed", "discount")}
-    try:
-        res = rec.run(tm, horizon=mm.N, seed=opts["seed"], motion=mm, **run_opts)
-    except SizeLimitError as exc:
-        return outcome_result(tm, rec.name, "size_limit", str(exc), record, time.perf_counter() - t0)
-    # the resolved options, with the values the planner settled for those left to it (e.g. a grid step)
-    res.options = {**record, **{k: v for k, v in res.options.items() if k in record and record[k] is None and v is not None}}
-    if res.seed is None:
-        res.seed = opts["seed"]
-    return res
+    return run(rec, tm, opts, motion=motion)

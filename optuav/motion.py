@@ -532,3 +532,11 @@ def resolve_horizon(tm: ThreatMap, horizon: int | str | None = None) -> int:
     """The horizon to plan with: N* for ``"min"`` (the scenario's default), or a fixed N that
     is checked feasible (see :func:`plan_horizon`, which also returns the motion model)."""
     return plan_horizon(tm, horizon).N
+
+
+def model_for(tm: ThreatMap, N: int, motion: MotionModel | None = None) -> MotionModel:
+    """The motion model of ``tm`` at horizon ``N``: ``motion`` when it is one (the model
+    :func:`optuav.solve` hands every planner), else a new one (a planner called directly)."""
+    if motion is not None and motion.map is tm and motion.N == int(N):
+        return motion
+    return MotionModel(tm, int(N))

@@ -9,7 +9,9 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ["PlanResult", "STATUSES", "EXIT_CODES", "exit_code"]
+from .errors import InfeasibleMissionError, SizeLimitError, UnsupportedError
+
+__all__ = ["PlanResult", "STATUSES", "EXIT_CODES", "exit_code", "status_of"]
 
 #: Every status a :class:`PlanResult` may carry, with its meaning.
 STATUSES: dict[str, str] = {
@@ -41,6 +43,22 @@ EXIT_CODES: dict[str, int] = {
 def exit_code(status: str) -> int:
     """The CLI exit code of a result with this status (see :data:`EXIT_CODES`)."""
     return EXIT_CODES[status]
+
+
+#: the outcome exceptions and the status each stands for (:func:`status_of`)
+_OUTCOMES = ((InfeasibleMissionError, "infeasible"), (SizeLimitError, "size_limit"), (UnsupportedError, "unsupported"), (TimeoutError, "time_limit"))
+
+
+def status_of(exc: BaseException) -> str | None:
+    """The status an exception stands for when it ends a run: ``"infeasible"``
+    (:class:`~optuav.errors.InfeasibleMissionError`), ``"size_limit"``
+    (:class:`~optuav.errors.SizeLimitError`), ``"unsupported"``
+    (:class:`~optuav.errors.UnsupportedError`), ``"time_limit"`` (``TimeoutError``); None for
+    any other (bad input or a failure)."""
+    for cls, status in _OUTCOMES:
+        if isinstance(exc, cls):
+            return status
+    return None
 
 
 def _jsonable(x: Any) -> Any:

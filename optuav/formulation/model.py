@@ -44,7 +44,7 @@ from scipy import sparse
 from ..dp import stage_norm, stage_weights
 from ..errors import OptuavError
 from ..map import ThreatMap
-from ..motion import MotionModel, terminal_compatible
+from ..motion import MotionModel, model_for, terminal_compatible
 
 __all__ = ["Formulation", "build_model", "OBJECTIVES", "stage_weights", "conflict_cliques"]
 
@@ -348,7 +348,7 @@ def build_model(
     alpha = m.discount if discount is None else float(discount)
     cf = m.collision_free if collision_free is None else bool(collision_free)
     N = int(horizon)
-    mm = motion if motion is not None and motion.N == N else MotionModel(tm, N)
+    mm = model_for(tm, N, motion)
     n, V = tm.n_uavs, tm.n_nodes
     R = mm.reachable
     # x columns: (i, v, k) for k = 1..N, v in R_i^k

@@ -58,7 +58,7 @@ from ..cost import centre_trajectory, team_cost
 from ..dp import stage_weights
 from ..errors import OptuavError, SizeLimitError
 from ..map import ThreatMap
-from ..motion import MotionModel, terminal_compatible
+from ..motion import MotionModel, model_for, terminal_compatible
 from ..result import PlanResult
 
 __all__ = [
@@ -596,7 +596,7 @@ def solve_full_information(tm: ThreatMap, *, horizon: int, seed: int | None = No
         )
 
     empty = np.zeros((tm.n_uavs, 0), dtype=int)
-    mm = motion if motion is not None and motion.N == N else MotionModel(tm, N)  # step 1
+    mm = model_for(tm, N, motion)  # step 1
     if not mm.individually_feasible().all():
         bad = ", ".join(f"UAV {i}" for i in np.nonzero(~mm.individually_feasible())[0])
         return result("infeasible", empty, float("nan"), f"{bad} cannot reach the final domain at stage N={N}")

@@ -1,30 +1,42 @@
 """The planner registry: one :class:`Planner` record per planner, the same for all.
 
-Adding a planner is one record in :data:`_RECORDS` below; :func:`optuav.solve`, the CLI
-(``optuav solve``, ``optuav compare``, ``optuav planners``), :func:`optuav.compare` and the
-documentation read this list.  A record says what the planner returns (``exact``: the
-optimum; ``proves_bound``: a lower bound on it), which mission features it handles
-(``supports``), and its options (name -> :class:`~optuav.planners.options.OptionSpec`).
+A planner is one record (:func:`register`; the built-in ones are :func:`_records` below) and
+one function; :func:`optuav.solve`, the CLI (``optuav solve``, ``optuav compare``, ``optuav
+planners``), :func:`optuav.compare` and the documentation read the records.  A record says
+what the planner returns (``exact``: the optimum; ``proves_bound``: a lower bound on it),
+which mission features and capabilities it handles (``supports``), and its options (name ->
+:class:`~optuav.planners.options.OptionSpec`: the only check and the only defaults).
 
 Every planner function has the signature ``run(tm, *, horizon, seed, motion, time_limit,
-**options) -> PlanResult`` where ``motion`` is the :class:`~optuav.motion.MotionModel` at
-``horizon``, built once by :func:`optuav.solve`.
+**options) -> PlanResult``: ``horizon`` an int, ``seed`` an int, ``motion`` the
+:class:`~optuav.motion.MotionModel` of ``tm`` at ``horizon`` and the options resolved and
+checked by :func:`resolve_options`.  :func:`run_planner` is the one step around every run:
+it checks a ``start`` joint path, calls the function and applies the ``polish`` option.
+docs/writing_a_planner.md shows how to add one.
 """
 
 from __future__ import annotations
 
+import inspect
+import time
 from dataclasses import dataclass
 from types import MappingProxyType
 from typing import Any, Callable, Mapping
 
-from ..errors import OptuavError, UnsupportedError
+import numpy as np
+
+from ..errors import OptionError, OptuavError, PathError, UnsupportedError
 from ..result import PlanResult
 from .options import COMMON, OptionSpec, resolve
 
-__all__ = ["Planner", "FEATURES", "available", "get", "names", "mission_features", "check_supports", "resolve_options"]
+__all__ = ["Planner", "FEATURES", "CAPABILITIES", "available", "get", "names", "register", "unregister",
+           "mission_features", "check_supports", "resolve_options", "run_planner"]
 
 #: Mission features a planner may or may not handle (see :func:`mission_features`).
 FEATURES = ("loiter", "collision_free", "min_separation", "discount", "noise")
+
+#: What a planner may take beyond the mission: ``start``, a joint path to start from.
+CAPABILITIES = ("start",)
 
 
 @dataclass(frozen=True)
@@ -42,8 +54,9 @@ class Planner:
     proves_bound : bool
         Returns a proven lower bound (``PlanResult.lower_bound``).
     supports : frozenset of str
-        The mission features of :data:`FEATURES` it handles; a mission using another one is
-        refused before any work (:class:`~optuav.errors.UnsupportedError`).
+        The mission features of :data:`FEATURES` and the capabilities of :data:`CAPABILITIES`
+        it handles; a mission using another feature, or a ``start`` given to a planner without
+        the capability, is refused before any work (:class:`~optuav.errors.UnsupportedError`).
     options : mapping of str to OptionSpec
         Its own options and the common ones (:data:`~optuav.planners.options.COMMON`).
     summary : str
@@ -103,32 +116,49 @@ def ndp_size_check(tm, N: int, numbersim: int, grid: float | None, budget: float
     return need
 
 
-def _ndp(tm, *, horizon: int, seed=None, motion=None, polish: str = "none", time_limit=None, **options) -> PlanResult:
-    """The NDP planner, then (``polish="pairs"`` or ``"triples"``, ours) the pair-move polish of
-    its greedy paths (:func:`optuav.planners.polish.polish_run`), as for partial-info."""
-    import time
-
-    from ..cost import centre_trajectory
-    from ..motion import MotionModel
+def _ndp_sized(tm, *, horizon: int, budget: float = NDP_BUDGET, **options) -> PlanResult:
+    """:func:`~optuav.planners.ndp.solve_ndp` after :func:`ndp_size_check` (until solve_ndp
+    runs its own size check, ``optuav/planners/ndp/size.py``)."""
     from .ndp import solve_ndp
-    from .polish import polish_mode, polish_run
 
-    mode = polish_mode(polish, "ndp")
-    ndp_size_check(tm, horizon, options.get("numbersim") or 64, options.get("grid"), float(options.pop("budget", NDP_BUDGET)))
-    t0 = time.perf_counter()
-    res = solve_ndp(tm, horizon=horizon, seed=seed, motion=motion, time_limit=time_limit, **options)
-    if mode == "none" or not res.paths.size:
-        return res
-    mm = motion if motion is not None and motion.N == horizon else MotionModel(tm, horizon)
-    left = None if time_limit is None else max(0.0, float(time_limit) - (time.perf_counter() - t0))
-    P, info = polish_run(mm, res.paths, res.history, mode=mode, time_limit=left)
-    res.paths, res.cost = P, float(res.history[-1]["cost"])
-    res.centre = centre_trajectory(tm, P)
-    res.extras.update(info)
-    res.iterations = len(res.history)
-    res.runtime_s = time.perf_counter() - t0
-    res.options = dict(res.options, polish=mode)
-    return res
+    ndp_size_check(tm, horizon, options["numbersim"], options.get("grid"), budget)
+    return solve_ndp(tm, horizon=horizon, **options)
+
+
+def _takes(fn: Callable, name: str) -> bool:
+    """Whether ``fn`` has a keyword parameter ``name``."""
+    return name in inspect.signature(fn).parameters
+
+
+O = OptionSpec
+
+#: the keys of the milp planner's ``search_options`` (``method="search"``, :func:`optuav.formulation.search.solve_search`)
+SEARCH_KEYS = (
+    O("max_states", "int", 2_000_000, "states per layer of the exact search (its memory cap)", low=1),
+    O("beam", "int", 8192, "the widest beam (0: no beam phase)", low=0),
+    O("lookahead", "int", 2, "stages of box bounds in the search's cost-to-go", low=0),
+    O("lns", "bool", True, "group moves on the incumbent"),
+    O("lns_share", "float", 0.1, "share of the time left the group moves may take", low=0, high=1),
+    O("bisection", "bool", True, "threshold proofs between the bound and the incumbent"),
+    O("root_iterations", "int", 60, "column-generation iterations of the root bound", low=1),
+    O("terminal_subsets", "bool", True, "lift the root bound by the terminal vertex sets"),
+    O("work_limit", "int", None, "expanded states for the whole search (deterministic; None: no limit)", low=1, nullable=True),
+    O("budget", "float", None, "memory of the search's layers, bytes", low=0, low_open=True, nullable=True, default_doc="2 GiB"),
+)
+
+
+def grid_check(h: float, tm) -> str | None:
+    """Why a grid step ``h`` is refused on the region of ``tm`` (None: it is usable): below 1e-6
+    of the region's span, or more than 1e7 grid points."""
+    r = tm.scenario.region
+    w, d = r.xmax - r.xmin, r.ymax - r.ymin
+    span = max(w, d)
+    if h < 1e-6 * span:
+        return f"must be at least {1e-6 * span:.3g} (1e-6 of the region's span {span:g}), got {h!r}"
+    points = (w / h + 1) * (d / h + 1)
+    if points > 1e7:
+        return f"step {h!r} gives {points:.3g} grid points on the {w:g} x {d:g} region, more than 1e7; use a step of at least {(w * d / 1e7) ** 0.5:.3g}"
+    return None
 
 
 def _specs(*own: OptionSpec) -> Mapping[str, OptionSpec]:
@@ -138,7 +168,6 @@ def _specs(*own: OptionSpec) -> Mapping[str, OptionSpec]:
     return MappingProxyType(d)
 
 
-O = OptionSpec
 
 
 def _records() -> list[Planner]:
@@ -149,7 +178,7 @@ def _records() -> list[Planner]:
     from .partial_information import UPDATES, solve_partial_information
     from .polish import POLISH_MODES
 
-    grid = O("grid", "float", None, "step h of the grid Z of centre estimates (None: the planner's default)", low=0, low_open=True, nullable=True)
+    grid = O("grid", "float", None, "step h of the grid Z of centre estimates (None: the planner's default)", low=0, low_open=True, nullable=True, check=grid_check)
     polish = O("polish", "choice", "none", "ours: then pair moves (pairs), or pair and triple moves (triples), until no group improves", choices=POLISH_MODES)
     return [
         Planner(
@@ -186,7 +215,7 @@ def _records() -> list[Planner]:
         ),
         Planner(
             "ndp",
-            _ndp,
+            _ndp_sized,
             exact=False,
             proves_bound=False,
             supports=frozenset(FEATURES),
@@ -194,7 +223,7 @@ def _records() -> list[Planner]:
                 O("iterations", "int", 5, "maximum NDP iterations", low=1),
                 O("numbersim", "int", 64, "simulated runs per value iteration", low=1),
                 grid,
-                O("snr", "float", None, "signal-to-noise ratio of the centre estimates in the simulations, dB (None: no noise)", nullable=True,
+                O("snr", "float", _scenario_snr, "signal-to-noise ratio of the centre estimates in the simulations, dB (None: no noise)", nullable=True,
                   default_doc="the scenario's consensus.snr"),
                 O("exploration", "float", 0.2, "probability that a run's explorer takes a random admissible move", low=0, high=1),
                 O("step_size", "float", 0.5, "temporal-difference step gamma", low=0, low_open=True, high=1),
@@ -217,13 +246,14 @@ def _records() -> list[Planner]:
             solve_milp,
             exact=True,
             proves_bound=True,
-            supports=frozenset(FEATURES),
+            supports=frozenset(FEATURES) | ({"start"} if _takes(solve_milp, "start") else set()),
             options=_specs(
                 O("objective", "choice", "l2", "the paper's squared distance, or a linear variant (cost is still the true J)", choices=("l2", "l1", "linf")),
                 O("backend", "choice", "highs", "HiGHS outer approximation or cvxpy + SCIP", choices=("highs", "scip")),
                 O("method", "choice", None, "search: the exact joint search (Lagrangian bound, multiset states); oa: the outer approximation; auto: the full-info joint DP where it fits, else search (not independent of full-info)", choices=tuple(METHODS), nullable=True,
                   default_doc="search (oa for objective l1/linf)"),
-                O("search_options", "dict", None, "method=search: settings of the search (optuav.formulation.search)", nullable=True),
+                O("search_options", "mapping", None, "method=search: settings of the search (optuav.formulation.search)", nullable=True, keys=SEARCH_KEYS),
+                O("start", "paths", None, "a joint path at the run's horizon to start from (e.g. another planner's paths): the search's first incumbent", nullable=True),
                 O("export", "str", None, "also write the integer program to this .mps / .lp file", nullable=True),
                 O("warm_start", "bool", True, "start from the heuristic's joint path"),
                 O("heuristic_starts", "int", 4, "planning orders of the warm-start heuristic", low=1),
@@ -242,12 +272,17 @@ def _records() -> list[Planner]:
                 O("restarts", "bool", False, "HiGHS mip_allow_restart"),
                 O("dp_budget", "float", 2.0e8, "method=auto: memory budget of the exact joint DP, bytes", low=0, low_open=True),
                 O("threads", "int", None, "HiGHS threads (None: HiGHS's default)", low=1, nullable=True),
-                O("highs_options", "dict", None, "extra HiGHS options", nullable=True),
+                O("highs_options", "scalars", None, "extra HiGHS options (name = value)", nullable=True),
                 O("verbose", "bool", False, "solver log on stderr"),
             ),
             summary="certificate: the integer program, solved to proven optimality (or a proven gap)",
         ),
     ]
+
+
+def _scenario_snr(tm) -> float | None:
+    """The default of NDP's ``snr``: the scenario's ``consensus.snr``."""
+    return tm.scenario.consensus.snr
 
 
 _REGISTRY: dict[str, Planner] | None = None
@@ -260,8 +295,56 @@ def _registry() -> dict[str, Planner]:
     return _REGISTRY
 
 
+def register(planner: Planner, *, replace: bool = False) -> Planner:
+    """Add a planner record: from now on :func:`optuav.solve`, :func:`optuav.compare` and
+    ``optuav planners`` know it (docs/writing_a_planner.md).
+
+    The record's options are completed with the common ones (:data:`COMMON`); its
+    ``supports`` may name only :data:`FEATURES` and :data:`CAPABILITIES`.
+
+    Returns
+    -------
+    Planner
+        The record as registered.
+
+    Raises
+    ------
+    OptuavError
+        For a record that is not a :class:`Planner`, a name taken (unless ``replace``), a
+        function that is not callable, or an unknown feature.
+    """
+    if not isinstance(planner, Planner):
+        raise OptuavError(f"register: expected a Planner record, got {type(planner).__name__}")
+    reg = _registry()
+    if not planner.name or not isinstance(planner.name, str):
+        raise OptuavError(f"register: a planner needs a name, got {planner.name!r}")
+    if planner.name in reg and not replace:
+        raise OptuavError(f"register: planner {planner.name!r} exists (replace=True to replace it)")
+    if not callable(planner.run):
+        raise OptuavError(f"register: {planner.name}: run must be callable, got {planner.run!r}")
+    unknown = set(planner.supports) - set(FEATURES) - set(CAPABILITIES)
+    if unknown:
+        raise OptuavError(f"register: {planner.name}: unknown features {', '.join(sorted(unknown))}; known: {', '.join(FEATURES + CAPABILITIES)}")
+    own = {k: v for k, v in planner.options.items() if k not in COMMON}
+    rec = Planner(planner.name, planner.run, bool(planner.exact), bool(planner.proves_bound), frozenset(planner.supports), _specs(*own.values()), planner.summary)
+    reg[rec.name] = rec
+    return rec
+
+
+def unregister(name: str) -> Planner:
+    """Remove the planner ``name`` and return its record (the built-in ones too).
+
+    Raises
+    ------
+    OptuavError
+        For a name that is not registered."""
+    rec = get(name)
+    del _registry()[name]
+    return rec
+
+
 def available() -> list[Planner]:
-    """Every planner record, in a fixed order."""
+    """Every planner record, in a fixed order (the built-in ones, then the registered ones)."""
     return list(_registry().values())
 
 
@@ -301,19 +384,36 @@ def mission_features(tm) -> set[str]:
     return out
 
 
-def check_supports(planner: Planner, tm, discount: float | None = None) -> None:
-    """Refuse a mission that uses a feature the planner does not handle (before any work).
+def check_supports(planner: Planner, tm, options: Mapping[str, Any] | None = None) -> None:
+    """Refuse, before any work, a mission that uses a feature the planner does not handle, or
+    a capability (``start``) it does not have.
 
-    Noise is never refused: a planner that does not model it plans as if the estimates were
-    exact (the true cost J does not depend on the noise)."""
+    ``options`` are the run's (resolved) options: a ``discount`` other than 1 uses the
+    feature ``discount``, a ``start`` the capability ``start``.  Noise is never refused: a
+    planner that does not model it plans as if the estimates were exact (the true cost J
+    does not depend on the noise).
+
+    Raises
+    ------
+    UnsupportedError
+        Naming the feature and the planners that handle it."""
+    opts = options or {}
     used = mission_features(tm) - {"noise"}
-    if discount is not None and discount != 1.0:
+    if opts.get("discount") not in (None, 1.0):
         used.add("discount")
     missing = sorted(used - planner.supports)
+    src = tm.scenario.source or tm.scenario.name
     if missing:
-        src = tm.scenario.source or tm.scenario.name
         raise UnsupportedError(f"{src}: mission.{missing[0]}: the {planner.name} planner does not support {', '.join(missing)} missions; planners that do: "
                                + ", ".join(p.name for p in available() if set(missing) <= p.supports))
+    _check_capabilities(planner, opts)
+
+
+def _check_capabilities(planner: Planner, options: Mapping[str, Any]) -> None:
+    for cap in CAPABILITIES:
+        if options.get(cap) is not None and cap not in planner.supports:
+            raise UnsupportedError(f"{planner.name}: option {cap}: the {planner.name} planner does not take a {cap}; planners that do: "
+                                   + (", ".join(p.name for p in available() if cap in p.supports) or "none registered"))
 
 
 def _owners() -> dict[str, list[str]]:
@@ -325,13 +425,20 @@ def _owners() -> dict[str, list[str]]:
     return own
 
 
-def resolve_options(planner: Planner, tm, call: Mapping[str, Any] | None = None, *, source: str = "keyword") -> dict[str, Any]:
+def resolve_options(planner: Planner, tm, call: Mapping[str, Any] | None = None, *, source: str | Mapping[str, str] = "keyword") -> dict[str, Any]:
     """The resolved options of ``planner`` on the mission ``tm``: defaults <- the scenario's
-    ``[planners.<name>]`` table <- ``call`` (labelled ``source`` in messages).
+    ``[planners.<name>]`` table <- ``call`` (labelled ``source`` in messages: one label, or
+    key -> label with ``""`` for the rest).
 
-    The scenario's tables must each name a registered planner (one spelling: its name).
-    Options whose default depends on the mission (NDP's ``snr``: the scenario's
-    ``consensus.snr``) are filled in from ``tm``.
+    The one check of every option (:func:`optuav.planners.options.resolve`): every option of
+    the record comes back, checked, its default filled in (a missing ``seed`` is 0; NDP's
+    ``snr`` is the scenario's ``consensus.snr``).  The scenario's tables must each name a
+    registered planner (one spelling: its name).  A capability the planner lacks (``start``)
+    is refused first, by :func:`check_supports`.
+
+    Raises
+    ------
+    OptionError, UnsupportedError, OptuavError
     """
     sc = tm.scenario
     src = sc.source or sc.name
@@ -343,17 +450,73 @@ def resolve_options(planner: Planner, tm, call: Mapping[str, Any] | None = None,
             close = difflib.get_close_matches(table.replace("_", "-"), list(reg), n=1)
             hint = f" (did you mean [planners.{close[0]}]?)" if close else ""
             raise OptuavError(f"{src}: [planners.{table}]: unknown planner {table!r}{hint}; tables are named after the planners: {', '.join(reg)}")
-    layers: list[tuple[str, Mapping[str, Any]]] = []
+    layers: list[tuple[Any, Mapping[str, Any]]] = []
     table = sc.planners.get(planner.name)
     if table:
         layers.append((f"{src}: [planners.{planner.name}]", table))
     if call:
-        layers.append((source, {k: v for k, v in call.items()}))
-    out = resolve(planner.name, planner.options, layers, owners=_owners(), tm=tm)
-    if planner.name == "ndp" and not _given("snr", layers):
-        out["snr"] = sc.consensus.snr
-    return out
+        layers.append((source, dict(call)))
+    _check_capabilities(planner, {cap: True for _, vals in layers for cap in CAPABILITIES if vals.get(cap) is not None})
+    return resolve(planner.name, planner.options, layers, owners=_owners(), tm=tm)
 
 
-def _given(key: str, layers) -> bool:
-    return any(key in vals or key.replace("_", "-") in vals for _, vals in layers)
+def check_start(planner: str, tm, start, N: int) -> np.ndarray:
+    """A ``start`` option checked at the run's horizon: an admissible joint path of ``tm`` at
+    ``N`` (:func:`optuav.cost.check_paths`, :func:`optuav.cost.validate`).
+
+    Raises
+    ------
+    OptionError
+        With the path's fault."""
+    from ..cost import check_paths, validate
+
+    try:
+        P = check_paths(tm, start)
+    except PathError as exc:
+        raise OptionError(f"{planner}: option start: {exc}", planner=planner, option="start") from None
+    if P.shape[1] - 1 != N:
+        raise OptionError(f"{planner}: option start: a joint path at horizon {P.shape[1] - 1}, the run's is N={N}", planner=planner, option="start")
+    bad = validate(tm, P, N)
+    if bad:
+        raise OptionError(f"{planner}: option start: not an admissible joint path: {bad[0]}", planner=planner, option="start")
+    return P
+
+
+def run_planner(planner: Planner, tm, motion, options: Mapping[str, Any]) -> PlanResult:
+    """The one step around every planner run: ``planner.run`` on the map ``tm`` with the
+    motion model ``motion`` (at the run's horizon) and the resolved ``options``, then the
+    ``polish`` option (:func:`optuav.planners.polish.polish_run` on its paths, within the time
+    left).  ``start`` is checked (:func:`check_start`) and passed on only when given.
+
+    The result records the resolved options (with the values the planner settled for those
+    left to it, e.g. a grid step) and the seed.
+    """
+    t0 = time.perf_counter()
+    N = int(motion.N)
+    opts = dict(options)
+    mode = opts.pop("polish", "none") if "polish" in planner.options else "none"
+    run_opts = {k: v for k, v in opts.items() if k not in ("horizon", "seed", "discount", "start")}
+    if opts.get("start") is not None:
+        run_opts["start"] = check_start(planner.name, tm, opts["start"], N)
+    res = planner.run(tm, horizon=N, seed=opts["seed"], motion=motion, **run_opts)
+    if mode != "none" and res.paths.size:
+        _polish(res, tm, motion, mode, opts.get("time_limit"), t0)
+    record = dict(options, horizon=N)
+    res.options = {**record, **{k: v for k, v in res.options.items() if k in record and record[k] is None and v is not None}}
+    if res.seed is None:
+        res.seed = opts["seed"]
+    return res
+
+
+def _polish(res: PlanResult, tm, motion, mode: str, time_limit: float | None, t0: float) -> None:
+    """``res`` polished in place: its paths, cost, centre, history, iterations and extras."""
+    from ..cost import centre_trajectory
+    from .polish import polish_run
+
+    left = None if time_limit is None else max(0.0, float(time_limit) - (time.perf_counter() - t0))
+    P, info = polish_run(motion, res.paths, res.history, mode=mode, time_limit=left)
+    res.paths, res.cost = P, float(res.history[-1]["cost"])
+    res.centre = centre_trajectory(tm, P)
+    res.extras.update(info)
+    res.iterations = len(res.history)
+    res.runtime_s = time.perf_counter() - t0

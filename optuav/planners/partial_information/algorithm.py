@@ -10,10 +10,9 @@ from ...consensus import Grid, consensus_matrix, laplacian
 from ...cost import centre_trajectory, team_cost, validate
 from ...errors import OptuavError
 from ...map import ThreatMap
-from ...motion import MotionModel, feasibility
+from ...motion import MotionModel, feasibility, model_for
 from ...result import PlanResult
 from ..best_response import regret
-from ..polish import polish_mode, polish_run
 
 from .finals import assign_finals, solo_final_costs
 from .reduced_dp import UPDATES, default_grid_step
@@ -113,13 +112,12 @@ def solve_partial_information(
     tol = float(opts.get("tol", 1e-9))
     time_limit = opts.get("time_limit")
     do_ls = bool(opts["local_search"])
-    polish = polish_mode(opts.get("polish"), "partial-info")
-    record_opts = {"iterations": iterations, "grid": h, "update": update, "local_search": do_ls, "local_search_tries": tries, "stretch": stretch, "tol": tol, "inertia": inertia, "polish": polish}
+    record_opts = {"iterations": iterations, "grid": h, "update": update, "local_search": do_ls, "local_search_tries": tries, "stretch": stretch, "tol": tol, "inertia": inertia}
     if time_limit is not None:
         record_opts["time_limit"] = float(time_limit)
 
     N = int(horizon)
-    mm = motion if motion is not None and motion.N == N else MotionModel(tm, N)
+    mm = model_for(tm, N, motion)
     feas = feasibility(tm, N, mm)
     if not feas.feasible:
         return PlanResult.without_paths(tm, "partial-info", "infeasible", feas.reason, dict(record_opts, horizon=N), horizon=N, seed=seed, runtime_s=time.perf_counter() - t0)
@@ -179,10 +177,7 @@ def solve_partial_information(
             break
     if status == "max_iterations":
         message = f"the paths still changed at iteration {len(history)} (iterations={iterations})"
-    polished, estimated = {}, history[-1]["estimated_costs"]
-    if polish != "none":
-        left = None if time_limit is None else max(0.0, float(time_limit) - (time.perf_counter() - t0))
-        P, polished = polish_run(mm, P, history, mode=polish, time_limit=left)
+    estimated = history[-1]["estimated_costs"]
     last = history[-1]
     return PlanResult(
         planner="partial-info",
@@ -205,6 +200,5 @@ def solve_partial_information(
             "assigned_finals": [int(v) for v in assigned],
             "grid_step": h,
             "time_per_iteration": [hh["time_s"] for hh in history],
-            **polished,
         },
     )
