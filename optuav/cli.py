@@ -73,6 +73,30 @@ def _parse_horizon(text: str | None) -> int | str | None:
         raise OptuavError(f'--horizon: must be "min" or an integer >= 1, got {text!r}') from None
 
 
+#: the planner flags of ``optuav solve``: flag -> the option it sets (docs and types from the registry)
+_PLANNER_FLAGS = ("time_limit", "export", "equilibria", "iterations", "grid", "snr", "numbersim")
+
+
+def _solve_options(args) -> tuple[dict[str, Any], dict[str, str]]:
+    """The options of ``optuav solve``: ``--horizon``, ``--seed`` and the planner flags, then
+    ``-o KEY=VALUE`` (the same options, one door: the later wins), and where each came from."""
+    options: dict[str, Any] = {}
+    sources: dict[str, str] = {"": "-o"}
+    flags = {k: getattr(args, k) for k in ("horizon", "seed", *_PLANNER_FLAGS)}
+    for key, val in flags.items():
+        if val is not None:
+            options[key] = val
+            sources[key] = "--" + key.replace("_", "-")
+    for kv in args.option or []:
+        if "=" not in kv:
+            raise OptuavError(f"-o/--option: expected KEY=VALUE, got {kv!r}")
+        k, v = kv.split("=", 1)
+        key = k.strip().replace("-", "_")
+        options[key] = _parse_value(v)
+        sources[key] = "-o"
+    return options, sources
+
+
 def _check_figure_path(path: str | None, flag: str) -> None:
     """Refuse an unsupported figure format or an unusable folder before any work."""
     if not path:
@@ -120,18 +144,8 @@ def _cmd_solve(args) -> int:
     _check_figure_path(args.plot, "--plot")
     tm = as_map(args.scenario)
     fly.check_arguments(args, tm.scenario)  # --mission/--geojson/--animate: before the work
-    options: dict[str, Any] = {}
-    for key in ("time_limit", "export", "equilibria", "iterations", "grid", "snr", "numbersim"):
-        val = getattr(args, key)
-        if val is not None:
-            options[key] = val
-    for kv in args.option or []:
-        if "=" not in kv:
-            raise OptuavError(f"-o/--option: expected KEY=VALUE, got {kv!r}")
-        k, v = kv.split("=", 1)
-        options[k.strip().replace("-", "_")] = _parse_value(v)
-    horizon = _parse_horizon(args.horizon)
-    res = solve(tm, args.planner, horizon=horizon, seed=args.seed, option_source="command line", **options)
+    options, sources = _solve_options(args)
+    res = solve(tm, args.planner, option_source=sources, **options)
     plot_error = None
     if args.plot and res.paths.size:
         from .report.figures import plot_result
@@ -187,26 +201,28 @@ def _cmd_compare(args) -> int:
             raise OptuavError(f"-o/--option: expected PLANNER.KEY=VALUE, got {kv!r}")
         per.setdefault(name.strip(), {})[opt.strip().replace("-", "_")] = _parse_value(val)
     horizon = _parse_horizon(args.horizon)
-    store = None
+    store_path = None
     if args.out:
         from .report.files import check_output_dir
-        from .report.store import ResultStore
 
-        out = check_output_dir(args.out)  # before any work
-        store = ResultStore(out / STORE_NAME)
-        _INTERRUPT_NOTE[0] = f"optuav: interrupted; the finished rows are kept in {store.path} (rerun the same command to resume)"
+        store_path = check_output_dir(args.out, create=False) / STORE_NAME  # created by compare, after its checks
+        _INTERRUPT_NOTE[0] = f"optuav: interrupted; the finished rows are kept in {store_path} (rerun the same command to resume)"
     try:
         with quiet_stdout():  # solvers may print banners on the C-level stdout: keep it for the table
             df = compare(args.scenarios, planners, horizon=horizon, seed=args.seed, time_limit=args.time_limit,
                          jobs=args.jobs, scheduler=args.scheduler, progress=not args.no_progress, planner_options=per,
-                         option_source="-o", store=store, fresh=args.fresh)
+                         option_source="-o", store=store_path, fresh=args.fresh)
     except KeyboardInterrupt:
-        if store is not None:
-            _say_interrupted(f"optuav: interrupted; {len(store)} finished row(s) kept in {store.path} (rerun the same command to resume)")
+        if store_path is not None and store_path.exists():
+            from .report.store import ResultStore
+
+            _say_interrupted(f"optuav: interrupted; {len(ResultStore(store_path))} finished row(s) kept in {store_path} (rerun the same command to resume)")
             raise _Interrupted() from None
         raise
-    if store is not None:
-        for path in store.export(args.out, stem="compare"):
+    if store_path is not None:
+        from .report.store import ResultStore
+
+        for path in ResultStore(store_path).export(args.out, stem="compare"):
             print(f"written: {path}", file=sys.stderr)
     if args.format == "json":
         print(to_json(df))
@@ -262,8 +278,59 @@ def _cmd_planners(args) -> int:
     return 0
 
 
+class _Parser(argparse.ArgumentParser):
+    """argparse with one-line usage errors: ``optuav: error: <message>; see <prog> --help``, exit 2."""
+
+    def error(self, message: str):
+        self.exit(EXIT_BAD_INPUT, f"optuav: error: {message}; see {self.prog} --help\n")
+
+
+def _jobs(text: str) -> int | None:
+    """``--jobs``: 1..(CPUs x 4), or ``auto`` (every CPU: None)."""
+    import os
+
+    if text == "auto":
+        return None
+    top = 4 * (os.cpu_count() or 1)
+    try:
+        k = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"must be auto or an integer in 1..{top}, got {text!r}") from None
+    if not 1 <= k <= top:
+        raise argparse.ArgumentTypeError(f"must be auto or an integer in 1..{top} (4 x the {top // 4} CPUs), got {k}")
+    return k
+
+
+class _FromRegistry(str):
+    """The help of a planner flag, read from the registry when the help is printed
+    (:class:`_Formatter`): parsing the command line loads no planner."""
+
+    def __new__(cls, option: str, extra: str = ""):
+        obj = super().__new__(cls, option)
+        obj.option, obj.extra = option, extra
+        return obj
+
+
+class _Formatter(argparse.HelpFormatter):
+    def _get_help_string(self, action):
+        h = action.help
+        return _flag_help(h.option, h.extra) if isinstance(h, _FromRegistry) else h
+
+
+def _flag_help(option: str, extra: str = "") -> str:
+    """The help of a planner flag, from the registry: the planners that take ``option`` and its doc."""
+    from .planners import COMMON, available
+
+    owners = [p for p in available() if option in p.options]
+    spec = owners[0].options[option]
+    who = "" if option in COMMON else ", ".join(p.name for p in owners) + ": "
+    defaults = {p.options[option].default_text() for p in owners}
+    default = spec.default_text() if len(defaults) == 1 else ", ".join(f"{p.options[option].default_text()} ({p.name})" for p in owners)
+    return f"{who}{spec.doc}; {spec.range_text()}, default {default}{extra}"
+
+
 def build_parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog="optuav", description="Cooperative path planning of UAV teams with synchronised arrivals.")
+    p = _Parser(prog="optuav", description="Cooperative path planning of UAV teams with synchronised arrivals.")
     p.add_argument("--debug", action="store_true", help="print the traceback of an internal error")
     sub = p.add_subparsers(dest="command", required=True)
     pm = sub.add_parser("map", help="build the Voronoi threat map of a scenario")
@@ -272,20 +339,14 @@ def build_parser() -> argparse.ArgumentParser:
     pm.add_argument("--plot", metavar="FILE.png", help="draw the map (threats, target, Voronoi edges, D, starts)")
     pm.set_defaults(func=_cmd_map)
 
-    ps = sub.add_parser("solve", help="plan the mission with one planner")
+    ps = sub.add_parser("solve", help="plan the mission with one planner", formatter_class=_Formatter)
     ps.add_argument("scenario", help="scenario TOML file")
     ps.add_argument("--planner", default="milp", help="a planner of `optuav planners` (default milp)")
     ps.add_argument("--json", action="store_true", help="print the result as a JSON object")
     ps.add_argument("--plot", metavar="FILE.png", help="draw the paths and the formation-centre trajectory (.png, .pdf, .svg)")
-    ps.add_argument("--horizon", help='"min" (N*) or a fixed N; default: the scenario\'s')
-    ps.add_argument("--seed", type=int, help="seed of every random step (a non-negative integer)")
-    ps.add_argument("--time-limit", dest="time_limit", type=float, help="seconds for the whole run")
-    ps.add_argument("--export", metavar="FILE.mps", help="write the integer program (milp)")
-    ps.add_argument("--equilibria", choices=["best", "all"], help="full-info: the best equilibrium or all of them")
-    ps.add_argument("--iterations", type=int, help="maximum iterations (partial-info, ndp)")
-    ps.add_argument("--grid", type=float, help="grid step h of Z (partial-info, ndp)")
-    ps.add_argument("--snr", type=float, help="ndp: noise of the centre estimates, dB (default: the scenario's consensus.snr; -o snr=null for none)")
-    ps.add_argument("--numbersim", type=int, help="ndp: simulated runs per iteration")
+    for flag in ("horizon", "seed", "time_limit", "export", "equilibria", "iterations", "grid", "snr", "numbersim"):  # checked by the resolver
+        ps.add_argument("--" + flag.replace("_", "-"), dest=flag, type=str if flag == "export" else _parse_value,
+                        metavar="FILE.mps" if flag == "export" else flag.upper(), help=_FromRegistry(flag, "; -o snr=null for none" if flag == "snr" else ""))
     ps.add_argument("-o", "--option", action="append", metavar="KEY=VALUE", help="any option of the planner (a JSON value; see `optuav planners`)")
     from .report.export import add_arguments as add_fly_arguments
 
@@ -299,7 +360,7 @@ def build_parser() -> argparse.ArgumentParser:
     pc.add_argument("--out", metavar="DIR", help="commit every finished row to DIR/results.sqlite (a rerun reuses them) and write the table as CSV, Markdown and JSON into DIR")
     pc.add_argument("--fresh", action="store_true", help="with --out: recompute every row instead of reusing the stored ones")
     pc.add_argument("--format", choices=["csv", "md", "json"], default="md", help="table format on stdout (default md)")
-    pc.add_argument("--jobs", type=int, default=1, help="local worker processes (default 1; -1: every CPU)")
+    pc.add_argument("--jobs", type=_jobs, default=1, help="local worker processes: 1..(CPUs x 4), or auto (every CPU); default 1")
     pc.add_argument("--scheduler", metavar="ADDRESS", help="run on this Dask scheduler (needs optuav[dask])")
     pc.add_argument("--horizon", help='"min" (N*) or a fixed N; default: each scenario\'s')
     pc.add_argument("--seed", type=int, default=0, help="seed of every random step (default 0)")
@@ -316,6 +377,7 @@ def build_parser() -> argparse.ArgumentParser:
     pp = sub.add_parser("planners", help="the planners: capabilities and options")
     pp.add_argument("--json", action="store_true", help="a list of objects: name, exact, proves_bound, supports, options")
     pp.set_defaults(func=_cmd_planners)
+    p.commands = sub.choices  # name -> its parser, for the errors found after parsing
     return p
 
 
@@ -373,7 +435,9 @@ def main(argv: list[str] | None = None) -> int:
     if argv is None:
         _install_watchdog()
     parser = build_parser()
-    args = parser.parse_args(argv)
+    args, extra = parser.parse_known_args(argv)
+    if extra:  # the command's own usage line, not the top-level one
+        parser.commands[args.command].error(f"unrecognized arguments: {' '.join(extra)}")
     saved_format = warnings.formatwarning
     warnings.formatwarning = _format_warning
     try:

@@ -115,7 +115,7 @@ def test_other_planners_options_are_refused(ex1, opt):
 def test_discount_out_of_range_is_bad_input(value, capsys):
     assert main(["solve", EX1, "--planner", "milp", "-o", f"discount={json.dumps(value)}"]) == 2
     err = capsys.readouterr().err
-    assert err.startswith("optuav: error: command line: milp: option discount") and err.count("\n") == 1
+    assert err.startswith("optuav: error: -o: milp: option discount") and err.count("\n") == 1
 
 
 def test_discount_option_changes_the_true_cost(ex1):

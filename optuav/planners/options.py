@@ -162,8 +162,10 @@ def check_value(spec: OptionSpec, value: Any, planner: str, where: str, *, prefi
     lists to tuples of floats for ``numbers``, a ``mapping``'s defaults filled in); an
     :class:`OptionError` otherwise (``prefix`` names a nested key: ``"option search_options: key"``)."""
 
+    given = value
+
     def bad(what: str):
-        return OptionError(f"{where}: {planner}: {prefix} {spec.name}: {what}, got {_short(value)}", planner=planner, option=spec.name, source=where)
+        return OptionError(f"{where}: {planner}: {prefix} {spec.name}: {what}, got {_short(given)}", planner=planner, option=spec.name, source=where)
 
     if value is None:
         if spec.kind == "mapping":  # not set: every key at its default

@@ -37,13 +37,14 @@ from typing import Any, Iterable, Sequence
 import numpy as np
 import pandas as pd
 
+from .. import api
 from ..api import solve
 from ..cost import validate
-from ..errors import OptuavError, SizeLimitError, UnsupportedError
+from ..errors import OptuavError
 from ..map import ThreatMap, build_map
 from ..motion import plan_horizon, resolve_horizon
 from ..planners import registry
-from ..result import STATUSES, PlanResult
+from ..result import STATUSES, PlanResult, status_of
 from ..scenario import Scenario, load_scenario
 from .parallel import run_tasks
 
@@ -91,9 +92,15 @@ def evaluate(
     options: dict[str, Any] | None = None,
     regret: bool = True,
     motion=None,
+    resolved: dict[str, Any] | None = None,
+    start_from: str | None = None,
 ) -> tuple[dict[str, Any], PlanResult | None]:
     """Run one planner on one scenario and measure its result (one row of :func:`compare`,
     without the optimum columns that need the other planners).
+
+    ``resolved``: the options already resolved by :func:`check_runs` (then ``horizon``,
+    ``seed``, ``time_limit`` and ``options`` are not read again); ``start_from``: the planner
+    whose paths are the run's ``start`` (recorded as ``extras["start_from"]``).
 
     Returns
     -------
@@ -104,15 +111,11 @@ def evaluate(
         None when the run failed (status ``"unsupported"`` or ``"error"``, the reason in
         ``message``).
     """
-    opts = dict(options or {})
-    if time_limit is not None:
-        opts.setdefault("time_limit", time_limit)
     t0 = time.perf_counter()
     row: dict[str, Any] = {"scenario": "?", "planner": planner, "n": 0, "N": 0, "cost": math.nan, "lower_bound": math.nan,
                            "regret": math.nan, "admissible": False, "status": "error", "iterations": 0,
-                           "runtime_s": math.nan, "seed": seed, "message": "", "paths": "", "certifies": False}
-    res = None
-    tm = None
+                           "runtime_s": math.nan, "seed": seed if resolved is None else resolved.get("seed"), "message": "", "paths": "", "certifies": False}
+    res, tm = None, None
     try:
         sc = problem.scenario if isinstance(problem, ThreatMap) else as_scenario(problem)
         row.update(scenario=sc.name, n=sc.n_uavs)
@@ -121,24 +124,40 @@ def evaluate(
             tm = problem if isinstance(problem, ThreatMap) else build_map(sc)
             if motion is not None:
                 row["N"] = int(motion.N)
-            res = solve(tm, planner, horizon=horizon, seed=seed, motion=motion, **opts)
-    except UnsupportedError as exc:
-        row.update(status="unsupported", message=str(exc))
-    except SizeLimitError as exc:
-        row.update(status="size_limit", message=str(exc))
-    except OptuavError as exc:
-        row.update(status="error", message=str(exc))
+            res = _run(tm, planner, resolved, motion, horizon=horizon, seed=seed, time_limit=time_limit, options=options)
     except Exception as exc:  # a planner crash must not end the sweep
-        row.update(status="error", message=f"{type(exc).__name__}: {exc}")
+        row.update(status=status_of(exc) or "error", message=str(exc) if isinstance(exc, OptuavError) else f"{type(exc).__name__}: {exc}")
     if res is None:
         if motion is None and tm is not None:  # N of the rows of planners that refused the instance
             with warnings.catch_warnings(), contextlib.suppress(OptuavError):
                 warnings.simplefilter("ignore")
-                row["N"] = int(resolve_horizon(tm, horizon))
+                row["N"] = int(resolve_horizon(tm, horizon if resolved is None else resolved.get("horizon")))
         row["runtime_s"] = time.perf_counter() - t0
         return row, None
-    P = np.asarray(res.paths, dtype=int)
+    if start_from is not None:
+        res.extras["start_from"] = start_from
+    _measure(row, res, tm, motion, regret)
+    return row, res
+
+
+def _run(tm: ThreatMap, planner: str, resolved, motion, **given) -> PlanResult:
+    """One planner run on ``tm``: with the options ``resolved`` once by :func:`check_runs`
+    (the supports checked here: a feature the planner lacks is the row's status), else
+    :func:`optuav.solve`'s own resolution of ``given``."""
+    if resolved is None:
+        opts = dict(given["options"] or {})
+        if given["time_limit"] is not None:
+            opts.setdefault("time_limit", given["time_limit"])
+        return solve(tm, planner, horizon=given["horizon"], seed=given["seed"], motion=motion, **opts)
     rec = registry.get(planner)
+    registry.check_supports(rec, tm, resolved)
+    return api.run(rec, tm, resolved, motion=motion)
+
+
+def _measure(row: dict[str, Any], res: PlanResult, tm: ThreatMap, motion, regret: bool) -> None:
+    """The row's columns from the result: cost, bound, status, paths, admissibility, regret."""
+    P = np.asarray(res.paths, dtype=int)
+    rec = registry.get(row["planner"])
     row.update(
         N=int(res.horizon),
         cost=_nan(res.cost),
@@ -157,12 +176,8 @@ def evaluate(
         if row["admissible"] and regret:
             from ..planners.best_response import regret as exact_regret
 
-            try:
-                mm = motion if motion is not None and motion.map is tm and motion.N == P.shape[1] - 1 else None
-                row["regret"] = float(exact_regret(tm, P, mm=mm)[0])
-            except OptuavError as exc:  # pragma: no cover - admissible paths always have a regret
-                row["message"] = (row["message"] + "; " if row["message"] else "") + f"regret: {exc}"
-    return row, res
+            mm = motion if motion is not None and motion.map is tm and motion.N == P.shape[1] - 1 else None
+            row["regret"] = float(exact_regret(tm, P, mm=mm)[0])
 
 
 def _task(args: tuple) -> dict[str, Any]:
@@ -220,26 +235,24 @@ def optimum_columns(df: pd.DataFrame) -> pd.DataFrame:
 
 def check_runs(maps: Sequence[ThreatMap], planners: Sequence[str], per: dict[str, dict[str, Any]], *, horizon=None, seed=None, time_limit=None, option_source: str = "keyword") -> dict[tuple[int, str], dict[str, Any]]:
     """Refuse bad input before any work: an empty planner list, unknown planners, bad
-    options (for every planner named, on every scenario), a bad horizon, seed or time limit.
+    options (for every planner named, on every scenario; a planner's own ``seed``,
+    ``horizon`` or ``time_limit`` beats the common one), a bad horizon, seed or time limit.
     A mission feature a planner does not support is not bad input: its row says
     ``unsupported``.
 
     Returns
     -------
     dict
-        (case, planner) -> the resolved options (the results store's key).
+        (case, planner) -> the resolved options: what the row runs with, resolved once.
     """
     if not planners:
         raise OptuavError("compare: no planner given; choose among " + ", ".join(registry.names()))
     recs = [registry.get(p) for p in planners]
+    common = {k: v for k, v in (("horizon", horizon), ("seed", seed), ("time_limit", time_limit)) if v is not None}
     out: dict[tuple[int, str], dict[str, Any]] = {}
     for case, tm in enumerate(maps):
         for rec in recs:
-            opts = dict(per.get(rec.name, {}))
-            if time_limit is not None:
-                opts.setdefault("time_limit", time_limit)
-            call = dict(opts, horizon=horizon, seed=seed)
-            out[(case, rec.name)] = registry.resolve_options(rec, tm, {k: v for k, v in call.items() if v is not None or k not in ("horizon", "seed")}, source=option_source)
+            out[(case, rec.name)] = registry.resolve_options(rec, tm, {**common, **per.get(rec.name, {})}, source=option_source)
     return out
 
 
@@ -349,36 +362,15 @@ def compare(
         maps = [p if isinstance(p, ThreatMap) else build_map(p) for p in problems]
     resolved = check_runs(maps, run, per, horizon=horizon, seed=seed, time_limit=time_limit, option_source=option_source)
     st = None if store is None else (store if isinstance(store, ResultStore) else ResultStore(store))
-    rows: dict[tuple[int, str], dict[str, Any]] = {}
-    keys: dict[tuple[int, str], Any] = {}  # (case, planner) -> the store's key
-    tasks, slots = [], []
-    for case, prob in enumerate(problems):
-        if st is not None:
-            for p in run:
-                opts = {k: v for k, v in resolved[(case, p)].items() if k not in ("horizon", "seed")}
-                keys[(case, p)] = ResultKey.of(maps[case].scenario, p, horizon=horizon, seed=seed, options=opts)
-                old = None if fresh else st.get(keys[(case, p)])
-                if old is not None:
-                    rows[(case, p)] = dict(old, case=case, planner=p, reused=True)
-        todo = [p for p in run if (case, p) not in rows]
-        motion = None
-        if serial and todo:  # one map and one motion model per scenario, shared by its planners
-            prob = maps[case]
-            with warnings.catch_warnings(), contextlib.suppress(OptuavError):
-                warnings.simplefilter("ignore")
-                motion = plan_horizon(prob, horizon)
-        for p in todo:
-            kw = dict(horizon=horizon, seed=seed, time_limit=time_limit, options=per.get(p, {}), regret=regret, motion=motion)
-            tasks.append((prob, p, kw))
-            slots.append((case, p))
-
-    def finished(j: int, row: dict[str, Any]) -> None:
-        row = dict(row, case=slots[j][0], computed_at=now_iso(), reused=False)
-        rows[slots[j]] = row
-        if st is not None:
-            st.put(keys[slots[j]], row)  # committed now: an interrupted sweep keeps it
-
-    run_tasks(_task, tasks, jobs=jobs, scheduler=scheduler, progress=progress, desc="compare", on_result=finished)
+    sweep = _Sweep(problems, maps, resolved, st, fresh=fresh, horizon=horizon, regret=regret, serial=serial)
+    late = [p for p in run if "start" in registry.get(p).supports and all(resolved[(c, p)].get("start") is None for c in range(len(maps)))]
+    for group in ([p for p in run if p not in late], late):  # the planners that take a start run last, from the best paths
+        if group is late:
+            for case in range(len(problems)):
+                sweep.hand_off(case, late)
+        tasks, slots = sweep.tasks(group)
+        run_tasks(_task, tasks, jobs=jobs, scheduler=scheduler, progress=progress, desc="compare", on_result=lambda j, row, slots=slots: sweep.finished(slots[j], row))
+    rows = sweep.rows
     ordered = [rows[(case, p)] for case in range(len(problems)) for p in run if (case, p) in rows]
     for r in ordered:
         r["certifies"] = _certifies(r)
@@ -389,9 +381,81 @@ def compare(
     if st is not None:  # the optimum columns, known now, go into the stored rows too
         for _, rec in df.iterrows():
             slot = (int(rec["case"]), str(rec["planner"]))
-            st.put(keys[slot], {**rows[slot], **{c: rec[c] for c in ("optimum", "optimum_source", "lower_bound", "gap_abs", "gap")}})
+            st.put(sweep.keys[slot], {**rows[slot], **{c: rec[c] for c in ("optimum", "optimum_source", "lower_bound", "gap_abs", "gap")}})
     df = df[df["planner"].isin(planners)].reset_index(drop=True)
     return df[list(COLUMNS) + list(EXTRA_COLUMNS)].astype({**COLUMNS, **EXTRA_COLUMNS})
+
+
+class _Sweep:
+    """The rows of one :func:`compare`: the store's keys, the reused rows, the tasks still to
+    run (one motion model per scenario when serial) and the hand-off of a ``start``."""
+
+    def __init__(self, problems, maps, resolved, store, *, fresh: bool, horizon, regret: bool, serial: bool):
+        self.problems, self.maps, self.resolved, self.store = problems, maps, resolved, store
+        self.fresh, self.horizon, self.regret, self.serial = fresh, horizon, regret, serial
+        self.rows: dict[tuple[int, str], dict[str, Any]] = {}
+        self.keys: dict[tuple[int, str], Any] = {}
+        self.start_from: dict[tuple[int, str], str] = {}
+        self.start_cost: dict[tuple[int, str], float] = {}
+        self._motion: dict[int, Any] = {}
+
+    def _key(self, slot: tuple[int, str]):
+        """The results store's key of a row: scenario, planner, horizon, seed and the resolved
+        options (a start as the planner and cost it came from)."""
+        from .store import ResultKey
+
+        opts = {k: v for k, v in self.resolved[slot].items() if k not in ("horizon", "seed", "start")}
+        if slot in self.start_from:
+            opts["start"] = {"planner": self.start_from[slot], "cost": self.start_cost[slot]}
+        case, p = slot
+        return ResultKey.of(self.maps[case].scenario, p, horizon=self.horizon, seed=self.resolved[slot]["seed"], options=opts)
+
+    def motion(self, case: int):
+        """The scenario's motion model at the horizon (serial runs share it; None when it
+        cannot be built: each row then says why)."""
+        if self.serial and case not in self._motion:
+            with warnings.catch_warnings(), contextlib.suppress(OptuavError):
+                warnings.simplefilter("ignore")
+                self._motion[case] = plan_horizon(self.maps[case], self.horizon)
+        return self._motion.get(case)
+
+    def tasks(self, planners: Sequence[str]) -> tuple[list, list]:
+        """The tasks of ``planners``' rows that the store does not hold."""
+        tasks, slots = [], []
+        for case, prob in enumerate(self.problems):
+            for p in planners:
+                slot = (case, p)
+                if self.store is not None:
+                    self.keys[slot] = self._key(slot)
+                    old = None if self.fresh else self.store.get(self.keys[slot])
+                    if old is not None:
+                        self.rows[slot] = dict(old, case=case, planner=p, reused=True)
+                        continue
+                kw = dict(regret=self.regret, motion=self.motion(case), resolved=self.resolved[slot], start_from=self.start_from.get(slot), horizon=self.horizon)
+                tasks.append((self.maps[case] if self.serial else prob, p, kw))
+                slots.append(slot)
+        return tasks, slots
+
+    def finished(self, slot: tuple[int, str], row: dict[str, Any]) -> None:
+        from .store import now_iso
+
+        row = dict(row, case=slot[0], computed_at=now_iso(), reused=False)
+        self.rows[slot] = row
+        if self.store is not None:
+            self.store.put(self.keys[slot], row)  # committed now: an interrupted sweep keeps it
+
+    def hand_off(self, case: int, planners: Sequence[str]) -> None:
+        """Give ``planners`` of scenario ``case`` the best admissible paths of its finished rows
+        (least true J) as ``start``."""
+        done = [r for (c, _), r in self.rows.items() if c == case and r.get("admissible") and r.get("paths") and math.isfinite(_nan(r.get("cost")))]
+        if not done:
+            return
+        best = min(done, key=lambda r: float(r["cost"]))
+        for p in planners:
+            slot = (case, p)
+            self.resolved[slot] = dict(self.resolved[slot], start=np.asarray(json.loads(best["paths"]), dtype=int))
+            self.start_from[slot] = str(best["planner"])
+            self.start_cost[slot] = float(best["cost"])
 
 
 def summarize(df: pd.DataFrame) -> pd.DataFrame:
