@@ -1,4 +1,5 @@
 import json
+import os
 import subprocess
 import sys
 
@@ -49,3 +50,54 @@ def test_console_script_runs():
     r = subprocess.run([sys.executable, "-m", "optuav.cli", "map", "models/team6.toml", "--json"], capture_output=True, text=True)
     assert r.returncode == 0, r.stderr
     assert json.loads(r.stdout)["horizon"] == 5
+
+
+@pytest.mark.parametrize("argv, cmd", [
+    (["solve", "models/example1.toml", "--bogus"], "optuav solve"),
+    (["solve"], "optuav solve"),
+    (["compare", "models/example1.toml", "--format", "xml"], "optuav compare"),
+    (["bogus"], "optuav"),
+    (["map"], "optuav map"),
+])
+def test_usage_errors_are_one_line(argv, cmd, capsys):
+    with pytest.raises(SystemExit) as e:
+        main(argv)
+    err = capsys.readouterr().err
+    assert e.value.code == 2 and err.count("\n") == 1 and err.startswith("optuav: error: ") and err.endswith(f"; see {cmd} --help\n")
+
+
+@pytest.mark.parametrize("jobs, ok", [("0", False), ("-5", False), ("100000", False), ("x", False), ("1", True), ("auto", True)])
+def test_jobs_range(jobs, ok, capsys):
+    from optuav.cli import _jobs, build_parser
+
+    if ok:
+        args = build_parser().parse_args(["compare", "models/example1.toml", "--jobs", jobs])
+        assert args.jobs == (None if jobs == "auto" else int(jobs))
+        top = 4 * (os.cpu_count() or 1)
+        assert _jobs(str(top)) == top
+    else:
+        with pytest.raises(SystemExit):
+            main(["compare", "models/example1.toml", "--jobs", jobs])
+        err = capsys.readouterr().err
+        assert "--jobs: must be auto or an integer in 1.." in err and err.count("\n") == 1
+
+
+def test_planner_flags_document_themselves_from_the_registry(capsys):
+    from optuav.planners import available
+
+    with pytest.raises(SystemExit):
+        main(["solve", "--help"])
+    text = " ".join(capsys.readouterr().out.split())
+    for option in ("horizon", "seed", "time_limit", "export", "equilibria", "iterations", "grid", "snr", "numbersim"):
+        spec = next(p.options[option] for p in available() if option in p.options)
+        assert " ".join(spec.doc.split()) in text, option
+    assert "default 10 (partial-info), 5 (ndp)" in text
+
+
+def test_compare_refused_writes_nothing(tmp_path, capsys):
+    out = tmp_path / "r3"
+    assert main(["compare", "models/example1.toml", "--planners", "bogus", "--out", str(out)]) == 2
+    assert main(["compare", "models/example1.toml", "--planners", "full-info", "-o", "full-info.seed=-1", "--out", str(out)]) == 2
+    assert not out.exists()
+    err = capsys.readouterr().err
+    assert "-o: full-info: option seed: must be int >= 0, got -1" in err

@@ -78,9 +78,7 @@ def test_unsupported_features_refused_up_front(ex1):
     with pytest.raises(UnsupportedError, match="loiter"):
         check_supports(no_loiter, tm)
     check_supports(get("full-info"), tm)  # full-info handles loiter
-    for rec in available():  # every real record agrees with the mission features it declares
-        for feat in set(FEATURES) - rec.supports - {"noise"}:
-            assert feat not in rec.supports
+    # a refusal through optuav.solve, and compare's row for it: tests/test_registry.py
 
 
 # ------------------------------------------------------------------ options

@@ -134,7 +134,7 @@ O = OptionSpec
 
 #: the keys of the milp planner's ``search_options`` (``method="search"``, :func:`optuav.formulation.search.solve_search`)
 SEARCH_KEYS = (
-    O("max_states", "int", 2_000_000, "states per layer of the exact search (its memory cap)", low=1),
+    O("max_states", "int", None, "states per layer of the exact search (its memory cap; None: the search's, from budget)", low=1, nullable=True, default_doc="from budget"),
     O("beam", "int", 8192, "the widest beam (0: no beam phase)", low=0),
     O("lookahead", "int", 2, "stages of box bounds in the search's cost-to-go", low=0),
     O("lns", "bool", True, "group moves on the incumbent"),
@@ -143,7 +143,7 @@ SEARCH_KEYS = (
     O("root_iterations", "int", 60, "column-generation iterations of the root bound", low=1),
     O("terminal_subsets", "bool", True, "lift the root bound by the terminal vertex sets"),
     O("work_limit", "int", None, "expanded states for the whole search (deterministic; None: no limit)", low=1, nullable=True),
-    O("budget", "float", None, "memory of the search's layers, bytes", low=0, low_open=True, nullable=True, default_doc="2 GiB"),
+    O("budget", "float", None, "memory of the search's layers, bytes (None: the search's, 2 GiB)", low=0, low_open=True, nullable=True, default_doc="2 GiB"),
 )
 
 
