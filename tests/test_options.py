@@ -24,12 +24,6 @@ def ex1():
     return build_map(load_scenario(EX1))
 
 
-def _with_tables(tmp_path, tables: str) -> str:
-    p = tmp_path / "s.toml"
-    p.write_text(Path(EX1).read_text() + "\n" + tables)
-    return str(p)
-
-
 NESTED = OptionSpec("nest", "mapping", None, "a table", nullable=True,
                     keys=(OptionSpec("a", "int", 1, "an int", low=1), OptionSpec("b", "float", None, "unset", nullable=True)))
 
@@ -68,7 +62,8 @@ def test_search_options_are_typed_and_ranged(ex1, key, value, what):
 
 
 def test_search_options_errors_name_the_scenario_table(tmp_path):
-    path = _with_tables(tmp_path, "[planners.milp]\nsearch_options = { beam = 0.5 }\n")
+    path = tmp_path / "s.toml"
+    path.write_text(Path(EX1).read_text() + "\n[planners.milp]\nsearch_options = { beam = 0.5 }\n")
     with pytest.raises(OptionError, match=r"s\.toml: \[planners\.milp\]: milp: option search_options: key beam: must be an integer, got 0\.5"):
         optuav.solve(path, "milp")
 
