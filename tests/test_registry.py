@@ -169,3 +169,12 @@ def test_polish_is_the_shared_step_after_any_planner(ex1):
     assert pol.options["polish"] == "pairs" and pol.history[-1]["move"] == "pairs"
     assert pol.cost <= plain.cost + 1e-9 and pol.cost == pytest.approx(team_cost(ex1, pol.paths)) and not validate(ex1, pol.paths)
     assert pol.iterations == len(pol.history) == len(plain.history) + 1 and pol.extras["pair_regret"] <= 1e-9 * pol.cost
+
+
+def test_writing_a_planner_doc_runs():
+    """docs/writing_a_planner.md's example, run as a doctest."""
+    import doctest
+
+    path = Path(__file__).resolve().parents[1] / "docs" / "writing_a_planner.md"
+    r = doctest.testfile(str(path), module_relative=False, optionflags=doctest.ELLIPSIS | doctest.NORMALIZE_WHITESPACE)
+    assert r.attempted >= 10 and r.failed == 0
