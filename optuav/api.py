@@ -83,11 +83,12 @@ def _motion(tm: ThreatMap, horizon, motion: MotionModel | None) -> MotionModel:
 
 
 def run(rec: registry.Planner, tm: ThreatMap, opts: Mapping[str, Any], *, motion: MotionModel | None = None) -> PlanResult:
-    """Run a prepared planner (:func:`prepare`'s record, map and resolved options): the
-    horizon and its motion model (``motion`` reused when it fits), then
+    """Run a prepared planner (:func:`prepare`'s record, map and resolved options; the map
+    takes the options' ``discount``): the horizon and its motion model (``motion`` reused when it fits), then
     :func:`~optuav.planners.registry.run_planner`.  An outcome exception (infeasible, size
     limit, time out) comes back as a result without paths with its status."""
     t0 = time.perf_counter()
+    tm = _with_discount(tm, opts.get("discount"))
     record = dict(opts)
     try:
         mm = _motion(tm, opts["horizon"], motion)

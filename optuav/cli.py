@@ -274,6 +274,8 @@ def _cmd_planners(args) -> int:
         print(f"  {flags}; supports: {', '.join(sorted(p.supports))}")
         for name, spec in p.options.items():
             print(f"    {name:<20} {spec.range_text():<34} default {spec.default_text():<12} {spec.doc}")
+            for key in spec.keys:  # a mapping's keys
+                print(f"      .{key.name:<17} {key.range_text():<34} default {key.default_text():<12} {key.doc}")
         print()
     return 0
 

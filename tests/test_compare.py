@@ -199,3 +199,16 @@ def test_cli_compare_bad_option(capfd):
 
     assert main(["compare", str(MODELS / "example1.toml"), "-o", "numbersim=3"]) == 2
     assert "PLANNER.KEY=VALUE" in capfd.readouterr().err
+
+
+def test_a_planners_discount_and_seed_in_compare(tmp_path):
+    """Per-planner common options reach the run (resolved once, before any work)."""
+    ex1 = optuav.build_map(optuav.load_scenario(MODELS / "example1.toml"))
+    df = compare(ex1, ["full-info"], certify=False, full_info={"discount": 0.5, "seed": 7})
+    row = df.iloc[0]
+    sc = optuav.load_scenario(MODELS / "example1.toml").with_mission(discount=0.5)
+    tm5 = optuav.build_map(sc)
+    assert row["cost"] == pytest.approx(team_cost(tm5, np.array(json.loads(row["paths"]))), rel=1e-12)
+    assert row["cost"] == pytest.approx(optuav.solve(tm5, "full-info").cost, rel=1e-12) and row["seed"] == 7
+    with pytest.raises(optuav.OptionError, match="keyword: full-info: option seed: must be int >= 0"):
+        compare(ex1, ["full-info"], full_info={"seed": -1})

@@ -119,6 +119,8 @@ class OptionSpec:
     def default_text(self) -> str:
         if self.default_doc is not None:
             return self.default_doc
+        if self.kind == "mapping" and self.default is None:
+            return "its keys'"
         return "none" if self.default is None else repr(self.default)
 
     def to_json(self) -> dict[str, Any]:
