@@ -139,3 +139,14 @@ def test_dash_o_seed_beats_the_flag(capsys):
     assert json.loads(capsys.readouterr().out)["seed"] == 5
     assert main(["solve", EX1, "--planner", "full-info", "-o", "horizon=0"]) == 2
     assert capsys.readouterr().err.startswith("optuav: error: -o: full-info: option horizon: must be at least 1")
+
+
+def test_evaluate_without_resolved_options(ex1):
+    from optuav.report.comparison import evaluate
+
+    row, res = evaluate(ex1, "partial-info", time_limit=30.0, options={"iterations": 2})
+    assert res.options["time_limit"] == 30.0 and res.options["iterations"] == 2 and row["status"] in ("converged", "max_iterations")
+    row, res = evaluate(ex1, "full-info", horizon=2)  # infeasible: a row with the horizon asked
+    assert res.status == "infeasible" and row["N"] == 2
+    row, res = evaluate(ex1, "full-info", options={"budget": -1})  # bad input inside a sweep: an error row
+    assert res is None and row["status"] == "error" and "option budget" in row["message"]

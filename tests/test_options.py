@@ -135,3 +135,22 @@ def test_planners_json_shows_nested_keys(capsys):
     so = milp["options"]["search_options"]
     assert so["type"] == "mapping" and {"beam", "work_limit", "budget", "max_states"} <= set(so["keys"])
     assert so["keys"]["beam"]["min"] == 0 and milp["options"]["start"]["type"] == "paths"
+
+
+def test_the_other_kinds():
+    d = OptionSpec("d", "dict", None, "any table", nullable=True)
+    assert check_value(d, {"x": [1]}, "p", "w") == {"x": [1]} and check_value(d, None, "p", "w") is None
+    nums = OptionSpec("r", "numbers", (1.0,), "radii", low=0, low_open=True)
+    assert check_value(nums, [1, 2.5], "p", "w") == (1.0, 2.5)
+    for bad in ([], [0], [1, float("nan")], "1", [True]):
+        with pytest.raises(OptionError, match="option r"):
+            check_value(nums, bad, "p", "w")
+    h = COMMON["horizon"]
+    assert check_value(h, "min", "p", "w") == "min" and check_value(h, 4, "p", "w") == 4
+    s = OptionSpec("s", "str", None, "a name", nullable=True)
+    with pytest.raises(OptionError, match="must not contain a NUL character"):
+        check_value(s, "a\x00b", "p", "w")
+    c = OptionSpec("c", "choice", "a", "pick", choices=("a", "b"))
+    with pytest.raises(OptionError, match="must be one of 'a' | 'b'"):
+        check_value(c, "z", "p", "w")
+    assert OptionSpec("u", "float", 0.5, "upper", high=1, high_open=True).range_text() == "float < 1"
