@@ -178,3 +178,13 @@ def test_writing_a_planner_doc_runs():
     path = Path(__file__).resolve().parents[1] / "docs" / "writing_a_planner.md"
     r = doctest.testfile(str(path), module_relative=False, optionflags=doctest.ELLIPSIS | doctest.NORMALIZE_WHITESPACE)
     assert r.attempted >= 10 and r.failed == 0
+
+
+def test_the_hand_off_takes_rows_at_the_same_horizon_only(ex1, toys):
+    df = optuav.compare(ex1, ["full-info", "partial-info", "echo"], certify=False, full_info={"horizon": 6})
+    by = {r["planner"]: r for _, r in df.iterrows()}
+    assert by["full-info"]["N"] == 6 and by["echo"]["N"] == 5 and by["echo"]["status"] == "feasible"
+    assert by["echo"]["paths"] == by["partial-info"]["paths"]  # the only row at N = 5
+    alone = optuav.compare(ex1, ["full-info", "echo"], certify=False, full_info={"horizon": 6})
+    echo_row = alone[alone["planner"] == "echo"].iloc[0]  # nothing at its horizon: no start
+    assert json.loads(echo_row["paths"]) == np.asarray(feasible_joint_path(ex1, 5)).tolist()

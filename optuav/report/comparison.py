@@ -445,14 +445,16 @@ class _Sweep:
             self.store.put(self.keys[slot], row)  # committed now: an interrupted sweep keeps it
 
     def hand_off(self, case: int, planners: Sequence[str]) -> None:
-        """Give ``planners`` of scenario ``case`` the best admissible paths of its finished rows
-        (least true J) as ``start``."""
-        done = [r for (c, _), r in self.rows.items() if c == case and r.get("admissible") and r.get("paths") and math.isfinite(_nan(r.get("cost")))]
-        if not done:
-            return
-        best = min(done, key=lambda r: float(r["cost"]))
+        """Give ``planners`` of scenario ``case`` the best admissible paths (least true J) of
+        its finished rows at the same horizon as ``start``."""
         for p in planners:
             slot = (case, p)
+            h = self.resolved[slot]["horizon"]
+            done = [r for (c, q), r in self.rows.items() if c == case and self.resolved[(c, q)]["horizon"] == h
+                    and r.get("admissible") and r.get("paths") and math.isfinite(_nan(r.get("cost")))]
+            if not done:
+                continue
+            best = min(done, key=lambda r: float(r["cost"]))
             self.resolved[slot] = dict(self.resolved[slot], start=np.asarray(json.loads(best["paths"]), dtype=int))
             self.start_from[slot] = str(best["planner"])
             self.start_cost[slot] = float(best["cost"])
