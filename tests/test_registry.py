@@ -188,3 +188,25 @@ def test_the_hand_off_takes_rows_at_the_same_horizon_only(ex1, toys):
     alone = optuav.compare(ex1, ["full-info", "echo"], certify=False, full_info={"horizon": 6})
     echo_row = alone[alone["planner"] == "echo"].iloc[0]  # nothing at its horizon: no start
     assert json.loads(echo_row["paths"]) == np.asarray(feasible_joint_path(ex1, 5)).tolist()
+
+
+def test_a_polish_left_to_the_planner_is_the_one_it_settles(ex1):
+    def settles(tm, *, horizon, seed, motion, time_limit=None, mode="pairs"):
+        r = toy(tm, horizon=horizon, seed=seed, motion=motion)
+        r.history = [{"iteration": 1, "cost": r.cost, "paths": r.paths}]
+        r.options = {"polish": mode}
+        return r
+
+    specs = {"polish": OptionSpec("polish", "choice", None, "by the planner", choices=("none", "pairs"), nullable=True),
+             "mode": OptionSpec("mode", "str", "pairs", "what it settles")}
+    register(Planner("settles", settles, False, False, frozenset(FEATURES), specs, "settles its polish"))
+    try:
+        raw = optuav.solve(ex1, "settles", mode="none")
+        pol = optuav.solve(ex1, "settles")
+        given = optuav.solve(ex1, "settles", polish="none")
+    finally:
+        unregister("settles")
+    assert raw.options["polish"] == "none" and len(raw.history) == 1
+    assert pol.options["polish"] == "pairs" and pol.history[-1]["move"] == "pairs" and pol.cost <= raw.cost + 1e-9
+    assert pol.cost == pytest.approx(team_cost(ex1, pol.paths)) and not validate(ex1, pol.paths)
+    assert given.options["polish"] == "none" and len(given.history) == 1

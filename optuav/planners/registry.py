@@ -489,19 +489,24 @@ def run_planner(planner: Planner, tm, motion, options: Mapping[str, Any]) -> Pla
     left).  ``start`` is checked (:func:`check_start`) and passed on only when given.
 
     The result records the resolved options (with the values the planner settled for those
-    left to it, e.g. a grid step) and the seed.
+    left to it, e.g. a grid step) and the seed.  A ``polish`` left at None is the one the
+    planner settled in its result's ``options`` (``"none"`` if it says nothing).
     """
     t0 = time.perf_counter()
     N = int(motion.N)
     opts = dict(options)
-    mode = opts.pop("polish", "none") if "polish" in planner.options else "none"
+    mode = opts.pop("polish", None) if "polish" in planner.options else "none"
     run_opts = {k: v for k, v in opts.items() if k not in ("horizon", "seed", "discount", "start")}
     if opts.get("start") is not None:
         run_opts["start"] = check_start(planner.name, tm, opts["start"], N)
     res = planner.run(tm, horizon=N, seed=opts["seed"], motion=motion, **run_opts)
+    if mode is None:  # left to the planner (e.g. by a preset): what it settled
+        mode = res.options.get("polish") or "none"
     if mode != "none" and res.paths.size:
         _polish(res, tm, motion, mode, opts.get("time_limit"), t0)
     record = dict(options, horizon=N)
+    if "polish" in planner.options:
+        record["polish"] = mode
     res.options = {**record, **{k: v for k, v in res.options.items() if k in record and record[k] is None and v is not None}}
     if res.seed is None:
         res.seed = opts["seed"]
