@@ -212,3 +212,13 @@ def test_a_planners_discount_and_seed_in_compare(tmp_path):
     assert row["cost"] == pytest.approx(optuav.solve(tm5, "full-info").cost, rel=1e-12) and row["seed"] == 7
     with pytest.raises(optuav.OptionError, match="keyword: full-info: option seed: must be int >= 0"):
         compare(ex1, ["full-info"], full_info={"seed": -1})
+
+
+def test_each_row_is_resolved_once(monkeypatch):
+    from optuav.planners import registry
+
+    calls = []
+    real = registry.resolve_options
+    monkeypatch.setattr(registry, "resolve_options", lambda *a, **k: calls.append(a[0].name) or real(*a, **k))
+    df = compare(MODELS / "example1.toml", ["full-info", "partial-info"], certify=True)
+    assert len(df) == 2 and sorted(calls) == ["full-info", "milp", "partial-info"]
