@@ -78,9 +78,7 @@ def test_unsupported_features_refused_up_front(ex1):
     with pytest.raises(UnsupportedError, match="loiter"):
         check_supports(no_loiter, tm)
     check_supports(get("full-info"), tm)  # full-info handles loiter
-    for rec in available():  # every real record agrees with the mission features it declares
-        for feat in set(FEATURES) - rec.supports - {"noise"}:
-            assert feat not in rec.supports
+    # a refusal through optuav.solve, and compare's row for it: tests/test_registry.py
 
 
 # ------------------------------------------------------------------ options
@@ -115,7 +113,7 @@ def test_other_planners_options_are_refused(ex1, opt):
 def test_discount_out_of_range_is_bad_input(value, capsys):
     assert main(["solve", EX1, "--planner", "milp", "-o", f"discount={json.dumps(value)}"]) == 2
     err = capsys.readouterr().err
-    assert err.startswith("optuav: error: command line: milp: option discount") and err.count("\n") == 1
+    assert err.startswith("optuav: error: -o: milp: option discount") and err.count("\n") == 1
 
 
 def test_discount_option_changes_the_true_cost(ex1):

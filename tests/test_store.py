@@ -140,6 +140,8 @@ def test_two_processes_writing_one_store_keep_every_row_once(tmp_path):
         assert all(who[i] == "A" for i in range(80)) and all(who[i] == "B" for i in range(120, 200))
         assert {who[i] for i in range(80, 120)} <= {"A", "B"}
         assert store._connect().execute("PRAGMA journal_mode").fetchone()[0] == "wal"
+
+
 # ============================================================ The results store's file: created lazily and whole, marked, and foreign files refused untouched.
 
 import hashlib
