@@ -15,7 +15,8 @@ from optuav import build_map, load_scenario
 from optuav.cli import main as cli_main
 from optuav.cost import team_cost, validate
 from optuav.errors import OptuavError
-from optuav.formulation import build_model, certify, export_model, heuristic_paths, solve_milp
+from optuav.formulation import build_model, certify, export_model, heuristic_paths, solve_formulation
+from optuav.planners.milp import solve_milp
 from optuav.motion import MotionModel, min_horizon
 
 try:
@@ -51,8 +52,8 @@ def test_certified_optimum_equals_brute_force(seed, mission, extra):
     tm = _map(seed, **mission)
     N = min_horizon(tm) + extra
     best, best_p, costs = brute_force(tm, N)
-    res = solve_milp(tm, horizon=N)
-    assert res.status == "optimal"
+    res = solve_milp(tm, horizon=N, method="oa")
+    assert res.status == "optimal" and res.extras["method"] == "oa"
     assert validate(tm, res.paths, N) == []
     assert res.cost == pytest.approx(team_cost(tm, res.paths))
     assert res.cost == pytest.approx(best, rel=1e-7, abs=1e-9)
@@ -91,7 +92,7 @@ def test_tightening_switches_do_not_change_the_optimum():
     N = min_horizon(tm) + 1
     best, _, _ = brute_force(tm, N)
     for opts in (dict(warm_start=False), dict(cutoff=False), dict(callback_cuts=False), dict(stage_bounds=False), dict(stage_lb=False), dict(restarts=True), dict(ring=0, cut_spread=0.0), dict(heuristic_starts=1)):
-        res = solve_milp(tm, horizon=N, **opts)
+        res = solve_milp(tm, horizon=N, method="oa", **opts)
         assert res.status == "optimal", opts
         assert res.cost == pytest.approx(best, rel=1e-7), opts
 
@@ -129,7 +130,7 @@ def test_twin_starts_symmetry_breaking_keeps_the_optimum(seed, mission):
     assert tm.starts[0] == tm.starts[1]
     N = min_horizon(tm) + 1
     best, _, _ = brute_force(tm, N)
-    res = solve_milp(tm, horizon=N, symmetry=True)
+    res = solve_milp(tm, horizon=N, method="oa", symmetry=True)
     assert res.status == "optimal"
     assert validate(tm, res.paths, N) == []
     assert res.cost == pytest.approx(best, rel=1e-7, abs=1e-9)
@@ -141,19 +142,15 @@ def test_method_auto_joint_dp_against_brute_force(seed, mission):
     tm = _map(seed, **mission)
     N = min_horizon(tm) + 1
     best, _, _ = brute_force(tm, N)
-    from optuav.planners.milp import solve_milp as solve_milp_auto
-
-    res = solve_milp_auto(tm, horizon=N, method="auto")
+    res = solve_milp(tm, horizon=N, method="auto")
     assert res.extras["method"] == "dp"
     assert res.status == "optimal"
     assert validate(tm, res.paths, N) == []
     assert res.cost == pytest.approx(best, rel=1e-9, abs=1e-12)
     assert res.lower_bound == pytest.approx(res.cost)
     # too small a table budget falls back to the exact search, same optimum
-    res2 = solve_milp_auto(tm, horizon=N, method="auto", dp_budget=1.0)
+    res2 = solve_milp(tm, horizon=N, method="auto", dp_budget=1.0)
     assert res2.extras["method"] == "search" and res2.cost == pytest.approx(best, rel=1e-7)
-    with pytest.raises(OptuavError, match="method"):
-        solve_milp(tm, horizon=N, method="bogus")
 
 
 def test_heuristic_is_admissible_and_an_upper_bound():
@@ -180,7 +177,7 @@ def test_direct_call_on_infeasible_horizon_reports_the_reason(example1):
 
 
 def test_tiny_time_limit_gives_valid_incumbent(example1):
-    res = solve_milp(example1, horizon=11, time_limit=0.01)
+    res = solve_milp(example1, horizon=11, time_limit=0.01, method="oa")
     assert res.status == "time_limit"
     assert res.paths.size and validate(example1, res.paths, 11) == []
     assert res.cost == pytest.approx(team_cost(example1, res.paths))
@@ -190,14 +187,27 @@ def test_tiny_time_limit_gives_valid_incumbent(example1):
 
 
 def test_bad_options_raise_project_errors(example1):
+    # through the registry's specs (the planner function trusts its arguments)
     with pytest.raises(OptuavError, match="objective"):
-        solve_milp(example1, horizon=5, objective="l3")
+        optuav.solve(example1, "milp", objective="l3")
     with pytest.raises(OptuavError, match="backend"):
-        solve_milp(example1, horizon=5, backend="gurobi")
+        optuav.solve(example1, "milp", backend="gurobi")
     with pytest.raises(OptuavError, match="unknown option"):
-        solve_milp(example1, horizon=5, warmstart=False)
+        optuav.solve(example1, "milp", warmstart=False)
     with pytest.raises(OptuavError, match="time_limit"):
-        solve_milp(example1, horizon=5, time_limit=-1)
+        optuav.solve(example1, "milp", time_limit=-1)
+    with pytest.raises(OptuavError, match="method"):
+        optuav.solve(example1, "milp", method="bogus")
+    # the formulation's own entry points, called directly, refuse the same
+    f = build_model(example1, 5)
+    with pytest.raises(OptuavError, match="objective must be one of"):
+        build_model(example1, 5, objective="l3")
+    with pytest.raises(OptuavError, match="backend must be one of"):
+        solve_formulation(f, backend="gurobi")
+    with pytest.raises(OptuavError, match="method must be one of"):
+        solve_formulation(f, method="bogus")
+    with pytest.raises(OptuavError, match="unknown option.*warmstart"):
+        solve_formulation(f, method="oa", warmstart=False)
 
 
 def test_model_is_a_cvxpy_problem_that_can_be_extended(example1):
@@ -226,7 +236,7 @@ def test_model_is_a_cvxpy_problem_that_can_be_extended(example1):
 def test_scip_backend_agrees():
     tm = _map(7, loiter=True, discount=0.7, direction="min_separation", min_separation_deg=30.0)
     N = min_horizon(tm) + 1
-    a = solve_milp(tm, horizon=N)
+    a = solve_milp(tm, horizon=N, method="oa")
     b = solve_milp(tm, horizon=N, backend="scip")
     assert b.status == "optimal" and not validate(tm, b.paths, N)
     assert b.cost == pytest.approx(a.cost, rel=1e-6)

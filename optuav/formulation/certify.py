@@ -3,7 +3,7 @@
 :func:`certify` evaluates any joint path (from any planner, or by hand): its exact cost J
 (paper eq. (4)-(5)), whether it is admissible (the independent validator
 :func:`optuav.cost.validate`, docs/model.md section 2), the certified optimum and proven lower
-bound of :func:`optuav.formulation.solve.solve_milp` for the same horizon, and the relative
+bound of :func:`optuav.formulation.solve.solve_mission` for the same horizon, and the relative
 gap of the path to that optimum.  Since every pure Nash equilibrium of the identical-interest
 path game costs at least the team optimum (docs/model.md section 4), ``gap_to_optimum`` is how far
 an equilibrium is from the best one.
@@ -45,8 +45,8 @@ class Certificate:
     status : str
         The status of the optimum's solve ("optimal", "time_limit", "infeasible", ...).
     optimal_paths : ndarray or None
-    result : PlanResult or None
-        The full solve result.
+    result : SolveOutcome or None
+        The full solve outcome (:class:`optuav.formulation.solve.SolveOutcome`).
     """
 
     cost: float
@@ -74,7 +74,7 @@ class Certificate:
         return d
 
 
-def certify(problem, paths, *, discount: float | None = None, time_limit: float | None = None, **options) -> Certificate:
+def certify(problem, paths, *, discount: float | None = None, time_limit: float | None = None, start=None, **options) -> Certificate:
     """Exact cost, admissibility and gap to the certified optimum of a joint path.
 
     Parameters
@@ -86,8 +86,13 @@ def certify(problem, paths, *, discount: float | None = None, time_limit: float 
         Overrides the scenario's discount (in the cost and the optimum alike).
     time_limit : float, optional
         Seconds for the optimum's solve.
+    start : array_like, optional
+        An admissible joint path at the same horizon for the optimum's solve to start from
+        (the bound never depends on it); ``paths`` itself, when admissible, is a good one.
     **options
-        Passed to :func:`~optuav.formulation.solve.solve_milp` (always with the "l2" objective).
+        Passed to :func:`~optuav.formulation.solve.solve_mission` (the method is
+        :func:`~optuav.formulation.solve.default_method`'s unless given; with a linear
+        ``objective`` the optimum is that objective's, its J reported, and no bound on J).
 
     Returns
     -------
@@ -104,39 +109,33 @@ def certify(problem, paths, *, discount: float | None = None, time_limit: float 
     >>> import optuav
     >>> tm = optuav.build_map(optuav.load_scenario("models/example1.toml"))
     >>> best = optuav.solve(tm, "milp")
-    >>> c = optuav.certify(tm, best.paths)
+    >>> c = optuav.certify(tm, best.paths, start=best.paths)
     >>> c.admissible, c.status, c.gap_to_optimum < 1e-9
     (True, 'optimal', True)
     """
     from ..map import as_map
     from ..motion import feasibility
-    from .solve import solve_milp
+    from .solve import solve_mission
 
     tm = as_map(problem)
     P = check_paths(tm, paths)
     N = P.shape[1] - 1
     viol = validate(tm, P)
-    cost = team_cost(tm, P, discount)
-    cert = Certificate(cost=cost, admissible=not viol, violations=[str(v) for v in viol], horizon=N)
+    cert = Certificate(cost=team_cost(tm, P, discount), admissible=not viol, violations=[str(v) for v in viol], horizon=N)
     f = feasibility(tm, N)
     if not f.feasible:
         cert.status = "infeasible"
         cert.violations.append(f"horizon N={N} admits no joint path: {f.reason}")
         return cert
-    if discount is not None:
-        options["discount"] = discount
-    # the exact joint search by default (it reaches large teams); "oa" for the linear objectives
-    options.setdefault("method", "search" if options.get("objective", "l2") == "l2" else "oa")
-    res = solve_milp(tm, horizon=N, time_limit=time_limit, **options)
-    cert.result = res
-    cert.status = res.status
-    if res.paths.size:
-        cert.optimum = float(res.cost)
-        cert.optimal_paths = res.paths
-    cert.lower_bound = res.lower_bound
+    l2 = options.get("objective", "l2") == "l2"
+    out = solve_mission(tm, horizon=N, time_limit=time_limit, discount=discount, start=start, **options)
+    cert.result, cert.status = out, out.status
+    cert.lower_bound = out.lower_bound if l2 else None  # a linear objective's bound does not bound J
+    if out.paths is not None:
+        cert.optimum = float(out.cost) if l2 else team_cost(tm, out.paths, discount)
+        cert.optimal_paths = out.paths
     if cert.admissible and cert.optimum is not None:
-        opt = cert.optimum
-        cert.gap_to_optimum = max(cost - opt, 0.0) / max(abs(opt), 1e-12)
+        cert.gap_to_optimum = max(cert.cost - cert.optimum, 0.0) / max(abs(cert.optimum), 1e-12)
     if cert.admissible and cert.lower_bound is not None:
-        cert.gap_to_bound = max(cost - cert.lower_bound, 0.0) / max(abs(cost), 1e-12)
+        cert.gap_to_bound = max(cert.cost - cert.lower_bound, 0.0) / max(abs(cert.cost), 1e-12)
     return cert

@@ -329,6 +329,8 @@ def build_model(
     stage_bounds : bool
         Bound each centre offset d[k] by the box of what the reachable sets allow, and t[k]
         below by that box's distance to ω.
+    motion : MotionModel, optional
+        The motion model at ``horizon`` (built when not given or built for another horizon).
 
     Returns
     -------
@@ -349,134 +351,28 @@ def build_model(
     cf = m.collision_free if collision_free is None else bool(collision_free)
     N = int(horizon)
     mm = motion if motion is not None and motion.N == N else MotionModel(tm, N)
-    n, V = tm.n_uavs, tm.n_nodes
-    R = mm.reachable
-    # x columns: (i, v, k) for k = 1..N, v in R_i^k
-    ii, kk, vv = np.nonzero(R[:, 1:, :])
-    x_index = np.stack([ii, vv, kk + 1], axis=1).astype(np.int64)
-    xcol = -np.ones((n, N + 1, V), dtype=np.int64)
-    xcol[x_index[:, 0], x_index[:, 2], x_index[:, 1]] = np.arange(len(x_index))
-    # y columns: admissible moves between reachable sets
-    ys = []
-    for k in range(1, N + 1):
-        M = mm.moves[k].tocoo()
-        for i in range(n):
-            ok = R[i, k - 1, M.row] & R[i, k, M.col]
-            if ok.any():
-                ys.append(np.stack([np.full(ok.sum(), i), np.full(ok.sum(), k), M.row[ok], M.col[ok]], axis=1))
-    y_index = np.concatenate(ys).astype(np.int64) if ys else np.zeros((0, 4), dtype=np.int64)
+    x_index, xcol = _x_columns(mm)
+    y_index = _y_columns(mm)
     nx_, ny_ = len(x_index), len(y_index)
     d_off = nx_ + ny_
     t_off = d_off + 2 * N
-    ncols = t_off + N
-    rows, cols, vals, lo, hi, names = [], [], [], [], [], []
-    r = 0
-
-    def add_rows(row_ids, col_ids, coefs, lo_v, hi_v, name, count):
-        nonlocal r
-        rows.append(np.asarray(row_ids) + r)
-        cols.append(np.asarray(col_ids))
-        vals.append(np.asarray(coefs, dtype=float))
-        lo.append(np.broadcast_to(np.asarray(lo_v, dtype=float), (count,)))
-        hi.append(np.broadcast_to(np.asarray(hi_v, dtype=float), (count,)))
-        names.extend([name] * count)
-        r += count
-
-    yi, yk, yu, yv = (y_index[:, c] for c in range(4))
-    ycols = nx_ + np.arange(ny_)
-    # flow in: x[i, v, k] − Σ_u y[i, k, u, v] = 0  (one row per x column)
-    yin = xcol[yi, yk, yv]
-    add_rows(
-        np.concatenate([np.arange(nx_), yin]),
-        np.concatenate([np.arange(nx_), ycols]),
-        np.concatenate([np.ones(nx_), -np.ones(ny_)]),
-        0.0,
-        0.0,
-        "flow_in",
-        nx_,
-    )
-    # flow out: Σ_v y[i, k, u, v] = x[i, u, k−1]  (k >= 2), = 1 at the start (k = 1)
-    out_keys = np.unique(np.stack([yi, yk, yu], axis=1), axis=0) if ny_ else np.zeros((0, 3), dtype=np.int64)
-    key_row = {tuple(map(int, q)): j for j, q in enumerate(out_keys)}
-    yrow = np.array([key_row[(int(a), int(b), int(c))] for a, b, c in zip(yi, yk, yu)], dtype=np.int64)
-    later = out_keys[:, 1] >= 2
-    xs_prev = xcol[out_keys[later, 0], out_keys[later, 1] - 1, out_keys[later, 2]]
-    rhs = np.where(later, 0.0, 1.0)
-    add_rows(
-        np.concatenate([yrow, np.nonzero(later)[0]]),
-        np.concatenate([ycols, xs_prev]),
-        np.concatenate([np.ones(ny_), -np.ones(len(xs_prev))]),
-        rhs,
-        rhs,
-        "flow_out",
-        len(out_keys),
-    )
-    # every UAV must leave its start (covers a UAV with no admissible move at all)
-    for i in range(n):
-        if not np.any((out_keys[:, 0] == i) & (out_keys[:, 1] == 1)):
-            add_rows([], [], [], 1.0, 1.0, "flow_out", 1)  # 0 = 1: infeasible by construction
-    # centre: n d[k, c] − Σ_{i,v} (p_c(v) − ω_c) x[i, v, k] = 0
     off = tm.pos - tm.target
-    crow = 2 * (x_index[:, 2] - 1)
-    add_rows(
-        np.concatenate([np.arange(2 * N), crow, crow + 1]),
-        np.concatenate([d_off + np.arange(2 * N), np.arange(nx_), np.arange(nx_)]),
-        np.concatenate([np.full(2 * N, float(n)), -off[x_index[:, 1], 0], -off[x_index[:, 1], 1]]),
-        0.0,
-        0.0,
-        "centre",
-        2 * N,
-    )
-    # terminal direction rule: at most one UAV per conflict clique of D
-    finals = np.nonzero(R[:, N, :].any(axis=0))[0]
-    cliques = conflict_cliques(tm, finals)
-    for q in cliques:
-        cs = xcol[:, N, q].ravel()
-        cs = cs[cs >= 0]
-        if len(cs) > 1:
-            add_rows(np.zeros(len(cs), dtype=np.int64), cs, np.ones(len(cs)), -np.inf, 1.0, "terminal", 1)
-    # collision-free stages 1..N-1
+    rows = _Rows()
+    _flow_rows(rows, x_index, y_index, xcol, tm.n_uavs)
+    _centre_rows(rows, x_index, off, tm.n_uavs, N, d_off)
+    cliques = _terminal_rows(rows, tm, mm.reachable, xcol, N)
     if cf:
-        for k in range(1, N):
-            for v in np.nonzero(R[:, k, :].sum(axis=0) > 1)[0]:
-                cs = xcol[:, k, v]
-                cs = cs[cs >= 0]
-                add_rows(np.zeros(len(cs), dtype=np.int64), cs, np.ones(len(cs)), -np.inf, 1.0, "collision", 1)
-    # linear objective variants: t[k] >= ±d_x ± d_y (l1) or t[k] >= ±d_x, ±d_y (linf)
+        _collision_rows(rows, mm.reachable, xcol, N)
     if objective in ("l1", "linf"):
-        signs = [(1, 1), (1, -1), (-1, 1), (-1, -1)] if objective == "l1" else [(1, 0), (-1, 0), (0, 1), (0, -1)]
-        for k in range(1, N + 1):
-            for sx, sy in signs:
-                cs = [t_off + k - 1, d_off + 2 * (k - 1), d_off + 2 * (k - 1) + 1]
-                add_rows([0, 0, 0], cs, [1.0, -sx, -sy], 0.0, np.inf, "norm", 1)
-    A = sparse.csr_matrix(
-        (np.concatenate(vals) if vals else [], (np.concatenate(rows) if rows else [], np.concatenate(cols) if cols else [])),
-        shape=(r, ncols),
-    )
-    A.sum_duplicates()
-    A.eliminate_zeros()
-    col_lo = np.concatenate([np.zeros(nx_ + ny_), np.full(2 * N, -np.inf), np.zeros(N)])
-    col_hi = np.concatenate([np.ones(nx_ + ny_), np.full(2 * N, np.inf), np.full(N, np.inf)])
-    if stage_bounds:
-        for k in range(1, N + 1):
-            box_lo = np.zeros(2)
-            box_hi = np.zeros(2)
-            for i in range(n):
-                o = off[R[i, k]]
-                if len(o):
-                    box_lo += o.min(axis=0) / n
-                    box_hi += o.max(axis=0) / n
-            col_lo[d_off + 2 * (k - 1) : d_off + 2 * k] = box_lo
-            col_hi[d_off + 2 * (k - 1) : d_off + 2 * k] = box_hi
-            nearest = np.clip(0.0, box_lo, box_hi)
-            col_lo[t_off + k - 1] = float(stage_norm(nearest, objective))
-    integrality = np.zeros(ncols, dtype=np.int64)
+        _norm_rows(rows, objective, N, d_off, t_off)
+    col_lo, col_hi = _column_bounds(mm.reachable, off, objective, nx_ + ny_, N, stage_bounds)
+    integrality = np.zeros(t_off + N, dtype=np.int64)
     integrality[:nx_] = 1
     w = stage_weights(N, alpha)
-    cost = np.zeros(ncols)
+    cost = np.zeros(t_off + N)
     cost[t_off:] = w[1:]
     d0 = off[tm.starts].mean(axis=0)
-    offset = float(w[0] * stage_norm(d0, objective))
+    A, row_lo, row_hi = rows.matrix(t_off + N)
     return Formulation(
         map=tm,
         N=N,
@@ -489,13 +385,151 @@ def build_model(
         x_index=x_index,
         y_index=y_index,
         A=A,
-        row_lo=np.concatenate(lo) if lo else np.zeros(0),
-        row_hi=np.concatenate(hi) if hi else np.zeros(0),
+        row_lo=row_lo,
+        row_hi=row_hi,
         col_lo=col_lo,
         col_hi=col_hi,
         integrality=integrality,
         cost=cost,
-        offset=offset,
-        row_names=names,
+        offset=float(w[0] * stage_norm(d0, objective)),
+        row_names=rows.names,
         cliques=cliques,
     )
+
+
+def _x_columns(mm: MotionModel) -> tuple[np.ndarray, np.ndarray]:
+    """The binary columns: ``x_index`` rows (i, v, k) for k = 1..N, v ∈ R_i^k, and ``xcol``
+    (n, N+1, V), the column of x[i, v, k] (−1 off the pruned model)."""
+    R = mm.reachable
+    n, _, V = R.shape
+    ii, kk, vv = np.nonzero(R[:, 1:, :])
+    x_index = np.stack([ii, vv, kk + 1], axis=1).astype(np.int64)
+    xcol = -np.ones((n, mm.N + 1, V), dtype=np.int64)
+    xcol[x_index[:, 0], x_index[:, 2], x_index[:, 1]] = np.arange(len(x_index))
+    return x_index, xcol
+
+
+def _y_columns(mm: MotionModel) -> np.ndarray:
+    """The move columns: rows (i, k, u, v), the admissible moves of stage k between UAV i's
+    reachable sets."""
+    R = mm.reachable
+    ys = []
+    for k in range(1, mm.N + 1):
+        M = mm.moves[k].tocoo()
+        for i in range(R.shape[0]):
+            ok = R[i, k - 1, M.row] & R[i, k, M.col]
+            if ok.any():
+                ys.append(np.stack([np.full(ok.sum(), i), np.full(ok.sum(), k), M.row[ok], M.col[ok]], axis=1))
+    return np.concatenate(ys).astype(np.int64) if ys else np.zeros((0, 4), dtype=np.int64)
+
+
+class _Rows:
+    """The constraint rows being built: triplets, row bounds and one name per row."""
+
+    def __init__(self):
+        self.rows, self.cols, self.vals, self.lo, self.hi, self.names = [], [], [], [], [], []
+        self.r = 0
+
+    def add(self, row_ids, col_ids, coefs, lo_v, hi_v, name: str, count: int) -> None:
+        """``count`` rows named ``name``: entries at rows ``row_ids`` (0-based within the block)."""
+        self.rows.append(np.asarray(row_ids, dtype=np.int64) + self.r)
+        self.cols.append(np.asarray(col_ids, dtype=np.int64))
+        self.vals.append(np.asarray(coefs, dtype=float))
+        self.lo.append(np.broadcast_to(np.asarray(lo_v, dtype=float), (count,)))
+        self.hi.append(np.broadcast_to(np.asarray(hi_v, dtype=float), (count,)))
+        self.names.extend([name] * count)
+        self.r += count
+
+    def matrix(self, ncols: int) -> tuple[sparse.csr_matrix, np.ndarray, np.ndarray]:
+        """(A, row_lo, row_hi), duplicates summed and zeros dropped."""
+        cat = lambda parts: np.concatenate(parts) if parts else np.zeros(0)  # noqa: E731
+        A = sparse.csr_matrix((cat(self.vals), (cat(self.rows).astype(np.int64), cat(self.cols).astype(np.int64))), shape=(self.r, ncols))
+        A.sum_duplicates()
+        A.eliminate_zeros()
+        return A, cat(self.lo), cat(self.hi)
+
+
+def _flow_rows(rows: _Rows, x_index, y_index, xcol, n: int) -> None:
+    """Flow conservation: x[i, v, k] = Σ_u y[i, k, u, v] (flow in); Σ_v y[i, k, u, v] =
+    x[i, u, k−1] for k >= 2 and = 1 at the start (flow out); an infeasible row 0 = 1 for a UAV
+    with no admissible first move."""
+    nx_, ny_ = len(x_index), len(y_index)
+    yi, yk, yu, yv = (y_index[:, c] for c in range(4))
+    ycols = nx_ + np.arange(ny_)
+    yin = xcol[yi, yk, yv]
+    rows.add(np.concatenate([np.arange(nx_), yin]), np.concatenate([np.arange(nx_), ycols]),
+             np.concatenate([np.ones(nx_), -np.ones(ny_)]), 0.0, 0.0, "flow_in", nx_)
+    out_keys = np.unique(np.stack([yi, yk, yu], axis=1), axis=0) if ny_ else np.zeros((0, 3), dtype=np.int64)
+    key_row = {tuple(map(int, q)): j for j, q in enumerate(out_keys)}
+    yrow = np.array([key_row[(int(a), int(b), int(c))] for a, b, c in zip(yi, yk, yu)], dtype=np.int64)
+    later = out_keys[:, 1] >= 2
+    xs_prev = xcol[out_keys[later, 0], out_keys[later, 1] - 1, out_keys[later, 2]]
+    rhs = np.where(later, 0.0, 1.0)
+    rows.add(np.concatenate([yrow, np.nonzero(later)[0]]), np.concatenate([ycols, xs_prev]),
+             np.concatenate([np.ones(ny_), -np.ones(len(xs_prev))]), rhs, rhs, "flow_out", len(out_keys))
+    for i in range(n):
+        if not np.any((out_keys[:, 0] == i) & (out_keys[:, 1] == 1)):
+            rows.add([], [], [], 1.0, 1.0, "flow_out", 1)  # 0 = 1: infeasible by construction
+
+
+def _centre_rows(rows: _Rows, x_index, off, n: int, N: int, d_off: int) -> None:
+    """The centre: n d[k, c] − Σ_{i,v} (p_c(v) − ω_c) x[i, v, k] = 0."""
+    nx_ = len(x_index)
+    crow = 2 * (x_index[:, 2] - 1)
+    rows.add(np.concatenate([np.arange(2 * N), crow, crow + 1]),
+             np.concatenate([d_off + np.arange(2 * N), np.arange(nx_), np.arange(nx_)]),
+             np.concatenate([np.full(2 * N, float(n)), -off[x_index[:, 1], 0], -off[x_index[:, 1], 1]]),
+             0.0, 0.0, "centre", 2 * N)
+
+
+def _terminal_rows(rows: _Rows, tm: ThreatMap, R, xcol, N: int) -> list:
+    """The terminal direction rule: at most one UAV per conflict clique of D; returns the cliques."""
+    finals = np.nonzero(R[:, N, :].any(axis=0))[0]
+    cliques = conflict_cliques(tm, finals)
+    for q in cliques:
+        cs = xcol[:, N, q].ravel()
+        cs = cs[cs >= 0]
+        if len(cs) > 1:
+            rows.add(np.zeros(len(cs), dtype=np.int64), cs, np.ones(len(cs)), -np.inf, 1.0, "terminal", 1)
+    return cliques
+
+
+def _collision_rows(rows: _Rows, R, xcol, N: int) -> None:
+    """Collision-free stages 1..N−1: at most one UAV per node."""
+    for k in range(1, N):
+        for v in np.nonzero(R[:, k, :].sum(axis=0) > 1)[0]:
+            cs = xcol[:, k, v]
+            cs = cs[cs >= 0]
+            rows.add(np.zeros(len(cs), dtype=np.int64), cs, np.ones(len(cs)), -np.inf, 1.0, "collision", 1)
+
+
+def _norm_rows(rows: _Rows, objective: str, N: int, d_off: int, t_off: int) -> None:
+    """The linear objectives' epigraphs: t[k] >= ±d_x ± d_y ("l1") or t[k] >= ±d_x, ±d_y ("linf")."""
+    signs = [(1, 1), (1, -1), (-1, 1), (-1, -1)] if objective == "l1" else [(1, 0), (-1, 0), (0, 1), (0, -1)]
+    for k in range(1, N + 1):
+        for sx, sy in signs:
+            rows.add([0, 0, 0], [t_off + k - 1, d_off + 2 * (k - 1), d_off + 2 * (k - 1) + 1], [1.0, -sx, -sy], 0.0, np.inf, "norm", 1)
+
+
+def _column_bounds(R, off, objective: str, n_xy: int, N: int, stage_bounds: bool) -> tuple[np.ndarray, np.ndarray]:
+    """Column bounds: x, y in [0, 1], d free, t >= 0; with ``stage_bounds`` each d[k] in the
+    box of the mean of the reachable offsets and t[k] at least that box's stage cost at the
+    point nearest ω."""
+    n = R.shape[0]
+    col_lo = np.concatenate([np.zeros(n_xy), np.full(2 * N, -np.inf), np.zeros(N)])
+    col_hi = np.concatenate([np.ones(n_xy), np.full(2 * N, np.inf), np.full(N, np.inf)])
+    if not stage_bounds:
+        return col_lo, col_hi
+    d_off, t_off = n_xy, n_xy + 2 * N
+    for k in range(1, N + 1):
+        box_lo = np.zeros(2)
+        box_hi = np.zeros(2)
+        for i in range(n):
+            o = off[R[i, k]]
+            if len(o):
+                box_lo += o.min(axis=0) / n
+                box_hi += o.max(axis=0) / n
+        col_lo[d_off + 2 * (k - 1) : d_off + 2 * k] = box_lo
+        col_hi[d_off + 2 * (k - 1) : d_off + 2 * k] = box_hi
+        col_lo[t_off + k - 1] = float(stage_norm(np.clip(0.0, box_lo, box_hi), objective))
+    return col_lo, col_hi

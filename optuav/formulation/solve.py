@@ -1,7 +1,9 @@
-"""The exact solve of the certificate (docs/model.md section 8) with HiGHS, and the ``"milp"`` planner.
+"""The exact solve of the certificate (docs/model.md section 8): what every backend returns is a
+:class:`SolveOutcome`; the ``"milp"`` planner (:mod:`optuav.planners.milp`) makes the
+:class:`~optuav.result.PlanResult` of it.
 
 HiGHS solves MILPs, not mixed-integer QPs, so the squared objective J of paper eq. (4)-(5)
-is solved exactly by an **outer approximation** on top of MILP solves:
+is solved exactly by an **outer approximation** (``method="oa"``) on top of MILP solves:
 
 1. the model of :mod:`optuav.formulation.model` with an epigraph t[k] >= ||d[k]||² per stage
    (d[k] = a^k − ω), replaced by tangent cuts ``t[k] >= 2 q·d[k] − ||q||²`` (valid since the
@@ -15,38 +17,56 @@ is solved exactly by an **outer approximation** on top of MILP solves:
 Finite convergence: a binary solution cut once can never again be under-estimated at its own
 centres, and there are finitely many.  The initial cut set is a ring of tangents per stage
 around the warm start's centre distance plus the warm start's own centres (the heuristic of
-:mod:`optuav.formulation.heuristic`).  The linear variants "l1" and "linf" are exact MILPs
-and solve in one HiGHS run.  Tightenings: box bounds and per-stage integer lower bounds
-on each t[k] (:func:`integer_stage_bounds`: one reachable node per UAV, 32-gon norm bound),
-and symmetry-breaking rows for UAVs with identical starts.  ``backend="scip"`` solves the cvxpy model with SCIP (a true
-MIQP solver) instead, when ``pyscipopt`` is installed (``pip install optuav[scip]``).
+:mod:`optuav.formulation.heuristic`, or the caller's ``start`` paths when cheaper).  The
+linear variants "l1" and "linf" are exact MILPs and solve in one HiGHS run.  Tightenings: box
+bounds and per-stage integer lower bounds on each t[k] (:func:`integer_stage_bounds`: one
+reachable node per UAV, 32-gon norm bound), and symmetry-breaking rows for UAVs with
+identical starts.  ``method="search"`` is the exact joint search of
+:mod:`optuav.formulation.search`; ``backend="scip"`` solves the cvxpy model with SCIP (a true
+MIQP solver) instead, when ``pyscipopt`` is installed (``pip install optuav[scip]``).  The
+method used when none is asked for is decided by :func:`default_method` alone.
 """
 
 from __future__ import annotations
 
+import inspect
 import math
 import time
 from dataclasses import dataclass, field
+from types import MappingProxyType
 from typing import Any
 
 import numpy as np
 from scipy.sparse import csc_matrix as sparse_csc
 
 from .._stdout import quiet_stdout
-from ..cost import team_cost, validate
-from ..errors import OptuavError
+from ..cost import check_paths, validate
+from ..errors import OptionError, OptuavError, PathError
 from ..map import ThreatMap
 from ..motion import feasibility
-from ..result import PlanResult
 from .heuristic import heuristic_paths
 from .model import Formulation, build_model
 
-__all__ = ["solve_milp", "solve_formulation", "outer_approximation", "export_model", "integer_stage_bounds", "BACKENDS", "METHODS", "SolveOutcome"]
+__all__ = [
+    "solve_mission",
+    "solve_formulation",
+    "outer_approximation",
+    "export_model",
+    "integer_stage_bounds",
+    "default_method",
+    "check_start",
+    "BACKENDS",
+    "METHODS",
+    "OA_DEFAULTS",
+    "HIGHS_STATUS",
+    "SCIP_STATUS",
+    "SolveOutcome",
+]
 
 
 @dataclass
 class SolveOutcome:
-    """What a solver backend found: the one type every backend returns.
+    """What a solver backend found: the one type every backend and method returns.
 
     ``status`` is one of ``optimal``, ``time_limit``, ``infeasible``, ``error``; ``cost`` is
     the objective at ``paths`` (inf when there are none); ``lower_bound`` a proven bound on
@@ -65,12 +85,42 @@ class SolveOutcome:
     method: str = "oa"
     stats: dict = field(default_factory=dict)
 
+
 BACKENDS = ("highs", "scip")
-#: "oa": the outer approximation (independent of the planners); "auto": the exact joint DP
-#: of the full-info planner when its tables fit in ``dp_budget`` bytes, else "oa"
+#: "search": the exact joint search; "oa": the outer approximation (both independent of the
+#: planners); "auto": a joint solver handed in by the caller (the milp planner: the
+#: full-info joint DP where its tables fit), else "search"
 METHODS = ("oa", "auto", "search")
 
-_DEFAULTS = dict(heuristic_starts=4, rel_gap=1e-6, cutoff=True, abs_gap=1e-9, warm_start=True, ring=16, callback_cuts=True, radii=(0.7, 1.0, 1.4), cut_spread=0.15, stage_bounds=True, stage_lb=True, stage_lb_time=0.25, symmetry=True, restarts=False, method="oa", dp_budget=2.0e8, max_iterations=200, threads=None, highs_options=None, verbose=False, search_options=None)
+#: the outer approximation's settings when not given (the milp record of
+#: :mod:`optuav.planners.registry` declares the same values; a test keeps them equal)
+OA_DEFAULTS = MappingProxyType(
+    dict(rel_gap=1e-6, abs_gap=1e-9, cutoff=True, ring=16, callback_cuts=True, radii=(0.7, 1.0, 1.4), cut_spread=0.15,
+         stage_lb=True, stage_lb_time=0.25, symmetry=True, restarts=False, max_iterations=200, threads=None,
+         highs_options=None, verbose=False)
+)
+
+#: HiGHS model status name -> outcome status (any other status is a failed solve: "error")
+HIGHS_STATUS = MappingProxyType({"kOptimal": "optimal", "kInfeasible": "infeasible", "kTimeLimit": "time_limit"})
+#: SCIP status -> outcome status (any other status: "time_limit" with an incumbent, else "error")
+SCIP_STATUS = MappingProxyType({"optimal": "optimal", "gaplimit": "optimal", "infeasible": "infeasible", "timelimit": "time_limit",
+                                "userinterrupt": "time_limit", "nodelimit": "time_limit", "totalnodelimit": "time_limit",
+                                "stallnodelimit": "time_limit", "memlimit": "time_limit", "sollimit": "time_limit",
+                                "bestsollimit": "time_limit", "restartlimit": "time_limit"})
+
+
+def default_method(objective: str = "l2") -> str:
+    """The method used when none is asked for (``method=None``): ``"search"``, the exact joint
+    search, for the squared objective "l2" (independent of the planners, and it reaches large
+    teams); ``"oa"`` for the linear objectives, which the search does not bound.  The one
+    place this default is decided: the milp planner, :func:`optuav.certify` and the registry's
+    documentation all defer to it."""
+    return "search" if objective == "l2" else "oa"
+
+
+def _closed(ub: float, lb: float, rel_gap: float, abs_gap: float) -> bool:
+    """The proven gap ub − lb is within the tolerance asked for."""
+    return ub - lb <= max(abs_gap, rel_gap * abs(ub))
 
 
 _BANNER_SHOWN = False
@@ -141,92 +191,88 @@ def _highs_model(f: Formulation, verbose: bool, threads=None):
 def integer_stage_bounds(f: Formulation, *, directions: int = 32, time_per_stage: float = 0.25, budget: float = 3.0, stop_below: float = 1e-3, threads=None) -> np.ndarray:
     """Per-stage integer lower bounds LB_k <= min ||a^k − ω||² over one node per UAV in R_i^k.
 
-    For each stage k a small MILP picks one reachable node per UAV (and, at k = N, at most one
-    UAV per terminal conflict clique) to minimise r >= u_j·d over ``directions`` unit vectors
-    u_j: max_j u_j·d <= ||d||, so (HiGHS's proven dual bound on r)², clipped at 0, is a valid
-    bound on the stage cost of every joint path (the collision-free rows are left out: a
-    relaxation).  The paths' coupling between stages is ignored, so the bound is positive only
-    where the reachable sets keep the centre off ω (the first stages out of the start, the
-    terminal one).  Stages are bounded from k = 1 upwards and from k = N downwards, each
-    direction stopping at the first stage whose bound is below ``stop_below`` times the stage-0
-    cost scale; ``time_per_stage`` and ``budget`` (seconds) cap the MILPs.
+    For each stage k a small MILP (:func:`_stage_bound`) picks one reachable node per UAV
+    (and, at k = N, at most one UAV per terminal conflict clique) to minimise r >= u_j·d over
+    ``directions`` unit vectors u_j: max_j u_j·d <= ||d||, so (HiGHS's proven dual bound on
+    r)², clipped at 0, is a valid bound on the stage cost of every joint path (the
+    collision-free rows are left out: a relaxation).  The paths' coupling between stages is
+    ignored, so the bound is positive only where the reachable sets keep the centre off ω (the
+    first stages out of the start, the terminal one).  Stages are bounded from k = 1 upwards
+    and from k = N downwards, each direction stopping at the first stage whose bound is below
+    ``stop_below`` times the stage-0 cost scale; ``time_per_stage`` and ``budget`` (seconds)
+    cap the MILPs.
 
     Returns
     -------
     numpy.ndarray
         (N,) bounds for k = 1..N (0 where not computed).
     """
-    import highspy
-
     tm, N = f.map, f.N
-    n = tm.n_uavs
-    R = f.motion.reachable
-    off = f.offsets
     lbs = np.zeros(N)
     if f.objective != "l2" or N < 1:
         return lbs
     ang = 2 * math.pi * np.arange(directions) / directions
     U = np.stack([np.cos(ang), np.sin(ang)], axis=1)
-    scale = max(float(np.max(np.sum(off[tm.starts] ** 2, axis=1))), 1e-12)
+    scale = max(float(np.max(np.sum(f.offsets[tm.starts] ** 2, axis=1))), 1e-12)
     t_end = time.perf_counter() + budget
-    clique_sets = [set(map(int, q)) for q in f.cliques]
-
-    def bound(k: int) -> float:
-        ii, vv = np.nonzero(R[:, k, :])
-        nz = len(ii)
-        h = new_highs(threads)
-        h.setOptionValue("output_flag", False)
-        h.setOptionValue("time_limit", float(max(min(time_per_stage, t_end - time.perf_counter()), 0.01)))
-        inf = highspy.kHighsInf
-        rows_i, cols_i, vals = [ii], [np.arange(nz)], [np.ones(nz)]
-        lo, hi = [np.ones(n)], [np.ones(n)]
-        proj = off[vv] @ U.T / n  # (nz, directions)
-        r0 = n
-        rows_i += [np.repeat(r0 + np.arange(directions), nz), np.arange(r0, r0 + directions)]
-        cols_i += [np.tile(np.arange(nz), directions), np.full(directions, nz)]
-        vals += [-proj.T.ravel(), np.ones(directions)]
-        lo.append(np.zeros(directions))
-        hi.append(np.full(directions, inf))
-        nrow = r0 + directions
-        if k == N:
-            for q in clique_sets:
-                js = np.nonzero(np.isin(vv, list(q)))[0]
-                if len(js) > 1:
-                    rows_i.append(np.full(len(js), nrow))
-                    cols_i.append(js)
-                    vals.append(np.ones(len(js)))
-                    lo.append([-inf])
-                    hi.append([1.0])
-                    nrow += 1
-        A = sparse_csc((np.concatenate(vals), (np.concatenate(rows_i), np.concatenate(cols_i))), shape=(nrow, nz + 1))
-        lp = highspy.HighsLp()
-        lp.num_col_, lp.num_row_ = nz + 1, nrow
-        lp.col_cost_ = np.concatenate([np.zeros(nz), [1.0]])
-        lp.col_lower_ = np.concatenate([np.zeros(nz), [-inf]])
-        lp.col_upper_ = np.concatenate([np.ones(nz), [inf]])
-        lp.row_lower_ = np.concatenate([np.asarray(a, dtype=float) for a in lo])
-        lp.row_upper_ = np.concatenate([np.asarray(a, dtype=float) for a in hi])
-        lp.a_matrix_.format_ = highspy.MatrixFormat.kColwise
-        lp.a_matrix_.start_ = A.indptr
-        lp.a_matrix_.index_ = A.indices
-        lp.a_matrix_.value_ = A.data
-        lp.integrality_ = [highspy.HighsVarType.kInteger] * nz + [highspy.HighsVarType.kContinuous]
-        h.passModel(lp)
-        h.run()
-        ms = h.getModelStatus()
-        if ms not in (highspy.HighsModelStatus.kOptimal, highspy.HighsModelStatus.kTimeLimit):
-            return 0.0
-        b = float(h.getInfo().mip_dual_bound)
-        return max(b, 0.0) ** 2 * (1 - 1e-9) if np.isfinite(b) else 0.0
-
+    cliques = [set(map(int, q)) for q in f.cliques]
     for order in (range(1, N + 1), range(N, 0, -1)):
         for k in order:
             if lbs[k - 1] > 0 or time.perf_counter() >= t_end:
                 break
-            lbs[k - 1] = bound(k)
+            limit = max(min(time_per_stage, t_end - time.perf_counter()), 0.01)
+            lbs[k - 1] = _stage_bound(f, k, U, cliques if k == N else [], limit, threads)
             if lbs[k - 1] < stop_below * scale:
                 break
     return lbs
+
+
+def _stage_bound(f: Formulation, k: int, U: np.ndarray, cliques: list, time_limit: float, threads) -> float:
+    """The integer bound of one stage for :func:`integer_stage_bounds` (0 when HiGHS fails)."""
+    import highspy
+
+    n = f.map.n_uavs
+    ii, vv = np.nonzero(f.motion.reachable[:, k, :])
+    nz, m = len(ii), len(U)
+    inf = highspy.kHighsInf
+    rows_i, cols_i, vals = [ii], [np.arange(nz)], [np.ones(nz)]
+    lo, hi = [np.ones(n)], [np.ones(n)]
+    proj = f.offsets[vv] @ U.T / n  # (nz, directions): r >= u_j·d
+    rows_i += [np.repeat(n + np.arange(m), nz), np.arange(n, n + m)]
+    cols_i += [np.tile(np.arange(nz), m), np.full(m, nz)]
+    vals += [-proj.T.ravel(), np.ones(m)]
+    lo.append(np.zeros(m))
+    hi.append(np.full(m, inf))
+    nrow = n + m
+    for q in cliques:
+        js = np.nonzero(np.isin(vv, list(q)))[0]
+        if len(js) > 1:
+            rows_i.append(np.full(len(js), nrow))
+            cols_i.append(js)
+            vals.append(np.ones(len(js)))
+            lo.append([-inf])
+            hi.append([1.0])
+            nrow += 1
+    A = sparse_csc((np.concatenate(vals), (np.concatenate(rows_i), np.concatenate(cols_i))), shape=(nrow, nz + 1))
+    lp = highspy.HighsLp()
+    lp.num_col_, lp.num_row_ = nz + 1, nrow
+    lp.col_cost_ = np.concatenate([np.zeros(nz), [1.0]])
+    lp.col_lower_ = np.concatenate([np.zeros(nz), [-inf]])
+    lp.col_upper_ = np.concatenate([np.ones(nz), [inf]])
+    lp.row_lower_ = np.concatenate([np.asarray(a, dtype=float) for a in lo])
+    lp.row_upper_ = np.concatenate([np.asarray(a, dtype=float) for a in hi])
+    lp.a_matrix_.format_ = highspy.MatrixFormat.kColwise
+    lp.a_matrix_.start_, lp.a_matrix_.index_, lp.a_matrix_.value_ = A.indptr, A.indices, A.data
+    lp.integrality_ = [highspy.HighsVarType.kInteger] * nz + [highspy.HighsVarType.kContinuous]
+    h = new_highs(threads)
+    h.setOptionValue("output_flag", False)
+    h.setOptionValue("time_limit", float(time_limit))
+    h.passModel(lp)
+    h.run()
+    if HIGHS_STATUS.get(h.getModelStatus().name) not in ("optimal", "time_limit"):
+        return 0.0
+    b = float(h.getInfo().mip_dual_bound)
+    return max(b, 0.0) ** 2 * (1 - 1e-9) if np.isfinite(b) else 0.0
 
 
 def _twin_groups(tm: ThreatMap) -> list[np.ndarray]:
@@ -302,178 +348,239 @@ class _Cuts:
         return nc
 
 
+class _Incumbent:
+    """The best joint path seen (by the formulation's objective), twins in canonical order."""
+
+    def __init__(self, f: Formulation, groups):
+        self.f, self.groups = f, groups
+        self.paths, self.cost = None, math.inf
+
+    def consider(self, paths) -> None:
+        c = self.f.true_cost(paths)
+        if c < self.cost - 1e-12 * max(1.0, abs(c)):
+            self.cost, self.paths = c, _canonical(np.array(paths), self.groups)
+
+
+def _oa_options(options: dict) -> dict:
+    """:data:`OA_DEFAULTS` updated by ``options``; an unknown key is an :class:`OptuavError`."""
+    unknown = sorted(set(options) - set(OA_DEFAULTS))
+    if unknown:
+        raise OptuavError(f"outer_approximation: unknown option(s) {', '.join(unknown)}; known: {', '.join(sorted(OA_DEFAULTS))}")
+    return {**OA_DEFAULTS, **options}
+
+
 def outer_approximation(f: Formulation, *, time_limit: float | None = None, warm_paths=None, **options) -> SolveOutcome:
     """The exact HiGHS solve of ``f`` (outer approximation for "l2", one MILP otherwise).
 
+    Parameters
+    ----------
+    f : Formulation
+    time_limit : float, optional
+        Seconds for everything here (the per-stage bounds and the MILP solves).
+    warm_paths : array_like, optional
+        An admissible joint path: the first incumbent and the centre of the initial cuts.
+    **options
+        :data:`OA_DEFAULTS` (the milp planner's options of the same names).
+
     Returns
     -------
-    dict
-        ``status`` ("optimal", "time_limit", "infeasible", "error"), ``paths`` (incumbent or
-        None), ``cost`` (its objective value), ``lower_bound``, ``iterations`` (MILP solves),
-        ``nodes``, ``cuts``, ``solver_time_s``, ``message``, ``retries`` (presolve-off re-solves).
+    SolveOutcome
+        ``iterations`` the MILP solves, ``retries`` the presolve-off re-solves,
+        ``stats["stage_lb_time_s"]``.
     """
-    import highspy
-
-    opts = {**_DEFAULTS, **options}
-    t0 = time.perf_counter()
-    deadline = math.inf if time_limit is None else t0 + float(time_limit)
-    tm = f.map
-    highs_opts = dict(opts["highs_options"] or {})
-    threads = opts["threads"] or highs_opts.pop("threads", None)
-    h = _highs_model(f, opts["verbose"], threads)
-    h.setOptionValue("mip_rel_gap", min(1e-4, opts["rel_gap"] / 10))
-    h.setOptionValue("mip_abs_gap", opts["abs_gap"])
-    h.setOptionValue("mip_allow_restart", bool(opts["restarts"]))  # off: measured 1-2.5x faster, never slower
-    for key, val in highs_opts.items():
-        if h.setOptionValue(str(key), val) == highspy.HighsStatus.kError:
-            raise OptuavError(f"milp: HiGHS rejected the option {key}={val!r}")
-    l2 = f.objective == "l2"
-    scale = float(np.max(np.abs(f.offsets))) if f.offsets.size else 1.0
-    cuts = _Cuts(f, scale)
-    best = {"paths": None, "cost": math.inf}
-    seen_solutions: list = []
-
-    groups = _twin_groups(tm) if opts["symmetry"] else []
-    if groups:
-        _add_symmetry_rows(h, f, groups)
-
-    def consider(paths) -> None:
-        c = f.true_cost(paths)
-        if c < best["cost"] - 1e-12 * max(1.0, abs(c)):
-            best["cost"], best["paths"] = c, _canonical(np.array(paths), groups)
-
+    oa = _OA(f, _oa_options(options), time_limit)
     if warm_paths is not None:
-        consider(warm_paths)
-    if l2:
-        # initial cuts: a ring per stage at the warm start's distance (or a box-scale radius)
-        ring = int(opts["ring"])
+        oa.inc.consider(warm_paths)
+    if oa.l2:
+        oa.initial_cuts()
+    oa.subscribe()
+    if oa.l2 and oa.opts["stage_lb"]:
+        oa.stage_lower_bounds()
+    status, message = oa.iterate()
+    return oa.outcome(status, message)
+
+
+class _OA:
+    """The state of one outer approximation: the HiGHS model, cuts, incumbent and bound."""
+
+    def __init__(self, f: Formulation, opts: dict, time_limit: float | None):
+        import highspy
+
+        self.f, self.opts, self.time_limit = f, opts, time_limit
+        self.t0 = time.perf_counter()
+        self.deadline = math.inf if time_limit is None else self.t0 + float(time_limit)
+        highs_opts = dict(opts["highs_options"] or {})
+        self.threads = opts["threads"] or highs_opts.pop("threads", None)
+        self.h = h = _highs_model(f, opts["verbose"], self.threads)
+        h.setOptionValue("mip_rel_gap", min(1e-4, opts["rel_gap"] / 10))
+        h.setOptionValue("mip_abs_gap", opts["abs_gap"])
+        h.setOptionValue("mip_allow_restart", bool(opts["restarts"]))  # off: measured 1-2.5x faster, never slower
+        for key, val in highs_opts.items():
+            if h.setOptionValue(str(key), val) == highspy.HighsStatus.kError:
+                raise OptuavError(f"milp: HiGHS rejected the option {key}={val!r}")
+        self.l2 = f.objective == "l2"
+        self.scale = float(np.max(np.abs(f.offsets))) if f.offsets.size else 1.0
+        self.cuts = _Cuts(f, self.scale)
+        groups = _twin_groups(f.map) if opts["symmetry"] else []
+        if groups:
+            _add_symmetry_rows(h, f, groups)
+        self.inc = _Incumbent(f, groups)
+        self.seen: list = []
+        self.col_lo = np.where(np.isfinite(f.col_lo), f.col_lo, 0.0)
+        self.stage_lb_s = 0.0
+        self.iterations = self.nodes = self.retries = 0
+        self.lower = -math.inf
+
+    def initial_cuts(self) -> None:
+        """A ring of tangents per stage at the incumbent's centre distance (or a quarter of the
+        stage box's diagonal), and the incumbent's own centres."""
+        f, ring = self.f, int(self.opts["ring"])
         for k in range(1, f.N + 1):
-            if best["paths"] is not None:
-                dk = f.offsets[best["paths"][:, k]].mean(axis=0)
-                cuts.add(k, dk)
+            r = 0.0
+            if self.inc.paths is not None:
+                dk = f.offsets[self.inc.paths[:, k]].mean(axis=0)
+                self.cuts.add(k, dk)
                 r = float(np.hypot(*dk))
-            else:
-                r = 0.0
             if r <= 0:
-                lo = np.nan_to_num(f.col_lo[f.d_col(k, 0) : f.d_col(k, 1) + 1], neginf=-scale)
-                hi = np.nan_to_num(f.col_hi[f.d_col(k, 0) : f.d_col(k, 1) + 1], posinf=scale)
+                lo = np.nan_to_num(f.col_lo[f.d_col(k, 0) : f.d_col(k, 1) + 1], neginf=-self.scale)
+                hi = np.nan_to_num(f.col_hi[f.d_col(k, 0) : f.d_col(k, 1) + 1], posinf=self.scale)
                 r = 0.25 * float(np.hypot(*(hi - lo)))
-            for rho in opts["radii"]:
+            for rho in self.opts["radii"]:
                 for j in range(ring):
                     ang = 2 * math.pi * (j + 0.5 * (rho != 1.0)) / max(ring, 1)
-                    cuts.add(k, rho * r * np.array([math.cos(ang), math.sin(ang)]))
-        cuts.flush(h)
-    if opts["callback_cuts"]:
+                    self.cuts.add(k, rho * r * np.array([math.cos(ang), math.sin(ang)]))
+        self.cuts.flush(self.h)
+
+    def subscribe(self) -> None:
+        """With ``callback_cuts``, keep every improving solution HiGHS reports."""
+        if not self.opts["callback_cuts"]:
+            return
+        n_x, n_cols = self.f.n_x, self.f.n_cols
 
         def on_solution(e):
             sol = np.array(e.data_out.mip_solution)
-            if sol.size >= f.n_x:
-                seen_solutions.append(sol[: f.n_cols].copy())
+            if sol.size >= n_x:
+                self.seen.append(sol[:n_cols].copy())
 
-        h.cbMipImprovingSolution.subscribe(on_solution)
-    col_lo = np.where(np.isfinite(f.col_lo), f.col_lo, 0.0)
-    stage_lb_s = 0.0
-    if l2 and opts["stage_lb"]:
+        self.h.cbMipImprovingSolution.subscribe(on_solution)
+
+    def stage_lower_bounds(self) -> None:
+        """Raise the t[k] column bounds to :func:`integer_stage_bounds` (at most 3 s, and a
+        tenth of the time left)."""
+        import highspy
+
         t1 = time.perf_counter()
-        budget = min(3.0, 0.1 * (deadline - t1)) if np.isfinite(deadline) else 3.0
-        lbs = integer_stage_bounds(f, time_per_stage=float(opts["stage_lb_time"]), budget=budget, threads=threads)
-        tcols = np.arange(f.t_offset, f.n_cols, dtype=np.int32)
-        col_lo = col_lo.copy()
-        col_lo[tcols] = np.maximum(col_lo[tcols], lbs)
-        h.changeColsBounds(len(tcols), tcols, col_lo[tcols], np.full(len(tcols), highspy.kHighsInf))
-        stage_lb_s = time.perf_counter() - t1
-    iterations = nodes = retries = 0
-    lower = float(f.offset + f.cost @ col_lo)  # the stage bounds (box, integer per-stage)
-    status, message = "error", ""
-    while True:
-        remaining = deadline - time.perf_counter()
-        if remaining <= 0:
-            status = "time_limit"
-            break
-        if iterations >= opts["max_iterations"]:
-            status, message = "time_limit", f"stopped after max_iterations={opts['max_iterations']} MILP solves"
-            break
-        h.setOptionValue("time_limit", float(min(remaining, 1e9)))
-        ub = best["cost"]
-        use_cutoff = bool(opts["cutoff"]) and l2 and np.isfinite(ub)
+        budget = min(3.0, 0.1 * (self.deadline - t1)) if np.isfinite(self.deadline) else 3.0
+        lbs = integer_stage_bounds(self.f, time_per_stage=float(self.opts["stage_lb_time"]), budget=budget, threads=self.threads)
+        tcols = np.arange(self.f.t_offset, self.f.n_cols, dtype=np.int32)
+        self.col_lo = self.col_lo.copy()
+        self.col_lo[tcols] = np.maximum(self.col_lo[tcols], lbs)
+        self.h.changeColsBounds(len(tcols), tcols, self.col_lo[tcols], np.full(len(tcols), highspy.kHighsInf))
+        self.stage_lb_s = time.perf_counter() - t1
+
+    def iterate(self) -> tuple[str, str]:
+        """MILP solves until the gap closes, the clock or ``max_iterations`` runs out, or a
+        solve fails: (status, message)."""
+        self.lower = float(self.f.offset + self.f.cost @ self.col_lo)  # the stage bounds (box, integer per-stage)
+        while True:
+            if self.deadline - time.perf_counter() <= 0:
+                return "time_limit", ""
+            if self.iterations >= self.opts["max_iterations"]:
+                return "time_limit", f"stopped after max_iterations={self.opts['max_iterations']} MILP solves"
+            st, cutoff, use_cutoff = self.solve_once()
+            if st == "retry":
+                continue
+            self.absorb()
+            decided = self.decide(st, cutoff, use_cutoff)
+            if decided is not None:
+                return decided
+            self.cuts.flush(self.h)
+
+    def solve_once(self) -> tuple[str, float, bool]:
+        """One MILP solve below the incumbent (cutoff) or from it (a start solution): the mapped
+        status ("retry" when a failed solve is re-run with presolve off), the cutoff, whether
+        it was used."""
+        import highspy
+
+        h, opts, ub = self.h, self.opts, self.inc.cost
+        h.setOptionValue("time_limit", float(min(self.deadline - time.perf_counter(), 1e9)))
+        use_cutoff = bool(opts["cutoff"]) and self.l2 and np.isfinite(ub)
         cutoff = ub - max(opts["abs_gap"], 0.1 * opts["rel_gap"] * abs(ub)) if use_cutoff else math.inf
-        if use_cutoff:
-            # only solutions whose MILP objective beats the incumbent matter: prune the rest
+        if use_cutoff:  # only solutions whose MILP objective beats the incumbent matter: prune the rest
             h.setOptionValue("objective_bound", float(cutoff))
-        elif best["paths"] is not None:
-            z = f.column_vector(best["paths"])
+        elif self.inc.paths is not None:
             sol = highspy.HighsSolution()
-            sol.col_value = list(z)
+            sol.col_value = list(self.f.column_vector(self.inc.paths))
             sol.value_valid = True
             h.setSolution(sol)
-        seen_solutions.clear()
+        self.seen.clear()
         h.run()
-        iterations += 1
-        ms = h.getModelStatus()
+        self.iterations += 1
+        st = HIGHS_STATUS.get(h.getModelStatus().name, "error")
         info = h.getInfo()
-        nodes += int(max(info.mip_node_count, 0))
-        bad_solve = ms not in (highspy.HighsModelStatus.kOptimal, highspy.HighsModelStatus.kInfeasible, highspy.HighsModelStatus.kTimeLimit)
+        self.nodes += int(max(info.mip_node_count, 0))
         if info.primal_solution_status == 2:
             xsol = np.array(h.getSolution().col_value)
-            if not validate(tm, f.paths_from(xsol), f.N):
-                seen_solutions.append(xsol)
-            elif ms == highspy.HighsModelStatus.kOptimal:
-                bad_solve = True  # "claims optimality, but with infeasibilities": distrust the solve
-        if bad_solve and retries < 2:
-            retries += 1
+            if not validate(self.f.map, self.f.paths_from(xsol), self.f.N):
+                self.seen.append(xsol)
+            elif st == "optimal":
+                st = "error"  # "claims optimality, but with infeasibilities": distrust the solve
+        if st == "error" and self.retries < 2:
+            self.retries += 1
             h.setOptionValue("presolve", "off")
-            iterations -= 1
-            continue
-        if ms == highspy.HighsModelStatus.kInfeasible:
-            if use_cutoff:  # no joint path has a MILP objective (<= J) below the cutoff
-                lower = max(lower, cutoff)
-                status = "optimal"
-            elif best["paths"] is None:
-                status = "infeasible"
-                message = feasibility(tm, f.N).reason or "the integer program is infeasible"
-            else:  # the incumbent is feasible, so the cuts cannot make the model infeasible
-                status, message = "error", "HiGHS reported the cut model infeasible although a feasible joint path is known"
-            break
-        mip_bound = float(info.mip_dual_bound)
-        if np.isfinite(mip_bound):
-            lower = max(lower, min(mip_bound, cutoff))
-        for sol in seen_solutions:
+            self.iterations -= 1
+            return "retry", cutoff, use_cutoff
+        if st in ("optimal", "time_limit") and np.isfinite(float(info.mip_dual_bound)):
+            self.lower = max(self.lower, min(float(info.mip_dual_bound), cutoff))
+        return st, cutoff, use_cutoff
+
+    def absorb(self) -> None:
+        """Every admissible solution seen: a candidate incumbent, and (for "l2") a tangent cut
+        wherever its t[k] under-estimates its stage cost."""
+        f = self.f
+        for sol in self.seen:
             P = f.paths_from(sol)
-            if validate(tm, P, f.N):
+            if validate(f.map, P, f.N):
                 continue
-            consider(P)
-            if l2:
-                d = f.offsets[P].mean(axis=0)
-                for k in range(1, f.N + 1):
-                    tk = sol[f.t_col(k)]
-                    if float(d[k] @ d[k]) > tk + 1e-9 * max(1.0, abs(tk)):
-                        cuts.add(k, d[k])
-                        if opts["cut_spread"]:
-                            _spread(cuts, k, d[k], float(opts["cut_spread"]))
-        if bad_solve:
-            status, message = "error", f"HiGHS: {h.modelStatusToString(ms)}"
-            break
-        ub = best["cost"]
-        if ms == highspy.HighsModelStatus.kOptimal and (not l2 or ub - lower <= max(opts["abs_gap"], opts["rel_gap"] * abs(ub))):
-            lower = min(lower, ub) if not l2 else lower
-            status = "optimal"
-            break
-        if ms == highspy.HighsModelStatus.kTimeLimit:
-            status = "time_limit"
-            break
-        if ms == highspy.HighsModelStatus.kOptimal and not cuts.pending:
-            # the MILP optimum is exact at its own centres, so it is the optimum
-            status = "optimal"
-            break
-        cuts.flush(h)
-    runtime = time.perf_counter() - t0
-    if status == "time_limit" and not message:
-        message = f"time limit {time_limit:g} s reached after {iterations} MILP solves"
-    if best["paths"] is not None and np.isfinite(lower):
-        lower = min(lower, best["cost"]) if status == "optimal" else lower
-    return SolveOutcome(status, best["paths"], best["cost"], lower if np.isfinite(lower) else None, message,
-                        iterations=iterations, nodes=nodes, cuts=cuts.count, retries=retries, solver_time_s=runtime,
-                        method="oa", stats={"stage_lb_time_s": stage_lb_s})
+            self.inc.consider(P)
+            if not self.l2:
+                continue
+            d = f.offsets[P].mean(axis=0)
+            for k in range(1, f.N + 1):
+                tk = sol[f.t_col(k)]
+                if float(d[k] @ d[k]) > tk + 1e-9 * max(1.0, abs(tk)):
+                    self.cuts.add(k, d[k])
+                    if self.opts["cut_spread"]:
+                        _spread(self.cuts, k, d[k], float(self.opts["cut_spread"]))
+
+    def decide(self, st: str, cutoff: float, use_cutoff: bool):
+        """(status, message) when the solve ends the approximation, else None (add the cuts)."""
+        if st == "infeasible":
+            if use_cutoff:  # no joint path has a MILP objective (<= J) below the cutoff
+                self.lower = max(self.lower, cutoff)
+                return "optimal", ""
+            if self.inc.paths is None:
+                return "infeasible", feasibility(self.f.map, self.f.N).reason or "the integer program is infeasible"
+            return "error", "HiGHS reported the cut model infeasible although a feasible joint path is known"
+        if st == "error":
+            return "error", f"HiGHS: {self.h.modelStatusToString(self.h.getModelStatus())}"
+        if st == "optimal" and (not self.l2 or _closed(self.inc.cost, self.lower, self.opts["rel_gap"], self.opts["abs_gap"])):
+            return "optimal", ""
+        if st == "time_limit":
+            return "time_limit", ""
+        if not self.cuts.pending:  # the MILP optimum is exact at its own centres: the optimum
+            return "optimal", ""
+        return None
+
+    def outcome(self, status: str, message: str) -> SolveOutcome:
+        ub, lower = self.inc.cost, self.lower
+        if status == "time_limit" and not message:
+            message = f"time limit {self.time_limit:g} s reached after {self.iterations} MILP solves"
+        if status == "optimal" and self.inc.paths is not None:
+            lower = min(lower, ub)
+        return SolveOutcome(status, self.inc.paths, ub, lower if np.isfinite(lower) else None, message,
+                            iterations=self.iterations, nodes=self.nodes, cuts=self.cuts.count, retries=self.retries,
+                            solver_time_s=time.perf_counter() - self.t0, method="oa", stats={"stage_lb_time_s": self.stage_lb_s})
 
 
 def _spread(cuts: "_Cuts", k: int, q: np.ndarray, s: float) -> None:
@@ -483,8 +590,8 @@ def _spread(cuts: "_Cuts", k: int, q: np.ndarray, s: float) -> None:
         cuts.add(k, scale * np.array([c * q[0] - sn * q[1], sn * q[0] + c * q[1]]))
 
 
-def _scip_solve(f: Formulation, *, time_limit: float | None = None, verbose: bool = False) -> SolveOutcome:
-    """Solve the cvxpy model with SCIP (a true MIQP solver); needs ``pyscipopt``."""
+def _scip_solve(f: Formulation, *, time_limit: float | None = None, verbose: bool = False, rel_gap: float = 1e-6, abs_gap: float = 1e-9) -> SolveOutcome:
+    """Solve the cvxpy model with SCIP (a true MIQP solver) to the gap asked for; needs ``pyscipopt``."""
     try:
         import pyscipopt  # noqa: F401
     except ImportError:
@@ -493,7 +600,7 @@ def _scip_solve(f: Formulation, *, time_limit: float | None = None, verbose: boo
 
     t0 = time.perf_counter()
     prob = f.problem
-    params = {}
+    params = {"limits/gap": float(rel_gap), "limits/absgap": float(abs_gap)}
     if time_limit is not None:
         params["limits/time"] = max(float(time_limit), 0.01)
     try:
@@ -502,77 +609,173 @@ def _scip_solve(f: Formulation, *, time_limit: float | None = None, verbose: boo
         return SolveOutcome("error", None, math.inf, None, f"SCIP: {exc}", iterations=1, solver_time_s=time.perf_counter() - t0, method="scip")
     stats = prob.solver_stats.extra_stats or {}
     model = stats.get("model")
-    scip_status = stats.get("scip_status", "")
-    nodes = int(model.getNNodes()) if model is not None else 0
-    dual = float(model.getDualbound()) if model is not None else None
+    scip_status = str(stats.get("scip_status", ""))
     x = f.variables["x"].value
-    paths = None
-    cost = math.inf
+    paths, cost = None, math.inf
     if x is not None:
         P = f.paths_from(x)
         if not validate(f.map, P, f.N):
             paths, cost = P, f.true_cost(P)
-    if scip_status == "optimal":
-        status = "optimal"
-    elif scip_status == "infeasible":
-        status = "infeasible"
-    elif scip_status == "timelimit":
-        status = "time_limit"
-    else:
-        status = "error" if paths is None else "time_limit"
-    lb = None
-    if model is not None and dual is not None and np.isfinite(dual):
-        lb = dual  # the cvxpy objective w @ t has no constant term
+    status = SCIP_STATUS.get(scip_status, "time_limit" if paths is not None else "error")
+    lb = float(model.getDualbound()) if model is not None else math.nan  # the cvxpy objective w @ t has no constant term
+    lb = lb if np.isfinite(lb) else None
     if status == "optimal" and paths is not None:
-        lb = min(lb, cost) if lb is not None else cost
+        lb = cost if lb is None else min(lb, cost)
     return SolveOutcome(status, paths, cost, lb, "" if status == "optimal" else f"SCIP status {scip_status}",
-                        iterations=1, nodes=nodes, solver_time_s=time.perf_counter() - t0, method="scip")
+                        iterations=1, nodes=int(model.getNNodes()) if model is not None else 0,
+                        solver_time_s=time.perf_counter() - t0, method="scip")
 
 
-def solve_formulation(f: Formulation, *, backend: str = "highs", time_limit: float | None = None, warm_start: bool = True, joint_solver=None, **options) -> SolveOutcome:
-    """Solve a built :class:`~optuav.formulation.model.Formulation` with the chosen backend.
+def check_start(f: Formulation, start) -> np.ndarray:
+    """``start`` as an admissible joint path of ``f``'s horizon, else an :class:`OptionError`
+    naming it (the message of :func:`optuav.cost.check_paths` or :func:`optuav.cost.validate`)."""
+    try:
+        P = check_paths(f.map, start)
+    except PathError as exc:
+        raise OptionError(f"milp: start: {exc}") from None
+    viol = validate(f.map, P, f.N)
+    if viol:
+        raise OptionError(f"milp: start: not an admissible joint path at horizon N={f.N}: {viol[0]}")
+    return P
 
-    ``method``: ``"oa"`` the outer approximation; ``"search"`` the exact joint search
-    (:mod:`optuav.formulation.search`; the squared objective only); ``"auto"``
-    first tries ``joint_solver(f, time_limit=, budget=)`` (an exact solver of the whole joint
-    problem that returns a :class:`SolveOutcome`, or None when it does not fit), then the
-    search.  The formulation layer has no joint solver of its own: the milp planner adapter
-    (:mod:`optuav.planners.milp`) supplies the full-information DP."""
+
+def solve_formulation(
+    f: Formulation,
+    *,
+    method: str | None = None,
+    backend: str = "highs",
+    time_limit: float | None = None,
+    start=None,
+    seed: int = 0,
+    warm_start: bool = True,
+    heuristic_starts: int = 4,
+    search_options: dict | None = None,
+    joint_solver=None,
+    **options,
+) -> SolveOutcome:
+    """Solve a built :class:`~optuav.formulation.model.Formulation`.
+
+    Parameters
+    ----------
+    f : Formulation
+    method : {"search", "oa", "auto"}, optional
+        ``"search"`` the exact joint search (:mod:`optuav.formulation.search`; the squared
+        objective only); ``"oa"`` the outer approximation (:func:`outer_approximation`);
+        ``"auto"`` first ``joint_solver(f, time_limit=)`` (an exact solver of the whole joint
+        problem returning a :class:`SolveOutcome`, or None when it does not apply), then the
+        search.  None: :func:`default_method` of the objective.
+    backend : {"highs", "scip"}
+        ``"scip"`` solves the cvxpy model with SCIP whatever the method.
+    time_limit : float, optional
+        Seconds for everything here (heuristic, joint solver, search or MILP solves).
+    start : array_like, optional
+        An admissible joint path at ``f``'s horizon: the search's first incumbent, the outer
+        approximation's warm start when cheaper than the heuristic's; the bound never depends
+        on it.  Its cost is ``stats["start_cost"]``.
+    seed, warm_start, heuristic_starts
+        The warm-start heuristic (:func:`~optuav.formulation.heuristic.heuristic_paths`):
+        its random planning orders, whether the OA runs it, its number of orders.
+    search_options : dict, optional
+        The search's own settings (``method="search"``).
+    **options
+        :data:`OA_DEFAULTS` (``rel_gap`` and ``abs_gap`` also for the search and SCIP).
+
+    Raises
+    ------
+    OptuavError
+        For an unknown backend or method; :class:`OptionError` for an inadmissible ``start``.
+    """
     if backend not in BACKENDS:
         raise OptuavError(f"backend must be one of {', '.join(BACKENDS)}, got {backend!r}")
-    t0 = time.perf_counter()
-    if backend == "scip":
-        return _scip_solve(f, time_limit=time_limit, verbose=bool(options.get("verbose", False)))
-    method = options.pop("method", _DEFAULTS["method"])
-    dp_budget = float(options.pop("dp_budget", _DEFAULTS["dp_budget"]))
+    method = default_method(f.objective) if method is None else method
     if method not in METHODS:
         raise OptuavError(f"milp: method must be one of {', '.join(METHODS)}, got {method!r}")
-    t_auto = time.perf_counter()
-    if method == "auto" and f.objective == "l2":  # the exact joint DP where it fits, else the search
-        out = joint_solver(f, time_limit=time_limit, budget=dp_budget) if joint_solver is not None else None
-        if out is not None:
-            return out
-        method = "search"
-        if time_limit is not None:
-            time_limit = max(float(time_limit) - (time.perf_counter() - t_auto), 0.0)
-    if method == "search":  # the exact joint search, optuav.formulation.search
-        from .search import solve_search
+    t0 = time.perf_counter()
+    P0 = None if start is None else check_start(f, start)
+    left = lambda: None if time_limit is None else max(float(time_limit) - (time.perf_counter() - t0), 0.0)  # noqa: E731
+    gaps = {k: options[k] for k in ("rel_gap", "abs_gap") if k in options}
+    out = None
+    if backend == "scip":
+        out = _scip_solve(f, time_limit=left(), verbose=bool(options.get("verbose", False)), **gaps)
+    elif method == "auto" and f.objective == "l2" and joint_solver is not None:
+        out = joint_solver(f, time_limit=left())
+    if out is None and method != "oa":
+        out = _search(f, time_limit=left(), start=P0, seed=seed, heuristic_starts=heuristic_starts, search_options=search_options, **gaps)
+    if out is None:
+        warm, stats = _warm_paths(f, P0, warm_start, heuristic_starts, seed)
+        out = outer_approximation(f, time_limit=left(), warm_paths=warm, **options)
+        out.stats.update(stats)
+    if P0 is not None:
+        out.stats.setdefault("start_cost", f.true_cost(P0))
+    return out
 
-        o = {k: options[k] for k in ("heuristic_starts", "rel_gap", "abs_gap", "seed") if k in options}
-        d = solve_search(f, time_limit=time_limit, **o, **(options.get("search_options") or {}))
-        return SolveOutcome(d["status"], d["paths"], d["cost"], d["lower_bound"], d.get("message", ""),
-                            iterations=int(d.get("iterations", 0)), nodes=int(d.get("nodes", 0)), cuts=int(d.get("cuts", 0)),
-                            retries=int(d.get("retries", 0)), solver_time_s=float(d.get("solver_time_s", 0.0)), method="search",
-                            stats=dict(d.get("extras") or {}))
-    warm, rounds = (None, 0)
+
+def _warm_paths(f: Formulation, start, warm_start: bool, heuristic_starts: int, seed: int):
+    """The outer approximation's warm start: the cheaper of the heuristic's joint path (with
+    ``warm_start``, run whatever the time left: it is what a run out of time returns) and
+    ``start``; (paths or None, stats of the heuristic)."""
+    t0 = time.perf_counter()
+    warm, rounds = None, 0
     if warm_start:
-        warm, rounds = heuristic_paths(f.motion, f.weights, collision_free=f.collision_free, norm=f.objective, starts=options.pop("heuristic_starts", _DEFAULTS["heuristic_starts"]), seed=options.pop("seed", 0))
+        warm, rounds = heuristic_paths(f.motion, f.weights, collision_free=f.collision_free, norm=f.objective, starts=heuristic_starts, seed=seed)
         if warm is not None and validate(f.map, warm, f.N):
             warm = None
-    heur_time = time.perf_counter() - t0
-    left = None if time_limit is None else max(float(time_limit) - heur_time, 0.0)
-    out = outer_approximation(f, time_limit=left, warm_paths=warm, **options)
-    out.stats.update(heuristic_time_s=heur_time, heuristic_cost=None if warm is None else f.true_cost(warm), heuristic_rounds=rounds)
+    stats = dict(heuristic_time_s=time.perf_counter() - t0, heuristic_cost=None if warm is None else f.true_cost(warm), heuristic_rounds=rounds)
+    if start is not None and (warm is None or f.true_cost(start) < f.true_cost(warm)):
+        warm = start
+    return warm, stats
+
+
+def _search(f: Formulation, *, time_limit, start, seed, heuristic_starts, search_options, **gaps) -> SolveOutcome:
+    """:func:`optuav.formulation.search.solve_search` with ``start`` as its first incumbent."""
+    from .search import solve_search
+
+    kw = dict(time_limit=time_limit, seed=seed, heuristic_starts=heuristic_starts, **gaps, **(search_options or {}))
+    if start is not None:
+        kw["start" if "start" in inspect.signature(solve_search).parameters else "warm_paths"] = start
+    out = solve_search(f, **kw)
+    if isinstance(out, SolveOutcome):
+        return out
+    return SolveOutcome(out["status"], out["paths"], out["cost"], out["lower_bound"], out.get("message", ""),
+                        iterations=int(out.get("iterations", 0)), nodes=int(out.get("nodes", 0)), cuts=int(out.get("cuts", 0)),
+                        retries=int(out.get("retries", 0)), solver_time_s=float(out.get("solver_time_s", 0.0)), method="search",
+                        stats=dict(out.get("extras") or {}))
+
+
+def solve_mission(
+    tm: ThreatMap,
+    *,
+    horizon: int,
+    objective: str = "l2",
+    discount: float | None = None,
+    stage_bounds: bool = True,
+    motion=None,
+    export: str | None = None,
+    time_limit: float | None = None,
+    **options: Any,
+) -> SolveOutcome:
+    """Build the integer program of ``tm`` at ``horizon`` (:func:`~optuav.formulation.model.build_model`),
+    optionally write it to ``export`` (:func:`export_model`), and solve it
+    (:func:`solve_formulation`, which takes the other ``options``) within ``time_limit``
+    seconds in all.  ``stats`` also holds the model's size (``n_binaries``, ``n_moves``,
+    ``n_rows``) and ``build_time_s``.
+
+    Examples
+    --------
+    >>> from optuav import build_map, load_scenario
+    >>> tm = build_map(load_scenario("models/example1.toml"))
+    >>> out = solve_mission(tm, horizon=5)
+    >>> out.status, out.method, out.cost - out.lower_bound <= 1e-6 * out.cost
+    ('optimal', 'search', True)
+    """
+    t0 = time.perf_counter()
+    f = build_model(tm, horizon, objective=objective, discount=discount, stage_bounds=stage_bounds, motion=motion)
+    if export:
+        export_model(f, export)
+    built = time.perf_counter() - t0
+    left = None if time_limit is None else max(float(time_limit) - built, 0.0)
+    out = solve_formulation(f, time_limit=left, **options)
+    out.stats.update(n_binaries=f.n_x, n_moves=f.n_y, n_rows=f.n_rows, build_time_s=built)
     return out
 
 
@@ -622,127 +825,3 @@ def _column_names(f: Formulation) -> list[str]:
     names += [f"t_{k}" for k in range(1, f.N + 1)]
     return names
 
-
-def solve_milp(
-    tm: ThreatMap,
-    *,
-    horizon: int,
-    seed: int | None = None,
-    time_limit: float | None = None,
-    objective: str = "l2",
-    export: str | None = None,
-    backend: str = "highs",
-    motion=None,
-    joint_solver=None,
-    **options: Any,
-) -> PlanResult:
-    """Certified optimum of the mission by the integer program of docs/model.md section 8.
-
-    Parameters
-    ----------
-    tm : ThreatMap
-    horizon : int
-        N.
-    seed : int, optional
-        Seed of the random planning orders of the warm-start heuristic (0 when None); the
-        solve is otherwise deterministic.
-    time_limit : float, optional
-        Seconds for the whole solve (heuristic, MILP solves); status ``"time_limit"`` with the
-        best incumbent and bound when reached.
-    objective : {"l2", "l1", "linf"}
-        The paper's squared distance (default) or a linear variant.  ``cost`` is always the
-        true team cost J of the paths; the linear objective's value is in
-        ``extras["objective_value"]`` and ``lower_bound`` bounds that objective (so it is
-        reported only for ``"l2"``, where it bounds J).
-    export : str, optional
-        Also write the model to this ``.mps`` / ``.lp`` file.
-    backend : {"highs", "scip"}
-        HiGHS outer approximation (default) or cvxpy + SCIP (needs ``pyscipopt``).
-    motion : MotionModel, optional
-        The motion model at ``horizon`` (built when not given).
-    joint_solver : callable, optional
-        ``method="auto"``: an exact joint solver tried first (see :func:`solve_formulation`).
-    **options
-        See ``optuav planners`` (the milp record of :mod:`optuav.planners.registry`):
-        ``discount``, ``warm_start``, ``heuristic_starts``, ``cutoff``, ``stage_bounds``,
-        ``callback_cuts``, ``rel_gap``, ``abs_gap``, ``max_iterations``, ``ring``, ``radii``,
-        ``cut_spread``, ``highs_options``, ``threads``, ``verbose``, ``stage_lb``,
-        ``stage_lb_time``, ``symmetry``, ``restarts``, ``method``, ``dp_budget``.
-
-    Returns
-    -------
-    PlanResult
-        ``cost`` the true J of the paths, ``lower_bound`` the proven bound, ``gap`` =
-        (cost − LB)/cost, ``iterations`` the MILP solves, ``extras`` the solver nodes, time,
-        cut count and ``objective_value``.
-    """
-    t0 = time.perf_counter()
-    known = set(_DEFAULTS) | {"discount"}
-    unknown = [k for k in options if k not in known]
-    if unknown:
-        raise OptuavError(f"milp: unknown option(s) {', '.join(sorted(unknown))}; known: {', '.join(sorted(known | {'time_limit', 'objective', 'export', 'backend'}))}")
-    if time_limit is not None and (isinstance(time_limit, bool) or not isinstance(time_limit, (int, float)) or not time_limit >= 0):
-        raise OptuavError(f"milp: time_limit must be a non-negative number of seconds, got {time_limit!r}")
-    opts = dict(options)
-    f = build_model(tm, horizon, objective=objective, discount=opts.pop("discount", None), stage_bounds=opts.pop("stage_bounds", True), motion=motion)
-    if export:
-        export_model(f, export)
-    left = None if time_limit is None else max(float(time_limit) - (time.perf_counter() - t0), 0.0)
-    out = solve_formulation(f, backend=backend, time_limit=left, warm_start=opts.pop("warm_start", True), seed=0 if seed is None else seed, joint_solver=joint_solver, **opts)
-    runtime = time.perf_counter() - t0
-    record = dict(options, objective=objective, backend=backend, horizon=horizon)
-    if time_limit is not None:
-        record["time_limit"] = time_limit
-    if export:
-        record["export"] = export
-    extras: dict[str, Any] = {"nodes": out.nodes, "cuts": out.cuts, "solver_time_s": out.solver_time_s, "retries": out.retries, "method": out.method}
-    extras.update(out.stats)
-    extras.update(n_binaries=f.n_x, n_moves=f.n_y, n_rows=f.n_rows, backend=backend, objective=objective)
-    P = out.paths
-    exact_J = objective == "l2"
-    if P is None:
-        st = out.status if out.status in ("infeasible", "error", "time_limit") else "error"
-        return PlanResult(
-            planner="milp",
-            scenario=tm.scenario.name,
-            horizon=horizon,
-            paths=np.zeros((tm.n_uavs, 0), dtype=int),
-            cost=float("nan"),
-            status=st,
-            iterations=out.iterations,
-            runtime_s=runtime,
-            options=record,
-            seed=seed,
-            lower_bound=out.lower_bound if exact_J else None,
-            gap=None,
-            message=out.message or ("no joint path found within the time limit" if st == "time_limit" else ""),
-            extras=extras,
-        )
-    J = team_cost(tm, P, f.discount)
-    extras["objective_value"] = float(out.cost)
-    extras["team_cost"] = J
-    if exact_J:
-        lb = out.lower_bound
-        gap = None if lb is None else max(J - lb, 0.0) / max(abs(J), 1e-12)
-    else:
-        lb, gap = None, None
-        extras["objective_lower_bound"] = out.lower_bound
-    from ..cost import centre_trajectory
-
-    return PlanResult(
-        planner="milp",
-        scenario=tm.scenario.name,
-        horizon=horizon,
-        paths=P,
-        cost=J,
-        status=out.status,
-        iterations=out.iterations,
-        runtime_s=runtime,
-        options=record,
-        seed=seed,
-        lower_bound=lb,
-        gap=gap,
-        centre=centre_trajectory(tm, P),
-        message=out.message,
-        extras=extras,
-    )

@@ -143,7 +143,7 @@ O = OptionSpec
 
 def _records() -> list[Planner]:
     from .full_information import DEFAULT_BUDGET, solve_full_information
-    from .milp import METHODS, solve_milp
+    from .milp import METHODS, default_method, solve_milp
     from .ndp.algorithm import STEP_RULES
     from .ndp.predictor import INITS
     from .partial_information import UPDATES, solve_partial_information
@@ -222,7 +222,7 @@ def _records() -> list[Planner]:
                 O("objective", "choice", "l2", "the paper's squared distance, or a linear variant (cost is still the true J)", choices=("l2", "l1", "linf")),
                 O("backend", "choice", "highs", "HiGHS outer approximation or cvxpy + SCIP", choices=("highs", "scip")),
                 O("method", "choice", None, "search: the exact joint search (Lagrangian bound, multiset states); oa: the outer approximation; auto: the full-info joint DP where it fits, else search (not independent of full-info)", choices=tuple(METHODS), nullable=True,
-                  default_doc="search (oa for objective l1/linf)"),
+                  default_doc=f"{default_method('l2')} ({default_method('l1')} for objective l1/linf; optuav.formulation.solve.default_method)"),
                 O("search_options", "dict", None, "method=search: settings of the search (optuav.formulation.search)", nullable=True),
                 O("export", "str", None, "also write the integer program to this .mps / .lp file", nullable=True),
                 O("warm_start", "bool", True, "start from the heuristic's joint path"),
