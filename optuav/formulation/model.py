@@ -34,6 +34,7 @@ solver (SCIP for "l2", HiGHS for "l1"/"linf").
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 from functools import cached_property
 
@@ -350,13 +351,13 @@ def build_model(
     alpha = m.discount if discount is None else float(discount)
     cf = m.collision_free if collision_free is None else bool(collision_free)
     N = int(horizon)
+    off = _offsets(tm, N)
     mm = motion if motion is not None and motion.N == N else MotionModel(tm, N)
     x_index, xcol = _x_columns(mm)
     y_index = _y_columns(mm)
     nx_, ny_ = len(x_index), len(y_index)
     d_off = nx_ + ny_
     t_off = d_off + 2 * N
-    off = tm.pos - tm.target
     rows = _Rows()
     _flow_rows(rows, x_index, y_index, xcol, tm.n_uavs)
     _centre_rows(rows, x_index, off, tm.n_uavs, N, d_off)
@@ -395,6 +396,21 @@ def build_model(
         row_names=rows.names,
         cliques=cliques,
     )
+
+
+def _offsets(tm: ThreatMap, N: int) -> np.ndarray:
+    """The node offsets p(v) − ω, shape (V, 2); an :class:`OptuavError` naming the map when
+    one is not finite or a cost over N + 1 stages would overflow (no solver can bound it)."""
+    with np.errstate(over="ignore", invalid="ignore"):
+        off = np.asarray(tm.pos, dtype=float) - np.asarray(tm.target, dtype=float)
+        worst = (N + 1) * float(np.max(np.sum(off**2, axis=1), initial=0.0))
+    src = tm.scenario.source or tm.scenario.name
+    bad = np.nonzero(~np.isfinite(off).all(axis=1))[0]
+    if len(bad):
+        raise OptuavError(f"{src}: map: node {int(bad[0])} is at a non-finite offset from the target: the integer program cannot be built")
+    if not math.isfinite(worst):
+        raise OptuavError(f"{src}: map: node positions too far from the target: the team cost overflows a float (|p − ω|² up to {np.max(np.abs(off)):.3g}²)")
+    return off
 
 
 def _x_columns(mm: MotionModel) -> tuple[np.ndarray, np.ndarray]:

@@ -702,7 +702,7 @@ def solve_formulation(
     if out is None and method != "oa":
         out = _search(f, time_limit=left(), start=P0, seed=seed, heuristic_starts=heuristic_starts, search_options=search_options, **gaps)
     if out is None:
-        warm, stats = _warm_paths(f, P0, warm_start, heuristic_starts, seed)
+        warm, stats = _warm_paths(f, P0, warm_start, heuristic_starts, seed, left())
         out = outer_approximation(f, time_limit=left(), warm_paths=warm, **options)
         out.stats.update(stats)
     if P0 is not None:
@@ -710,17 +710,25 @@ def solve_formulation(
     return out
 
 
-def _warm_paths(f: Formulation, start, warm_start: bool, heuristic_starts: int, seed: int):
+def _warm_paths(f: Formulation, start, warm_start: bool, heuristic_starts: int, seed: int, time_left):
     """The outer approximation's warm start: the cheaper of the heuristic's joint path (with
-    ``warm_start``, run whatever the time left: it is what a run out of time returns) and
-    ``start``; (paths or None, stats of the heuristic)."""
+    ``warm_start``) and ``start``; (paths or None, stats of the heuristic).
+
+    The heuristic's first planning order always runs (its path is what a run out of time
+    returns); under a time limit, all ``heuristic_starts`` orders run only when, at the first
+    one's pace, they fit in a fifth of ``time_left``."""
     t0 = time.perf_counter()
-    warm, rounds = None, 0
+    warm, rounds, starts = None, 0, 0
     if warm_start:
-        warm, rounds = heuristic_paths(f.motion, f.weights, collision_free=f.collision_free, norm=f.objective, starts=heuristic_starts, seed=seed)
+        run = lambda s: heuristic_paths(f.motion, f.weights, collision_free=f.collision_free, norm=f.objective, starts=s, seed=seed)  # noqa: E731
+        starts = heuristic_starts if time_left is None else 1
+        warm, rounds = run(starts)
+        if starts < heuristic_starts and (time.perf_counter() - t0) * (heuristic_starts + 1) <= 0.2 * time_left:
+            starts = heuristic_starts
+            warm, rounds = run(starts)
         if warm is not None and validate(f.map, warm, f.N):
             warm = None
-    stats = dict(heuristic_time_s=time.perf_counter() - t0, heuristic_cost=None if warm is None else f.true_cost(warm), heuristic_rounds=rounds)
+    stats = dict(heuristic_time_s=time.perf_counter() - t0, heuristic_cost=None if warm is None else f.true_cost(warm), heuristic_rounds=rounds, heuristic_starts_run=starts)
     if start is not None and (warm is None or f.true_cost(start) < f.true_cost(warm)):
         warm = start
     return warm, stats
