@@ -18,7 +18,7 @@ from typing import Any
 
 import numpy as np
 
-from ..cost import centre_trajectory, team_cost, validate
+from ..cost import centre_trajectory, team_cost
 from ..formulation.solve import METHODS, SolveOutcome, default_method, solve_mission
 from ..motion import feasibility
 from ..result import PlanResult
@@ -36,16 +36,16 @@ def joint_dp(f, *, time_limit: float | None, budget: float) -> SolveOutcome | No
     mm = f.motion
     if dp_size(mm).bytes > budget:
         return None
+    fz = feasibility(f.map, f.N, mm)
+    if not fz.feasible:
+        return SolveOutcome("infeasible", None, math.inf, None, fz.reason, method="dp", solver_time_s=time.perf_counter() - t0)
     deadline = None if time_limit is None else t0 + float(time_limit)
     pol = backward_dp(f.map, mm, discount=f.discount, deadline=deadline)
     if pol is None:
         return None
     P = pol.simulate(f.map.starts)
-    elapsed = time.perf_counter() - t0
-    if validate(f.map, P, f.N):
-        return SolveOutcome("infeasible", None, math.inf, None, feasibility(f.map, f.N).reason or "no admissible joint path", method="dp", solver_time_s=elapsed)
     c = f.true_cost(P)
-    return SolveOutcome("optimal", P, c, c, "exact joint-state DP", method="dp", solver_time_s=elapsed)
+    return SolveOutcome("optimal", P, c, c, "exact joint-state DP", method="dp", solver_time_s=time.perf_counter() - t0)
 
 
 def solve_milp(
