@@ -223,7 +223,7 @@ def test_scip_status_map_and_failures(example1, monkeypatch):
 
 def test_scip_time_limit_keeps_an_incumbent_or_says_error(example1):
     pytest.importorskip("pyscipopt")
-    out = solve_formulation(build_model(example1, 12), backend="scip", time_limit=0.0)
+    out = solve_formulation(build_model(example1, 16), backend="scip", time_limit=0.0)
     assert out.status in ("time_limit", "error")
     assert (out.status == "time_limit") == (out.paths is not None)
     if out.paths is not None:
@@ -282,3 +282,83 @@ def test_time_limit_kept_in_every_phase():
     tm1 = build_map(load_scenario(EX1))
     assert solve_milp(tm1, horizon=5, method="oa", time_limit=60.0).extras["heuristic_starts_run"] == 4
     assert dataclasses.is_dataclass(res)
+
+
+# ------------------------------------------------------------------ the rest of each branch
+
+
+def test_a_tolerance_below_what_highs_resolves_stops_honestly(example1):
+    """rel_gap = abs_gap = 0: the MILP optimum is exact at its centres but J and the dual bound
+    differ by rounding; the run stops (no new cut) with the proven gap, never "optimal" with it open."""
+    out = solve_formulation(build_model(example1, 6), method="oa", rel_gap=0.0, abs_gap=0.0)
+    ref = solve_milp(example1, horizon=6, method="oa")
+    assert out.cost == pytest.approx(ref.cost, rel=1e-9) and out.lower_bound <= out.cost
+    if out.status == "optimal":
+        assert out.cost == out.lower_bound
+    else:
+        assert out.status == "time_limit" and "no new tangent cut" in out.message
+
+
+def test_certify_infeasible_horizon_and_no_optimum(example1):
+    P = np.tile(example1.starts[:, None], (1, 4))  # N = 3 < N* = 5
+    c = certify(example1, P)
+    assert c.status == "infeasible" and not c.admissible and "admits no joint path" in c.violations[-1]
+    assert c.to_dict()["optimal_paths"] is None and c.optimum is None
+    best = solve_milp(example1, horizon=5)
+    c2 = certify(example1, best.paths, method="oa", warm_start=False, time_limit=0.0)
+    assert c2.status == "time_limit" and c2.optimum is None and c2.gap_to_optimum is None
+    assert c2.to_dict()["optimal_paths"] is None
+
+
+def test_model_column_vector_and_cvxpy_views(example1):
+    import cvxpy as cp
+
+    f = build_model(example1, 5)
+    P = solve_milp(example1, horizon=5).paths
+    z = f.column_vector(P)
+    assert f.true_cost(P) == pytest.approx(f.offset + f.cost @ z)
+    assert f.x(0, int(example1.starts[0]), 0) == 1.0 and f.x(0, int(example1.starts[0]) + 1, 0) == 0.0
+    assert f.x(0, int(P[1, 3]), 3) is not None and "binaries" in repr(f)
+    off = np.array(P)
+    outside = [v for v in range(example1.n_nodes) if not f.motion.reachable[0, 2, v]][0]
+    off[0, 2] = outside
+    with pytest.raises(OptuavError, match="outside its reachable set"):
+        f.column_vector(off)
+    R = f.motion.reachable[0]
+    jump = None
+    for k in range(1, 6):
+        for u in np.nonzero(R[k - 1])[0]:
+            for v in np.nonzero(R[k])[0]:
+                if (0, k, int(u), int(v)) not in f.y_lookup and jump is None:
+                    jump = (k, int(u), int(v))
+    k, u, v = jump
+    Q = np.array(P)
+    Q[0, k - 1], Q[0, k] = u, v
+    with pytest.raises(OptuavError, match="is not admissible"):
+        f.column_vector(Q)
+    g = build_model(example1, 5, objective="linf")
+    g.problem.solve(solver=cp.HIGHS)
+    assert g.problem.value == pytest.approx(solve_milp(example1, horizon=5, objective="linf").extras["objective_value"], rel=1e-6)
+
+
+def test_admissible_paths_of_solver_values(example1):
+    f = build_model(example1, 5)
+    P = solve_milp(example1, horizon=5).paths
+    assert fsolve._admissible(f, None) is None
+    assert np.array_equal(fsolve._admissible(f, f.column_vector(P)), P)
+    assert fsolve._admissible(f, np.zeros(f.n_cols)) is None  # no node chosen: every UAV on node 0
+
+
+def test_an_inadmissible_heuristic_path_is_not_a_warm_start(example1, monkeypatch):
+    f = build_model(example1, 5)
+    P = np.tile(example1.starts[:, None], (1, 6))
+    monkeypatch.setattr(fsolve, "heuristic_paths", lambda *a, **k: (P, 1))
+    out = solve_formulation(f, method="oa")
+    assert out.stats["heuristic_cost"] is None and out.status == "optimal"
+    assert out.cost == pytest.approx(solve_milp(example1, horizon=5).cost, rel=1e-7)
+
+
+def test_export_failure_is_a_project_error(example1, tmp_path):
+    f = build_model(example1, 5)
+    with pytest.raises(OptuavError, match="could not write"):
+        fsolve.export_model(f, str(tmp_path / "no" / "such" / "dir" / "m.mps"))

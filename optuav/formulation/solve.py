@@ -455,12 +455,10 @@ class _OA:
         """With ``callback_cuts``, keep every improving solution HiGHS reports."""
         if not self.opts["callback_cuts"]:
             return
-        n_x, n_cols = self.f.n_x, self.f.n_cols
+        n_cols = self.f.n_cols
 
         def on_solution(e):
-            sol = np.array(e.data_out.mip_solution)
-            if sol.size >= n_x:
-                self.seen.append(sol[:n_cols].copy())
+            self.seen.append(np.array(e.data_out.mip_solution)[:n_cols].copy())
 
         self.h.cbMipImprovingSolution.subscribe(on_solution)
 
@@ -521,10 +519,9 @@ class _OA:
         self.nodes += int(max(info.mip_node_count, 0))
         if info.primal_solution_status == 2:
             xsol = np.array(h.getSolution().col_value)
-            if not validate(self.f.map, self.f.paths_from(xsol), self.f.N):
-                self.seen.append(xsol)
-            elif st == "optimal":
-                st = "error"  # "claims optimality, but with infeasibilities": distrust the solve
+            admissible = not validate(self.f.map, self.f.paths_from(xsol), self.f.N)
+            self.seen.append(xsol)  # absorb() keeps only the admissible ones
+            st = "error" if st == "optimal" and not admissible else st  # "optimal, but with infeasibilities": distrust the solve
         if st == "error" and self.retries < 2:
             self.retries += 1
             h.setOptionValue("presolve", "off")
@@ -568,8 +565,9 @@ class _OA:
             return "optimal", ""
         if st == "time_limit":
             return "time_limit", ""
-        if not self.cuts.pending:  # the MILP optimum is exact at its own centres: the optimum
-            return "optimal", ""
+        if not self.cuts.pending:  # exact at its own centres, yet the gap is open: tolerances below the solver's
+            gap = self.inc.cost - self.lower
+            return "time_limit", f"no new tangent cut at a MILP optimum: stopped at a proven gap of {gap:.3g} (rel_gap/abs_gap below what HiGHS resolves)"
         return None
 
     def outcome(self, status: str, message: str) -> SolveOutcome:
@@ -610,12 +608,8 @@ def _scip_solve(f: Formulation, *, time_limit: float | None = None, verbose: boo
     stats = prob.solver_stats.extra_stats or {}
     model = stats.get("model")
     scip_status = str(stats.get("scip_status", ""))
-    x = f.variables["x"].value
-    paths, cost = None, math.inf
-    if x is not None:
-        P = f.paths_from(x)
-        if not validate(f.map, P, f.N):
-            paths, cost = P, f.true_cost(P)
+    paths = _admissible(f, f.variables["x"].value)
+    cost = math.inf if paths is None else f.true_cost(paths)
     status = SCIP_STATUS.get(scip_status, "time_limit" if paths is not None else "error")
     lb = float(model.getDualbound()) if model is not None else math.nan  # the cvxpy objective w @ t has no constant term
     lb = lb if np.isfinite(lb) else None
@@ -624,6 +618,14 @@ def _scip_solve(f: Formulation, *, time_limit: float | None = None, verbose: boo
     return SolveOutcome(status, paths, cost, lb, "" if status == "optimal" else f"SCIP status {scip_status}",
                         iterations=1, nodes=int(model.getNNodes()) if model is not None else 0,
                         solver_time_s=time.perf_counter() - t0, method="scip")
+
+
+def _admissible(f: Formulation, xval):
+    """The joint path of the x values ``xval`` when there are values and it is admissible, else None."""
+    if xval is None:
+        return None
+    P = f.paths_from(xval)
+    return None if validate(f.map, P, f.N) else P
 
 
 def check_start(f: Formulation, start) -> np.ndarray:
