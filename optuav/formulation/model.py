@@ -374,28 +374,9 @@ def build_model(
     cost[t_off:] = w[1:]
     d0 = off[tm.starts].mean(axis=0)
     A, row_lo, row_hi = rows.matrix(t_off + N)
-    return Formulation(
-        map=tm,
-        N=N,
-        objective=objective,
-        discount=alpha,
-        weights=w,
-        motion=mm,
-        collision_free=cf,
-        stage_bounds=stage_bounds,
-        x_index=x_index,
-        y_index=y_index,
-        A=A,
-        row_lo=row_lo,
-        row_hi=row_hi,
-        col_lo=col_lo,
-        col_hi=col_hi,
-        integrality=integrality,
-        cost=cost,
-        offset=float(w[0] * stage_norm(d0, objective)),
-        row_names=rows.names,
-        cliques=cliques,
-    )
+    return Formulation(map=tm, N=N, objective=objective, discount=alpha, weights=w, motion=mm, collision_free=cf, stage_bounds=stage_bounds,
+                       x_index=x_index, y_index=y_index, A=A, row_lo=row_lo, row_hi=row_hi, col_lo=col_lo, col_hi=col_hi,
+                       integrality=integrality, cost=cost, offset=float(w[0] * stage_norm(d0, objective)), row_names=rows.names, cliques=cliques)
 
 
 def _offsets(tm: ThreatMap, N: int) -> np.ndarray:
