@@ -558,12 +558,8 @@ def solve_formulation(f: Formulation, *, backend: str = "highs", time_limit: flo
     if method == "search":  # the exact joint search, optuav.formulation.search
         from .search import solve_search
 
-        o = {k: options[k] for k in ("heuristic_starts", "rel_gap", "abs_gap", "seed") if k in options}
-        d = solve_search(f, time_limit=time_limit, **o, **(options.get("search_options") or {}))
-        return SolveOutcome(d["status"], d["paths"], d["cost"], d["lower_bound"], d.get("message", ""),
-                            iterations=int(d.get("iterations", 0)), nodes=int(d.get("nodes", 0)), cuts=int(d.get("cuts", 0)),
-                            retries=int(d.get("retries", 0)), solver_time_s=float(d.get("solver_time_s", 0.0)), method="search",
-                            stats=dict(d.get("extras") or {}))
+        o = {k: options[k] for k in ("heuristic_starts", "rel_gap", "abs_gap", "seed", "start") if k in options}
+        return solve_search(f, time_limit=time_limit, **o, **(options.get("search_options") or {}))
     warm, rounds = (None, 0)
     if warm_start:
         warm, rounds = heuristic_paths(f.motion, f.weights, collision_free=f.collision_free, norm=f.objective, starts=options.pop("heuristic_starts", _DEFAULTS["heuristic_starts"]), seed=options.pop("seed", 0))
