@@ -264,8 +264,8 @@ def _expand(tb: MotionTables, rows: np.ndarray, k: int, j: int, dtype):
     cnt = succ.indptr[u + 1] - succ.indptr[u]
     tot = int(cnt.sum())
     parent = np.repeat(np.arange(len(rows)), cnt)
-    start = np.repeat(succ.indptr[u] - np.cumsum(cnt) + cnt, cnt)
-    s = succ.indices[start + np.arange(tot)].astype(dtype)
+    e = np.repeat(succ.indptr[u] - np.cumsum(cnt) + cnt, cnt) + np.arange(tot)
+    s = succ.indices[e].astype(dtype)
     if j and tot:
         moved = rows[parent, :j]
         if k == tb.N:
@@ -275,8 +275,26 @@ def _expand(tb: MotionTables, rows: np.ndarray, k: int, j: int, dtype):
         else:
             ok = None
         if ok is not None:
-            parent, s = parent[ok], s[ok]
-    return parent, s, tot
+            parent, s, e = parent[ok], s[ok], e[ok]
+    return parent, s, tot, e
+
+
+def _edge_deltas(tb: MotionTables, sb: SearchBounds, k: int):
+    """Per move u → s of stage k−1 → k (the entries of ``tb.succ[k-1]``): the change of the
+    linear accumulator, A_k(s) − T_{k−1}(u), and of the box accumulators, shape (E, L, 4)
+    (cached on ``sb``)."""
+    cache = sb.__dict__.setdefault("_edges", {})
+    if k not in cache:
+        M = tb.succ[k - 1]
+        u = np.repeat(np.arange(M.shape[0]), np.diff(M.indptr))
+        v = M.indices
+        L = sb.lookahead
+        dbox = np.zeros((len(v), L, 4))
+        for t in range(min(L, tb.N - k + 1)):
+            dbox[:, t, :2] = sb.box_lo[t, k][v] - sb.box_lo[t + 1, k - 1][u]
+            dbox[:, t, 2:] = sb.box_hi[t, k][v] - sb.box_hi[t + 1, k - 1][u]
+        cache[k] = (sb.A[k][v] - sb.T[k - 1][u], dbox)
+    return cache[k]
 
 
 def _moves(tb: MotionTables, rows: np.ndarray, k: int, j: int) -> int:
@@ -342,6 +360,8 @@ class _Tally:
     held: int = 0  # bytes of the back-pointers
     boundary: list = field(default_factory=list)
     t_layer: float = field(default_factory=time.perf_counter)
+    rate: float = 0.0  # seconds per generated state of the last sub-layer
+    last_moves: int = 0
 
     def result(self, status, cost=math.inf, paths=None) -> SearchResult:
         return SearchResult(status, cost, paths, self.expanded, self.peak_states, self.peak_bytes / 2**20, self.boundary)
@@ -356,40 +376,43 @@ def _start(tb: MotionTables, sb: SearchBounds, dtype) -> _Layer:
     return _Layer(rows, g, lin, box)
 
 
-def _sub_layer(tb: MotionTables, sb: SearchBounds, lay: _Layer, k: int, j: int, dtype):
-    """Move the UAV of column j (stage k−1 → k) in every state: (new rows, g, lin, box, f,
-    parent, node); at j = n−1 the stage's exact cost goes into g and the accumulators are
-    rebuilt for stage k + 1."""
+def _sub_layer(tb: MotionTables, sb: SearchBounds, lay: _Layer, k: int, j: int, cut: float, dtype):
+    """Move the UAV of column j (stage k−1 → k) in every state and keep the moves whose
+    bound stays below ``cut``: (new layer, f, parent, node) of those.
+
+    The bound of a move is first taken from the incremental accumulators (j UAVs at stage k,
+    the others at k−1; at j = n−1 every UAV at stage k, stage k's cost still in h), and only
+    the moves it keeps get their rows; at j = n−1 their stage cost goes into g, the
+    accumulators are rebuilt for stage k + 1 and the (tighter) bound is applied again."""
     n, N, L = tb.n, tb.N, sb.lookahead
-    parent, s, _ = _expand(tb, lay.rows, k, j, dtype)
-    u = lay.rows[parent, j]
+    parent, s, _, e = _expand(tb, lay.rows, k, j, dtype)
+    dlin, dbox = _edge_deltas(tb, sb, k)
+    ln = lay.lin[parent] + dlin[e]
+    bx = lay.box[parent] + dbox[e]
+    gn = lay.g[parent]
+    f = _f(tb, sb, gn, ln, bx, k)
+    keep = np.flatnonzero(f < cut)
+    parent, s = parent[keep], s[keep]
     new = lay.rows[parent]
     new[:, j] = s
     if j:
         new[:, : j + 1] = np.sort(new[:, : j + 1], axis=1)
-    gn = lay.g[parent]
-    if j == n - 1:
-        d = tb.offsets[new].sum(axis=1) / n
-        gn = gn + tb.weights[k] * np.sum(d * d, axis=1)
-        ln, bx = _boundary_acc(tb, sb, new, k)
-        f = _f(tb, sb, gn, ln, bx, k + 1)
-        if k == N:
-            f = np.maximum(f, gn)
-    else:
-        ln = lay.lin[parent] - sb.T[k - 1][u] + sb.A[k][s]
-        bx = lay.box[parent]
-        for t in range(min(L, N - k + 1)):
-            bx[:, t, :2] += sb.box_lo[t, k][s] - sb.box_lo[t + 1, k - 1][u]
-            bx[:, t, 2:] += sb.box_hi[t, k][s] - sb.box_hi[t + 1, k - 1][u]
-        f = _f(tb, sb, gn, ln, bx, k)
-    return _Layer(new, gn, ln, bx), f, parent, s
+    if j < n - 1:
+        return _Layer(new, gn[keep], ln[keep], bx[keep]), f[keep], parent, s
+    d = tb.offsets[new].sum(axis=1) / n  # the stage is complete: its exact cost into g
+    gn = gn[keep] + tb.weights[k] * np.sum(d * d, axis=1)
+    ln, bx = _boundary_acc(tb, sb, new, k)
+    f = _f(tb, sb, gn, ln, bx, k + 1)
+    if k == N:
+        f = np.maximum(f, gn)
+    keep = np.flatnonzero(f < cut)
+    return _Layer(new[keep], gn[keep], ln[keep], bx[keep]), f[keep], parent[keep], s[keep]
 
 
-def _select(tb: MotionTables, sb: SearchBounds, cand: _Layer, f, k: int, j: int, cut: float, beam, hall_stages: int):
-    """Indices of the candidates kept: below ``cut``, one per distinct row (least g), the
-    Hall test in the last ``hall_stages`` stages, at most ``beam`` of least f."""
-    idx = np.nonzero(f < cut)[0]
-    idx = idx[_dedup(cand.rows[idx], cand.g[idx])]
+def _select(tb: MotionTables, sb: SearchBounds, cand: _Layer, f, k: int, j: int, beam, hall_stages: int):
+    """Indices of the candidates kept: one per distinct row (least g), the Hall test in the
+    last ``hall_stages`` stages, at most ``beam`` of least f."""
+    idx = _dedup(cand.rows, cand.g)
     if beam and len(idx) > 2 * beam:
         idx = idx[np.argpartition(f[idx], 2 * beam)[: 2 * beam]]
     if sb.finals is not None and k >= tb.N - hall_stages:
@@ -401,17 +424,21 @@ def _select(tb: MotionTables, sb: SearchBounds, cand: _Layer, f, k: int, j: int,
 
 def _over(tb: MotionTables, sb: SearchBounds, lay: _Layer, tally: _Tally, k: int, j: int, limits) -> str | None:
     """``"work"`` or ``"memory"`` when the next sub-layer's moves would pass ``max_work``
-    states generated or ``max_bytes`` held; None otherwise (counted before any work, so
-    the stop does not depend on the machine)."""
-    max_work, max_bytes = limits
+    states generated or ``max_bytes`` held (counted before any work, so the stop does not
+    depend on the machine); ``"time"`` when at the last sub-layer's seconds per state they
+    would end past the deadline; None otherwise."""
+    max_work, max_bytes, deadline = limits
     tot = _moves(tb, lay.rows, k, j)
     if max_work is not None and tally.expanded + tot > max_work:
         return "work"
     need = tally.held + lay.nbytes + tot * _candidate_bytes(tb.n, sb.lookahead, lay.rows.itemsize)
     if max_bytes is not None and need > max_bytes:
         return "memory"
+    if deadline is not None and time.perf_counter() + tot * tally.rate > deadline:
+        return "time"
     tally.peak_bytes = max(tally.peak_bytes, need)
     tally.expanded += tot
+    tally.last_moves = tot
     return None
 
 
@@ -467,11 +494,11 @@ def joint_search(
         if beam and k == N and len(lay.rows):
             completed = _complete(tb, sb, back, _f(tb, sb, lay.g, lay.lin, lay.box, N), cut)
         for j in range(n):
-            stop = _over(tb, sb, lay, tally, k, j, (max_work, max_bytes))
+            stop = _over(tb, sb, lay, tally, k, j, (max_work, max_bytes, deadline))
             if stop:
                 return tally.result(stop)
-            cand, f, parent, s = _sub_layer(tb, sb, lay, k, j, dtype)
-            idx = _select(tb, sb, cand, f, k, j, cut, beam, hall_stages)
+            cand, f, parent, s = _sub_layer(tb, sb, lay, k, j, cut, dtype)
+            idx = _select(tb, sb, cand, f, k, j, beam, hall_stages)
             lay = _Layer(cand.rows[idx], cand.g[idx], cand.lin[idx], cand.box[idx])
             back.append((parent[idx].astype(np.int32), s[idx]))
             stop = _kept(tally, lay, idx, j == n - 1, max_states, deadline)
@@ -486,8 +513,8 @@ def joint_search(
 
 
 def _kept(tally: _Tally, lay: _Layer, idx, boundary: bool, max_states: int, deadline) -> str | None:
-    """Book the kept layer; ``"memory"`` above ``max_states``, ``"time"`` when the next
-    sub-layer, as long as this one, would end past ``deadline``."""
+    """Book the kept layer and the sub-layer's seconds per generated state; ``"memory"``
+    above ``max_states``, ``"time"`` past ``deadline``."""
     if boundary:
         tally.boundary.append(len(idx))
     tally.held += len(idx) * (4 + lay.rows.itemsize)
@@ -495,9 +522,9 @@ def _kept(tally: _Tally, lay: _Layer, idx, boundary: bool, max_states: int, dead
     if len(idx) > max_states:
         return "memory"
     now = time.perf_counter()
-    late = deadline is not None and now + (now - tally.t_layer) > deadline
+    tally.rate = (now - tally.t_layer) / max(tally.last_moves, 1)
     tally.t_layer = now
-    return "time" if late else None
+    return "time" if deadline is not None and now > deadline else None
 
 
 def _complete(tb: MotionTables, sb: SearchBounds, back, f: np.ndarray, cut: float, top: int = 32):
@@ -565,7 +592,7 @@ def labelled_search(tb: MotionTables, sb: SearchBounds, bound: float, *, max_sta
     boundary: list[int] = []
     for k in range(1, N + 1):
         for j in range(n):
-            parent, s, tot = _expand(tb, rows, k, j, np.int32)
+            parent, s, tot, _ = _expand(tb, rows, k, j, np.int32)
             expanded += tot
             new = rows[parent]
             new[:, j] = s
