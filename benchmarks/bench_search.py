@@ -203,3 +203,126 @@ def render(tl: float) -> int:
         rows = [{k: _parse(v) for k, v in r.items()} for r in csv.DictReader(fh)]
     write_md(rows, tl, _example1(tl))
     return 0
+
+
+# --------------------------------------------------------------------------------------------
+# issue 19: the kernel's states per second and the frontier instances, this tree against the
+# baseline tree side by side in one run (each solve in a child process, one at a time)
+
+ISSUE19 = [("ring", 100, 12, 0), ("ring", 100, 12, 2), ("ring", 100, 20, 2), ("ring", 100, 30, 0), ("ring", 100, 30, 2), ("corner", 100, 12, 0), ("corner", 100, 30, 2)]
+
+_CHILD_SETUP = """
+import json, sys, time, warnings
+warnings.simplefilter("ignore")
+from optuav import build_map
+from optuav.motion import min_horizon
+from optuav.report.instances import certificate_scenario
+a = json.loads(sys.argv[1])
+tm = build_map(certificate_scenario(0, a["m"], a["n"], family=a["family"], **({"size": 150.0} if a["n"] >= 30 else {})))
+N = min_horizon(tm) + a["dN"]
+"""
+
+_CHILD_KERNEL = _CHILD_SETUP + """
+from optuav.formulation import build_model
+from optuav.formulation.lagrangian import motion_tables, root_bound, subset_bound, terminal_subsets
+from optuav.formulation.search import joint_search, search_bounds
+from optuav.motion import feasible_joint_path
+f = build_model(tm, N)
+tb = motion_tables(f.motion, f.weights, f.cliques, f.collision_free)
+rb = root_bound(tb, feasible_joint_path(tm, N, f.motion))
+ls, qN = subset_bound(tb, rb.lam, terminal_subsets(tb))
+sb = search_bounds(tb, rb.lam, rb.sigma, terminal=qN)
+t = time.perf_counter()
+r = joint_search(tb, sb, a["theta"], max_states=10**8)
+dt = time.perf_counter() - t
+print(json.dumps(dict(s=dt, status=r.status, expanded=r.expanded, peak_states=r.peak_states, boundary=r.boundary_states, per_s=r.expanded / dt)))
+"""
+
+_CHILD_SOLVE = _CHILD_SETUP + """
+from optuav.planners.milp import solve_milp
+t = time.perf_counter()
+r = solve_milp(tm, horizon=N, method="search", time_limit=a["tl"], **({"search_options": a["so"]} if a["so"] else {}))
+e = r.extras
+print(json.dumps(dict(s=time.perf_counter() - t, status=r.status, cost=r.cost, lb=r.lower_bound, by=e.get("certified_by"), expanded=e.get("states_expanded"), mb=e.get("peak_memory_mb"))))
+"""
+
+
+def _child(tree: str, code: str, **a) -> dict:
+    import json
+    import os
+    import subprocess
+    import sys
+
+    env = {**os.environ, "PYTHONPATH": tree}
+    p = subprocess.run([sys.executable, "-c", code, json.dumps(a)], env=env, capture_output=True, text=True, timeout=3600)
+    if p.returncode:
+        return {"status": "crashed", "message": p.stderr.strip().splitlines()[-1] if p.stderr.strip() else f"exit {p.returncode}"}
+    return json.loads(p.stdout.strip().splitlines()[-1])
+
+
+def _gap(d: dict) -> float | None:
+    if d.get("cost") is None or d.get("lb") is None:
+        return None
+    return max(d["cost"] - d["lb"], 0.0) / max(abs(d["cost"]), 1e-12)
+
+
+def run_issue19(base: str, here: str, tl: float, work: int, reps: int, which: str) -> int:
+    """Write benchmarks/results/certificate.issue19.md: the kernel's states per second (the
+    exact search below θ = 1.27 on ring/100/12/N*, ``reps`` runs per tree, alternating) and
+    the frontier instances (time-limited in both trees; work-limited twice in this one)."""
+    import os
+
+    OUT.mkdir(parents=True, exist_ok=True)
+    load0 = os.getloadavg()
+    lines = [f"# Issue 19: the search's frontier, this tree against the baseline ({time.strftime('%Y-%m-%d %H:%M UTC', time.gmtime())})", "",
+             f"Machine: {machine()}; load average at the start {load0[0]:.1f} / {load0[1]:.1f} / {load0[2]:.1f} (shared by other sessions: time-limited figures are pessimistic).", ""]
+    if which in ("kernel", "all"):
+        k = {"base": [], "new": []}
+        for _ in range(reps):
+            for name, tree in (("base", base), ("new", here)):
+                k[name].append(_child(tree, _CHILD_KERNEL, family="ring", m=100, n=12, dN=0, theta=1.27))
+        mb, mn = (statistics.median(d["per_s"] for d in k[x]) for x in ("base", "new"))
+        lines += ["## Kernel: the exact search below θ = 1.27 on ring / 100 threats / n = 12 / N*", "",
+                  "| tree | seconds (median) | states generated | largest layer | states kept at stage ends | states / s (median) |", "|---|---|---|---|---|---|"]
+        for name in ("base", "new"):
+            d = k[name][0]
+            lines.append(f"| {name} | {statistics.median(x['s'] for x in k[name]):.2f} | {d['expanded']} | {d['peak_states']} | {d['boundary']} | {statistics.median(x['per_s'] for x in k[name]):.0f} |")
+        lines += ["", f"Ratio new/base states per second: **{mn / mb:.2f}x** ({reps} runs per tree, alternating).", ""]
+    if which in ("goals", "all"):
+        lines += [f"## Frontier instances: `time_limit` {tl:g} s in both trees; this tree also with `work_limit` {work} (no time limit), twice", "",
+                  "| instance | base: status, J, LB, gap, s | new: status, J, LB, gap, s | new, work-limited: J, LB, gap, s, states | same answer twice |", "|---|---|---|---|---|"]
+        for fam, m, n, dN in ISSUE19:
+            a = dict(family=fam, m=m, n=n, dN=dN)
+            b = _child(base, _CHILD_SOLVE, tl=tl, so=None, **a)
+            c = _child(here, _CHILD_SOLVE, tl=tl, so=None, **a)
+            w1 = _child(here, _CHILD_SOLVE, tl=None, so={"work_limit": work}, **a)
+            w2 = _child(here, _CHILD_SOLVE, tl=None, so={"work_limit": work}, **a)
+            same = all(w1.get(x) == w2.get(x) for x in ("status", "cost", "lb"))
+
+            def cell(d, states=False):
+                if d.get("status") == "crashed":
+                    return f"crashed: {d.get('message')}"
+                g = _gap(d)
+                return f"{d['status']}, {d['cost']:.6f}, {d['lb']:.6f}, {100 * g:.2f} %, {d['s']:.1f}" + (f", {d['expanded']}" if states else "")
+
+            lines.append(f"| {fam}/{m}/{n}/N*{'+' + str(dN) if dN else ''} | {cell(b)} | {cell(c)} | {cell(w1, True)} | {'yes' if same else 'NO'} |")
+            print(lines[-1], flush=True)
+    load1 = os.getloadavg()
+    lines += ["", f"Load average at the end {load1[0]:.1f} / {load1[1]:.1f} / {load1[2]:.1f}.",
+              f"Reproduce: `python benchmarks/bench_search.py --issue19 {which} --base {base} --time-limit {tl:g} --work-limit {work} --reps {reps}`.", ""]
+    (OUT / f"certificate.issue19.{which}.md").write_text("\n".join(lines))
+    print("\n".join(lines))
+    return 0
+
+
+if __name__ == "__main__":
+    import argparse
+
+    ap = argparse.ArgumentParser(description="issue 19: the search against the baseline tree, side by side")
+    ap.add_argument("--issue19", choices=("kernel", "goals", "all"), default="all")
+    ap.add_argument("--base", default="/work/wt/base", help="the baseline tree (PYTHONPATH of its child processes)")
+    ap.add_argument("--time-limit", type=float, default=60.0)
+    ap.add_argument("--work-limit", type=int, default=10_000_000)
+    ap.add_argument("--reps", type=int, default=3)
+    args = ap.parse_args()
+    raise SystemExit(run_issue19(args.base, str(Path(__file__).resolve().parents[1]), args.time_limit, args.work_limit, args.reps, args.issue19))

@@ -20,7 +20,8 @@ from test_formulation import _map
 from optuav import build_map, load_scenario
 from optuav.cost import team_cost, validate
 from optuav.errors import OptuavError
-from optuav.formulation import build_model, heuristic_paths, solve_milp
+from optuav.formulation import build_model, heuristic_paths
+from optuav.planners.milp import solve_milp
 from optuav.formulation.lagrangian import lagrangian_bound, motion_tables, root_bound, subset_bound, terminal_subsets
 from optuav.formulation.lns import improve_by_groups
 from optuav.formulation.search import joint_search, labelled_search, prove_threshold, search_bounds
