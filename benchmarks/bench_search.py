@@ -241,7 +241,7 @@ print(json.dumps(dict(s=dt, status=r.status, expanded=r.expanded, peak_states=r.
 _CHILD_SOLVE = _CHILD_SETUP + """
 from optuav.planners.milp import solve_milp
 t = time.perf_counter()
-r = solve_milp(tm, horizon=N, method="search", time_limit=a["tl"], **({"search_options": a["so"]} if a["so"] else {}))
+r = solve_milp(tm, horizon=N, method="search", seed=0, time_limit=a["tl"], **({"search_options": a["so"]} if a["so"] else {}))
 e = r.extras
 print(json.dumps(dict(s=time.perf_counter() - t, status=r.status, cost=r.cost, lb=r.lower_bound, by=e.get("certified_by"), expanded=e.get("states_expanded"), mb=e.get("peak_memory_mb"))))
 """

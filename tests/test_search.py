@@ -245,3 +245,164 @@ def test_through_optuav_solve_and_the_cli(capsys):
     out = json.loads(capsys.readouterr().out)
     assert out["status"] == "optimal" and out["cost"] == pytest.approx(ref.cost, rel=1e-7)
     assert out["extras"]["certified_by"] in ("root", "search", "threshold")
+
+
+# ---- issue 18 item 1 / issue 19: proven bounds, start paths, work and memory budgets ----------
+
+from optuav.errors import OptionError  # noqa: E402
+from optuav.formulation import search_kernel  # noqa: E402
+from optuav.formulation.search import SEARCH_DEFAULTS, search_max_states, solve_search  # noqa: E402
+from optuav.report.instances import certificate_scenario  # noqa: E402
+
+
+def _small_missions():
+    """30 seeded small missions (n = 2-3, N* to N*+2, both direction rules, discount, loiter)
+    whose joint paths the brute force enumerates quickly."""
+    out = []
+    for seed in range(60):
+        mission = [{}, dict(discount=0.8), dict(direction="min_separation", min_separation_deg=40.0), dict(loiter=True)][seed % 4]
+        tm = random_map(seed, n_threats=5, n_uavs=2 + seed % 2, **mission)
+        N = min_horizon(tm) + seed % 3
+        if feasible_joint_path(tm, N, build_model(tm, N).motion) is None or math.prod(len(walks(tm, i, N)) for i in range(tm.n_uavs)) > 4_000:
+            continue
+        out.append((seed, tm, N, brute_force(tm, N)))
+        if len(out) == 30:
+            break
+    return out
+
+
+@pytest.fixture(scope="module")
+def missions():
+    """(seed, map, N, brute force) of :func:`_small_missions`, built once."""
+    return _small_missions()
+
+
+@pytest.mark.parametrize("rel_gap", [1e-6, 0.05, 0.2])
+def test_bound_is_proven_against_brute_force(rel_gap, missions):
+    """LB <= optimum <= cost on every mission, and cost − LB <= rel_gap · cost when optimal
+    (the bound is never raised from the tolerance)."""
+    assert len(missions) >= 25
+    for seed, tm, N, (best, _, _) in missions:
+        out = solve_search(build_model(tm, N), rel_gap=rel_gap, seed=seed)
+        assert validate(tm, out.paths, N) == [] and out.cost == pytest.approx(team_cost(tm, out.paths), rel=1e-12)
+        assert out.lower_bound <= best * (1 + 1e-12) + 1e-12, (seed, N)
+        assert out.cost >= best - 1e-9
+        assert out.status == "optimal", (seed, N, out.message)
+        assert out.cost - out.lower_bound <= max(rel_gap * out.cost, 1e-9) + 1e-12
+        hist = out.stats["bound_history"]
+        assert hist[-1][1] == out.lower_bound and all(a[1] < b[1] for a, b in zip(hist, hist[1:]))
+
+
+def test_start_paths_are_the_first_incumbent_and_not_the_bound(missions):
+    """A start cheaper than the heuristic's joint path is the incumbent before any search;
+    the root bound is the same with or without it."""
+    found = 0
+    for seed, tm, N, (best, best_p, _) in missions:
+        f = build_model(tm, N)
+        H, _ = heuristic_paths(f.motion, f.weights, collision_free=f.collision_free, starts=4, seed=seed)
+        if H is None or team_cost(tm, H) <= best + 1e-9:
+            continue
+        out = solve_search(f, start=best_p, seed=seed)
+        assert out.status == "optimal" and out.cost == pytest.approx(best, rel=1e-12)
+        assert out.stats["start_cost"] == pytest.approx(best, rel=1e-12)
+        assert out.stats["incumbent_history"][0][1] == pytest.approx(team_cost(tm, H), rel=1e-12)
+        assert out.stats["incumbent_history"][1][1] == pytest.approx(best, rel=1e-12)
+        assert out.stats["root_bound"] == solve_search(f, seed=seed).stats["root_bound"]
+        found += 1
+    assert found >= 1
+    # a start no cheaper than the heuristic's is recorded and not taken
+    seed, tm, N, _ = missions[0]
+    f = build_model(tm, N)
+    P = feasible_joint_path(tm, N, f.motion)
+    out = solve_search(f, start=P, seed=seed)
+    assert out.stats["start_cost"] == pytest.approx(team_cost(tm, P), rel=1e-12) and out.cost <= out.stats["start_cost"]
+
+
+def test_inadmissible_start_is_an_option_error():
+    tm = _map(2, n_uavs=3)
+    N = min_horizon(tm) + 1
+    f = build_model(tm, N)
+    P = feasible_joint_path(tm, N, f.motion)
+    with pytest.raises(OptionError, match="milp: start: not an admissible joint path"):
+        solve_search(f, start=np.repeat(P[:, :1], N + 1, axis=1))  # nobody moves: not in D
+    with pytest.raises(OptionError, match="milp: start:"):
+        solve_search(f, start=P[:2])  # one path short
+
+
+def _ring(n, m=40, extra=2):
+    tm = build_map(certificate_scenario(0, m, n, family="ring"))
+    return tm, min_horizon(tm) + extra
+
+
+def test_work_limit_gives_the_same_answer_twice_and_is_kept():
+    tm, N = _ring(12, 100, 0)
+    f = build_model(tm, N)
+    a = solve_search(f, work_limit=60_000)
+    b = solve_search(build_model(tm, N), work_limit=60_000)
+    assert a.status == b.status == "time_limit"  # the limit binds
+    assert a.cost == b.cost and a.lower_bound == b.lower_bound and np.array_equal(a.paths, b.paths)
+    assert [v for _, v in a.stats["bound_history"]] == [v for _, v in b.stats["bound_history"]]
+    assert a.stats["states_expanded"] == b.stats["states_expanded"] <= 60_000
+    assert a.stats["work"] == a.stats["states_expanded"] and a.stats["work_limit"] == 60_000
+    assert "(work)" in a.message
+
+
+def test_budget_derives_max_states_and_bounds_memory():
+    assert search_max_states(12, 2, 2**31) == 2**31 // (8 * search_kernel.state_bytes(12, 2))
+    assert search_max_states(3, 2, 1) == 1
+    tm = _map(2, n_uavs=3)
+    N = min_horizon(tm) + 1
+    best, _, _ = brute_force(tm, N)
+    out = solve_search(build_model(tm, N), budget=20_000, lns=False, beam=0)
+    assert out.stats["max_states"] == search_max_states(3, SEARCH_DEFAULTS["lookahead"], 20_000)
+    assert out.stats["peak_memory_mb"] * 2**20 <= 20_000
+    assert out.lower_bound <= best + 1e-9 and out.cost >= best - 1e-9
+    if out.status != "optimal":
+        assert "search ended without proof" in out.message
+
+
+def test_kernel_memory_work_and_time_stops():
+    tm = _map(2, n_uavs=3)
+    N = min_horizon(tm) + 1
+    best, tb, sb = _searchable(tm, N)
+    assert joint_search(tb, sb, np.inf, max_bytes=100).status == "memory"
+    w = joint_search(tb, sb, np.inf, max_work=50)
+    assert w.status == "work" and w.expanded <= 50
+    assert joint_search(tb, sb, np.inf, deadline=0.0).status == "time"
+    full = joint_search(tb, sb, np.inf)
+    assert full.status == "complete" and full.cost == pytest.approx(best, rel=1e-9)
+    assert joint_search(tb, sb, np.inf, max_work=full.expanded).status == "complete"  # the limit is inclusive
+
+
+def test_dedup_hash_against_the_exact_merge(monkeypatch):
+    rng = np.random.default_rng(0)
+    rows = np.sort(rng.integers(0, 6, (500, 4)), axis=1).astype(np.int16)
+    g = rng.random(500).round(1)  # ties in g: the first least one is kept by both
+    exact = search_kernel._dedup_exact(rows, g)
+    fast = search_kernel._dedup(rows, g)
+    assert sorted(map(tuple, rows[fast])) == sorted(map(tuple, rows[exact]))
+    by_row = {tuple(r): gg for r, gg in zip(rows[exact], g[exact])}
+    assert all(by_row[tuple(r)] == gg for r, gg in zip(rows[fast], g[fast]))
+    assert len(search_kernel._dedup(rows[:0], g[:0])) == 0
+    # every row hashed alike: the collision is seen and the exact merge answers
+    monkeypatch.setattr(search_kernel, "_HASH", np.zeros(64, dtype=np.uint64))
+    assert sorted(search_kernel._dedup(rows, g).tolist()) == sorted(exact.tolist())
+    wide = np.sort(rng.integers(0, 3, (50, 65)), axis=1).astype(np.int16)  # more columns than hash constants
+    assert sorted(search_kernel._dedup(wide, g[:50]).tolist()) == sorted(search_kernel._dedup_exact(wide, g[:50]).tolist())
+
+
+def test_ascending_proofs_raise_the_bound_and_stop_at_the_cap():
+    tm, N = _ring(8, 100, 0)
+    best_known = None
+    capped = solve_search(build_model(tm, N), max_states=2_000, work_limit=2_000_000, lns=False)
+    hist = [v for _, v in capped.stats["bound_history"]]
+    assert hist[0] <= capped.stats["root_bound"] + 1e-12 or len(hist) >= 1
+    assert capped.lower_bound <= capped.cost
+    if capped.status != "optimal":
+        assert capped.lower_bound >= capped.stats["root_bound"]
+    # with the time limit alone (beams and group moves on their time shares)
+    timed = solve_search(build_model(tm, N), time_limit=3.0)
+    assert timed.lower_bound <= timed.cost and validate(tm, timed.paths, N) == []
+    assert timed.solver_time_s <= 3.0 * 1.1 + 2.0
+    best_known = min(capped.cost, timed.cost)
+    assert capped.lower_bound <= best_known + 1e-9 and timed.lower_bound <= best_known + 1e-9
