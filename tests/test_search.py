@@ -406,3 +406,49 @@ def test_ascending_proofs_raise_the_bound_and_stop_at_the_cap():
     assert timed.solver_time_s <= 3.0 * 1.1 + 2.0
     best_known = min(capped.cost, timed.cost)
     assert capped.lower_bound <= best_known + 1e-9 and timed.lower_bound <= best_known + 1e-9
+
+
+def test_infeasible_horizon_and_the_fallback_first_path(monkeypatch):
+    from optuav.formulation import search as search_mod
+
+    tm = _map(2, n_uavs=3)
+    N = min_horizon(tm)
+    best, _, _ = brute_force(tm, N)
+    # the heuristic finds nothing: the first incumbent is any admissible joint path
+    monkeypatch.setattr("optuav.formulation.heuristic.heuristic_paths", lambda *a, **k: (None, 0))
+    out = solve_search(build_model(tm, N))
+    assert out.status == "optimal" and out.cost == pytest.approx(best, rel=1e-9)
+    # and none exists: status infeasible with the reason
+    monkeypatch.setattr("optuav.motion.feasible_joint_path", lambda *a, **k: None)
+    out = search_mod.solve_search(build_model(tm, N))
+    assert out.status == "infeasible" and out.paths is None and out.lower_bound is None and out.message
+
+
+def test_beams_and_group_moves_on_their_budgets():
+    tm, N = _ring(12, 100, 0)
+    # a work limit: the beam of 1024 runs, the next (8x its work) would pass 30 % of what is left
+    a = solve_search(build_model(tm, N), work_limit=400_000, max_states=20_000, lns=False)
+    assert a.status == "time_limit" and a.stats["work"] <= 400_000 and a.stats["searches"] >= 3
+    assert a.lower_bound <= a.cost and validate(tm, a.paths, N) == []
+    # a time limit alone: the group moves take their share of it, and the limit is kept
+    b = solve_search(build_model(tm, N), time_limit=8.0, max_states=20_000)
+    assert b.solver_time_s <= 8.0 * 1.1 + 2.0 and b.lower_bound <= b.cost and validate(tm, b.paths, N) == []
+    assert b.cost <= a.stats["incumbent_history"][0][1] + 1e-12  # never worse than the heuristic
+
+
+@pytest.mark.parametrize("seed,mission", [(0, {}), (5, dict(loiter=True)), (3, dict(direction="min_separation", min_separation_deg=40.0))])
+def test_uav_order_within_a_stage_keeps_the_optimum(seed, mission):
+    from optuav.formulation.search_kernel import bearing_order
+
+    tm = _map(seed, **mission)
+    N = min_horizon(tm) + 1
+    best, tb, sb = _searchable(tm, N)
+    perm = bearing_order(tb)
+    assert sorted(perm.tolist()) == list(range(tb.V))
+    r = joint_search(tb, sb, np.inf, order=perm)
+    assert r.status == "complete" and r.cost == pytest.approx(best, rel=1e-9)
+    assert validate(tm, r.paths, N) == [] and team_cost(tm, r.paths) == pytest.approx(r.cost, rel=1e-12)
+    assert joint_search(tb, sb, np.inf, order=perm).boundary_states == r.boundary_states  # cached tables, same search
+    below = joint_search(tb, sb, best * (1 - 1e-6), order=perm)
+    assert below.status == "complete" and below.paths is None
+    assert joint_search(tb, sb, np.inf, beam=4, order=perm).status == "beam"

@@ -38,7 +38,7 @@ import numpy as np
 
 from .lagrangian import MotionTables, backward_values, stage_linear, vertex_prices
 
-__all__ = ["SearchBounds", "search_bounds", "SearchResult", "joint_search", "labelled_search", "prove_threshold", "state_bytes"]
+__all__ = ["SearchBounds", "search_bounds", "SearchResult", "joint_search", "labelled_search", "prove_threshold", "state_bytes", "bearing_order"]
 
 
 @dataclass
@@ -442,6 +442,57 @@ def _over(tb: MotionTables, sb: SearchBounds, lay: _Layer, tally: _Tally, k: int
     return None
 
 
+@dataclass
+class _Ranked:
+    """The tables of :class:`~optuav.formulation.lagrangian.MotionTables` with the nodes
+    renumbered: rank r stands for node ``perm[r]`` (what the layered search reads)."""
+
+    n: int
+    N: int
+    V: int
+    starts: np.ndarray
+    offsets: np.ndarray
+    weights: np.ndarray
+    succ: list
+    compatible: np.ndarray
+    collision_free: bool
+    domain: np.ndarray
+
+    def cost(self, paths) -> float:
+        d = self.offsets[np.asarray(paths, dtype=int)].mean(axis=0)
+        return float(self.weights @ np.sum(d * d, axis=1))
+
+
+def bearing_order(tb: MotionTables) -> np.ndarray:
+    """Nodes by bearing from ω folded onto [0, π), the node on a bearing and the one
+    opposite next to each other: UAVs on opposite sides move one after the other, so that
+    their contributions to the centre cancel early in a stage."""
+    ang = np.mod(np.arctan2(tb.offsets[:, 1], tb.offsets[:, 0]), 2 * np.pi)
+    return np.lexsort((ang >= np.pi, np.mod(ang, np.pi)))
+
+
+def ranked(tb: MotionTables, sb: SearchBounds, perm: np.ndarray):
+    """(tables, bounds) with node ``perm[r]`` renumbered r (cached on ``sb``)."""
+    cache = sb.__dict__.setdefault("_ranked", {})
+    key = perm.tobytes()
+    if key not in cache:
+        rank = np.empty(len(perm), dtype=np.int64)
+        rank[perm] = np.arange(len(perm))
+        succ = [sparse_permute(M, perm) for M in tb.succ]
+        rt = _Ranked(tb.n, tb.N, tb.V, rank[tb.starts], tb.offsets[perm], tb.weights, succ, tb.compatible[np.ix_(perm, perm)], tb.collision_free, np.sort(rank[tb.domain]))
+        rs = SearchBounds(sb.lam, sb.ell[:, perm], sb.T[:, perm], sb.A[:, perm], sb.const, sb.box_lo[:, :, perm], sb.box_hi[:, :, perm], sb.lookahead,
+                          None if sb.finals is None else sb.finals[:, perm], sb.terminal)
+        cache[key] = (rt, rs)
+    return cache[key]
+
+
+def sparse_permute(M, perm):
+    """The CSR matrix with rows and columns renumbered by ``perm`` (sorted indices)."""
+    P = M[perm][:, perm].tocsr()
+    P.sort_indices()
+    return P
+
+
 def joint_search(
     tb: MotionTables,
     sb: SearchBounds,
@@ -454,6 +505,7 @@ def joint_search(
     hall_stages: int = 4,
     max_work: int | None = None,
     max_bytes: int | None = None,
+    order: np.ndarray | None = None,
 ) -> SearchResult:
     """The layered search of the module docstring below ``bound``.
 
@@ -481,7 +533,16 @@ def joint_search(
     max_bytes : int, optional
         Status ``"memory"`` before a sub-layer whose generated states, with the layer and
         the back-pointers held, would need more bytes.
+    order : ndarray, optional
+        A permutation of the nodes: within a stage the UAVs move in this order of their
+        nodes (e.g. :func:`bearing_order`) instead of the order of the node ids.
     """
+    if order is not None:
+        rt, rs = ranked(tb, sb, np.asarray(order, dtype=np.int64))
+        r = joint_search(rt, rs, bound, max_states=max_states, beam=beam, deadline=deadline, margin=margin, hall_stages=hall_stages, max_work=max_work, max_bytes=max_bytes)
+        if r.paths is not None:
+            r.paths = np.asarray(order)[r.paths]
+        return r
     n, N = tb.n, tb.N
     dtype = np.int16 if tb.V < 32767 else np.int32
     lay = _start(tb, sb, dtype)
