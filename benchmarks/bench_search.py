@@ -214,6 +214,8 @@ ISSUE19 = [("ring", 100, 12, 0), ("ring", 100, 12, 2), ("ring", 100, 20, 2), ("r
 _CHILD_SETUP = """
 import json, sys, time, warnings
 warnings.simplefilter("ignore")
+import optuav
+assert optuav.__file__.startswith(json.loads(sys.argv[1])["tree"]), optuav.__file__
 from optuav import build_map
 from optuav.motion import min_horizon
 from optuav.report.instances import certificate_scenario
@@ -253,8 +255,8 @@ def _child(tree: str, code: str, **a) -> dict:
     import subprocess
     import sys
 
-    env = {**os.environ, "PYTHONPATH": tree}
-    p = subprocess.run([sys.executable, "-c", code, json.dumps(a)], env=env, capture_output=True, text=True, timeout=3600)
+    env = {**os.environ, "PYTHONPATH": tree}  # and cwd: python -c puts the current directory first on sys.path
+    p = subprocess.run([sys.executable, "-c", code, json.dumps({**a, "tree": tree})], env=env, cwd=tree, capture_output=True, text=True, timeout=3600)
     if p.returncode:
         return {"status": "crashed", "message": p.stderr.strip().splitlines()[-1] if p.stderr.strip() else f"exit {p.returncode}"}
     return json.loads(p.stdout.strip().splitlines()[-1])
