@@ -218,10 +218,16 @@ import optuav
 assert optuav.__file__.startswith(json.loads(sys.argv[1])["tree"]), optuav.__file__
 from optuav import build_map
 from optuav.motion import min_horizon
+from optuav.errors import OptuavError
 from optuav.report.instances import certificate_scenario
 a = json.loads(sys.argv[1])
-tm = build_map(certificate_scenario(0, a["m"], a["n"], family=a["family"], **({"size": 150.0} if a["n"] >= 30 else {})))
-N = min_horizon(tm) + a["dN"]
+for seed in range(50):  # the first seed whose map builds and is feasible (bench_certificate.instance)
+    try:
+        tm = build_map(certificate_scenario(seed, a["m"], a["n"], family=a["family"], size=150.0 if a["n"] > 20 else 100.0))
+        N = min_horizon(tm) + a["dN"]
+        break
+    except OptuavError:
+        continue
 """
 
 _CHILD_KERNEL = _CHILD_SETUP + """

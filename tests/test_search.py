@@ -438,12 +438,12 @@ def test_beams_and_group_moves_on_their_budgets():
 
 @pytest.mark.parametrize("seed,mission", [(0, {}), (5, dict(loiter=True)), (3, dict(direction="min_separation", min_separation_deg=40.0))])
 def test_uav_order_within_a_stage_keeps_the_optimum(seed, mission):
-    from optuav.formulation.search_kernel import bearing_order
+    from optuav.formulation.search_kernel import radius_order
 
     tm = _map(seed, **mission)
     N = min_horizon(tm) + 1
     best, tb, sb = _searchable(tm, N)
-    perm = bearing_order(tb)
+    perm = radius_order(tb)
     assert sorted(perm.tolist()) == list(range(tb.V))
     r = joint_search(tb, sb, np.inf, order=perm)
     assert r.status == "complete" and r.cost == pytest.approx(best, rel=1e-9)
@@ -452,3 +452,13 @@ def test_uav_order_within_a_stage_keeps_the_optimum(seed, mission):
     below = joint_search(tb, sb, best * (1 - 1e-6), order=perm)
     assert below.status == "complete" and below.paths is None
     assert joint_search(tb, sb, np.inf, beam=4, order=perm).status == "beam"
+
+
+def test_search_option_order():
+    tm = _map(0)
+    N = min_horizon(tm) + 1
+    best, _, _ = brute_force(tm, N)
+    out = solve_search(build_model(tm, N), order="radius")
+    assert out.status == "optimal" and out.cost == pytest.approx(best, rel=1e-9) and validate(tm, out.paths, N) == []
+    with pytest.raises(OptuavError, match="order must be one of id, radius"):
+        solve_search(build_model(tm, N), order="bearing")

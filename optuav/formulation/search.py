@@ -26,14 +26,17 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .lagrangian import MotionTables, motion_tables, root_bound, subset_bound, terminal_subsets
-from .search_kernel import SearchBounds, SearchResult, joint_search, labelled_search, prove_threshold, search_bounds, state_bytes
+from .search_kernel import SearchBounds, SearchResult, joint_search, labelled_search, prove_threshold, radius_order, search_bounds, state_bytes
 from .solve import SolveOutcome
 
-__all__ = ["SearchBounds", "search_bounds", "SearchResult", "joint_search", "labelled_search", "prove_threshold", "solve_search", "SEARCH_DEFAULTS", "search_max_states"]
+__all__ = ["SearchBounds", "search_bounds", "SearchResult", "joint_search", "labelled_search", "prove_threshold", "solve_search", "SEARCH_DEFAULTS", "ORDERS", "search_max_states"]
 
 #: options of ``method="search"`` (``search_options`` of :func:`optuav.formulation.solve_milp`);
 #: ``max_states`` None: derived from ``budget`` (:func:`search_max_states`)
-SEARCH_DEFAULTS = dict(max_states=None, beam=8192, lookahead=2, lns=True, lns_share=0.1, bisection=True, root_iterations=60, terminal_subsets=True, work_limit=None, budget=2**31)
+SEARCH_DEFAULTS = dict(max_states=None, beam=8192, lookahead=2, lns=True, lns_share=0.1, bisection=True, root_iterations=60, terminal_subsets=True, work_limit=None, budget=2**31, order="id")
+
+#: ``order``: in which order the UAVs of a stage move (:func:`.search_kernel.joint_search`)
+ORDERS = ("id", "radius")
 
 #: the generated states a layer of ``max_states`` kept states makes, per kept state, that the
 #: memory budget provides for (a stage's moves per UAV, and the back-pointers of every layer)
@@ -106,7 +109,8 @@ class _Run:
     def search(self, bound: float, **kw) -> SearchResult:
         """One :func:`joint_search` below ``bound`` within what is left of the budgets;
         a path it finds is offered as incumbent."""
-        r = joint_search(self.tb, self.sb, bound, deadline=self.deadline, max_work=self.work_left, max_bytes=int(self.o["budget"]), **kw)
+        order = radius_order(self.tb) if self.o["order"] == "radius" else None
+        r = joint_search(self.tb, self.sb, bound, deadline=self.deadline, max_work=self.work_left, max_bytes=int(self.o["budget"]), order=order, **kw)
         self.expanded += r.expanded
         if self.work_left is not None:
             self.work_left -= r.expanded
@@ -138,6 +142,8 @@ def _options(options: dict, n: int) -> dict:
     if bad:
         raise OptuavError(f"milp: unknown search_options {', '.join(sorted(bad))}; known: {', '.join(sorted(SEARCH_DEFAULTS))}")
     o = {**SEARCH_DEFAULTS, **options}
+    if o["order"] not in ORDERS:
+        raise OptuavError(f"milp: search_options: order must be one of {', '.join(ORDERS)}, got {o['order']!r}")
     if o["max_states"] is None:
         o["max_states"] = search_max_states(n, int(o["lookahead"]), float(o["budget"]))
     return o

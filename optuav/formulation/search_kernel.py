@@ -38,7 +38,7 @@ import numpy as np
 
 from .lagrangian import MotionTables, backward_values, stage_linear, vertex_prices
 
-__all__ = ["SearchBounds", "search_bounds", "SearchResult", "joint_search", "labelled_search", "prove_threshold", "state_bytes", "bearing_order"]
+__all__ = ["SearchBounds", "search_bounds", "SearchResult", "joint_search", "labelled_search", "prove_threshold", "state_bytes", "radius_order"]
 
 
 @dataclass
@@ -463,12 +463,10 @@ class _Ranked:
         return float(self.weights @ np.sum(d * d, axis=1))
 
 
-def bearing_order(tb: MotionTables) -> np.ndarray:
-    """Nodes by bearing from ω folded onto [0, π), the node on a bearing and the one
-    opposite next to each other: UAVs on opposite sides move one after the other, so that
-    their contributions to the centre cancel early in a stage."""
-    ang = np.mod(np.arctan2(tb.offsets[:, 1], tb.offsets[:, 0]), 2 * np.pi)
-    return np.lexsort((ang >= np.pi, np.mod(ang, np.pi)))
+def radius_order(tb: MotionTables) -> np.ndarray:
+    """Nodes from the farthest from ω to the nearest: within a stage the UAV farthest out
+    (whose move shifts the centre most) moves first."""
+    return np.argsort(-np.hypot(tb.offsets[:, 0], tb.offsets[:, 1]), kind="stable")
 
 
 def ranked(tb: MotionTables, sb: SearchBounds, perm: np.ndarray):
@@ -535,7 +533,7 @@ def joint_search(
         the back-pointers held, would need more bytes.
     order : ndarray, optional
         A permutation of the nodes: within a stage the UAVs move in this order of their
-        nodes (e.g. :func:`bearing_order`) instead of the order of the node ids.
+        nodes (e.g. :func:`radius_order`) instead of the order of the node ids.
     """
     if order is not None:
         rt, rs = ranked(tb, sb, np.asarray(order, dtype=np.int64))
