@@ -183,8 +183,10 @@ def _quad_lb(tb, sb, lo, hi, k):
     At k = N only its excess over the terminal bound already in ``const`` is returned."""
     n = tb.n
     lam = sb.lam[k]
-    gap = np.maximum(lo / n - lam, 0.0) + np.maximum(lam - hi / n, 0.0)
-    q = tb.weights[k] * np.sum(gap * gap, axis=1)
+    # lo <= hi: at most one of the two differences per coordinate is positive
+    gx = np.maximum(np.maximum(lo[:, 0] / n - lam[0], lam[0] - hi[:, 0] / n), 0.0)
+    gy = np.maximum(np.maximum(lo[:, 1] / n - lam[1], lam[1] - hi[:, 1] / n), 0.0)
+    q = tb.weights[k] * (gx * gx + gy * gy)
     return np.maximum(q - sb.terminal, 0.0) if k == tb.N else q
 
 
