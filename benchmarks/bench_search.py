@@ -274,7 +274,7 @@ def _gap(d: dict) -> float | None:
     return max(d["cost"] - d["lb"], 0.0) / max(abs(d["cost"]), 1e-12)
 
 
-def run_issue19(base: str, here: str, tl: float, work: int, reps: int, which: str) -> int:
+def run_issue19(base: str, here: str, tl: float, work: int, reps: int, which: str, only=None) -> int:
     """Write benchmarks/results/certificate.issue19.md: the kernel's states per second (the
     exact search below θ = 1.27 on ring/100/12/N*, ``reps`` runs per tree, alternating) and
     the frontier instances (time-limited in both trees; work-limited twice in this one)."""
@@ -299,7 +299,7 @@ def run_issue19(base: str, here: str, tl: float, work: int, reps: int, which: st
     if which in ("goals", "all"):
         lines += [f"## Frontier instances: `time_limit` {tl:g} s in both trees; this tree also with `work_limit` {work} (no time limit), twice", "",
                   "| instance | base: status, J, LB, gap, s | new: status, J, LB, gap, s | new, work-limited: J, LB, gap, s, states | same answer twice |", "|---|---|---|---|---|"]
-        for fam, m, n, dN in ISSUE19:
+        for fam, m, n, dN in [ISSUE19[i] for i in (only or range(len(ISSUE19)))]:
             a = dict(family=fam, m=m, n=n, dN=dN)
             b = _child(base, _CHILD_SOLVE, tl=tl, so=None, **a)
             c = _child(here, _CHILD_SOLVE, tl=tl, so=None, **a)
@@ -318,7 +318,7 @@ def run_issue19(base: str, here: str, tl: float, work: int, reps: int, which: st
     load1 = os.getloadavg()
     lines += ["", f"Load average at the end {load1[0]:.1f} / {load1[1]:.1f} / {load1[2]:.1f}.",
               f"Reproduce: `python benchmarks/bench_search.py --issue19 {which} --base {base} --time-limit {tl:g} --work-limit {work} --reps {reps}`.", ""]
-    (OUT / f"certificate.issue19.{which}.md").write_text("\n".join(lines))
+    (OUT / f"certificate.issue19.{which}{'.' + '-'.join(map(str, only)) if only else ''}.md").write_text("\n".join(lines))
     print("\n".join(lines))
     return 0
 
@@ -332,5 +332,7 @@ if __name__ == "__main__":
     ap.add_argument("--time-limit", type=float, default=60.0)
     ap.add_argument("--work-limit", type=int, default=10_000_000)
     ap.add_argument("--reps", type=int, default=3)
+    ap.add_argument("--only", default=None, help="comma-separated indices into ISSUE19 (default: every instance)")
     args = ap.parse_args()
-    raise SystemExit(run_issue19(args.base, str(Path(__file__).resolve().parents[1]), args.time_limit, args.work_limit, args.reps, args.issue19))
+    only = [int(x) for x in args.only.split(",")] if args.only else None
+    raise SystemExit(run_issue19(args.base, str(Path(__file__).resolve().parents[1]), args.time_limit, args.work_limit, args.reps, args.issue19, only))

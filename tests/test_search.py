@@ -462,3 +462,13 @@ def test_search_option_order():
     assert out.status == "optimal" and out.cost == pytest.approx(best, rel=1e-9) and validate(tm, out.paths, N) == []
     with pytest.raises(OptuavError, match="order must be one of id, radius"):
         solve_search(build_model(tm, N), order="bearing")
+
+
+def test_group_moves_keep_their_step_budget():
+    tm = _map(2, n_uavs=3)
+    N = min_horizon(tm) + 1
+    P = feasible_joint_path(tm, N, build_model(tm, N).motion)
+    Q, c, moves = improve_by_groups(build_model(tm, N).motion, P, max_steps=0)
+    assert moves == 0 and np.array_equal(Q, P) and c == pytest.approx(team_cost(tm, P))
+    Q, c, moves = improve_by_groups(build_model(tm, N).motion, P, max_steps=1)
+    assert moves <= 1 and c <= team_cost(tm, P) + 1e-12 and validate(tm, Q, N) == [] and c == pytest.approx(team_cost(tm, Q))

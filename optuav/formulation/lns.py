@@ -23,7 +23,7 @@ from ..motion import MotionModel
 __all__ = ["improve_by_groups"]
 
 
-def improve_by_groups(mm: MotionModel, paths, *, discount: float | None = None, deadline: float | None = None, seed=0, triples: bool = True, batch: int = 64, max_moves: int = 10_000) -> tuple[np.ndarray, float, int]:
+def improve_by_groups(mm: MotionModel, paths, *, discount: float | None = None, deadline: float | None = None, seed=0, triples: bool = True, batch: int = 64, max_moves: int = 10_000, max_steps: int | None = None) -> tuple[np.ndarray, float, int]:
     """Group moves from ``paths`` (module docstring) until none improves J or the deadline passes.
 
     Parameters
@@ -40,6 +40,9 @@ def improve_by_groups(mm: MotionModel, paths, *, discount: float | None = None, 
         Also try triples once no pair improves.
     batch : int
         Triples per batch.
+    max_steps : int, optional
+        Group evaluations (one batch of pairs or triples each) at most: a budget that does
+        not depend on the clock.
 
     Returns
     -------
@@ -63,8 +66,11 @@ def improve_by_groups(mm: MotionModel, paths, *, discount: float | None = None, 
     moves = 0
 
     last = [0.0]  # seconds of the last step: no step starts that would end past the deadline
+    steps = [0]
 
     def late() -> bool:
+        if max_steps is not None and steps[0] >= max_steps:
+            return True
         return deadline is not None and time.perf_counter() + last[0] > deadline
 
     def step(groups) -> bool:
@@ -72,6 +78,7 @@ def improve_by_groups(mm: MotionModel, paths, *, discount: float | None = None, 
         if not len(groups) or late():
             return False
         t0 = time.perf_counter()
+        steps[0] += 1
         best = group_best_costs(mm, P, groups, discount=discount)
         last[0] = time.perf_counter() - t0
         b = int(np.argmin(best))

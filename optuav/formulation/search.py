@@ -35,6 +35,9 @@ __all__ = ["SearchBounds", "search_bounds", "SearchResult", "joint_search", "lab
 #: ``max_states`` None: derived from ``budget`` (:func:`search_max_states`)
 SEARCH_DEFAULTS = dict(max_states=None, beam=8192, lookahead=2, lns=True, lns_share=0.1, bisection=True, root_iterations=60, terminal_subsets=True, work_limit=None, budget=2**31, order="id")
 
+#: group evaluations of one group-move run under a work limit (:func:`_lns`)
+LNS_STEPS = 12
+
 #: ``order``: in which order the UAVs of a stage move (:func:`.search_kernel.joint_search`)
 ORDERS = ("id", "radius")
 
@@ -206,7 +209,8 @@ def _root(run: _Run, H) -> None:
 
 def _lns(run: _Run) -> None:
     """Group moves (:func:`.lns.improve_by_groups`) from the incumbent: ``lns_share`` of the
-    time left under a time limit alone; to their end (deterministic) under a work limit."""
+    time left under a time limit alone; under a work limit at most :data:`LNS_STEPS` group
+    evaluations (deterministic)."""
     from .lns import improve_by_groups
 
     f = run.f
@@ -215,7 +219,8 @@ def _lns(run: _Run) -> None:
     until = run.deadline
     if run.deadline is not None and run.work_left is None:
         until = time.perf_counter() + float(run.o["lns_share"]) * max(run.deadline - time.perf_counter(), 0.0)
-    Q, c, _ = improve_by_groups(f.motion, run.P, discount=f.discount, deadline=until, seed=run.seed)
+    steps = LNS_STEPS if run.work_left is not None else None
+    Q, c, _ = improve_by_groups(f.motion, run.P, discount=f.discount, deadline=until, seed=run.seed, max_steps=steps)
     run.offer(Q, c)
 
 
