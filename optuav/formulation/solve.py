@@ -29,7 +29,6 @@ method used when none is asked for is decided by :func:`default_method` alone.
 
 from __future__ import annotations
 
-import inspect
 import math
 import time
 from dataclasses import dataclass, field
@@ -740,16 +739,7 @@ def _search(f: Formulation, *, time_limit, start, seed, heuristic_starts, search
     """:func:`optuav.formulation.search.solve_search` with ``start`` as its first incumbent."""
     from .search import solve_search
 
-    kw = dict(time_limit=time_limit, seed=seed, heuristic_starts=heuristic_starts, **gaps, **(search_options or {}))
-    if start is not None:
-        kw["start" if "start" in inspect.signature(solve_search).parameters else "warm_paths"] = start
-    out = solve_search(f, **kw)
-    if isinstance(out, SolveOutcome):
-        return out
-    return SolveOutcome(out["status"], out["paths"], out["cost"], out["lower_bound"], out.get("message", ""),
-                        iterations=int(out.get("iterations", 0)), nodes=int(out.get("nodes", 0)), cuts=int(out.get("cuts", 0)),
-                        retries=int(out.get("retries", 0)), solver_time_s=float(out.get("solver_time_s", 0.0)), method="search",
-                        stats=dict(out.get("extras") or {}))
+    return solve_search(f, time_limit=time_limit, start=start, seed=seed, heuristic_starts=heuristic_starts, **gaps, **(search_options or {}))
 
 
 def solve_mission(
