@@ -18,7 +18,8 @@ from optuav.errors import ConsensusWarning, OptuavError
 from optuav.map import build_map
 from optuav.motion import MotionModel, min_horizon
 from optuav.planners.best_response import deviation_masks
-from optuav.planners.partial_information import assign_finals, reduced_dp, solo_final_costs, solve_partial_information
+from optuav.errors import OptionError
+from optuav.planners.partial_information import assign_finals, reduced_dp, solo_final_costs
 from optuav.scenario import UAV, Consensus, load_scenario
 
 MISSIONS = [
@@ -46,7 +47,7 @@ def test_random_instances_admissible_above_optimum_and_regret_exact(seed, missio
     tm = random_map(seed, n_threats=5, n_uavs=3, **MISSIONS[mission])
     N = min_horizon(tm)
     best, _, _ = brute_force(tm, N)
-    res = solve_partial_information(tm, horizon=N, seed=seed, update=update, iterations=6)
+    res = optuav.solve(tm, "partial-info", horizon=N, seed=seed, update=update, iterations=6)
     assert res.status in ("converged", "max_iterations")
     assert len(res.history) == res.iterations
     for h in res.history:
@@ -108,7 +109,7 @@ def test_reduced_dp_stochastic_predictor_takes_the_expectation(ex1):
 
 def test_complete_graph_infinite_duration_estimates_equal_true_centre(ex1):
     for update in ("sequential", "simultaneous"):
-        res = solve_partial_information(ex1, horizon=5, seed=0, update=update, inertia=0.0)
+        res = optuav.solve(ex1, "partial-info", horizon=5, seed=0, update=update, inertia=0.0)
         hist = res.history
         assert len(hist) >= 3
         for prev, h in zip(hist[:-1], hist[1:]):
@@ -137,14 +138,14 @@ def test_example1_iteration_one_differs_and_it_converges(ex1):
 
 def test_finite_duration_and_disconnected_graph_still_run(ex1):
     tm = _with_consensus(ex1, topology="line", duration=0.3, snr=15.0)
-    res = solve_partial_information(tm, horizon=5, seed=3, iterations=5)
+    res = optuav.solve(tm, "partial-info", horizon=5, seed=3, iterations=5)
     est = res.history[1]["centre_estimates"]
     assert np.ptp(est[:, 1:, :], axis=0).max() > 1e-3  # the UAVs disagree
     for h in res.history:
         assert validate(tm, h["paths"], 5) == []
     tm2 = _with_consensus(ex1, edges=((0, 1),))
     with pytest.warns(ConsensusWarning):
-        res2 = solve_partial_information(tm2, horizon=5, seed=0, iterations=5)
+        res2 = optuav.solve(tm2, "partial-info", horizon=5, seed=0, iterations=5)
     assert all(validate(tm2, h["paths"], 5) == [] for h in res2.history)
     # UAV 2 is alone: its estimate of the centre is its own position
     h = res2.history[1]
@@ -153,8 +154,8 @@ def test_finite_duration_and_disconnected_graph_still_run(ex1):
 
 def test_seeded_runs_repeat(ex1):
     tm = _with_consensus(ex1, topology="ring", duration=1.0, snr=10.0)
-    a = solve_partial_information(tm, horizon=5, seed=7, iterations=4)
-    b = solve_partial_information(tm, horizon=5, seed=7, iterations=4)
+    a = optuav.solve(tm, "partial-info", horizon=5, seed=7, iterations=4)
+    b = optuav.solve(tm, "partial-info", horizon=5, seed=7, iterations=4)
     np.testing.assert_array_equal(a.paths, b.paths)
     assert [h["cost"] for h in a.history] == [h["cost"] for h in b.history]
 
@@ -172,15 +173,15 @@ def test_assignment_is_admissible_and_hungarian_optimal(ex1):
     assert sum(pref[i, f] for i, f in enumerate(finals)) == pytest.approx(best)
 
 
-def test_bad_options(ex1):
-    with pytest.raises(OptuavError, match="update"):
-        solve_partial_information(ex1, horizon=5, update="random")
-    with pytest.raises(OptuavError, match="unknown option"):
-        solve_partial_information(ex1, horizon=5, colour="red")
-    with pytest.raises(OptuavError, match="iterations"):
-        solve_partial_information(ex1, horizon=5, iterations=0)
-    with pytest.raises(OptuavError, match="grid"):
-        solve_partial_information(ex1, horizon=5, grid=-1.0)
+@pytest.mark.parametrize("opt, match", [({"update": "random"}, "update"), ({"colour": "red"}, "unknown option"), ({"iterations": 0}, "iterations"),
+                                        ({"grid": -1.0}, "grid"), ({"inertia": 1.0}, "inertia"), ({"stretch": 1}, "stretch"), ({"polish": "quads"}, "polish")])
+def test_bad_options_are_refused_by_the_specs(ex1, opt, match):
+    """The registry's specs are the planner's only check (``optuav planners``)."""
+    with pytest.raises(OptionError, match=f"partial-info.*{match}|{match}.*partial-info"):
+        optuav.solve(ex1, "partial-info", horizon=5, **opt)
+
+
+def test_infeasible_horizon_is_a_status(ex1):
     res = optuav.solve(ex1, "partial-info", horizon=3)
     assert res.status == "infeasible" and res.message
 
@@ -211,7 +212,7 @@ def test_collision_free_twin_starts_take_the_joint_fallback(update):
     assert tm.starts[0] == tm.starts[1]
     N = min_horizon(tm)
     best, _, _ = brute_force(tm, N)
-    res = solve_partial_information(tm, horizon=N, seed=0, update=update, iterations=6)
+    res = optuav.solve(tm, "partial-info", horizon=N, seed=0, update=update, iterations=6)
     assert res.status in ("converged", "max_iterations")
     assert validate(tm, res.paths, N) == []
     assert res.cost == pytest.approx(team_cost(tm, res.paths)) and res.cost >= best - 1e-9

@@ -22,9 +22,9 @@ The *regret* of a joint path is the most any one UAV can gain by changing its ow
 path game (for the identical-interest game, every pure equilibrium is a local minimum of J
 under single-UAV moves, and the team optimum is the best one).
 
-:func:`optuav.dp.successor_min` is the min-over-successors kernel of every backward DP in this
-package; :func:`optuav.dp.single_path_dp` the single-UAV DP used here and by the certificate's
-warm-start heuristic.
+:func:`best_responses` solves the n deviation problems of a joint path as one DP with a
+column per UAV (:func:`optuav.planners.kernels.path_dp`), in blocks of UAVs that bound its
+memory; :func:`regret` and :func:`best_response` are built on it.
 """
 
 from __future__ import annotations
@@ -33,12 +33,13 @@ from __future__ import annotations
 import numpy as np
 
 from ..cost import check_paths, team_cost, validate
-from ..dp import single_path_dp, stage_weights, successor_min
+from ..dp import stage_weights, successor_min
 from ..errors import PathError
 from ..map import ThreatMap
 from ..motion import MotionModel, terminal_compatible
+from .kernels import path_dp
 
-__all__ = ["successor_min", "stage_weights", "deviation_masks", "best_response", "regret"]  # the first two re-exported from optuav.dp
+__all__ = ["successor_min", "stage_weights", "deviation_masks", "team_deviation_masks", "best_response", "best_responses", "regret"]  # the first two re-exported from optuav.dp
 
 
 def deviation_masks(tm: ThreatMap, paths, i: int, C: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
@@ -56,15 +57,34 @@ def deviation_masks(tm: ThreatMap, paths, i: int, C: np.ndarray | None = None) -
     P = np.asarray(paths, dtype=int)
     n, L = P.shape
     N = L - 1
-    others = [j for j in range(n) if j != i]
+    others = np.delete(np.arange(n), i)
     C = terminal_compatible(tm) if C is None else C
-    final_ok = tm.in_domain.copy()
-    for j in others:
-        final_ok &= C[:, P[j, N]]
+    final_ok = tm.in_domain & C[:, P[others, N]].all(axis=1)
     avoid = np.zeros((N + 1, tm.n_nodes), dtype=bool)
-    if tm.scenario.mission.collision_free and others:
-        for k in range(1, N):
-            avoid[k, P[others, k]] = True
+    if tm.scenario.mission.collision_free and len(others) and N > 1:
+        avoid[np.repeat(np.arange(1, N), len(others)), P[others, 1:N].T.ravel()] = True
+    return final_ok, avoid
+
+
+def team_deviation_masks(tm: ThreatMap, paths, uavs=None, C: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray | None]:
+    """:func:`deviation_masks` of the UAVs ``uavs`` (default all) at once: ``final_ok`` of
+    shape (m, V) and ``avoid`` of shape (m, N+1, V) (None without ``collision_free``)."""
+    P = np.asarray(paths, dtype=int)
+    n, L = P.shape
+    N = L - 1
+    uavs = np.arange(n) if uavs is None else np.asarray(uavs, dtype=int)
+    C = terminal_compatible(tm) if C is None else C
+    clash = ~C[:, P[:, N]]  # (V, n): node v clashes with UAV j's final
+    final_ok = tm.in_domain[None, :] & (clash.sum(axis=1)[None, :] - clash[:, uavs].T == 0)
+    if not tm.scenario.mission.collision_free:
+        return final_ok, None
+    occ = np.zeros((L, tm.n_nodes), dtype=np.int32)  # UAVs at node v at stage k
+    np.add.at(occ, (np.repeat(np.arange(L), n), P.T.ravel()), 1)
+    mine = np.zeros((len(uavs), L, tm.n_nodes), dtype=np.int32)
+    mine[np.repeat(np.arange(len(uavs)), L), np.tile(np.arange(L), len(uavs)), P[uavs].ravel()] = 1
+    avoid = occ[None] - mine > 0
+    avoid[:, 0] = False
+    avoid[:, N] = False
     return final_ok, avoid
 
 
@@ -96,23 +116,46 @@ def best_response(tm: ThreatMap, paths, i: int, *, mm: MotionModel | None = None
         When ``paths`` is malformed or ``i`` is not a UAV.
     """
     P = check_paths(tm, paths)
-    n, L = P.shape
-    N = L - 1
+    n = P.shape[0]
     if isinstance(i, bool) or not isinstance(i, (int, np.integer)) or not 0 <= i < n:
         raise PathError(f"UAV {i!r} does not exist (the scenario has UAVs 0..{n - 1})")
+    values, best = best_responses(tm, P, [int(i)], mm=mm, discount=discount)
+    return float(values[0]), (None if best[0, 0] < 0 else best[0])
+
+
+#: Elements of the (UAVs x stages x nodes) cost block of one :func:`best_responses` DP.
+BLOCK = 1 << 21
+
+
+def best_responses(tm: ThreatMap, paths, uavs=None, *, mm: MotionModel | None = None, discount: float | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """The best responses of the UAVs ``uavs`` (default all) to the others' rows of ``paths``.
+
+    Returns ``(values, paths)``: ``values[j]`` the team cost J of UAV ``uavs[j]``'s best
+    deviation (inf when it has none), ``paths[j]`` its path (a row of −1 when none); the
+    same answers as :func:`best_response` one UAV at a time.
+    """
+    P = np.asarray(paths, dtype=int)
+    n, L = P.shape
+    N = L - 1
+    uavs = np.arange(n) if uavs is None else np.asarray(uavs, dtype=int)
     if mm is None or mm.N != N:
         mm = MotionModel(tm, N)
-    alpha = tm.scenario.mission.discount if discount is None else discount
-    w = stage_weights(N, alpha)
-    others = [j for j in range(n) if j != i]
-    S = tm.pos[P[others]].sum(axis=0) if others else np.zeros((N + 1, 2))  # (N+1, 2)
-    final_ok, avoid = deviation_masks(tm, P, i)
-    # stage costs c[k, v] = w_k ||(p(v) + S^k)/n − ω||², inf outside the allowed nodes
-    centre = (tm.pos[None, :, :] + S[:, None, :]) / n  # (N+1, V, 2)
-    c = w[:, None] * np.sum((centre - tm.target) ** 2, axis=2)
-    allowed = mm.reachable[i] & ~avoid
-    allowed[N] &= final_ok
-    return single_path_dp(mm, i, np.where(allowed, c, np.inf))
+    w = stage_weights(N, tm.scenario.mission.discount if discount is None else discount)
+    X = tm.pos[P]  # (n, N+1, 2)
+    C = terminal_compatible(tm)
+    values, best = np.empty(len(uavs)), np.empty((len(uavs), L), dtype=np.intp)
+    step = max(1, BLOCK // (L * tm.n_nodes))
+    for b0 in range(0, len(uavs), step):
+        block = uavs[b0 : b0 + step]
+        S = np.stack([np.delete(X, i, axis=0).sum(axis=0) for i in block]) if n > 1 else np.zeros((len(block), L, 2))
+        # stage costs c[j, k, v] = w_k ||(p(v) + S_j^k)/n − ω||², inf outside the allowed nodes
+        centre = (tm.pos[None, None, :, :] + S[:, :, None, :]) / n  # (m, N+1, V, 2)
+        c = w[None, :, None] * np.sum((centre - tm.target) ** 2, axis=3)
+        final_ok, avoid = team_deviation_masks(tm, P, block, C)
+        allowed = mm.reachable[block] if avoid is None else mm.reachable[block] & ~avoid
+        allowed[:, N] &= final_ok
+        values[b0 : b0 + step], best[b0 : b0 + step] = path_dp(mm, np.where(allowed, c, np.inf), tm.starts[block])
+    return values, best
 
 
 def regret(tm: ThreatMap, paths, *, mm: MotionModel | None = None, discount: float | None = None) -> tuple[float, np.ndarray]:
@@ -144,7 +187,7 @@ def regret(tm: ThreatMap, paths, *, mm: MotionModel | None = None, discount: flo
     if mm is None or mm.N != N:
         mm = MotionModel(tm, N)
     J = team_cost(tm, P, discount)
-    gains = np.array([J - best_response(tm, P, i, mm=mm, discount=discount)[0] for i in range(P.shape[0])])
+    gains = J - best_responses(tm, P, mm=mm, discount=discount)[0]
     tol = 1e-9 * max(1.0, abs(J))
     gains = np.where(gains < tol, 0.0, gains)
     return float(gains.max(initial=0.0)), gains

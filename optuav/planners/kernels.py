@@ -5,24 +5,130 @@ paper Sec. IV.B, eqs. (4)-(6); docs/model.md sections 6 and 7).
   centre on the grid Z, with an optional predictor Ψ of b (:class:`ReducedDP` holds values
   and policies);
 * :func:`solo_final_costs`: each UAV's least solo cost of ending at each node (a forward DP);
-* :func:`assign_finals`: the higher-level assignment of final vertices under the direction rule.
+* :func:`assign_finals`: the higher-level assignment of final vertices under the direction rule;
+* :func:`stage_tables`, :func:`padded_min` and :func:`path_dp`: the min-over-successors step
+  on padded successor tables (one gather and one ``argmin`` per stage, for any number of
+  value columns), and the single-path DP of many UAVs at once (one column per UAV).
 """
 
 from __future__ import annotations
 
 import math
+import weakref
 from dataclasses import dataclass, field
 
 import numpy as np
 from scipy import sparse
 from scipy.optimize import linear_sum_assignment
 
-from ..dp import stage_weights, successor_min
+from ..dp import stage_weights
 from ..errors import OptuavError
 from ..map import ThreatMap
 from ..motion import MotionModel, compatible_assignment, terminal_compatible
 
-__all__ = ["ReducedDP", "reduced_dp", "solo_final_costs", "assign_finals"]
+__all__ = ["ReducedDP", "reduced_dp", "solo_final_costs", "assign_finals", "stage_tables", "padded_min", "path_dp"]
+
+#: Elements of one gathered candidate block of :func:`padded_min` (columns are split past it).
+CHUNK = 1 << 22
+
+
+def _padded(M: sparse.spmatrix) -> np.ndarray:
+    """The successors of each row of the boolean matrix ``M`` in its storage order (the order in
+    which :func:`optuav.dp.successor_min` breaks ties), padded with V: shape (V, d)."""
+    M = sparse.csr_matrix(M)
+    V = M.shape[0]
+    counts = np.diff(M.indptr)
+    out = np.full((V, max(1, int(counts.max(initial=0)))), M.shape[1], dtype=np.intp)
+    out[np.repeat(np.arange(V), counts), np.arange(len(M.indices)) - np.repeat(M.indptr[:-1], counts)] = M.indices
+    return out
+
+
+_TABLES: dict = {}
+
+
+def stage_tables(mm: MotionModel) -> dict:
+    """The padded successor tables of ``mm``'s moves: ``{"fwd": [None, T_1..T_N], "back": [...]}``,
+    ``T_k[u]`` the successors of u at stage k (``back``: the predecessors), built once per model."""
+    key = id(mm)
+    hit = _TABLES.get(key)
+    if hit is not None and hit[0]() is mm:
+        return hit[1]
+    built: dict[int, tuple] = {}  # one table per distinct matrix (the inner stages share one)
+    for k in range(1, mm.N + 1):
+        M = mm.moves[k]
+        if id(M) not in built:
+            built[id(M)] = (_padded(M), _padded(M.T))
+    tables = {"fwd": [None] + [built[id(mm.moves[k])][0] for k in range(1, mm.N + 1)],
+              "back": [None] + [built[id(mm.moves[k])][1] for k in range(1, mm.N + 1)]}
+    _TABLES[key] = (weakref.ref(mm), tables)
+    weakref.finalize(mm, _TABLES.pop, key, None)
+    return tables
+
+
+def padded_min(table: np.ndarray, values: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Row-wise minimum of ``values`` over the successors in ``table`` (from :func:`stage_tables`).
+
+    The same answer as :func:`optuav.dp.successor_min` on the matrix of the table: ``best[u]``
+    the least value of u's successors (per column of ``values``, shape (V,) or (V, Q)),
+    ``arg[u]`` the first successor reaching it in the matrix's storage order (canonical
+    matrices store them ascending), −1 (and inf) where none is finite.
+    """
+    vals = np.asarray(values, dtype=float)
+    squeeze = vals.ndim == 1
+    if squeeze:
+        vals = vals[:, None]
+    V, Q = table.shape[0], vals.shape[1]
+    ext = np.concatenate([vals, np.full((1, Q), np.inf)])
+    best = np.empty((V, Q))
+    arg = np.empty((V, Q), dtype=np.intp)
+    step = max(1, CHUNK // max(1, table.size))
+    rows = np.arange(V)[:, None]
+    for q0 in range(0, Q, step):
+        cand = ext[table, q0 : q0 + step]  # (V, d, q)
+        a = np.argmin(cand, axis=1)  # the first minimum in the table's order
+        cols = np.arange(a.shape[1])[None, :]
+        best[:, q0 : q0 + step] = cand[rows, a, cols]
+        arg[:, q0 : q0 + step] = table[rows, a]
+    arg[~np.isfinite(best)] = -1
+    if squeeze:
+        return best[:, 0], arg[:, 0]
+    return best, arg
+
+
+def path_dp(mm: MotionModel, cost: np.ndarray, starts) -> tuple[np.ndarray, np.ndarray]:
+    """The cheapest path of each of m single-UAV problems (one backward DP, one column each).
+
+    Parameters
+    ----------
+    cost : ndarray, shape (m, N+1, V)
+        ``cost[j, k, v]``: problem j's cost of node v at stage k; ``inf`` forbids the node
+        (the caller masks reachable sets and any other rule).
+    starts : array_like of int, shape (m,)
+
+    Returns
+    -------
+    values : ndarray, shape (m,)
+        Σ_k cost[j, k, x^k] of the best path (inf when there is none).
+    paths : ndarray of int, shape (m, N+1)
+        The best paths (ties broken as :func:`padded_min` does); rows of −1 where none.
+    """
+    fwd = stage_tables(mm)["fwd"]
+    N = mm.N
+    m = cost.shape[0]
+    J = cost[:, N].T  # (V, m)
+    args = np.empty((N, cost.shape[2], m), dtype=np.intp)
+    for k in range(N - 1, -1, -1):
+        best, args[k] = padded_min(fwd[k + 1], J)
+        J = cost[:, k].T + best
+    cols = np.arange(m)
+    starts = np.asarray(starts, dtype=np.intp)
+    values = J[starts, cols]
+    paths = np.empty((m, N + 1), dtype=np.intp)
+    paths[:, 0] = starts
+    for k in range(N):
+        paths[:, k + 1] = args[k, paths[:, k], cols]
+    paths[~np.isfinite(values)] = -1
+    return values, paths
 
 
 @dataclass
@@ -170,13 +276,14 @@ def reduced_dp(
         a = own[:, None, :] + (1.0 - s) * feats[k][None, :, :]  # (V, Q_k, 2)
         c = w[k] * np.sum((a - tm.target) ** 2, axis=2)
         g.append(np.where(allowed[k][:, None], c, np.inf))
+    fwd = stage_tables(mm)["fwd"]
     value = [None] * (N + 1)
     policy = [None] * N
     value[N] = g[N]
     for k in range(N - 1, -1, -1):
         nxt = value[k + 1]
         E = nxt if trans[k] is None else np.asarray((trans[k] @ nxt.T).T)  # (V, Q_k)
-        best, policy[k] = successor_min(mm.moves[k + 1], E)
+        best, policy[k] = padded_min(fwd[k + 1], E)
         value[k] = g[k] + best
     return ReducedDP(i, N, feats, g, value, policy)
 
@@ -186,19 +293,17 @@ def solo_final_costs(tm: ThreatMap, mm: MotionModel, discount: float | None = No
 
     A forward DP (min over predecessors); inf where the UAV cannot end at the node.
     """
-    N, n = mm.N, tm.n_uavs
+    N = mm.N
     alpha = tm.scenario.mission.discount if discount is None else discount
     w = stage_weights(N, alpha)
     d2 = np.sum((tm.pos - tm.target) ** 2, axis=1)
-    back = [None] + [mm.moves[k].T.tocsr() for k in range(1, N + 1)]
-    out = np.full((n, tm.n_nodes), np.inf)
-    for i in range(n):
-        c = np.where(mm.reachable[i, 0], w[0] * d2, np.inf)
-        for k in range(1, N + 1):
-            best, _ = successor_min(back[k], c)
-            c = np.where(mm.reachable[i, k], w[k] * d2 + best, np.inf)
-        out[i] = c
-    return out
+    back = stage_tables(mm)["back"]
+    reach = mm.reachable.transpose(1, 2, 0)  # (N+1, V, n): one column per UAV
+    c = np.where(reach[0], w[0] * d2[:, None], np.inf)
+    for k in range(1, N + 1):
+        best, _ = padded_min(back[k], c)
+        c = np.where(reach[k], w[k] * d2[:, None] + best, np.inf)
+    return np.ascontiguousarray(c.T)
 
 
 def assign_finals(tm: ThreatMap, pref: np.ndarray, *, exhaustive: bool = False, max_nodes: int = 200_000) -> list[int] | None:

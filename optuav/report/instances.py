@@ -16,6 +16,9 @@ the same scenario.
   round the border; ``corner``: together near one corner, the paper's setting).
 * :func:`random_scenarios`: ``count`` feasible missions with UAVs at evenly spread angles
   (the random comparison suite).
+* :func:`large_team_scenario`: teams of any size (n = 10-300): a ring of n + 4 threats 7
+  apart round a centred target, so that |D| >= n + 4, the other threats random outside it,
+  the box grown with the ring, the UAVs spread evenly on the border (the scaling benchmark).
 * :func:`first_feasible`: the first seed from a given one whose map builds and has N*.
 """
 
@@ -32,7 +35,7 @@ from ..map import build_map
 from ..motion import min_horizon
 from ..scenario import UAV, Mission, Region, Scenario, Threat
 
-__all__ = ["random_scenarios", "corner_scenario", "border_scenario", "ring_scenario", "certificate_scenario", "first_feasible", "CORNERS"]
+__all__ = ["random_scenarios", "corner_scenario", "border_scenario", "ring_scenario", "certificate_scenario", "large_team_scenario", "first_feasible", "CORNERS"]
 
 
 def _threats(rng, count: int, target, lo: float, hi: float, radius, clearance: float, digits: int | None = 3, scale: float = 1.0, existing=()) -> list[Threat]:
@@ -134,6 +137,43 @@ def certificate_scenario(seed: int, n_threats: int, n_uavs: int, size: float = 1
         uavs.append(UAV((round(float(pt[0]), 3), round(float(pt[1]), 3))))
     name = f"bench_m{n_threats}_n{n_uavs}_s{seed}" + ("_corner" if family == "corner" else "")
     return Scenario(name, Region(0.0, size, 0.0, size), (c, c), tuple(threats), tuple(uavs), Mission(**mission))
+
+
+def large_team_scenario(seed: int, n: int, n_threats: int | None = None, *, spacing: float = 7.0, name: str | None = None, **mission: Any) -> Scenario:
+    """A mission for a team of ``n`` UAVs, for any n >= 1.
+
+    A ring of m = n + 4 threats (radius 1.5-2.5) on the circle of radius
+    R = max(16, m ``spacing`` / 2π) round the target at the centre of a square of side
+    max(100, 2R + 40), at angles 2πj/m plus a jitter of at most a tenth of that spacing; the
+    other ``n_threats`` − m threats (default max(100, 2n) in all) are uniform in the square,
+    radius 1-4, at least 3 clear of the border and 6 beyond the ring; UAV j starts on the
+    border at perimeter position (j + u_j) / n of the whole border, u_j uniform in [0.2, 0.8).
+    The ring threats are equidistant from the target, so each is a neighbour of the target's
+    Voronoi cell, the others are not, and the cell has m vertices: |D| = n + 4 (ring threats
+    cover no vertex of the cell).  Neighbouring ring threats are at least 0.8 ``spacing`` apart.
+    """
+    rng = np.random.default_rng([seed, n, 20])
+    m = n + 4
+    total = max(100, 2 * n) if n_threats is None else int(n_threats)
+    R = max(16.0, m * spacing / (2 * math.pi))
+    size = float(max(100, round(2 * R + 40.0)))
+    c = size / 2
+    phase = rng.uniform(0, 2 * math.pi)
+    threats = []
+    for j in range(m):
+        ang = phase + 2 * math.pi * (j + rng.uniform(-0.1, 0.1)) / m
+        threats.append(Threat(c + R * math.cos(ang), c + R * math.sin(ang), round(rng.uniform(1.5, 2.5), 3)))
+    while len(threats) < total:
+        rad = rng.uniform(1.0, 4.0)
+        x, y = rng.uniform(rad + 3, size - rad - 3, 2)
+        if math.hypot(x - c, y - c) > R + 6 + rad:
+            threats.append(Threat(round(float(x), 3), round(float(y), 3), round(float(rad), 3)))
+    uavs = []
+    for j in range(n):
+        side, s = divmod((j + rng.uniform(0.2, 0.8)) / n * 4 * size, size)
+        pt = [(s, 0.0), (size, s), (size - s, size), (0.0, size - s)][int(side) % 4]
+        uavs.append(UAV((round(float(pt[0]), 3), round(float(pt[1]), 3))))
+    return Scenario(name or f"large_n{n}_m{total}_s{seed}", Region(0.0, size, 0.0, size), (c, c), tuple(threats), tuple(uavs), Mission(**mission))
 
 
 def first_feasible(make, seed: int, tries: int = 100):

@@ -23,11 +23,8 @@ def protocol_estimates(tm: ThreatMap, paths, W: np.ndarray, *, snr: float | None
         ``est[i, k]``: UAV i's estimate â_i^k of the centre at stage k.
     """
     P = np.asarray(paths, dtype=int)
-    n, L = P.shape
-    out = np.empty((n, L, 2))
-    for k in range(L):
-        out[:, k] = estimates(tm.pos[P[:, k]], W, target=tm.target, snr=snr, rng=rng)
-    return out
+    X = tm.pos[P].transpose(1, 0, 2)  # (N+1, n, 2): the stages as a batch, drawn in stage order
+    return estimates(X, W, target=tm.target, snr=snr, rng=rng).transpose(1, 0, 2)
 
 
 def _others_feature(tm: ThreatMap, est_i: np.ndarray, own_path: np.ndarray) -> np.ndarray:

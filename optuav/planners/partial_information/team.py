@@ -1,61 +1,97 @@
 """The iterations of the Partial Information Algorithm (paper Sec. IV.B, steps 2a-ii and 2a-iii):
 the team's re-planning, the collision repair and the local search, and iteration 1 (no
-communication)."""
+communication).
+
+Every UAV's best response on the reduced state with a deterministic predictor (one feature
+value per stage) is a single-path DP over its node; the re-planning of many UAVs at once
+(the simultaneous update, iteration 1) is one DP with a column per UAV
+(:func:`optuav.planners.kernels.path_dp`), and each step checks the run's deadline between
+UAVs or tries, so that a run stops with the admissible paths it has."""
 
 from __future__ import annotations
+
+import time
 
 import numpy as np
 
 from ...cost import validate
 from ...errors import OptuavError
-from ...motion import MotionModel, terminal_compatible
+from ...motion import MotionModel, feasible_joint_path, terminal_compatible
 from ...dp import stage_weights
-from ..best_response import deviation_masks
+from ..best_response import deviation_masks, team_deviation_masks
+from ..kernels import path_dp, reduced_dp
 
 from .protocol import _estimated_team_cost, _others_feature, protocol_estimates
-from ..kernels import reduced_dp
+
+__all__ = []
+
 
 def _sub_paths(mm: MotionModel, i: int, k0: int, k1: int, u: int, v: int) -> list[list[int]]:
     """All admissible stretches x^{k0} = u .. x^{k1} = v of UAV i (within its reachable sets)."""
     return mm.stretches(i, k0, k1, u, end=v)
 
-# ============================================================================ the planner
-
-__all__ = []
-
 
 class _Team:
-    """State shared by the steps of one run: the map, motion model, protocol and grid."""
+    """State shared by the steps of one run: the map, motion model, protocol, grid and deadline
+    (a ``time.perf_counter`` value, or None)."""
 
-    def __init__(self, tm, mm, W, snr, grid, rng, tol):
+    def __init__(self, tm, mm, W, snr, grid, rng, tol, stretch=3, deadline=None):
         self.tm, self.mm, self.W, self.snr, self.grid, self.rng, self.tol = tm, mm, W, snr, grid, rng, tol
         self.N = mm.N
+        self.stretch = stretch
+        self.deadline = deadline
         self.w = stage_weights(mm.N, tm.scenario.mission.discount)
         self.C = terminal_compatible(tm)
+        self.s = 1.0 / tm.n_uavs
+        self.own = self.s * tm.pos  # (V, 2): UAV i's share of the centre at each node
+
+    def expired(self) -> bool:
+        return self.deadline is not None and time.perf_counter() > self.deadline
 
     def protocol(self, P):
         return protocol_estimates(self.tm, P, self.W, snr=self.snr, rng=self.rng)
+
+    def _costs(self, uavs, b, final_ok, avoid):
+        """Stage costs w_k ||s p(y) + (1 − s) b_j^k − ω||² of the UAVs ``uavs`` (m,) against
+        their features ``b`` (m, N+1, 2), inf where forbidden: shape (m, N+1, V)."""
+        a = self.own[None, None, :, :] + (1.0 - self.s) * b[:, :, None, :]
+        c = self.w[None, :, None] * np.sum((a - self.tm.target) ** 2, axis=3)
+        allowed = self.mm.reachable[uavs] if avoid is None else self.mm.reachable[uavs] & ~avoid
+        allowed[:, self.N] &= final_ok
+        return np.where(allowed, c, np.inf)
+
+    def plan_many(self, P, uavs, est, held=None):
+        """The best responses of ``uavs`` to the announced paths ``held`` (default ``P``), each
+        with its feature from its own announced path and its estimates ``est[i]``.
+        Returns (paths (m, N+1), their estimated costs, the estimated costs of P[uavs])."""
+        uavs = np.asarray(uavs, dtype=int)
+        b = self.grid.snap(np.stack([_others_feature(self.tm, est[i], P[i]) for i in uavs]))
+        final_ok, avoid = team_deviation_masks(self.tm, P if held is None else held, uavs, self.C)
+        c = self._costs(uavs, b, final_ok, avoid)
+        new, paths = path_dp(self.mm, c, self.tm.starts[uavs])
+        cur = np.cumsum(c[np.arange(len(uavs))[:, None], np.arange(self.N + 1)[None, :], P[uavs]], axis=1)[:, -1]
+        return paths, new, cur
 
     def plan(self, P, i, est_i, held=None, final=None):
         """UAV i's DP against the announced paths ``held`` (default ``P``), with its feature
         from its own announced path ``P[i]``; ``final`` forces its final vertex.
         Returns (best path or None, its estimated cost, the estimated cost of ``P[i]``)."""
-        tm = self.tm
-        b = self.grid.snap(_others_feature(tm, est_i, P[i]))
-        held = P if held is None else held
-        final_ok, avoid = deviation_masks(tm, held, i, self.C)
+        b = self.grid.snap(_others_feature(self.tm, est_i, P[i]))[None]
+        final_ok, avoid = deviation_masks(self.tm, P if held is None else held, i, self.C)
         if final is not None:
-            final_ok = np.zeros(tm.n_nodes, dtype=bool)
+            final_ok = np.zeros(self.tm.n_nodes, dtype=bool)
             final_ok[final] = True
-        dp = reduced_dp(tm, self.mm, i, list(b[:, None, :]), final_mask=final_ok, avoid=avoid)
-        s = int(tm.starts[i])
-        return dp.path(s), dp.cost_to_go(0, s), dp.path_cost(P[i])
+        c = self._costs([i], b, final_ok[None], avoid[None] if self.tm.scenario.mission.collision_free else None)
+        new, paths = path_dp(self.mm, c, self.tm.starts[[i]])
+        cur = float(np.cumsum(c[0, np.arange(self.N + 1), P[i]])[-1])
+        return (None if paths[0, 0] < 0 else paths[0]), float(new[0]), cur
 
     def improves(self, new, cur):
         return new < cur - self.tol * max(1.0, abs(cur))
 
     def sequential_sweep(self, P, order):
-        """Each UAV in ``order`` re-plans after a fresh protocol run; returns (changed, est costs, estimates used)."""
+        """Each UAV in ``order`` re-plans after a fresh protocol run, until the deadline;
+        returns (changed, est costs, estimates used)."""
         n = self.tm.n_uavs
         changed, costs, used = [], np.full(n, np.nan), np.zeros((n, self.N + 1, 2))
         for i in order:
@@ -68,31 +104,32 @@ class _Team:
                 costs[i] = new
             else:
                 costs[i] = cur
+            if self.expired():
+                break
         return changed, costs, used
 
     def _fits(self, P, i, path):
         """Is ``path`` for UAV i admissible beside the others' rows of P (finals, collisions)?"""
-        others = [j for j in range(self.tm.n_uavs) if j != i]
-        if not all(self.C[path[-1], P[j, -1]] for j in others):
+        others = np.delete(np.arange(self.tm.n_uavs), i)
+        if not self.C[path[-1], P[others, -1]].all():
             return False
-        if self.tm.scenario.mission.collision_free and others:
+        if self.tm.scenario.mission.collision_free and len(others):
             return not np.any(P[others, 1:-1] == path[None, 1:-1])
         return True
 
     def simultaneous_sweep(self, P, inertia):
-        """Every UAV re-plans against one protocol run; each improving proposal is adopted
-        with probability 1 − inertia (seeded), in index order, re-planned against the held
-        paths when it conflicts with one adopted before.  Returns (changed, est costs,
-        estimates used, number of improving proposals)."""
+        """Every UAV re-plans against one protocol run (one DP for the team); each improving
+        proposal is adopted with probability 1 − inertia (seeded), in index order, re-planned
+        against the held paths when it conflicts with one adopted before.  Returns (changed,
+        est costs, estimates used, number of improving proposals)."""
         n = self.tm.n_uavs
         est = self.protocol(P)
         old = P.copy()
-        props = [self.plan(old, i, est[i]) for i in range(n)]
-        changed, costs, wanted = [], np.zeros(n), 0
+        paths, news, curs = self.plan_many(old, np.arange(n), est)
+        changed, costs, wanted = [], curs.copy(), 0
         for i in range(n):
-            path, new, cur = props[i]
-            costs[i] = cur
-            if path is None or not self.improves(new, cur):
+            path, new, cur = paths[i], news[i], curs[i]
+            if path[0] < 0 or not self.improves(new, cur):
                 continue
             wanted += 1
             if inertia > 0 and self.rng.random() < inertia:
@@ -149,11 +186,15 @@ class _Team:
 
     def local_search(self, P, tries):
         """Step 2a-iii: perturb one path (a stretch, or its final vertex), let the others
-        respond, keep it if the team's estimated cost falls.  Returns (new paths or None, record)."""
+        respond, keep it if the team's estimated cost falls; stops at the deadline.
+        Returns (new paths or None, record)."""
         tm, n = self.tm, self.tm.n_uavs
         base = self.team_estimate(P)
         record = {"tries": 0, "accepted": False}
         for _ in range(tries):
+            if self.expired():
+                record["stopped"] = "time_limit"
+                break
             record["tries"] += 1
             j = int(self.rng.integers(n))
             if self.rng.random() < 0.5:
@@ -165,7 +206,7 @@ class _Team:
             order = [i for i in range(n) if i != j] + [j]
             for _ in range(3):
                 changed, _, _ = self.sequential_sweep(Q, order)
-                if not changed:
+                if not changed or self.expired():
                     break
             new = self.team_estimate(Q)
             if self.improves(new, base) and not np.array_equal(Q, P) and not validate(tm, Q):
@@ -177,35 +218,36 @@ class _Team:
 def _iteration_one(team: _Team, assigned: list[int]):
     """No communication: each UAV plans alone to its assigned final vertex (own position = centre).
 
-    With ``collision_free`` the UAVs plan in index order, each avoiding the nodes of those
-    before it; when that greedy repair leaves a UAV without a path, the team starts instead
-    from a feasible collision-free joint plan (:func:`optuav.motion.feasible_joint_path`, the
-    higher level's answer), and each UAV's solo estimate is that of its path."""
+    Without ``collision_free`` the team's solo DPs are one DP with a column per UAV.  With it,
+    the UAVs plan in index order, each avoiding the nodes of those before it; when that greedy
+    repair leaves a UAV without a path, the team starts instead from a feasible
+    collision-free joint plan (:func:`optuav.motion.feasible_joint_path`, the higher level's
+    answer), and each UAV's solo estimate is that of its path."""
     tm, mm, N = team.tm, team.mm, team.N
     n = tm.n_uavs
+    d2 = team.w[:, None] * np.sum((tm.pos - tm.target) ** 2, axis=1)[None, :]  # (N+1, V): the solo stage costs
+    final = np.zeros((n, tm.n_nodes), dtype=bool)
+    final[np.arange(n), assigned] = True
+    allowed = mm.reachable.copy()
+    allowed[:, N] &= final
+    if not tm.scenario.mission.collision_free:
+        costs, P = path_dp(mm, np.where(allowed, d2[None], np.inf), tm.starts)
+        if np.any(P[:, 0] < 0):  # cannot happen: the assignment takes reachable finals
+            raise OptuavError(f"{tm.scenario.name}: a UAV cannot reach its assigned final vertex at N={N}")
+        return P, costs, tm.pos[P].astype(float)
     P = np.empty((n, N + 1), dtype=int)
     costs = np.empty(n)
-    zero = [np.zeros((1, 2))] * (N + 1)
     avoid = np.zeros((N + 1, tm.n_nodes), dtype=bool)
-    cf = tm.scenario.mission.collision_free
     for i in range(n):
-        mask = np.zeros(tm.n_nodes, dtype=bool)
-        mask[assigned[i]] = True
-        dp = reduced_dp(tm, mm, i, zero, self_weight=1.0, final_mask=mask, avoid=avoid if cf else None)
-        path = dp.path(int(tm.starts[i]))
-        if path is None:
+        value, path = path_dp(mm, np.where(allowed[i] & ~avoid, d2, np.inf)[None], tm.starts[[i]])
+        if path[0, 0] < 0:
             return _iteration_one_fallback(team)
-        P[i] = path
-        costs[i] = dp.cost_to_go(0, int(tm.starts[i]))
-        if cf:  # the repair in index order: later UAVs avoid this one
-            avoid[np.arange(1, N), path[1:N]] = True
-    est = tm.pos[P].astype(float)  # own positions stand for the centre
-    return P, costs, est
+        P[i], costs[i] = path[0], value[0]
+        avoid[np.arange(1, N), path[0, 1:N]] = True  # the repair in index order: later UAVs avoid this one
+    return P, costs, tm.pos[P].astype(float)
 
 
 def _iteration_one_fallback(team: _Team):
-    from ...motion import feasible_joint_path
-
     tm, mm, N = team.tm, team.mm, team.N
     P = feasible_joint_path(tm, N, mm)
     if P is None:  # cannot happen for a horizon that resolve_horizon accepted
