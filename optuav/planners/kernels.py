@@ -21,7 +21,7 @@ import numpy as np
 from scipy import sparse
 from scipy.optimize import linear_sum_assignment
 
-from ..dp import stage_weights
+from ..dp import stage_weights, successor_min
 from ..errors import OptuavError
 from ..map import ThreatMap
 from ..motion import MotionModel, compatible_assignment, terminal_compatible
@@ -32,12 +32,16 @@ __all__ = ["ReducedDP", "reduced_dp", "solo_final_costs", "assign_finals", "stag
 CHUNK = 1 << 22
 
 
-def _padded(M: sparse.spmatrix) -> np.ndarray:
+def _padded(M: sparse.spmatrix):
     """The successors of each row of the boolean matrix ``M`` in its storage order (the order in
-    which :func:`optuav.dp.successor_min` breaks ties), padded with V: shape (V, d)."""
+    which :func:`optuav.dp.successor_min` breaks ties), padded with V: shape (V, d); the CSR
+    matrix itself when padding would more than quadruple it (a few rows of high degree, such
+    as the chords of the last stage)."""
     M = sparse.csr_matrix(M)
     V = M.shape[0]
     counts = np.diff(M.indptr)
+    if V * int(counts.max(initial=0)) > 4 * M.nnz + V:
+        return M
     out = np.full((V, max(1, int(counts.max(initial=0)))), M.shape[1], dtype=np.intp)
     out[np.repeat(np.arange(V), counts), np.arange(len(M.indices)) - np.repeat(M.indptr[:-1], counts)] = M.indices
     return out
@@ -73,11 +77,21 @@ def padded_min(table: np.ndarray, values: np.ndarray) -> tuple[np.ndarray, np.nd
     ``arg[u]`` the first successor reaching it in the matrix's storage order (canonical
     matrices store them ascending), −1 (and inf) where none is finite.
     """
+    if sparse.issparse(table):
+        return successor_min(table, values)
     vals = np.asarray(values, dtype=float)
     squeeze = vals.ndim == 1
     if squeeze:
         vals = vals[:, None]
     V, Q = table.shape[0], vals.shape[1]
+    if Q == 1:
+        ext = np.append(vals[:, 0], np.inf)
+        cand = ext[table]  # (V, d)
+        a = np.argmin(cand, axis=1)
+        r = np.arange(V)
+        best, arg = cand[r, a], table[r, a]
+        arg[best == np.inf] = -1
+        return (best, arg) if squeeze else (best[:, None], arg[:, None])
     ext = np.concatenate([vals, np.full((1, Q), np.inf)])
     best = np.empty((V, Q))
     arg = np.empty((V, Q), dtype=np.intp)

@@ -21,7 +21,7 @@ from ...dp import stage_weights
 from ..best_response import deviation_masks, team_deviation_masks
 from ..kernels import path_dp, reduced_dp
 
-from .protocol import _estimated_team_cost, _others_feature, protocol_estimates
+from .protocol import _estimated_team_cost, _others_feature, _protocol_rows, protocol_estimates
 
 __all__ = []
 
@@ -60,12 +60,14 @@ class _Team:
         allowed[:, self.N] &= final_ok
         return np.where(allowed, c, np.inf)
 
-    def plan_many(self, P, uavs, est, held=None):
+    def plan_many(self, P, uavs, est, held=None, own=False):
         """The best responses of ``uavs`` to the announced paths ``held`` (default ``P``), each
-        with its feature from its own announced path and its estimates ``est[i]``.
-        Returns (paths (m, N+1), their estimated costs, the estimated costs of P[uavs])."""
+        with its feature from its own announced path and its estimates ``est[i]`` (``own``:
+        ``est[j]`` for ``uavs[j]``).  Returns (paths (m, N+1), their estimated costs, the
+        estimated costs of P[uavs])."""
         uavs = np.asarray(uavs, dtype=int)
-        b = self.grid.snap(np.stack([_others_feature(self.tm, est[i], P[i]) for i in uavs]))
+        est = est if own else est[uavs]
+        b = self.grid.snap(_others_feature(self.tm, est, P[uavs]))
         final_ok, avoid = team_deviation_masks(self.tm, P if held is None else held, uavs, self.C)
         c = self._costs(uavs, b, final_ok, avoid)
         new, paths = path_dp(self.mm, c, self.tm.starts[uavs])
@@ -90,20 +92,32 @@ class _Team:
         return new < cur - self.tol * max(1.0, abs(cur))
 
     def sequential_sweep(self, P, order):
-        """Each UAV in ``order`` re-plans after a fresh protocol run, until the deadline;
-        returns (changed, est costs, estimates used)."""
-        n = self.tm.n_uavs
+        """Each UAV in ``order`` re-plans after a fresh protocol run (Gauss-Seidel), until the
+        deadline; returns (changed, est costs, estimates used).
+
+        The plans of all UAVs still to come are one DP against the current paths; they hold
+        until one of them changes its path, and the DP is then redone for the UAVs after it.
+        Each UAV's protocol run has its own block of the generator's draws, taken in order at
+        the start, so the answer is that of re-planning one UAV at a time."""
+        n, order = self.tm.n_uavs, list(order)
         changed, costs, used = [], np.full(n, np.nan), np.zeros((n, self.N + 1, 2))
-        for i in order:
-            est = self.protocol(P)
-            used[i] = est[i]
-            path, new, cur = self.plan(P, i, est[i])
-            if path is not None and self.improves(new, cur):
-                P[i] = path
-                changed.append(i)
-                costs[i] = new
-            else:
-                costs[i] = cur
+        normals = None if self.snr is None else self.rng.standard_normal((len(order), self.N + 1, n, 2))
+        at = 0
+        while at < len(order):
+            rest = np.asarray(order[at:], dtype=int)
+            est = _protocol_rows(self.tm, P, self.W, rest, snr=self.snr, normals=None if normals is None else normals[at:])
+            paths, news, curs = self.plan_many(P, rest, est, own=True)
+            used[rest] = est
+            costs[rest] = curs
+            step = len(rest)
+            for j, i in enumerate(rest):
+                if paths[j, 0] >= 0 and self.improves(news[j], curs[j]):
+                    P[i] = paths[j]
+                    changed.append(int(i))
+                    costs[i] = news[j]
+                    step = j + 1
+                    break
+            at += step
             if self.expired():
                 break
         return changed, costs, used
