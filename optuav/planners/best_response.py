@@ -149,8 +149,9 @@ def best_responses(tm: ThreatMap, paths, uavs=None, *, mm: MotionModel | None = 
         block = uavs[b0 : b0 + step]
         S = np.stack([np.delete(X, i, axis=0).sum(axis=0) for i in block]) if n > 1 else np.zeros((len(block), L, 2))
         # stage costs c[j, k, v] = w_k ||(p(v) + S_j^k)/n − ω||², inf outside the allowed nodes
-        centre = (tm.pos[None, None, :, :] + S[:, :, None, :]) / n  # (m, N+1, V, 2)
-        c = w[None, :, None] * np.sum((centre - tm.target) ** 2, axis=3)
+        dx = (tm.pos[None, None, :, 0] + S[:, :, None, 0]) / n - tm.target[0]  # (m, N+1, V)
+        dy = (tm.pos[None, None, :, 1] + S[:, :, None, 1]) / n - tm.target[1]
+        c = w[None, :, None] * (dx * dx + dy * dy)
         final_ok, avoid = team_deviation_masks(tm, P, block, C)
         allowed = mm.reachable[block] if avoid is None else mm.reachable[block] & ~avoid
         allowed[:, N] &= final_ok

@@ -92,17 +92,16 @@ def padded_min(table: np.ndarray, values: np.ndarray) -> tuple[np.ndarray, np.nd
         best, arg = cand[r, a], table[r, a]
         arg[best == np.inf] = -1
         return (best, arg) if squeeze else (best[:, None], arg[:, None])
-    ext = np.concatenate([vals, np.full((1, Q), np.inf)])
-    best = np.empty((V, Q))
-    arg = np.empty((V, Q), dtype=np.intp)
+    ext = np.concatenate([vals, np.full((1, Q), np.inf)]).T.copy()  # (Q, V+1): a row per column
+    best = np.empty((Q, V))
+    arg = np.empty((Q, V), dtype=np.intp)
     step = max(1, CHUNK // max(1, table.size))
-    rows = np.arange(V)[:, None]
     for q0 in range(0, Q, step):
-        cand = ext[table, q0 : q0 + step]  # (V, d, q)
-        a = np.argmin(cand, axis=1)  # the first minimum in the table's order
-        cols = np.arange(a.shape[1])[None, :]
-        best[:, q0 : q0 + step] = cand[rows, a, cols]
-        arg[:, q0 : q0 + step] = table[rows, a]
+        cand = ext[q0 : q0 + step, table]  # (q, V, d)
+        a = np.argmin(cand, axis=2)  # the first minimum in the table's order
+        best[q0 : q0 + step] = np.take_along_axis(cand, a[:, :, None], axis=2)[:, :, 0]
+        arg[q0 : q0 + step] = np.take_along_axis(table, a.T, axis=1).T
+    best, arg = best.T, arg.T
     arg[~np.isfinite(best)] = -1
     if squeeze:
         return best[:, 0], arg[:, 0]

@@ -54,8 +54,11 @@ class _Team:
     def _costs(self, uavs, b, final_ok, avoid):
         """Stage costs w_k ||s p(y) + (1 − s) b_j^k − ω||² of the UAVs ``uavs`` (m,) against
         their features ``b`` (m, N+1, 2), inf where forbidden: shape (m, N+1, V)."""
-        a = self.own[None, None, :, :] + (1.0 - self.s) * b[:, :, None, :]
-        c = self.w[None, :, None] * np.sum((a - self.tm.target) ** 2, axis=3)
+        t = self.tm.target
+        b = (1.0 - self.s) * b
+        dx = self.own[None, None, :, 0] + b[:, :, None, 0] - t[0]
+        dy = self.own[None, None, :, 1] + b[:, :, None, 1] - t[1]
+        c = self.w[None, :, None] * (dx * dx + dy * dy)
         allowed = self.mm.reachable[uavs] if avoid is None else self.mm.reachable[uavs] & ~avoid
         allowed[:, self.N] &= final_ok
         return np.where(allowed, c, np.inf)
