@@ -23,8 +23,8 @@ path game (for the identical-interest game, every pure equilibrium is a local mi
 under single-UAV moves, and the team optimum is the best one).
 
 :func:`best_responses` solves the n deviation problems of a joint path as one DP with a
-column per UAV (:func:`optuav.planners.kernels.path_dp`), in blocks of UAVs that bound its
-memory; :func:`regret` and :func:`best_response` are built on it.
+(UAV, node) state per reachable node (:class:`optuav.planners.kernels.TeamGraph`), in blocks
+of UAVs that bound its memory; :func:`regret` and :func:`best_response` are built on it.
 """
 
 from __future__ import annotations
@@ -37,7 +37,7 @@ from ..dp import stage_weights, successor_min
 from ..errors import PathError
 from ..map import ThreatMap
 from ..motion import MotionModel, terminal_compatible
-from .kernels import path_dp
+from .kernels import team_graph
 
 __all__ = ["successor_min", "stage_weights", "deviation_masks", "team_deviation_masks", "best_response", "best_responses", "regret"]  # the first two re-exported from optuav.dp
 
@@ -143,19 +143,24 @@ def best_responses(tm: ThreatMap, paths, uavs=None, *, mm: MotionModel | None = 
     w = stage_weights(N, tm.scenario.mission.discount if discount is None else discount)
     X = tm.pos[P]  # (n, N+1, 2)
     C = terminal_compatible(tm)
+    graph = team_graph(mm)
     values, best = np.empty(len(uavs)), np.empty((len(uavs), L), dtype=np.intp)
     step = max(1, BLOCK // (L * tm.n_nodes))
     for b0 in range(0, len(uavs), step):
         block = uavs[b0 : b0 + step]
         S = np.stack([np.delete(X, i, axis=0).sum(axis=0) for i in block]) if n > 1 else np.zeros((len(block), L, 2))
-        # stage costs c[j, k, v] = w_k ||(p(v) + S_j^k)/n − ω||², inf outside the allowed nodes
-        dx = (tm.pos[None, None, :, 0] + S[:, :, None, 0]) / n - tm.target[0]  # (m, N+1, V)
-        dy = (tm.pos[None, None, :, 1] + S[:, :, None, 1]) / n - tm.target[1]
-        c = w[None, :, None] * (dx * dx + dy * dy)
         final_ok, avoid = team_deviation_masks(tm, P, block, C)
-        allowed = mm.reachable[block] if avoid is None else mm.reachable[block] & ~avoid
-        allowed[:, N] &= final_ok
-        values[b0 : b0 + step], best[b0 : b0 + step] = path_dp(mm, np.where(allowed, c, np.inf), tm.starts[block])
+
+        def cost_of(k, j, v, S=S, final_ok=final_ok, avoid=avoid):
+            # w_k ||(p(v) + S_j^k)/n − ω||², inf where the others' finals or nodes forbid v
+            dx = (tm.pos[v, 0] + S[j, k, 0]) / n - tm.target[0]
+            dy = (tm.pos[v, 1] + S[j, k, 1]) / n - tm.target[1]
+            bad = ~final_ok[j, v] if k == N else np.zeros(len(v), dtype=bool)
+            if avoid is not None:
+                bad |= avoid[j, k, v]
+            return np.where(bad, np.inf, w[k] * (dx * dx + dy * dy))
+
+        values[b0 : b0 + step], best[b0 : b0 + step] = graph.solve(block, cost_of)
     return values, best
 
 

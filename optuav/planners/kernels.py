@@ -8,7 +8,10 @@ paper Sec. IV.B, eqs. (4)-(6); docs/model.md sections 6 and 7).
 * :func:`assign_finals`: the higher-level assignment of final vertices under the direction rule;
 * :func:`stage_tables`, :func:`padded_min` and :func:`path_dp`: the min-over-successors step
   on padded successor tables (one gather and one ``argmin`` per stage, for any number of
-  value columns), and the single-path DP of many UAVs at once (one column per UAV).
+  value columns), and the single-path DP of many UAVs at once (one column per UAV);
+* :class:`TeamGraph` (:func:`team_graph`): the UAVs' reachable sets R_i^k as one layered
+  graph whose states are the pairs (UAV, node), so that the single-path DPs of many UAVs are
+  one min-reduction per stage over their reachable states only.
 """
 
 from __future__ import annotations
@@ -26,7 +29,7 @@ from ..errors import OptuavError
 from ..map import ThreatMap
 from ..motion import MotionModel, compatible_assignment, terminal_compatible
 
-__all__ = ["ReducedDP", "reduced_dp", "solo_final_costs", "assign_finals", "stage_tables", "padded_min", "path_dp"]
+__all__ = ["ReducedDP", "reduced_dp", "solo_final_costs", "assign_finals", "stage_tables", "padded_min", "path_dp", "TeamGraph", "team_graph"]
 
 #: Elements of one gathered candidate block of :func:`padded_min` (columns are split past it).
 CHUNK = 1 << 22
@@ -50,23 +53,32 @@ def _padded(M: sparse.spmatrix):
 _TABLES: dict = {}
 
 
-def stage_tables(mm: MotionModel) -> dict:
-    """The padded successor tables of ``mm``'s moves: ``{"fwd": [None, T_1..T_N], "back": [...]}``,
-    ``T_k[u]`` the successors of u at stage k (``back``: the predecessors), built once per model."""
-    key = id(mm)
+def _cached(mm: MotionModel, kind: str, build):
+    """``build(mm)``, once per model and kind (dropped with the model)."""
+    key = (id(mm), kind)
     hit = _TABLES.get(key)
     if hit is not None and hit[0]() is mm:
         return hit[1]
+    value = build(mm)
+    _TABLES[key] = (weakref.ref(mm), value)
+    weakref.finalize(mm, _TABLES.pop, key, None)
+    return value
+
+
+def stage_tables(mm: MotionModel) -> dict:
+    """The padded successor tables of ``mm``'s moves: ``{"fwd": [None, T_1..T_N], "back": [...]}``,
+    ``T_k[u]`` the successors of u at stage k (``back``: the predecessors), built once per model."""
+    return _cached(mm, "tables", _stage_tables)
+
+
+def _stage_tables(mm: MotionModel) -> dict:
     built: dict[int, tuple] = {}  # one table per distinct matrix (the inner stages share one)
     for k in range(1, mm.N + 1):
         M = mm.moves[k]
         if id(M) not in built:
             built[id(M)] = (_padded(M), _padded(M.T))
-    tables = {"fwd": [None] + [built[id(mm.moves[k])][0] for k in range(1, mm.N + 1)],
-              "back": [None] + [built[id(mm.moves[k])][1] for k in range(1, mm.N + 1)]}
-    _TABLES[key] = (weakref.ref(mm), tables)
-    weakref.finalize(mm, _TABLES.pop, key, None)
-    return tables
+    return {"fwd": [None] + [built[id(mm.moves[k])][0] for k in range(1, mm.N + 1)],
+            "back": [None] + [built[id(mm.moves[k])][1] for k in range(1, mm.N + 1)]}
 
 
 def padded_min(table: np.ndarray, values: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -142,6 +154,122 @@ def path_dp(mm: MotionModel, cost: np.ndarray, starts) -> tuple[np.ndarray, np.n
         paths[:, k + 1] = args[k, paths[:, k], cols]
     paths[~np.isfinite(values)] = -1
     return values, paths
+
+
+class TeamGraph:
+    """The reachable sets of a motion model as one layered graph.
+
+    The states of stage k are the pairs (i, v) with v ∈ R_i^k, ordered by UAV, then node:
+    ``uav[k]``, ``node[k]`` (arrays), and ``ptr[k][i]:ptr[k][i+1]`` UAV i's slice.  The edges
+    from stage k to k+1 join (i, u) to (i, v) for the admissible moves u -> v within R_i^{k+1},
+    grouped by source state and, within a state, in the storage order of ``mm.moves[k+1]``
+    (the order in which :func:`optuav.dp.successor_min` breaks ties): ``src[k]``, ``dst[k]``
+    and ``eptr[k][i]`` UAV i's first edge.  Build it with :func:`team_graph` (once per model).
+    """
+
+    def __init__(self, mm: MotionModel):
+        n, L, V = mm.reachable.shape
+        self.N, self.n = L - 1, n
+        self.uav, self.node, self.ptr = [], [], []
+        index = []
+        for k in range(L):
+            ii, vv = np.nonzero(mm.reachable[:, k, :])
+            self.uav.append(ii)
+            self.node.append(vv)
+            self.ptr.append(np.searchsorted(ii, np.arange(n + 1)))
+            at = np.full((n, V), -1, dtype=np.int64)
+            at[ii, vv] = np.arange(len(ii))
+            index.append(at)
+        self.src, self.dst, self.eptr, self.first, self.deg = [], [], [], [], []
+        for k in range(L - 1):
+            M = sparse.csr_matrix(mm.moves[k + 1])
+            u = self.node[k]
+            cnt = np.diff(M.indptr)[u]
+            rep = np.repeat(np.arange(len(u)), cnt)
+            pos = np.repeat(M.indptr[u], cnt) + np.arange(int(cnt.sum())) - np.repeat(np.cumsum(cnt) - cnt, cnt)
+            tgt = index[k + 1][self.uav[k][rep], M.indices[pos]]
+            keep = tgt >= 0
+            src, dst = rep[keep], tgt[keep]
+            self.src.append(src)
+            self.dst.append(dst)
+            self.eptr.append(np.searchsorted(self.uav[k][src], np.arange(n + 1)))
+            deg = np.bincount(src, minlength=len(u))
+            self.deg.append(deg)
+            self.first.append(np.cumsum(deg) - deg)
+
+    def states(self, k: int, lo: int, hi: int) -> tuple[np.ndarray, np.ndarray]:
+        """(UAV, node) of the stage-k states of UAVs lo..hi−1."""
+        a, b = self.ptr[k][lo], self.ptr[k][hi]
+        return self.uav[k][a:b], self.node[k][a:b]
+
+    def solve(self, uavs, cost_of) -> tuple[np.ndarray, np.ndarray]:
+        """The cheapest path of each UAV of ``uavs`` through its reachable sets.
+
+        ``cost_of(k, j, v)`` gives the stage-k costs of the states (``uavs[j]``, v) (arrays j,
+        v of equal length; inf forbids the state).  Returns ``(values, paths)`` as
+        :func:`path_dp`: the same values, and the same paths (ties as
+        :func:`optuav.dp.successor_min`), computed over the reachable states alone; runs of
+        consecutive UAV ids are solved together.
+        """
+        uavs = np.asarray(uavs, dtype=int)
+        values = np.full(len(uavs), np.inf)
+        paths = np.full((len(uavs), self.N + 1), -1, dtype=np.intp)
+        cuts = np.nonzero(np.diff(uavs) != 1)[0] + 1
+        for run in np.split(np.arange(len(uavs)), cuts):
+            if len(run):
+                self._solve_run(int(uavs[run[0]]), run, cost_of, values, paths)
+        return values, paths
+
+    def _solve_run(self, lo, run, cost_of, values, paths):
+        hi, N = lo + len(run), self.N
+        local = [None] * (N + 1)
+        for k in range(N + 1):
+            i, v = self.states(k, lo, hi)
+            local[k] = (run[i - lo], v)
+        J = np.asarray(cost_of(N, *local[N]), dtype=float)
+        arg = [None] * N
+        for k in range(N - 1, -1, -1):
+            best, arg[k] = self._step(k, lo, hi, J)
+            J = np.asarray(cost_of(k, *local[k]), dtype=float) + best
+        starts = self.ptr[0][lo:hi] - self.ptr[0][lo]
+        has = np.diff(self.ptr[0][lo : hi + 1]) > 0  # R_i^0 = {start} (empty when infeasible)
+        for j in np.nonzero(has)[0]:
+            st = int(starts[j])
+            if not math.isfinite(J[st]):
+                continue
+            values[run[j]] = J[st]
+            row = paths[run[j]]
+            row[0] = local[0][1][st]
+            for k in range(N):
+                st = int(arg[k][st])
+                row[k + 1] = local[k + 1][1][st]
+
+    def _step(self, k, lo, hi, J):
+        """min over the successors of the stage-k states of UAVs lo..hi−1 of the stage-(k+1)
+        values ``J``: (best, the local index of the first minimising successor state or −1)."""
+        s0, s1 = self.ptr[k][lo], self.ptr[k][hi]
+        e0, e1 = self.eptr[k][lo], self.eptr[k][hi]
+        d0 = self.ptr[k + 1][lo]
+        dst = self.dst[k][e0:e1] - d0
+        deg = self.deg[k][s0:s1]
+        best = np.full(s1 - s0, np.inf)
+        arg = np.full(s1 - s0, -1, dtype=np.int64)
+        if e1 > e0:
+            has = deg > 0
+            starts = self.first[k][s0:s1][has] - e0
+            vals = J[dst]
+            mins = np.minimum.reduceat(vals, starts)
+            hit = vals <= np.repeat(mins, deg[has])
+            pos = np.where(hit, np.arange(e1 - e0), e1 - e0)
+            first = np.minimum.reduceat(pos, starts)
+            best[has] = mins
+            arg[has] = np.where(np.isfinite(mins), dst[np.minimum(first, e1 - e0 - 1)], -1)
+        return best, arg
+
+
+def team_graph(mm: MotionModel) -> TeamGraph:
+    """The :class:`TeamGraph` of ``mm`` (built once per model)."""
+    return _cached(mm, "team", TeamGraph)
 
 
 @dataclass

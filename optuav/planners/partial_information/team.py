@@ -5,7 +5,7 @@ communication).
 Every UAV's best response on the reduced state with a deterministic predictor (one feature
 value per stage) is a single-path DP over its node; the re-planning of many UAVs at once
 (the simultaneous update, iteration 1) is one DP with a column per UAV
-(:func:`optuav.planners.kernels.path_dp`), and each step checks the run's deadline between
+(:class:`optuav.planners.kernels.TeamGraph`), and each step checks the run's deadline between
 UAVs or tries, so that a run stops with the admissible paths it has."""
 
 from __future__ import annotations
@@ -19,7 +19,7 @@ from ...errors import OptuavError
 from ...motion import MotionModel, feasible_joint_path, terminal_compatible
 from ...dp import stage_weights
 from ..best_response import deviation_masks, team_deviation_masks
-from ..kernels import path_dp, reduced_dp
+from ..kernels import reduced_dp, team_graph
 
 from .protocol import _estimated_team_cost, _others_feature, _protocol_rows, protocol_estimates
 
@@ -44,6 +44,7 @@ class _Team:
         self.C = terminal_compatible(tm)
         self.s = 1.0 / tm.n_uavs
         self.own = self.s * tm.pos  # (V, 2): UAV i's share of the centre at each node
+        self.graph = team_graph(mm)
 
     def expired(self) -> bool:
         return self.deadline is not None and time.perf_counter() > self.deadline
@@ -51,17 +52,30 @@ class _Team:
     def protocol(self, P):
         return protocol_estimates(self.tm, P, self.W, snr=self.snr, rng=self.rng)
 
-    def _costs(self, uavs, b, final_ok, avoid):
-        """Stage costs w_k ||s p(y) + (1 − s) b_j^k − ω||² of the UAVs ``uavs`` (m,) against
-        their features ``b`` (m, N+1, 2), inf where forbidden: shape (m, N+1, V)."""
-        t = self.tm.target
-        b = (1.0 - self.s) * b
-        dx = self.own[None, None, :, 0] + b[:, :, None, 0] - t[0]
-        dy = self.own[None, None, :, 1] + b[:, :, None, 1] - t[1]
-        c = self.w[None, :, None] * (dx * dx + dy * dy)
-        allowed = self.mm.reachable[uavs] if avoid is None else self.mm.reachable[uavs] & ~avoid
-        allowed[:, self.N] &= final_ok
-        return np.where(allowed, c, np.inf)
+    def _cost_of(self, b, final_ok, avoid):
+        """The stage costs w_k ||s p(y) + (1 − s) b_j^k − ω||² of the j-th planning UAV against
+        its features ``b`` (m, N+1, 2), inf where ``final_ok`` (m, V) or ``avoid`` (m, N+1, V)
+        forbid: a ``cost_of(k, j, y)`` for :meth:`TeamGraph.solve`."""
+        t, bs, own, w, N = self.tm.target, (1.0 - self.s) * b, self.own, self.w, self.N
+
+        def cost_of(k, j, y):
+            dx = own[y, 0] + bs[j, k, 0] - t[0]
+            dy = own[y, 1] + bs[j, k, 1] - t[1]
+            c = w[k] * (dx * dx + dy * dy)
+            bad = ~final_ok[j, y] if k == N else np.zeros(len(y), dtype=bool)
+            if avoid is not None:
+                bad |= avoid[j, k, y]
+            return np.where(bad, np.inf, c)
+
+        return cost_of
+
+    def _solve(self, P, uavs, b, final_ok, avoid):
+        """(best paths, their estimated costs, the estimated costs of P[uavs])."""
+        cost_of = self._cost_of(b, final_ok, avoid)
+        new, paths = self.graph.solve(uavs, cost_of)
+        j = np.arange(len(uavs))
+        cur = np.cumsum(np.stack([cost_of(k, j, P[uavs, k]) for k in range(self.N + 1)], axis=1), axis=1)[:, -1]
+        return paths, new, cur
 
     def plan_many(self, P, uavs, est, held=None, own=False):
         """The best responses of ``uavs`` to the announced paths ``held`` (default ``P``), each
@@ -72,10 +86,7 @@ class _Team:
         est = est if own else est[uavs]
         b = self.grid.snap(_others_feature(self.tm, est, P[uavs]))
         final_ok, avoid = team_deviation_masks(self.tm, P if held is None else held, uavs, self.C)
-        c = self._costs(uavs, b, final_ok, avoid)
-        new, paths = path_dp(self.mm, c, self.tm.starts[uavs])
-        cur = np.cumsum(c[np.arange(len(uavs))[:, None], np.arange(self.N + 1)[None, :], P[uavs]], axis=1)[:, -1]
-        return paths, new, cur
+        return self._solve(P, uavs, b, final_ok, avoid)
 
     def plan(self, P, i, est_i, held=None, final=None):
         """UAV i's DP against the announced paths ``held`` (default ``P``), with its feature
@@ -86,10 +97,8 @@ class _Team:
         if final is not None:
             final_ok = np.zeros(self.tm.n_nodes, dtype=bool)
             final_ok[final] = True
-        c = self._costs([i], b, final_ok[None], avoid[None] if self.tm.scenario.mission.collision_free else None)
-        new, paths = path_dp(self.mm, c, self.tm.starts[[i]])
-        cur = float(np.cumsum(c[0, np.arange(self.N + 1), P[i]])[-1])
-        return (None if paths[0, 0] < 0 else paths[0]), float(new[0]), cur
+        paths, new, cur = self._solve(P, np.array([i]), b, final_ok[None], avoid[None] if self.tm.scenario.mission.collision_free else None)
+        return (None if paths[0, 0] < 0 else paths[0]), float(new[0]), float(cur[0])
 
     def improves(self, new, cur):
         return new < cur - self.tol * max(1.0, abs(cur))
@@ -242,13 +251,10 @@ def _iteration_one(team: _Team, assigned: list[int]):
     answer), and each UAV's solo estimate is that of its path."""
     tm, mm, N = team.tm, team.mm, team.N
     n = tm.n_uavs
-    d2 = team.w[:, None] * np.sum((tm.pos - tm.target) ** 2, axis=1)[None, :]  # (N+1, V): the solo stage costs
-    final = np.zeros((n, tm.n_nodes), dtype=bool)
-    final[np.arange(n), assigned] = True
-    allowed = mm.reachable.copy()
-    allowed[:, N] &= final
+    d2 = np.sum((tm.pos - tm.target) ** 2, axis=1)  # the solo stage costs w_k ||p(y) − ω||²
+    assigned = np.asarray(assigned, dtype=int)
     if not tm.scenario.mission.collision_free:
-        costs, P = path_dp(mm, np.where(allowed, d2[None], np.inf), tm.starts)
+        costs, P = team.graph.solve(np.arange(n), lambda k, j, y: np.where(k < N or y == assigned[j], team.w[k] * d2[y], np.inf))
         if np.any(P[:, 0] < 0):  # cannot happen: the assignment takes reachable finals
             raise OptuavError(f"{tm.scenario.name}: a UAV cannot reach its assigned final vertex at N={N}")
         return P, costs, tm.pos[P].astype(float)
@@ -256,7 +262,7 @@ def _iteration_one(team: _Team, assigned: list[int]):
     costs = np.empty(n)
     avoid = np.zeros((N + 1, tm.n_nodes), dtype=bool)
     for i in range(n):
-        value, path = path_dp(mm, np.where(allowed[i] & ~avoid, d2, np.inf)[None], tm.starts[[i]])
+        value, path = team.graph.solve([i], lambda k, j, y: np.where((k < N or y == assigned[i]) & ~avoid[k, y], team.w[k] * d2[y], np.inf))
         if path[0, 0] < 0:
             return _iteration_one_fallback(team)
         P[i], costs[i] = path[0], value[0]
