@@ -22,7 +22,6 @@ from dataclasses import dataclass, field
 
 import numpy as np
 from scipy import sparse
-from scipy.optimize import linear_sum_assignment
 
 from ..dp import stage_weights, successor_min
 from ..errors import OptuavError
@@ -466,6 +465,8 @@ def assign_finals(tm: ThreatMap, pref: np.ndarray, *, exhaustive: bool = False, 
         so far) and returns the compatible assignment of least total cost (the best found
         within ``max_nodes`` search nodes).  None when no assignment exists.
     """
+    from scipy.optimize import linear_sum_assignment  # imported here: scipy.optimize costs seconds to import
+
     m = tm.scenario.mission
     D = np.asarray(tm.final_domain)
     n = pref.shape[0]

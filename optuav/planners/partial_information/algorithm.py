@@ -36,8 +36,8 @@ def solve_partial_information(
     stretch: int,
     tol: float,
     inertia: float,
-    polish: str,
     time_limit: float | None,
+    polish: str = "none",
 ) -> PlanResult:
     """Plan with the Partial Information Algorithm (paper Sec. IV.B).
 
