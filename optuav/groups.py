@@ -35,6 +35,7 @@ DP is the full-information optimum; with g = 1 it is the single-UAV best respons
 from __future__ import annotations
 
 import math
+import time
 import weakref
 from dataclasses import dataclass
 
@@ -254,7 +255,8 @@ def _chunk_values(gt, P, G, w, keep=False):
     return W.reshape(len(G), -1)[:, 0], kept
 
 
-def group_best_costs(motion: MotionModel, paths, groups, *, discount: float | None = None, max_cells: int = DEFAULT_MAX_CELLS) -> np.ndarray:
+def group_best_costs(motion: MotionModel, paths, groups, *, discount: float | None = None, max_cells: int = DEFAULT_MAX_CELLS,
+                     deadline: float | None = None) -> np.ndarray | None:
     """The least team cost J each group can reach by changing its members' paths jointly.
 
     Parameters
@@ -269,10 +271,12 @@ def group_best_costs(motion: MotionModel, paths, groups, *, discount: float | No
         α (the mission's by default).
     max_cells : int
         Largest stacked DP array of one chunk of groups, in cells (memory ~ 8 · 4 · max_cells bytes).
+    deadline : float, optional
+        A ``time.perf_counter()`` value checked between chunks: past it, None is returned.
 
     Returns
     -------
-    ndarray, shape (B,)
+    ndarray, shape (B,), or None
         min over the group's admissible joint changes of J (the current rows included, so
         it is at most J(paths) when ``paths`` is admissible); +inf when no change passes the
         terminal / collision rules against the fixed UAVs.  Values of the DP (sums of the
@@ -291,6 +295,8 @@ def group_best_costs(motion: MotionModel, paths, groups, *, discount: float | No
     step = max(1, int(max_cells // per))
     out = np.empty(len(G))
     for s in range(0, len(G), step):
+        if deadline is not None and time.perf_counter() > deadline:
+            return None
         out[s : s + step], _ = _chunk_values(gt, P, G[s : s + step], w)
     return out
 

@@ -6,24 +6,28 @@ own path alone is a Nash equilibrium of the path game, but it can still be far f
 optimum when a better plan needs two UAVs to change at once (two UAVs swapping final vertices,
 say).  The polish repeats, until no group improves:
 
-1. for every group G of ``group_size`` UAVs (every pair by default), the least J that a joint
-   change of G's paths reaches with the other UAVs fixed, by the exact group DP of
-   :func:`optuav.groups.group_best_costs` (the full-information DP restricted to G, with the
-   terminal direction rule and ``collision_free`` as masks);
-2. the group with the largest gain J − min J_G moves to its joint best response
-   (:func:`optuav.groups.group_best_response`), if the gain exceeds ``tol`` (relative).
+1. for every group G of ``group_size`` UAVs tried (every pair of a team of up to
+   :data:`ALL_GROUPS_UP_TO`; in a larger team the neighbours of :func:`candidate_groups`), the
+   least J that a joint change of G's paths reaches with the other UAVs fixed, by the exact
+   group DP of :func:`optuav.groups.group_best_costs` (the full-information DP restricted to
+   G, with the terminal direction rule and ``collision_free`` as masks);
+2. the groups in order of their gain J − min J_G, each moved to its joint best response at
+   the paths as they are by then (:func:`optuav.groups.group_best_response`) when that lowers
+   J by more than ``tol`` (relative).
 
 J falls strictly at every move and the joint paths are finitely many, so the polish ends; at
-its end no pair (group) can gain, so the joint path is stable against every one- and two-UAV
-deviation.  The *pair regret* is the most any pair could still gain, max_G (J − min J_G),
+its end no pair (group) tried can gain, so the joint path is stable against every one-UAV
+deviation and every two-UAV deviation of the pairs tried.  The *pair regret* is the most any pair could still gain, max_G (J − min J_G),
 beside the one-UAV regret of :func:`optuav.planners.best_response.regret`.
 
-Cost per round: C(n, 2) pair DPs of N stages each, a stage costing 2·|R|²·Δ (one min-plus
-contraction per member axis), all pairs stacked into one vectorised batch: polynomial in n.
+Cost per pass: one pair DP per pair tried (C(n, 2), or about 4n neighbours past
+:data:`ALL_GROUPS_UP_TO`) of N stages each, a stage costing 2·|R|²·Δ (one min-plus contraction
+per member axis), all pairs stacked into one vectorised batch: polynomial in n.
 """
 
 from __future__ import annotations
 
+import math
 import time
 
 import numpy as np
@@ -35,7 +39,7 @@ from ..map import ThreatMap
 from ..motion import MotionModel
 from .best_response import regret
 
-__all__ = ["polish", "polish_mode", "polish_run", "POLISH_MODES", "MODE_SIZES"]
+__all__ = ["polish", "polish_mode", "polish_run", "candidate_groups", "POLISH_MODES", "MODE_SIZES", "ALL_GROUPS_UP_TO"]
 
 #: Values of the planners' ``polish`` option: the paper's method alone, pair moves after it, or
 #: pair moves and, when no pair improves, triple moves (C(n, 3) DPs over |R|³ states a round:
@@ -46,9 +50,49 @@ POLISH_MODES = ("none", "pairs", "triples")
 MODE_SIZES = {"pairs": (2,), "triples": (2, 3)}
 
 
-def _gains(mm: MotionModel, P: np.ndarray, groups: np.ndarray, J: float, discount) -> np.ndarray:
-    best = group_best_costs(mm, P, groups, discount=discount)
-    return np.maximum(J - best, 0.0)
+#: Teams up to this size try every group; larger ones only the neighbours of :func:`candidate_groups`.
+ALL_GROUPS_UP_TO = 24
+
+
+def _bearing_order(tm: ThreatMap, nodes: np.ndarray) -> np.ndarray:
+    d = tm.pos[nodes] - tm.target
+    return np.argsort(np.arctan2(d[:, 1], d[:, 0]), kind="stable")
+
+
+def candidate_groups(tm: ThreatMap, paths, size: int, near: int = 3) -> np.ndarray:
+    """The groups of ``size`` UAVs a joint move is tried for in a large team, shape (B, size).
+
+    The UAVs are ordered by the bearing round the target of their final vertex, and again of
+    their start; a group is any ``size`` UAVs within a window of ``near`` + ``size`` − 1
+    consecutive UAVs of one of these circular orders (for pairs: each UAV with its ``near``
+    neighbours on either side).  These are the groups whose joint change can do what no
+    single UAV can: trade or shift neighbouring final vertices of D (the direction rule
+    blocks each alone), or pass each other near the start (``collision_free``).
+    """
+    from itertools import combinations
+
+    P = np.asarray(paths)
+    n = P.shape[0]
+    if n <= size:
+        return all_groups(n, min(size, n))
+    width = min(n, near + size - 1)
+    out = set()
+    for order in (_bearing_order(tm, P[:, -1]), _bearing_order(tm, P[:, 0])):
+        for r in range(n):
+            window = [int(order[(r + d) % n]) for d in range(width)]
+            out.update(tuple(sorted(c)) for c in combinations(window, size) if window[0] in c)
+    return np.array(sorted(out), dtype=np.intp).reshape(-1, size)
+
+
+def _groups(tm: ThreatMap, P: np.ndarray, size: int, scope: str) -> np.ndarray:
+    if scope == "all" or (scope == "auto" and tm.n_uavs <= ALL_GROUPS_UP_TO):
+        return all_groups(tm.n_uavs, size)
+    return candidate_groups(tm, P, size)
+
+
+def _gains(mm: MotionModel, P: np.ndarray, groups: np.ndarray, J: float, discount, deadline=None) -> np.ndarray | None:
+    best = group_best_costs(mm, P, groups, discount=discount, deadline=deadline)
+    return None if best is None else np.maximum(J - best, 0.0)
 
 
 def polish(
@@ -60,12 +104,16 @@ def polish(
     time_limit: float | None = None,
     discount: float | None = None,
     tol: float = 1e-9,
+    groups: str = "auto",
 ) -> tuple[np.ndarray, dict]:
-    """Repeat the best improving joint move of ``group_size`` UAVs until none improves.
+    """Move groups of ``group_size`` UAVs to their joint best responses until none improves.
 
-    With several sizes (``group_size=(2, 3)``), the moves of the smallest size are tried
-    first; a larger size is tried only when no smaller group improves, and after each move
-    the search goes back to the smallest size.
+    A pass computes the gain of every group at the current paths (one batched DP), then
+    takes the groups in order of that gain, each by its exact joint best response at the
+    paths as they are by then, a move kept when it lowers J.  The first move of a pass is
+    the best move of all; a pass with no move ends the polish at that size.  With several
+    sizes (``group_size=(2, 3)``), a larger size is tried only when no smaller group
+    improves, and after a pass with moves the search goes back to the smallest size.
 
     Parameters
     ----------
@@ -79,31 +127,39 @@ def polish(
     max_rounds : int
         Most moves made.
     time_limit : float, optional
-        Seconds; checked between rounds.
+        Seconds, checked before every move and between the chunks of a pass's DPs; the
+        polish then stops with the paths it has (status ``"time_limit"``).
     discount : float, optional
         α (the mission's by default).
     tol : float
         A move must lower J by more than ``tol · max(1, J)``.
+    groups : {"auto", "all", "neighbours"}
+        The groups tried: every one (``"all"``), those of :func:`candidate_groups`
+        (``"neighbours"``), or every one up to n = :data:`ALL_GROUPS_UP_TO` and the
+        neighbours past it (``"auto"``).
 
     Returns
     -------
     paths : ndarray of int, shape (n, N+1)
         The polished joint path: admissible, J never above the input's.
     info : dict
-        ``status`` (``"stable"``: no group gains; ``"max_rounds"``; ``"time_limit"``),
+        ``status`` (``"stable"``: no group tried gains; ``"max_rounds"``; ``"time_limit"``),
         ``rounds`` (moves made), ``cost`` and ``initial_cost`` (J after and before),
-        ``pair_regret`` (the most any pair could still gain; when the largest group size
-        is not 2, ``group_regret`` is the most any group of that size could), ``regret`` and
-        ``regret_per_uav`` (one UAV alone, :func:`~optuav.planners.best_response.regret`), ``runtime_s`` and
-        ``history``: one dict per move (``iteration``, ``group``, ``gain``, ``cost``,
-        ``changed``, ``time_s``).
+        ``groups`` (``"all"`` or ``"neighbours"``: the groups over which the regrets below
+        are taken), ``pair_regret`` (the most any pair tried could still gain; when the
+        largest group size is not 2, ``group_regret`` is the most any group of that size
+        could; NaN when the time limit left no time to compute it), ``regret`` and
+        ``regret_per_uav`` (one UAV alone, :func:`~optuav.planners.best_response.regret`),
+        ``runtime_s`` and ``history``: one dict per move (``iteration``, ``group``,
+        ``gain``, ``cost``, ``changed``, ``time_s``).
 
     Raises
     ------
     PathError
         When ``paths`` is not an admissible joint path.
     OptuavError
-        When a ``group_size`` is not between 1 and n, or the motion model's horizon is not the paths'.
+        When a ``group_size`` is not between 1 and n, the motion model's horizon is not the
+        paths', or ``groups`` is not one of the three.
 
     Examples
     --------
@@ -116,15 +172,60 @@ def polish(
     ('stable', True, 0.0)
     """
     t0 = time.perf_counter()
+    deadline = None if time_limit is None else t0 + float(time_limit)
+    mm, tm, P, sizes = _polish_input(motion_or_map, paths, group_size, groups)
+    J0 = J = team_cost(tm, P, discount)
+    history: list[dict] = []
+    status, level, fresh = "stable", 0, None  # fresh: (size, gains) of the current P, when known
+    while True:
+        G = _groups(tm, P, sizes[level], groups)
+        gains = _gains(mm, P, G, J, discount, deadline)
+        if gains is None:
+            status = "time_limit"
+            break
+        P, J, status, moved = _pass(mm, P, J, G, gains, history, discount, tol, max_rounds, deadline)
+        fresh = None if moved else (sizes[level], gains)
+        if status != "stable":
+            break
+        if moved:
+            level = 0
+            continue
+        if level + 1 == len(sizes):
+            break
+        level += 1
+    info: dict = {"status": status, "rounds": len(history), "cost": J, "initial_cost": J0,
+                  "groups": "all" if groups == "all" or (groups == "auto" and tm.n_uavs <= ALL_GROUPS_UP_TO) else "neighbours"}
+    thr = tol * max(1.0, abs(J))
+
+    def regret_of(g):
+        if fresh is not None and fresh[0] == g:
+            v = fresh[1]
+        elif deadline is not None and time.perf_counter() > deadline:
+            return math.nan
+        else:
+            v = _gains(mm, P, _groups(tm, P, g, groups), J, discount, deadline)
+            if v is None:
+                return math.nan
+        return float(np.where(v <= thr, 0.0, v).max(initial=0.0))
+
+    info["pair_regret"] = regret_of(2) if tm.n_uavs >= 2 else 0.0
+    if sizes[-1] != 2:
+        info["group_regret"] = regret_of(sizes[-1])
+    info["regret"], info["regret_per_uav"] = regret(tm, P, mm=mm, discount=discount)
+    info["runtime_s"] = time.perf_counter() - t0
+    info["history"] = history
+    return P, info
+
+
+def _polish_input(motion_or_map, paths, group_size, groups):
+    """(motion model, map, checked paths, sorted group sizes) of a :func:`polish` call."""
     if isinstance(motion_or_map, MotionModel):
         mm, tm = motion_or_map, motion_or_map.map
     else:
-        tm = motion_or_map
-        mm = None
+        tm, mm = motion_or_map, None
     P = as_paths(tm, paths)
     N = P.shape[1] - 1
-    if mm is None:
-        mm = MotionModel(tm, N)
+    mm = MotionModel(tm, N) if mm is None else mm
     if mm.N != N:
         raise OptuavError(f"polish: the motion model has horizon N={mm.N}, the paths N={N}")
     bad = validate(tm, P)
@@ -134,51 +235,31 @@ def polish(
     sizes = sorted({int(x) for x in (group_size if np.iterable(group_size) else [group_size])})
     if not sizes or sizes[0] < 1 or sizes[-1] > n:
         raise OptuavError(f"polish: group_size must be between 1 and n={n} (or a list of such sizes), got {group_size!r}")
-    groups = {g: all_groups(n, g) for g in sizes}
-    J0 = J = team_cost(tm, P, discount)
-    history: list[dict] = []
-    status = "stable"
-    level = 0  # the group size tried: the smallest, a larger one only when it has no improving move
-    gains = _gains(mm, P, groups[sizes[0]], J, discount)  # always those of the current P at sizes[level]
-    while True:
-        ti = time.perf_counter()
+    if groups not in ("auto", "all", "neighbours"):
+        raise OptuavError(f"polish: groups must be 'auto', 'all' or 'neighbours', got {groups!r}")
+    return mm, tm, P, sizes
+
+
+def _pass(mm, P, J, G, gains, history, discount, tol, max_rounds, deadline):
+    """One pass over the groups ``G`` in order of ``gains``: (P, J, status, moves made)."""
+    moved = 0
+    for b in np.argsort(-gains, kind="stable"):
         thr = tol * max(1.0, abs(J))
-        b = int(np.argmax(gains))
         if gains[b] <= thr:
-            if level + 1 == len(sizes):
-                break
-            level += 1
-            gains = _gains(mm, P, groups[sizes[level]], J, discount)
-            continue
+            break
         if len(history) >= max_rounds:
-            status = "max_rounds"
-            break
-        if time_limit is not None and ti - t0 > time_limit:
-            status = "time_limit"
-            break
-        G = groups[sizes[level]][b]
-        Q, JQ = group_best_response(mm, P, G, discount=discount)
-        if Q is None or not JQ < J - thr:  # a gain of round-off only (DP sums against J)
-            gains[b] = 0.0
+            return P, J, "max_rounds", moved
+        if deadline is not None and time.perf_counter() > deadline:
+            return P, J, "time_limit", moved
+        ti = time.perf_counter()
+        Q, JQ = group_best_response(mm, P, G[b], discount=discount)
+        if Q is None or not JQ < J - thr:  # the paths moved since the gain was computed, or round-off
             continue
         changed = np.nonzero(np.any(Q != P, axis=1))[0].tolist()
-        P, J, gain = Q, JQ, float(gains[b])
-        level = 0
-        gains = _gains(mm, P, groups[sizes[0]], J, discount)
-        history.append({"iteration": len(history) + 1, "group": G.tolist(), "gain": gain, "cost": J, "changed": changed, "time_s": time.perf_counter() - ti})
-    thr = tol * max(1.0, abs(J))
-
-    def regret_of(g):
-        v = gains if g == sizes[level] else (_gains(mm, P, all_groups(n, g), J, discount) if n >= g else np.zeros(1))
-        return float(np.where(v <= thr, 0.0, v).max(initial=0.0))
-
-    info: dict = {"status": status, "rounds": len(history), "cost": J, "initial_cost": J0, "pair_regret": regret_of(2) if n >= 2 else 0.0}
-    if sizes[-1] != 2:
-        info["group_regret"] = regret_of(sizes[-1])
-    info["regret"], info["regret_per_uav"] = regret(tm, P, mm=mm, discount=discount)
-    info["runtime_s"] = time.perf_counter() - t0
-    info["history"] = history
-    return P, info
+        history.append({"iteration": len(history) + 1, "group": G[b].tolist(), "gain": J - JQ, "cost": JQ, "changed": changed, "time_s": time.perf_counter() - ti})
+        P, J = Q, JQ
+        moved += 1
+    return P, J, "stable", moved
 
 
 def polish_mode(value, planner: str) -> str:
