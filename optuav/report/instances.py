@@ -139,7 +139,8 @@ def certificate_scenario(seed: int, n_threats: int, n_uavs: int, size: float = 1
     return Scenario(name, Region(0.0, size, 0.0, size), (c, c), tuple(threats), tuple(uavs), Mission(**mission))
 
 
-def large_team_scenario(seed: int, n: int, n_threats: int | None = None, *, spacing: float = 7.0, name: str | None = None, **mission: Any) -> Scenario:
+def large_team_scenario(seed: int, n: int, n_threats: int | None = None, *, spacing: float = 7.0, starts: str = "spread", name: str | None = None,
+                        **mission: Any) -> Scenario:
     """A mission for a team of ``n`` UAVs, for any n >= 1.
 
     A ring of m = n + 4 threats (radius 1.5-2.5) on the circle of radius
@@ -147,7 +148,10 @@ def large_team_scenario(seed: int, n: int, n_threats: int | None = None, *, spac
     max(100, 2R + 40), at angles 2πj/m plus a jitter of at most a tenth of that spacing; the
     other ``n_threats`` − m threats (default max(100, 2n) in all) are uniform in the square,
     radius 1-4, at least 3 clear of the border and 6 beyond the ring; UAV j starts on the
-    border at perimeter position (j + u_j) / n of the whole border, u_j uniform in [0.2, 0.8).
+    border at perimeter position (j + u_j) / n of the whole border, u_j uniform in [0.2, 0.8)
+    (``starts="spread"``), or, with ``starts="corner"`` (the paper's setting: the team comes
+    from one side), at (j + u_j) / n of the stretch of the border from 0.4 of a side before
+    the corner (0, 0) to 0.4 of a side after it.
     The ring threats are equidistant from the target, so each is a neighbour of the target's
     Voronoi cell, the others are not, and the cell has m vertices: |D| = n + 4 (ring threats
     cover no vertex of the cell).  Neighbouring ring threats are at least 0.8 ``spacing`` apart.
@@ -170,10 +174,13 @@ def large_team_scenario(seed: int, n: int, n_threats: int | None = None, *, spac
             threats.append(Threat(round(float(x), 3), round(float(y), 3), round(float(rad), 3)))
     uavs = []
     for j in range(n):
-        side, s = divmod((j + rng.uniform(0.2, 0.8)) / n * 4 * size, size)
+        t = (j + rng.uniform(0.2, 0.8)) / n
+        t = t * 4 * size if starts == "spread" else (t * 0.8 - 0.4) * size % (4 * size)
+        side, s = divmod(t, size)
         pt = [(s, 0.0), (size, s), (size - s, size), (0.0, size - s)][int(side) % 4]
         uavs.append(UAV((round(float(pt[0]), 3), round(float(pt[1]), 3))))
-    return Scenario(name or f"large_n{n}_m{total}_s{seed}", Region(0.0, size, 0.0, size), (c, c), tuple(threats), tuple(uavs), Mission(**mission))
+    tag = "" if starts == "spread" else f"_{starts}"
+    return Scenario(name or f"large_n{n}_m{total}_s{seed}{tag}", Region(0.0, size, 0.0, size), (c, c), tuple(threats), tuple(uavs), Mission(**mission))
 
 
 def first_feasible(make, seed: int, tries: int = 100):

@@ -1,0 +1,317 @@
+"""Scaling benchmark: every planner against the team size n, on the large-team family of
+optuav.report.instances (large_team_scenario: a ring of n + 4 threats round a centred target,
+|D| = n + 4, the box grown with the ring) with the UAVs spread on the border ("large") or
+together round one corner ("corner", the paper's setting).
+
+For each family, n and mission (seeded; the first seed from 1, 2, ... whose map has an N*), at
+N* and N* + 2, each planner runs through ``optuav.solve`` in a child process of its own (time
+limit ``--time-limit``; a child is stopped past 1.1 x that + the map load + 30 s, row status
+"killed"): full-info, partial-info, partial-info + pairs (``polish="pairs"``), ndp and milp
+with their defaults.  The same partial-info runs are made with the baseline code
+(``--base``, default /work/wt/base: the child runs with that tree on its path, from that
+directory) up to ``--base-up-to`` UAVs, side by side in the same run.  A row records the
+status, J, iterations, the time of the run and per iteration (the median of the history's
+``time_s`` where a planner keeps one, else the run's time over its iterations) and the peak
+memory of the run (the growth of the child's peak resident set over its size before the run).  The tables give per size the medians over the
+missions, the ratio baseline / ours for partial-info, the gain of the pairs over
+partial-info, and the slope of log(time per iteration) against log(n) per planner (a fit
+over the sizes it ran); the figure draws time per iteration against n, log-log.
+
+Writes benchmarks/results/scaling.{csv,md,png} (``_quick`` in the names with ``--quick``).
+Maps are built once and kept in ``--cache`` (pickles).
+
+    python benchmarks/bench_scaling.py --quick          # n = 10, 30; a few minutes
+    python benchmarks/bench_scaling.py                  # n = 10 .. 300, 3 missions: hours
+    python benchmarks/bench_scaling.py --ns 60,100 --planners partial-info,partial-info+pairs
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+import pickle
+import platform
+import subprocess
+import sys
+import tempfile
+import time
+import warnings
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+OUT = ROOT / "benchmarks" / "results"
+PLANNERS = ["full-info", "partial-info", "partial-info+pairs", "ndp", "milp"]
+FAMILIES = {"large": "spread", "corner": "corner"}
+
+
+def machine() -> str:
+    load = os.getloadavg()
+    return (f"{platform.platform()}, Python {platform.python_version()}, {os.cpu_count()} CPUs; "
+            f"load average at the start {load[0]:.1f}, {load[1]:.1f}, {load[2]:.1f} (a shared machine)")
+
+
+# ------------------------------------------------------------------------------- missions
+
+
+def mission(family: str, n: int, seed: int, cache: Path):
+    """(map pickle path, scenario TOML path, seed used, nodes, N*) of the first feasible seed >= ``seed``."""
+    from optuav import build_map
+    from optuav.errors import OptuavError
+    from optuav.motion import min_horizon
+    from optuav.report.instances import large_team_scenario
+    from optuav.scenario import dumps_scenario
+
+    for s in range(seed, seed + 20):
+        stem = cache / f"{family}_n{n}_s{s}"
+        meta = stem.with_suffix(".json")
+        if meta.exists():
+            d = json.loads(meta.read_text())
+            if d.get("ok"):
+                return str(stem) + ".pkl", str(stem) + ".toml", s, d["nodes"], d["nstar"]
+            continue
+        sc = large_team_scenario(s, n, starts=FAMILIES[family])
+        try:
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore")
+                t = time.perf_counter()
+                tm = build_map(sc)
+                nstar = min_horizon(tm)
+                build = time.perf_counter() - t
+        except OptuavError as exc:
+            meta.write_text(json.dumps({"ok": False, "why": str(exc)[:300]}))
+            continue
+        stem.with_suffix(".pkl").write_bytes(pickle.dumps(tm))
+        stem.with_suffix(".toml").write_text(dumps_scenario(sc))
+        meta.write_text(json.dumps({"ok": True, "nodes": tm.n_nodes, "nstar": nstar, "build_s": build}))
+        return str(stem) + ".pkl", str(stem) + ".toml", s, tm.n_nodes, nstar
+    raise RuntimeError(f"no feasible {family} map for n={n} from seed {seed}")
+
+
+# ------------------------------------------------------------------------------- one run (child)
+
+
+def child(spec: dict) -> int:
+    """Run one planner on one mission; print one JSON line."""
+    import resource
+
+    import optuav
+
+    warnings.simplefilter("ignore")
+    if spec.get("pickle"):
+        tm = pickle.loads(Path(spec["pickle"]).read_bytes())
+    else:
+        tm = optuav.build_map(optuav.load_scenario(spec["toml"]))
+    planner, opts = spec["planner"], {}
+    if planner == "partial-info+pairs":
+        planner, opts = "partial-info", {"polish": "pairs"}
+    from optuav.api import prepare
+
+    prepare(tm, planner, horizon=spec["horizon"], **opts)  # imports the planners before the clock starts
+    rss0 = int(Path("/proc/self/statm").read_text().split()[1]) * os.sysconf("SC_PAGE_SIZE") / 2**20
+    t = time.perf_counter()
+    r = optuav.solve(tm, planner, horizon=spec["horizon"], seed=1, time_limit=spec["time_limit"], **opts)
+    wall = time.perf_counter() - t
+    peak = max(0.0, resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 2**10 - rss0)
+    hist = [h.get("time_s") for h in (r.history or []) if h.get("time_s") is not None and h.get("move") is None]
+    its = max(1, int(r.iterations or 0))
+    per = float(np.median(hist)) if hist else wall / its
+    cost = r.cost if r.cost is not None and math.isfinite(r.cost) else None
+    print(json.dumps({"status": r.status, "cost": cost, "iterations": r.iterations, "wall_s": wall, "per_iteration_s": per,
+                      "peak_mb": peak, "message": (r.message or "")[:240], "optuav": optuav.__file__}))
+    return 0
+
+
+def run(spec: dict, base: str | None, cap: float) -> dict:
+    env = dict(os.environ, PYTHONPATH=base or str(ROOT), OMP_NUM_THREADS="1", OPENBLAS_NUM_THREADS="1", MKL_NUM_THREADS="1")
+    cwd = base or str(ROOT)
+    cmd = [sys.executable, str(Path(__file__).resolve()), "--child", json.dumps(spec)]
+    t = time.perf_counter()
+    try:
+        p = subprocess.run(cmd, env=env, cwd=cwd, capture_output=True, text=True, timeout=cap)
+    except subprocess.TimeoutExpired:
+        return {"status": "killed", "wall_s": time.perf_counter() - t, "message": f"stopped by the benchmark after {cap:.0f} s"}
+    lines = [ln for ln in p.stdout.splitlines() if ln.startswith("{")]
+    if p.returncode or not lines:
+        return {"status": "error", "message": (p.stderr.strip().splitlines() or ["?"])[-1][:240]}
+    out = json.loads(lines[-1])
+    want = base or str(ROOT)
+    if not out["optuav"].startswith(want):
+        raise RuntimeError(f"the child imported {out['optuav']}, not the tree {want}")
+    return out
+
+
+# ------------------------------------------------------------------------------- tables
+
+
+def _median(xs):
+    xs = [x for x in xs if x is not None and not (isinstance(x, float) and math.isnan(x))]
+    return float(np.median(xs)) if xs else None
+
+
+def _fmt(x, nd=3):
+    if x is None:
+        return "–"
+    if abs(x) >= 100:
+        return f"{x:.0f}"
+    return f"{x:.{nd}g}"
+
+
+def slopes(rows) -> dict:
+    """Per (family, planner), at N*: the slope of log(median time per iteration) on log(n)."""
+    out = {}
+    for fam in sorted({r["family"] for r in rows}):
+        for pl in sorted({r["planner"] for r in rows}):
+            pts = {}
+            for r in rows:
+                if r["family"] == fam and r["planner"] == pl and r["slack"] == 0 and r.get("per_iteration_s") and r["status"] not in ("size_limit", "killed", "error"):
+                    pts.setdefault(r["n"], []).append(r["per_iteration_s"])
+            if len(pts) >= 2:
+                ns = sorted(pts)
+                out[(fam, pl)] = (float(np.polyfit(np.log(ns), np.log([np.median(pts[n]) for n in ns]), 1)[0]), ns)
+    return out
+
+
+def render(rows, path: Path, header: str) -> str:
+    lines = [f"# Scaling with the team size ({'quick' if 'quick' in path.name else 'full'} run)", "", header, ""]
+    planners = [p for p in PLANNERS + ["partial-info (baseline)"] if any(r["planner"] == p for r in rows)]
+    for fam in sorted({r["family"] for r in rows}):
+        for slack in sorted({r["slack"] for r in rows}):
+            sub = [r for r in rows if r["family"] == fam and r["slack"] == slack]
+            if not sub:
+                continue
+            lines += [f"## {fam} family, N = N* + {slack}", "",
+                      "Per planner: median J / median time per iteration (s) / median peak memory (MiB) / statuses.", ""]
+            lines.append("| n | nodes | N | " + " | ".join(planners) + " | pi: base / ours (time per it.) | pairs vs pi (J) |")
+            lines.append("|" + "---|" * (len(planners) + 5))
+            for n in sorted({r["n"] for r in sub}):
+                rn = [r for r in sub if r["n"] == n]
+                cells = []
+                for pl in planners:
+                    rp = [r for r in rn if r["planner"] == pl]
+                    if not rp:
+                        cells.append("")
+                        continue
+                    st = ",".join(sorted({r["status"] for r in rp}))
+                    cells.append(f"{_fmt(_median([r.get('cost') for r in rp]), 4)} / {_fmt(_median([r.get('per_iteration_s') for r in rp]))} / "
+                                 f"{_fmt(_median([r.get('peak_mb') for r in rp]))} / {st}")
+                ours = _median([r.get("per_iteration_s") for r in rn if r["planner"] == "partial-info"])
+                base = _median([r.get("per_iteration_s") for r in rn if r["planner"] == "partial-info (baseline)"])
+                ratio = f"{base / ours:.1f}x" if ours and base else "–"
+                gains = []
+                for r in rn:
+                    if r["planner"] == "partial-info+pairs" and r.get("cost") is not None:
+                        pi = [q for q in rn if q["planner"] == "partial-info" and q["seed"] == r["seed"] and q.get("cost")]
+                        if pi:
+                            gains.append(100 * (1 - r["cost"] / pi[0]["cost"]))
+                g = _median(gains)
+                lines.append(f"| {n} | {int(_median([r['nodes'] for r in rn]))} | {int(_median([r['N'] for r in rn]))} | " + " | ".join(cells) +
+                             f" | {ratio} | {'–' if g is None else f'{g:.2f} % better'} |")
+            lines.append("")
+    fits = slopes(rows)
+    if fits:
+        lines += ["## Growth of the time per iteration with n (at N*)", "", "| family | planner | slope d log t / d log n | sizes |", "|---|---|---|---|"]
+        for (fam, pl), (b, ns) in sorted(fits.items()):
+            lines.append(f"| {fam} | {pl} | {b:.2f} | {', '.join(map(str, ns))} |")
+        lines.append("")
+    msgs = sorted({(r["planner"], r["n"], r["status"], r.get("message", "")) for r in rows if r["status"] in ("size_limit", "killed", "error")})
+    if msgs:
+        lines += ["## Refusals and stops", ""]
+        lines += [f"- {pl}, n = {n}: {st}: {m}" for pl, n, st, m in msgs]
+        lines.append("")
+    text = "\n".join(lines)
+    path.write_text(text)
+    return text
+
+
+def figure(rows, path: Path) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fams = sorted({r["family"] for r in rows})
+    fig, axes = plt.subplots(1, len(fams), figsize=(6 * len(fams), 4.5), squeeze=False)
+    for ax, fam in zip(axes[0], fams):
+        for pl in PLANNERS + ["partial-info (baseline)"]:
+            pts = {}
+            for r in rows:
+                if r["family"] == fam and r["planner"] == pl and r["slack"] == 0 and r.get("per_iteration_s") and r["status"] not in ("size_limit", "killed", "error"):
+                    pts.setdefault(r["n"], []).append(r["per_iteration_s"])
+            if pts:
+                ns = sorted(pts)
+                ax.loglog(ns, [np.median(pts[n]) for n in ns], "o-" if "baseline" not in pl else "o--", label=pl)
+        ax.set_xlabel("UAVs n")
+        ax.set_ylabel("time per iteration (s), median")
+        ax.set_title(f"{fam} family, N = N*")
+        ax.grid(True, which="both", alpha=0.3)
+        ax.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+
+
+# ------------------------------------------------------------------------------- main
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--quick", action="store_true", help="n = 10, 30, one mission, N* only, 20 s limits (a few minutes)")
+    ap.add_argument("--ns", default=None, help="team sizes (default 10,30,60,100,200,300)")
+    ap.add_argument("--families", default="large,corner")
+    ap.add_argument("--slacks", default=None, help="N - N* values (default 0,2)")
+    ap.add_argument("--missions", type=int, default=None, help="missions per size (default 3)")
+    ap.add_argument("--planners", default=",".join(PLANNERS))
+    ap.add_argument("--time-limit", type=float, default=None, help="seconds per run (default 60; quick 20)")
+    ap.add_argument("--base", default="/work/wt/base", help="the baseline tree ('' for none)")
+    ap.add_argument("--base-up-to", type=int, default=100, help="largest n of the baseline's runs")
+    ap.add_argument("--cache", default=str(Path(tempfile.gettempdir()) / "optuav_scaling_maps"))
+    ap.add_argument("--out", default=None, help="stem of the outputs (default benchmarks/results/scaling[_quick])")
+    ap.add_argument("--child", default=None, help=argparse.SUPPRESS)
+    a = ap.parse_args(argv)
+    if a.child:
+        return child(json.loads(a.child))
+    ns = [int(x) for x in (a.ns or ("10,30" if a.quick else "10,30,60,100,200,300")).split(",")]
+    slacks = [int(x) for x in (a.slacks or ("0" if a.quick else "0,2")).split(",")]
+    missions = a.missions or (1 if a.quick else 3)
+    tl = a.time_limit or (20.0 if a.quick else 60.0)
+    planners = a.planners.split(",")
+    cache = Path(a.cache)
+    cache.mkdir(parents=True, exist_ok=True)
+    stem = Path(a.out) if a.out else OUT / ("scaling_quick" if a.quick else "scaling")
+    header = (f"Machine: {machine()}.  Time limit {tl:g} s per run; seed 1; medians over {missions} mission(s) per size.  "
+              f"Command: `python benchmarks/bench_scaling.py {' '.join(argv if argv is not None else sys.argv[1:])}`.")
+    print(header, flush=True)
+    rows = []
+    csv = stem.with_suffix(".csv")
+    for fam in a.families.split(","):
+        for n in ns:
+            seed = 1
+            for _ in range(missions):
+                t = time.perf_counter()
+                pkl, toml, seed, nodes, nstar = mission(fam, n, seed, cache)
+                load = time.perf_counter() - t
+                for slack in slacks:
+                    for pl in planners + (["partial-info (baseline)"] if a.base and "partial-info" in planners and n <= a.base_up_to else []):
+                        base = a.base if pl.endswith("(baseline)") else None
+                        spec = {"planner": pl.split(" ")[0], "horizon": nstar + slack, "time_limit": tl, "pickle": None if base else pkl, "toml": toml}
+                        res = run(spec, base, cap=1.1 * tl + 30 + (10 * load if base else load))
+                        row = {"family": fam, "n": n, "seed": seed, "nodes": nodes, "N": nstar + slack, "slack": slack, "planner": pl, **res}
+                        row.pop("optuav", None)
+                        rows.append(row)
+                        print(f"{fam} n={n} seed={seed} N={nstar + slack} {pl}: {row['status']} J={row.get('cost')} "
+                              f"t/it={row.get('per_iteration_s')} wall={row.get('wall_s')} peak={row.get('peak_mb')}", flush=True)
+                        import pandas as pd
+
+                        pd.DataFrame(rows).to_csv(csv, index=False)
+                seed += 1
+    print(render(rows, stem.with_suffix(".md"), header))
+    figure(rows, stem.with_suffix(".png"))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
