@@ -5,13 +5,14 @@ together round one corner ("corner", the paper's setting).
 
 For each family, n and mission (seeded; the first seed from 1, 2, ... whose map has an N*), at
 N* and N* + 2, each planner runs through ``optuav.solve`` in a child process of its own (time
-limit ``--time-limit``; a child is stopped past 1.1 x that + the map load + 30 s, row status
+limit ``--time-limit``; a child is stopped past 1.1 x that + the map load + 300 s, row status
 "killed"): full-info, partial-info, partial-info + pairs (``polish="pairs"``), ndp and milp
 with their defaults.  The same partial-info runs are made with the baseline code
 (``--base``, default /work/wt/base: the child runs with that tree on its path, from that
 directory) up to ``--base-up-to`` UAVs, side by side in the same run.  A row records the
 status, J, iterations, the time of the run and per iteration (the median of the history's
-``time_s`` where a planner keeps one, else the run's time over its iterations) and the peak
+``time_s`` where a planner keeps one, else the run's time over its iterations), the CPU time
+of the run over its iterations (the figure that a loaded machine disturbs least) and the peak
 memory of the run (the growth of the child's peak resident set over its size before the run).  The tables give per size the medians over the
 missions, the ratio baseline / ours for partial-info, the gain of the pairs over
 partial-info, and the slope of log(time per iteration) against log(n) per planner (a fit
@@ -112,15 +113,15 @@ def child(spec: dict) -> int:
 
     prepare(tm, planner, horizon=spec["horizon"], **opts)  # imports the planners before the clock starts
     rss0 = int(Path("/proc/self/statm").read_text().split()[1]) * os.sysconf("SC_PAGE_SIZE") / 2**20
-    t = time.perf_counter()
+    t, c = time.perf_counter(), time.process_time()
     r = optuav.solve(tm, planner, horizon=spec["horizon"], seed=1, time_limit=spec["time_limit"], **opts)
-    wall = time.perf_counter() - t
+    wall, cpu = time.perf_counter() - t, time.process_time() - c
     peak = max(0.0, resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 2**10 - rss0)
     hist = [h.get("time_s") for h in (r.history or []) if h.get("time_s") is not None and h.get("move") is None]
     its = max(1, int(r.iterations or 0))
     per = float(np.median(hist)) if hist else wall / its
     cost = r.cost if r.cost is not None and math.isfinite(r.cost) else None
-    print(json.dumps({"status": r.status, "cost": cost, "iterations": r.iterations, "wall_s": wall, "per_iteration_s": per,
+    print(json.dumps({"status": r.status, "cost": cost, "iterations": r.iterations, "wall_s": wall, "cpu_s": cpu, "per_iteration_s": per, "cpu_per_iteration_s": cpu / its,
                       "peak_mb": peak, "message": (r.message or "")[:240], "optuav": optuav.__file__}))
     return 0
 
@@ -184,8 +185,8 @@ def render(rows, path: Path, header: str) -> str:
             if not sub:
                 continue
             lines += [f"## {fam} family, N = N* + {slack}", "",
-                      "Per planner: median J / median time per iteration (s) / median peak memory (MiB) / statuses.", ""]
-            lines.append("| n | nodes | N | " + " | ".join(planners) + " | pi: base / ours (time per it.) | pairs vs pi (J) |")
+                      "Per planner: median J / median time per iteration (s, wall) / median CPU per iteration (s) / median peak memory (MiB) / statuses.", ""]
+            lines.append("| n | nodes | N | " + " | ".join(planners) + " | pi: base / ours (CPU per it.) | pairs vs pi (J) |")
             lines.append("|" + "---|" * (len(planners) + 5))
             for n in sorted({r["n"] for r in sub}):
                 rn = [r for r in sub if r["n"] == n]
@@ -197,9 +198,10 @@ def render(rows, path: Path, header: str) -> str:
                         continue
                     st = ",".join(sorted({r["status"] for r in rp}))
                     cells.append(f"{_fmt(_median([r.get('cost') for r in rp]), 4)} / {_fmt(_median([r.get('per_iteration_s') for r in rp]))} / "
+                                 f"{_fmt(_median([r.get('cpu_per_iteration_s') for r in rp]))} / "
                                  f"{_fmt(_median([r.get('peak_mb') for r in rp]))} / {st}")
-                ours = _median([r.get("per_iteration_s") for r in rn if r["planner"] == "partial-info"])
-                base = _median([r.get("per_iteration_s") for r in rn if r["planner"] == "partial-info (baseline)"])
+                ours = _median([r.get("cpu_per_iteration_s") for r in rn if r["planner"] == "partial-info"])
+                base = _median([r.get("cpu_per_iteration_s") for r in rn if r["planner"] == "partial-info (baseline)"])
                 ratio = f"{base / ours:.1f}x" if ours and base else "–"
                 gains = []
                 for r in rn:
@@ -298,7 +300,7 @@ def main(argv=None) -> int:
                     for pl in planners + (["partial-info (baseline)"] if a.base and "partial-info" in planners and n <= a.base_up_to else []):
                         base = a.base if pl.endswith("(baseline)") else None
                         spec = {"planner": pl.split(" ")[0], "horizon": nstar + slack, "time_limit": tl, "pickle": None if base else pkl, "toml": toml}
-                        res = run(spec, base, cap=1.1 * tl + 30 + (10 * load if base else load))
+                        res = run(spec, base, cap=1.1 * tl + 300 + (10 * load if base else load))
                         row = {"family": fam, "n": n, "seed": seed, "nodes": nodes, "N": nstar + slack, "slack": slack, "planner": pl, **res}
                         row.pop("optuav", None)
                         rows.append(row)

@@ -218,3 +218,122 @@ def test_collision_free_twin_starts_take_the_joint_fallback(update):
     assert res.cost == pytest.approx(team_cost(tm, res.paths)) and res.cost >= best - 1e-9
     first = res.history[0]["paths"]
     assert validate(tm, first, N) == []  # the fallback's plan itself is admissible
+
+
+# ------------------------------------------------------------------ the team's steps at scale
+
+
+def _team(tm, N, *, snr=None, seed=0, deadline=None):
+    from optuav.consensus import Grid, consensus_matrix, laplacian
+    from optuav.planners.partial_information.settings import default_grid_step
+    from optuav.planners.partial_information.team import _Team
+
+    cons = tm.scenario.consensus
+    W = consensus_matrix(laplacian(tm.n_uavs, cons.topology, cons.edges), cons.duration)
+    grid = Grid.over(tm.scenario.region, default_grid_step(tm))
+    return _Team(tm, MotionModel(tm, N), W, snr, grid, np.random.default_rng(seed), 1e-9, deadline=deadline), W, grid
+
+
+def _one_at_a_time(tm, mm, W, grid, P, order, snr, rng):
+    """The sequential sweep as the paper states it: UAV by UAV, a fresh protocol run each,
+    the reduced DP of that UAV alone (optuav.planners.kernels.reduced_dp)."""
+    from optuav.planners.partial_information import protocol_estimates
+    from optuav.planners.partial_information.protocol import _others_feature
+
+    changed = []
+    for i in order:
+        est = protocol_estimates(tm, P, W, snr=snr, rng=rng)
+        b = grid.snap(_others_feature(tm, est[i], P[i]))
+        final_ok, avoid = deviation_masks(tm, P, i)
+        dp = reduced_dp(tm, mm, i, list(b[:, None, :]), final_mask=final_ok, avoid=avoid)
+        s = int(tm.starts[i])
+        path, new, cur = dp.path(s), dp.cost_to_go(0, s), dp.path_cost(P[i])
+        if path is not None and new < cur - 1e-9 * max(1.0, abs(cur)):
+            P[i] = path
+            changed.append(i)
+    return changed
+
+
+@pytest.mark.parametrize("mission, snr", [(0, None), (1, None), (2, 10.0), (1, 10.0)])
+def test_batched_sequential_sweep_is_the_one_at_a_time_sweep(mission, snr):
+    """The sweep that plans all UAVs still to come in one DP (and redoes it after each change)
+    gives the paths, the changes and the draws of re-planning one UAV at a time."""
+    from optuav.planners.partial_information.team import _iteration_one
+
+    tm = random_map(40 + mission, n_threats=8, n_uavs=4, **MISSIONS[mission])
+    N = min_horizon(tm) + 1
+    team, W, grid = _team(tm, N, snr=snr, seed=5)
+    assigned = assign_finals(tm, solo_final_costs(tm, team.mm))
+    P, _, _ = _iteration_one(team, assigned)
+    Q = P.copy()
+    order = [1, 3, 0, 2]
+    ref_rng = np.random.default_rng(5)
+    for _ in range(3):
+        changed, costs, used = team.sequential_sweep(P, order)
+        want = _one_at_a_time(tm, team.mm, W, grid, Q, order, snr, ref_rng)
+        assert changed == want
+        np.testing.assert_array_equal(P, Q)
+        assert validate(tm, P, N) == []
+    assert team.rng.random() == ref_rng.random()  # the same number of draws
+
+
+def test_protocol_rows_are_rows_of_the_protocol(ex1):
+    from optuav.planners.partial_information import protocol_estimates
+    from optuav.planners.partial_information.protocol import _protocol_rows
+
+    tm = _with_consensus(ex1, topology="ring", duration=0.5, snr=8.0)
+    team, W, _ = _team(tm, 6)
+    P = np.random.default_rng(0).integers(0, tm.n_nodes, (3, 7))
+    normals = np.random.default_rng(1).standard_normal((2, 7, 3, 2))
+    got = _protocol_rows(tm, P, W, [2, 0], snr=8.0, normals=normals)
+    rng = np.random.default_rng(1)  # two protocol runs in a row draw normals[0], then normals[1]
+    np.testing.assert_array_equal(got[0], protocol_estimates(tm, P, W, snr=8.0, rng=rng)[2])
+    np.testing.assert_array_equal(got[1], protocol_estimates(tm, P, W, snr=8.0, rng=rng)[0])
+    np.testing.assert_array_equal(_protocol_rows(tm, P, W, [1], snr=None)[0], protocol_estimates(tm, P, W)[1])
+
+
+def test_time_limit_stops_after_iteration_one_with_admissible_paths():
+    import time
+
+    tm = random_map(7, n_threats=8, n_uavs=4)
+    t = time.perf_counter()
+    res = optuav.solve(tm, "partial-info", seed=0, time_limit=1e-6, iterations=10)
+    assert time.perf_counter() - t < 1e-6 * 1.1 + 2.0
+    assert res.status == "time_limit" and res.iterations == 1
+    assert validate(tm, res.paths, res.horizon) == []
+    assert np.isnan(res.extras["regret"]) and res.cost == pytest.approx(team_cost(tm, res.paths))
+
+
+def test_expired_deadline_stops_each_step():
+    """Past the deadline a sweep does one pass (at most one UAV changes) and the local search
+    makes no try; the paths stay admissible."""
+    from optuav.planners.partial_information.team import _iteration_one
+
+    tm = random_map(3, n_threats=8, n_uavs=4)
+    N = min_horizon(tm) + 1
+    team, _, _ = _team(tm, N, deadline=0.0)
+    assert team.expired()
+    P, _, _ = _iteration_one(team, assign_finals(tm, solo_final_costs(tm, team.mm)))
+    changed, _, _ = team.sequential_sweep(P, range(4))
+    assert len(changed) <= 1 and validate(tm, P, N) == []
+    Q, record = team.local_search(P, 5)
+    assert Q is None and record == {"tries": 0, "accepted": False, "stopped": "time_limit"}
+
+
+@pytest.mark.parametrize("mission", [1, 2])
+def test_team_deviation_masks_are_each_uavs_masks(mission):
+    from optuav.planners.best_response import team_deviation_masks
+    from optuav.planners.partial_information.team import _iteration_one
+
+    tm = random_map(9, n_threats=8, n_uavs=4, **MISSIONS[mission])
+    N = min_horizon(tm) + 1
+    team, _, _ = _team(tm, N)
+    P, _, _ = _iteration_one(team, assign_finals(tm, solo_final_costs(tm, team.mm)))
+    final_ok, avoid = team_deviation_masks(tm, P, [3, 1])
+    for j, i in enumerate([3, 1]):
+        f, a = deviation_masks(tm, P, i)
+        np.testing.assert_array_equal(final_ok[j], f)
+        if avoid is None:
+            assert not a.any()
+        else:
+            np.testing.assert_array_equal(avoid[j], a)
