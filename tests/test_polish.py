@@ -169,3 +169,83 @@ def test_partial_info_option_triples_on_three_uavs_is_the_optimum():
     r = optuav.solve(tm, "partial-info", seed=0, polish="triples")
     assert r.cost == pytest.approx(brute_force(tm, r.horizon)[0], rel=1e-9)
     assert r.history[-1]["move"] == "triples" and r.extras["polish"]["mode"] == "triples"
+
+
+# ------------------------------------------------------------------ large teams: the groups tried, the time limit
+
+
+def test_candidate_groups_are_the_bearing_neighbours():
+    from optuav.planners.polish import candidate_groups
+
+    tm = _map(4, 8)
+    N = min_horizon(tm) + 1
+    P = feasible_joint_path(tm, N)
+    pairs = {tuple(g) for g in candidate_groups(tm, P, 2, near=1)}
+    for nodes in (P[:, -1], P[:, 0]):  # each UAV with the next one round the target, by bearing
+        d = tm.pos[nodes] - tm.target
+        order = np.argsort(np.arctan2(d[:, 1], d[:, 0]), kind="stable")
+        for r in range(8):
+            assert tuple(sorted((int(order[r]), int(order[(r + 1) % 8])))) in pairs
+    assert len(pairs) <= 16
+    triples = candidate_groups(tm, P, 3, near=1)
+    assert triples.shape[1] == 3 and np.all(np.diff(np.sort(triples, axis=1), axis=1) > 0)
+    assert candidate_groups(tm, P[:2], 3).shape == (1, 2)  # fewer UAVs than the size: the whole team
+
+
+def test_neighbour_pairs_polish_improves_and_is_stable_over_its_pairs():
+    from optuav.planners.polish import candidate_groups
+
+    tm = _map(5, 5)
+    N = min_horizon(tm) + 1
+    singles = [walks(tm, i, N) for i in range(5)]
+    P = _random_joint(tm, N, singles, np.random.default_rng(2))
+    Q, info = polish(tm, P, groups="neighbours")
+    J = team_cost(tm, Q)
+    assert info["groups"] == "neighbours" and info["status"] == "stable" and not validate(tm, Q, N)
+    assert J <= team_cost(tm, P) + 1e-12 and info["pair_regret"] == 0.0
+    for i, j in candidate_groups(tm, Q, 2):  # no pair tried can gain (the oracle over its walks)
+        for wi in singles[i]:
+            for wj in singles[j]:
+                R = Q.copy()
+                R[i], R[j] = wi, wj
+                if not validate(tm, R, N):
+                    assert team_cost(tm, R) >= J - 1e-9 * max(1.0, J)
+    with pytest.raises(OptuavError, match="groups"):
+        polish(tm, P, groups="some")
+
+
+def test_polish_time_limit_keeps_the_paths_and_says_so():
+    from optuav.groups import all_groups, group_best_costs
+
+    tm = _map(1, 4)
+    N = min_horizon(tm) + 1
+    mm = MotionModel(tm, N)
+    P = _random_joint(tm, N, [walks(tm, i, N) for i in range(4)], np.random.default_rng(3))
+    Q, info = polish(mm, P, time_limit=0.0)
+    assert info["status"] == "time_limit" and info["rounds"] == 0 and np.array_equal(Q, P)
+    assert math.isnan(info["pair_regret"]) and info["regret"] >= 0.0
+    assert group_best_costs(mm, P, all_groups(4, 2), deadline=0.0) is None
+    Q3, info3 = polish(mm, P, group_size=(2, 3), time_limit=0.0)
+    assert math.isnan(info3["group_regret"]) and not validate(tm, Q3, N)
+
+
+def test_polish_stops_at_the_deadline_between_moves(monkeypatch):
+    """A deadline that passes after the first move: the polish keeps that move and stops."""
+    import optuav.planners.polish as pol
+
+    tm = _map(2, 4)
+    N = min_horizon(tm) + 1
+    P = _random_joint(tm, N, [walks(tm, i, N) for i in range(4)], np.random.default_rng(10))
+    full, finfo = polish(tm, P)
+    assert finfo["rounds"] >= 2
+    real, calls = pol.group_best_response, []
+
+    def once(*a, **k):
+        calls.append(1)
+        monkeypatch.setattr(pol.time, "perf_counter", lambda: math.inf)  # the clock runs out after this move
+        return real(*a, **k)
+
+    monkeypatch.setattr(pol, "group_best_response", once)
+    Q, info = polish(tm, P, time_limit=1e9)
+    assert info["status"] == "time_limit" and info["rounds"] == 1 and len(calls) == 1
+    assert team_cost(tm, Q) < team_cost(tm, P) and not validate(tm, Q, N)
