@@ -1,8 +1,10 @@
 """The large-team family (optuav.report.instances.large_team_scenario) and the planners on it:
-the geometry it promises, checked from the drawn numbers; the map at n = 300 with |D| = n + 4;
+the geometry it promises, checked from the drawn numbers; the maps at n = 100 and 300
+(OPTUAV_SLOW_TESTS=1) with |D| = n + 4;
 partial-info and the pair polish on a team of 30 against the exact best responses."""
 
 import math
+import os
 import warnings
 
 import numpy as np
@@ -47,11 +49,13 @@ def test_the_family_draws_what_it_promises(n, starts):
         assert np.all(np.minimum(starts_xy.sum(axis=1), 4 * size - starts_xy.sum(axis=1)) <= 0.4 * size + 1e-6)
 
 
-def test_the_map_at_n_300_has_a_final_vertex_for_each_ring_threat():
+@pytest.mark.parametrize("n", [100, pytest.param(300, marks=pytest.mark.skipif(
+    not os.environ.get("OPTUAV_SLOW_TESTS"), reason="the map of 600 threats takes minutes to build (OPTUAV_SLOW_TESTS=1 runs it)"))])
+def test_the_map_has_a_final_vertex_for_each_ring_threat(n):
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        tm = build_map(large_team_scenario(1, 300))
-    assert tm.n_uavs == 300 and len(tm.final_domain) == 304
+        tm = build_map(large_team_scenario(1, n))
+    assert tm.n_uavs == n and len(tm.final_domain) == n + 4
     assert min_horizon(tm) >= 1
 
 
