@@ -181,15 +181,21 @@ def test_candidate_groups_are_the_bearing_neighbours():
     N = min_horizon(tm) + 1
     P = feasible_joint_path(tm, N)
     pairs = {tuple(g) for g in candidate_groups(tm, P, 2, near=1)}
-    for nodes in (P[:, -1], P[:, 0]):  # each UAV with the next one round the target, by bearing
+    for nodes in (P[:, -1],):  # each UAV with the next one round the target, by the bearing of its final
         d = tm.pos[nodes] - tm.target
         order = np.argsort(np.arctan2(d[:, 1], d[:, 0]), kind="stable")
         for r in range(8):
             assert tuple(sorted((int(order[r]), int(order[(r + 1) % 8])))) in pairs
-    assert len(pairs) <= 16
+    assert len(pairs) <= 8
     triples = candidate_groups(tm, P, 3, near=1)
     assert triples.shape[1] == 3 and np.all(np.diff(np.sort(triples, axis=1), axis=1) > 0)
     assert candidate_groups(tm, P[:2], 3).shape == (1, 2)  # fewer UAVs than the size: the whole team
+    cf = _map(4, 8, collision_free=True)  # with collision_free, the neighbours by start bearing too
+    Pc = feasible_joint_path(cf, min_horizon(cf) + 1)
+    pc = {tuple(g) for g in candidate_groups(cf, Pc, 2, near=1)}
+    d = cf.pos[Pc[:, 0]] - cf.target
+    order = np.argsort(np.arctan2(d[:, 1], d[:, 0]), kind="stable")
+    assert all(tuple(sorted((int(order[r]), int(order[(r + 1) % 8])))) in pc for r in range(8))
 
 
 def test_neighbour_pairs_polish_improves_and_is_stable_over_its_pairs():

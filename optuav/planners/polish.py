@@ -62,12 +62,12 @@ def _bearing_order(tm: ThreatMap, nodes: np.ndarray) -> np.ndarray:
 def candidate_groups(tm: ThreatMap, paths, size: int, near: int = 3) -> np.ndarray:
     """The groups of ``size`` UAVs a joint move is tried for in a large team, shape (B, size).
 
-    The UAVs are ordered by the bearing round the target of their final vertex, and again of
-    their start; a group is any ``size`` UAVs within a window of ``near`` + ``size`` − 1
-    consecutive UAVs of one of these circular orders (for pairs: each UAV with its ``near``
-    neighbours on either side).  These are the groups whose joint change can do what no
-    single UAV can: trade or shift neighbouring final vertices of D (the direction rule
-    blocks each alone), or pass each other near the start (``collision_free``).
+    The UAVs are ordered by the bearing round the target of their final vertex (and, with
+    ``collision_free``, again of their start); a group is any ``size`` UAVs within a window
+    of ``near`` + ``size`` − 1 consecutive UAVs of one of these circular orders (for pairs:
+    each UAV with its ``near`` neighbours on either side).  These are the groups whose joint
+    change can do what no single UAV can: trade or shift neighbouring final vertices of D
+    (the direction rule blocks each alone), or pass each other near the start.
     """
     from itertools import combinations
 
@@ -77,7 +77,10 @@ def candidate_groups(tm: ThreatMap, paths, size: int, near: int = 3) -> np.ndarr
         return all_groups(n, min(size, n))
     width = min(n, near + size - 1)
     out = set()
-    for order in (_bearing_order(tm, P[:, -1]), _bearing_order(tm, P[:, 0])):
+    orders = [_bearing_order(tm, P[:, -1])]
+    if tm.scenario.mission.collision_free:
+        orders.append(_bearing_order(tm, P[:, 0]))
+    for order in orders:
         for r in range(n):
             window = [int(order[(r + d) % n]) for d in range(width)]
             out.update(tuple(sorted(c)) for c in combinations(window, size) if window[0] in c)
@@ -90,8 +93,13 @@ def _groups(tm: ThreatMap, P: np.ndarray, size: int, scope: str) -> np.ndarray:
     return candidate_groups(tm, P, size)
 
 
+#: Cells per chunk of the group DPs when a deadline is set (the clock is read between chunks).
+TIMED_CELLS = 200_000
+
+
 def _gains(mm: MotionModel, P: np.ndarray, groups: np.ndarray, J: float, discount, deadline=None) -> np.ndarray | None:
-    best = group_best_costs(mm, P, groups, discount=discount, deadline=deadline)
+    kw = {} if deadline is None else {"deadline": deadline, "max_cells": TIMED_CELLS}
+    best = group_best_costs(mm, P, groups, discount=discount, **kw)
     return None if best is None else np.maximum(J - best, 0.0)
 
 
