@@ -93,11 +93,15 @@ def test_reproducible_and_seed_dependent(ex1, ex1_runs):
     assert [h["mean_cost_explore"] for h in other.history] != [h["mean_cost_explore"] for h in first.history]
 
 
-def test_bad_options(ex1):
+def test_bad_options_are_refused_by_the_specs(ex1):
+    """The registry's option specs are NDP's only check (through optuav.solve)."""
     N = min_horizon(ex1)
-    for kw, name in [({"numbersim": 0}, "numbersim"), ({"exploration": 1.5}, "exploration"), ({"step_size": 0}, "step_size"), ({"iterations": 0}, "iterations"), ({"grid": -1.0}, "grid"), ({"init": "x"}, "init"), ({"patience": 0}, "patience"), ({"bogus": 1}, "bogus"), ({"update": "x"}, "update"), ({"finish": "x"}, "finish"), ({"step_rule": "x"}, "step_rule")]:
+    bad = [({"numbersim": 0}, "numbersim"), ({"exploration": 1.5}, "exploration"), ({"step_size": 0}, "step_size"), ({"iterations": 0}, "iterations"),
+           ({"grid": -1.0}, "grid"), ({"init": "x"}, "init"), ({"patience": 0}, "patience"), ({"bogus": 1}, "bogus"), ({"update": "x"}, "update"),
+           ({"finish": "x"}, "finish"), ({"step_rule": "x"}, "step_rule"), ({"preset": "x"}, "preset"), ({"accept": "yes"}, "accept"), ({"max_finals": 0}, "max_finals")]
+    for kw, name in bad:
         with pytest.raises(OptuavError, match=name):
-            solve_ndp(ex1, horizon=N, **kw)
+            optuav.solve(ex1, "ndp", horizon=N, **kw)
 
 
 def test_prebuilt_motion_model_is_used(ex1, ex1_runs):

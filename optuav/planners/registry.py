@@ -70,39 +70,6 @@ class Planner:
         }
 
 
-#: memory budget (bytes) of one NDP run; past it the run is refused (status size_limit)
-NDP_BUDGET = 2.0 * 2**30
-
-
-def ndp_size_check(tm, N: int, numbersim: int, grid: float | None, budget: float = NDP_BUDGET) -> float:
-    """Estimate the memory of an NDP run before any work and refuse it past ``budget``.
-
-    The simulations keep numbersim x n x (N+1) positions, estimates and draws (about 64
-    bytes each); the policies one table per UAV and stage over the nodes and the visited
-    grid states (at most min(|Z|, 4 numbersim + 64) of them, 16 bytes per entry).
-
-    Raises
-    ------
-    SizeLimitError
-        With the estimate in the message."""
-    from ..errors import SizeLimitError
-
-    r = tm.scenario.region
-    h = grid if grid else max(r.xmax - r.xmin, r.ymax - r.ymin) / 40.0
-    z = ((r.xmax - r.xmin) / h + 1) * ((r.ymax - r.ymin) / h + 1)
-    n, V = tm.n_uavs, tm.n_nodes
-    sims = 64.0 * numbersim * n * (N + 1)
-    tables = 16.0 * n * (N + 1) * V * min(z, 4 * numbersim + 64)
-    need = sims + tables
-    if need > budget:
-        raise SizeLimitError(
-            f"ndp: a run would need about {need / 2**30:.3g} GiB (simulations {sims / 2**30:.3g} GiB: numbersim={numbersim} x n={n} x N+1={N + 1}; "
-            f"policy tables {tables / 2**30:.3g} GiB over {V} nodes), more than the budget {budget / 2**30:.3g} GiB; "
-            "lower numbersim or the horizon, or raise budget=<bytes>"
-        )
-    return need
-
-
 def _ndp(tm, *, horizon: int, seed=None, motion=None, polish: str = "none", time_limit=None, **options) -> PlanResult:
     """The NDP planner, then (``polish="pairs"`` or ``"triples"``, ours) the pair-move polish of
     its greedy paths (:func:`optuav.planners.polish.polish_run`), as for partial-info."""
@@ -114,7 +81,6 @@ def _ndp(tm, *, horizon: int, seed=None, motion=None, polish: str = "none", time
     from .polish import polish_mode, polish_run
 
     mode = polish_mode(polish, "ndp")
-    ndp_size_check(tm, horizon, options.get("numbersim") or 64, options.get("grid"), float(options.pop("budget", NDP_BUDGET)))
     t0 = time.perf_counter()
     res = solve_ndp(tm, horizon=horizon, seed=seed, motion=motion, time_limit=time_limit, **options)
     if mode == "none" or not res.paths.size:
@@ -144,8 +110,9 @@ O = OptionSpec
 def _records() -> list[Planner]:
     from .full_information import DEFAULT_BUDGET, solve_full_information
     from .milp import METHODS, solve_milp
-    from .ndp.algorithm import STEP_RULES
+    from .ndp.algorithm import PRESETS, STEP_RULES
     from .ndp.predictor import INITS
+    from .ndp.size import NDP_BUDGET
     from .partial_information import UPDATES, solve_partial_information
     from .polish import POLISH_MODES
 
@@ -191,20 +158,28 @@ def _records() -> list[Planner]:
             proves_bound=False,
             supports=frozenset(FEATURES),
             options=_specs(
+                O("preset", "choice", "ours", "the values of init, update, accept, finish, step_size and grid left unset: ours (sequential update, "
+                  "step_size 1, grid region/100, finish nash) or paper (the paper's algorithm: simultaneous, 0.5, region/40, no finish)", choices=tuple(PRESETS)),
                 O("iterations", "int", 5, "maximum NDP iterations", low=1),
                 O("numbersim", "int", 64, "simulated runs per value iteration", low=1),
-                grid,
+                O("grid", "float", None, "step h of the grid Z of centre estimates", low=0, low_open=True, nullable=True,
+                  default_doc="by preset: the region's longer side / 100 (ours) or / 40 (paper)"),
                 O("snr", "float", None, "signal-to-noise ratio of the centre estimates in the simulations, dB (None: no noise)", nullable=True,
                   default_doc="the scenario's consensus.snr"),
                 O("exploration", "float", 0.2, "probability that a run's explorer takes a random admissible move", low=0, high=1),
-                O("step_size", "float", 0.5, "temporal-difference step gamma", low=0, low_open=True, high=1),
-                O("init", "choice", "target", "how the predictor starts (target, identity: the paper's; solo, counts: ours)", choices=INITS),
+                O("step_size", "float", None, "temporal-difference step gamma", low=0, low_open=True, high=1, nullable=True,
+                  default_doc="by preset: 1 (ours) or 0.5 (paper)"),
+                O("init", "choice", None, "how the predictor starts (target, identity: the paper's; solo, counts: ours)", choices=INITS, nullable=True,
+                  default_doc="by preset: target"),
                 O("evaluate", "bool", True, "also simulate the pure policies under noise each iteration"),
                 O("patience", "int", 2, "iterations the greedy paths must repeat to stop as converged", low=1),
                 O("step_rule", "choice", "constant", "TD step rule (replace_new: ours)", choices=STEP_RULES),
-                O("update", "choice", "simultaneous", "all UAVs improve at once (the paper's), or one at a time (ours)", choices=("simultaneous", "sequential")),
-                O("accept", "choice", None, "ours, with update=sequential: keep a change only when the simulated costs do not rise", choices=("simulated",), nullable=True),
-                O("finish", "choice", None, "ours: exact best responses on the final greedy paths until no UAV gains", choices=("nash",), nullable=True),
+                O("update", "choice", None, "all UAVs improve at once (the paper's), or one at a time (ours)", choices=("simultaneous", "sequential"), nullable=True,
+                  default_doc="by preset: sequential (ours) or simultaneous (paper)"),
+                O("accept", "choice", None, "ours, with update=sequential: keep a change only when the simulated costs do not rise", choices=("none", "simulated"), nullable=True,
+                  default_doc="by preset: none"),
+                O("finish", "choice", None, "ours: exact best responses on the final greedy paths until no UAV gains", choices=("none", "nash"), nullable=True,
+                  default_doc="by preset: nash (ours) or none (paper)"),
                 polish,
                 O("max_finals", "int", 8, "candidate final vertices per UAV in the policy improvement", low=1),
                 O("coordinate", "int", 64, "final-vertex assignments compared by a simulated greedy run (0: least total cost only)", low=0),

@@ -11,22 +11,28 @@ one module per step of the algorithm:
 * :mod:`.simulation` — 2a-ii value iteration: quasi-Monte Carlo runs with active exploration
   and the noisy consensus protocol;
 * :mod:`.update` — 2a-iii temporal difference: the counted training set moves Ψ;
-* :mod:`.algorithm` — the loop, the options and the stopping rule: :func:`solve_ndp`.
+* :mod:`.algorithm` — the loop, the presets and the stopping rule: :func:`solve_ndp`;
+* :mod:`.size` — the memory estimate checked before any work and the measure of the tables;
+* :mod:`.clock` — the time limit, checked inside every phase.
 
 docs/ndp.md describes the algorithm as built and what is ours beyond the paper.
 """
 
-from .algorithm import DEFAULTS, solve_ndp
+from .algorithm import PRESETS, solve_ndp
 from .coordination import greedy_paths, improve_team, repair_collisions
 from .model import NDPModel, build_model, default_ndp_grid_step, start_features
 from .policy import NDPPolicy, TeamDP, policy_improvement
 from .predictor import INITS, Predictor, solo_plans, solo_trajectories
 from .simulation import qmc_draws, simulate
+from .size import NDP_BUDGET, estimate, size_check
 from .update import temporal_difference, training_set
 
 __all__ = [
     "solve_ndp",
-    "DEFAULTS",
+    "PRESETS",
+    "NDP_BUDGET",
+    "estimate",
+    "size_check",
     "NDPModel",
     "build_model",
     "default_ndp_grid_step",

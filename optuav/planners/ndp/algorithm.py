@@ -3,14 +3,23 @@
 coordination, :mod:`.coordination`), 2a-ii value iteration (:mod:`.simulation`), 2a-iii
 temporal difference (:mod:`.update`), until the policies stop changing.
 
+:func:`solve_ndp` is a driver over named steps: :func:`settle_options` (the preset's values
+for the options left to it), the size check (:mod:`.size`), :func:`_setup`, then per
+iteration :func:`_improve` (2a-i, simultaneous or sequential) with :func:`_value_iteration`
+(2a-ii and 2a-iii), :func:`_record` (the history row) and :func:`_stop`; then
+:func:`_finish` and :func:`_result`.
+
 Stopping rule.  ``"converged"``: the team's greedy paths (noise-free, no exploration) and
 the final assignment were the same for ``patience`` consecutive iterations (default 2: the
 paths of three iterations in a row), i.e. the policies did not change on the states the
-greedy run visits (one repeat stopped some runs at a worse plan that a further iteration
-left: on the random suite the mean gap fell from 6.0% to 2.8% with patience 2).  Under
-noise the tables of the states only noisy runs visit keep moving (``policy_changes`` in the
-history counts them); they do not count against convergence.  Otherwise
-``"max_iterations"`` (or ``"time_limit"``).
+greedy run visits.  Under noise the tables of the states only noisy runs visit keep moving
+(``policy_changes`` in the history counts them); they do not count against convergence.
+Otherwise ``"max_iterations"``, or ``"time_limit"``: the clock (:mod:`.clock`) is checked
+inside every phase, and the run then returns the least-cost admissible paths it formed.
+
+Presets.  ``preset="paper"`` is the paper's algorithm; ``preset="ours"`` (the default) adds
+the options of ours of docs/ndp.md (:data:`PRESETS`); an option given explicitly overrides
+its preset's value.
 
 Complexity (Lemma 5.1): per iteration and UAV one DP of O(N |R| |S| |F| Δ) (|F| <=
 ``max_finals`` + 1 candidate finals) for the minimisation plus O(N nnz(Ψ^k(S^k, ·)) |R| |F|)
@@ -19,104 +28,270 @@ for the expectations, and O(numbersim n N) for the simulations: polynomial in n.
 
 from __future__ import annotations
 
-import math
-import time
+from dataclasses import dataclass, field
 
 import numpy as np
 
-from ...cost import centre_trajectory, team_cost, validate
-from ...errors import OptuavError
+from ...cost import centre_trajectory, team_cost
 from ...map import ThreatMap
 from ...motion import MotionModel
 from ...result import PlanResult
-from ...scenario import snr_problem
 from ..best_response import regret
 from ..partial_information import solo_final_costs
-from .coordination import greedy_paths, improve_one, improve_team, nash_finish
-from .model import build_model, start_features
-from .predictor import INITS, Predictor, solo_plans, solo_trajectories
+from .clock import Clock, TimeUp
+from .coordination import greedy_paths, improve_one, improve_team, nash_finish, repair_collisions
+from .model import NDPModel, build_model, start_features
+from .predictor import Predictor, solo_plans, solo_trajectories
 from .simulation import qmc_draws, simulate
+from .size import NDP_BUDGET, size_check, stored_bytes
 from .update import temporal_difference
 
-__all__ = ["solve_ndp", "DEFAULTS"]
+__all__ = ["solve_ndp", "PRESETS", "STEP_RULES", "settle_options"]
 
 #: the temporal-difference step rules (:mod:`.update`)
 STEP_RULES = ("constant", "replace_first", "replace_new")
 
-_SCENARIO = object()  # sentinel: "take the scenario's consensus.snr"
-
-#: default options of :func:`solve_ndp` (through :func:`optuav.solve`, a scenario's ``[planners.ndp]`` table overrides them)
-DEFAULTS = {
-    "iterations": 5,
-    "numbersim": 64,
-    "grid": None,  # None: the longer side of the region / 40
-    "exploration": 0.2,
-    "step_size": 0.5,
-    "init": "target",
-    "evaluate": True,
-    "patience": 2,
-    "step_rule": "constant",
-    "max_finals": 8,
-    "coordinate": 64,
-    "time_limit": None,
-    "update": "simultaneous",
-    "finish": None,
-    "accept": None,
+#: the values each preset gives the options left to it (None); ``grid_cells``: the grid step
+#: is the longer side of the region / grid_cells when ``grid`` is None
+PRESETS = {
+    "paper": {"init": "target", "update": "simultaneous", "accept": "none", "finish": "none", "step_size": 0.5, "grid_cells": 40},
+    "ours": {"init": "target", "update": "sequential", "accept": "none", "finish": "nash", "step_size": 1.0, "grid_cells": 100},
 }
 
 
-def _check_options(opts: dict, diameter: float | None = None) -> None:
-    def bad(key, what):
-        raise OptuavError(f"ndp option {key}: {what}, got {opts[key]!r}")
-
-    for key in ("iterations", "numbersim", "patience", "max_finals"):
-        if not (isinstance(opts[key], (int, np.integer)) and opts[key] >= 1):
-            bad(key, "must be an integer >= 1")
-    if not (isinstance(opts["coordinate"], (int, np.integer)) and opts["coordinate"] >= 0):
-        bad("coordinate", "must be an integer >= 0 (0 or 1: no simulated coordination)")
-    e = opts["exploration"]
-    if not (isinstance(e, (int, float)) and 0 <= e <= 1):
-        bad("exploration", "must be a probability in [0, 1]")
-    s = opts["step_size"]
-    if not (isinstance(s, (int, float)) and 0 < s <= 1):
-        bad("step_size", "must be in (0, 1]")
-    g = opts["grid"]
-    if g is not None and not (isinstance(g, (int, float)) and g > 0 and math.isfinite(g)):
-        bad("grid", "must be a positive grid step")
-    snr = opts["snr"]
-    if snr is not None and not (isinstance(snr, (int, float)) and math.isfinite(snr)):
-        bad("snr", "must be a finite number of decibels or None")
-    if snr is not None and diameter is not None and (why := snr_problem(float(snr), diameter)):
-        bad("snr", why)
-    tl = opts["time_limit"]
-    if tl is not None and not (isinstance(tl, (int, float)) and tl > 0):
-        bad("time_limit", "must be a positive number of seconds")
-    if opts["step_rule"] not in STEP_RULES:
-        bad("step_rule", f"must be one of {', '.join(map(repr, STEP_RULES))}")
-    if opts["accept"] not in (None, "simulated"):
-        bad("accept", "must be None or 'simulated'")
-    if opts["finish"] not in (None, "nash"):
-        bad("finish", "must be None or 'nash'")
-    if opts["update"] not in ("simultaneous", "sequential"):
-        bad("update", "must be 'simultaneous' or 'sequential'")
-    if opts["init"] not in INITS:
-        bad("init", f"must be one of {', '.join(map(repr, INITS))}")
+def settle_options(tm: ThreatMap, preset: str, opts: dict) -> dict:
+    """``opts`` with the preset's values (:data:`PRESETS`) for the options that are None."""
+    out = dict(opts)
+    for k, v in PRESETS[preset].items():
+        if k == "grid_cells":
+            if out.get("grid") is None:
+                r = tm.scenario.region
+                out["grid"] = max(r.xmax - r.xmin, r.ymax - r.ymin) / float(v)
+        elif out.get(k) is None:
+            out[k] = v
+    return out
 
 
-def _resolve_options(tm: ThreatMap, given: dict, options: dict, snr) -> dict:
-    """DEFAULTS, then the call's options (the scenario's ``[planners.ndp]`` table is applied by
-    the resolver of :func:`optuav.solve`, ``optuav.planners.options``)."""
-    opts = dict(DEFAULTS)
-    unknown = set(options) - set(DEFAULTS) - {"snr"}
-    if unknown:
-        raise OptuavError(f"ndp: unknown option(s) {', '.join(sorted(unknown))}; known: {', '.join(sorted(set(DEFAULTS) | {'snr'}))}")
-    opts.update({k: v for k, v in given.items() if v is not None})
-    opts.update(options)
-    if snr is _SCENARIO:
-        snr = tm.scenario.consensus.snr
-    opts["snr"] = snr
-    _check_options(opts, tm.scenario.region.diameter)
-    return opts
+@dataclass
+class _Run:
+    """The state of one run that the steps share."""
+
+    tm: ThreatMap
+    model: NDPModel
+    opts: dict
+    seed: int | None
+    clock: Clock
+    rng: np.random.Generator
+    preds: list
+    visited: list
+    b0: np.ndarray
+    base_cands: list
+    eval_normals: np.ndarray
+    best: tuple  # (J, paths): the least-cost admissible paths formed so far
+    history: list = field(default_factory=list)
+    policies: list | None = None
+    est: np.ndarray | None = None
+    assign: list | None = None
+    tcost: np.ndarray | None = None
+    seq_draws: tuple | None = None
+    memory: int = 0
+
+    @property
+    def M(self) -> int:
+        return int(self.opts["numbersim"])
+
+    def keep(self, paths) -> float:
+        """Remember ``paths`` (admissible) when they cost less than the best so far; returns their J."""
+        J = team_cost(self.tm, paths)
+        if J < self.best[0]:
+            self.best = (J, np.array(paths, dtype=np.int64))
+        return J
+
+    def measure(self, *extra) -> None:
+        """The peak of the bytes the run's tables hold (:func:`~optuav.planners.ndp.size.stored_bytes`)."""
+        held = stored_bytes(self.policies, self.preds, self.eval_normals, self.seq_draws, *extra)
+        self.memory = max(self.memory, held)
+
+
+def _setup(tm: ThreatMap, model: NDPModel, opts: dict, seed, clock: Clock) -> _Run:
+    """The predictors (``init``), the candidate finals, the shared evaluation draws and the
+    start paths (the no-communication plans, collision-repaired: admissible before any
+    iteration)."""
+    n = tm.n_uavs
+    rng = np.random.default_rng(seed)
+    # the evaluation runs share one set of noise draws over the iterations (common random
+    # numbers: the iterations' mean noisy costs differ by their policies, not their samples)
+    eval_normals = qmc_draws(model, int(opts["numbersim"]), np.random.default_rng(seed).spawn(1)[0])[0]
+    plans = solo_plans(model)
+    init = "solo" if opts["init"] == "counts" else opts["init"]
+    traj = solo_trajectories(model, plans) if init == "solo" else [None] * n
+    preds = [Predictor(model, init, traj[i]) for i in range(n)]
+    solo = solo_final_costs(tm, model.mm)
+    K = int(opts["max_finals"])
+    base_cands = [np.argsort(solo[i], kind="stable")[: min(K, int(np.isfinite(solo[i]).sum()))] for i in range(n)]
+    start = repair_collisions(model, plans) if tm.scenario.mission.collision_free else plans
+    visited = [[np.zeros(0, dtype=np.int64) for _ in range(model.N + 1)] for _ in range(n)]
+    return _Run(tm, model, opts, seed, clock, rng, preds, visited, start_features(model), base_cands, eval_normals, (team_cost(tm, start), np.array(start)))
+
+
+def _counts_batch(run: _Run) -> None:
+    """``init="counts"``: Ψ from the counts of a first batch of runs under the policies of the
+    solo predictor."""
+    pols = improve_team(run.model, run.preds, run.b0, run.visited, run.base_cands, int(run.opts["coordinate"]), run.clock, run.measure)[0]
+    _value_iteration(run, pols, 1.0)
+
+
+def _value_iteration(run: _Run, policies, gamma, uavs=None, draws=None):
+    """2a-ii and 2a-iii: M runs (QMC, one explorer per run, noisy consensus; ``draws``: given
+    (normals, uniforms, explorer uniforms)), then the temporal difference on their counts (of
+    every UAV, or of ``uavs``); the runs' states join the next support."""
+    model, n, M = run.model, run.tm.n_uavs, run.M
+    normals, unif, ue = qmc_draws(model, M, run.rng) if draws is None else draws
+    explorer = np.minimum((ue * n).astype(np.int64), n - 1)
+    Ysim, Be, Bt, explored = simulate(model, policies, runs=M, snr=run.opts["snr"], exploration=float(run.opts["exploration"]), normals=normals, uniforms=unif, explorer=explorer, clock=run.clock)
+    run.measure(Ysim, Be, Bt)
+    temporal_difference(run.preds, Be, Bt, explored, explorer, gamma, 1.0 if run.opts["step_rule"] == "replace_new" else None, uavs)
+    for i in range(n) if uavs is None else uavs:
+        for k in range(model.N + 1):
+            run.visited[i][k] = np.union1d(Bt[:, i, k], Be[:, i, k])
+    return Ysim, Be
+
+
+def _scores(run: _Run, pols) -> tuple[float, float]:
+    """(mean true J over the evaluation runs, true J of the greedy paths) of a team."""
+    Yev = simulate(run.model, pols, runs=run.M, snr=run.opts["snr"], normals=run.eval_normals, clock=run.clock)[0]
+    return float(np.mean([team_cost(run.tm, Y) for Y in Yev])), team_cost(run.tm, greedy_paths(run.model, pols))
+
+
+def _improve(run: _Run, it: int):
+    """2a-i with 2a-ii and 2a-iii: every UAV at once (iteration 1, or ``update="simultaneous"``,
+    the paper's: each commits to Ψ), else one UAV at a time (ours), each after a fresh batch of
+    runs of the team as it is.  Returns the last batch's (paths, estimated b-states)."""
+    opts, n = run.opts, run.tm.n_uavs
+    cands = [np.union1d(run.base_cands[i], [] if run.assign is None else [run.assign[i]]).astype(np.int64) for i in range(n)]
+    gamma = 1.0 if (opts["step_rule"] == "replace_first" and it == 1) else float(opts["step_size"])
+    if it == 1 or opts["update"] == "simultaneous":
+        out = improve_team(run.model, run.preds, run.b0, run.visited, cands, int(opts["coordinate"]), run.clock, run.measure)
+        run.policies, run.est, run.assign, run.tcost = out
+        return _value_iteration(run, run.policies, gamma)
+    run.policies, run.est, run.assign, run.tcost = list(run.policies), run.est.copy(), list(run.assign), run.tcost.copy()
+    if run.seq_draws is None:  # one Sobol set for the n batches, the same at every iteration
+        run.seq_draws = qmc_draws(run.model, run.M * n, run.rng)
+    current = _scores(run, run.policies) if opts["accept"] == "simulated" else None
+    for i in range(n):
+        part = slice(i * run.M, (i + 1) * run.M)
+        sims = _value_iteration(run, run.policies, gamma, [i], tuple(d[part] for d in run.seq_draws))
+        one = improve_one(run.model, i, run.preds[i], run.policies, run.b0, run.visited[i], cands[i], int(opts["coordinate"]), run.clock, run.measure)
+        if one is not None and current is not None:
+            trial = list(run.policies)
+            trial[i] = one[0]
+            score = _scores(run, trial)
+            if score[0] > current[0] + 1e-9 * max(1.0, current[0]) or score[1] > current[1] + 1e-9 * max(1.0, current[1]):
+                one = None
+            else:
+                current = score
+        if one is not None:
+            run.policies[i], run.est[i], run.assign[i], run.tcost[i] = one
+    return sims
+
+
+def _record(run: _Run, it: int, sims, prev_pol, t_start: float) -> dict:
+    """The history row of iteration ``it`` (the contract keys and ours, docs/ndp.md)."""
+    tm, model, n, N, M = run.tm, run.model, run.tm.n_uavs, run.model.N, run.M
+    Ysim, Be = sims
+    paths = greedy_paths(model, run.policies)
+    prev_paths = run.history[-1]["paths"] if run.history else None
+    row = {
+        "iteration": it,
+        "cost": run.keep(paths),
+        "estimated_costs": run.est.tolist(),
+        "changed": list(range(n)) if prev_paths is None else [i for i in range(n) if not np.array_equal(paths[i], prev_paths[i])],
+        "mean_cost_explore": float(np.mean([team_cost(tm, Y) for Y in Ysim])),
+        "paths": paths.copy(),
+        "terminal": list(run.assign),
+        "support": float(np.mean([len(S) for p in run.policies for S in p.states])),
+    }
+    if run.opts["evaluate"]:
+        Yev = simulate(model, run.policies, runs=M, snr=run.opts["snr"], normals=run.eval_normals, clock=run.clock)[0]
+        row["mean_cost_noisy"] = float(np.mean([team_cost(tm, Y) for Y in Yev]))
+    if prev_pol is None:  # policy changes on the (y, b) the runs visited
+        row["policy_changes"] = -1
+    else:
+        ch = 0
+        for i in range(n):
+            vis = [(Ysim[:, i, k], Be[:, i, k]) for k in range(N)]
+            ch += run.policies[i].changes(prev_pol[i], model, vis) if run.policies[i].terminal == prev_pol[i].terminal else M * N
+        row["policy_changes"] = int(ch)
+    row["time_s"] = run.clock.elapsed() - t_start
+    row["runtime_s"] = run.clock.elapsed()
+    row["regret"] = regret(tm, paths, mm=model.mm)[0]
+    return row
+
+
+def _stop(run: _Run, repeats: int) -> tuple[int, str | None, str]:
+    """(repeats, status or None to go on, message) after the last history row."""
+    h = run.history
+    repeats = repeats + 1 if len(h) > 1 and not h[-1]["changed"] and h[-1]["terminal"] == h[-2]["terminal"] else 0
+    if repeats >= int(run.opts["patience"]):
+        return repeats, "converged", f"the greedy paths repeated for {repeats} iteration(s)"
+    if run.clock.out():
+        return repeats, "time_limit", f"stopped after iteration {h[-1]['iteration']} at the time limit of {run.clock.limit:g} s"
+    return repeats, None, ""
+
+
+def _finish(run: _Run, paths, status: str, message: str):
+    """``finish="nash"`` on the greedy paths (within the time left); returns (paths, the
+    finish's record or None, status, message)."""
+    if run.opts["finish"] != "nash":
+        return paths, None, status, message
+    tm = run.tm
+    before = team_cost(tm, paths)
+    paths, rounds, stopped = nash_finish(run.model, paths, clock=run.clock)
+    run.keep(paths)
+    if stopped:
+        status, message = "time_limit", f"the finish stopped at the time limit of {run.clock.limit:g} s after {rounds} round(s)"
+    return paths, {"cost_before": before, "cost": team_cost(tm, paths), "rounds": rounds, "regret": regret(tm, paths, mm=run.model.mm)[0]}, status, message
+
+
+def _result(run: _Run, paths, status: str, message: str, finish, est: dict) -> PlanResult:
+    """The :class:`~optuav.result.PlanResult` of the run (extras: docs/ndp.md)."""
+    tm, model, h = run.tm, run.model, run.history
+    reg = (h[-1]["regret"] if h else None) if finish is None else finish["regret"]
+    if status == "time_limit":  # the least-cost admissible paths formed so far
+        if not (h and np.array_equal(run.best[1], paths)):
+            reg = None
+        paths = run.best[1]
+    return PlanResult(
+        planner="ndp",
+        scenario=tm.scenario.name,
+        horizon=model.N,
+        paths=paths,
+        cost=team_cost(tm, paths),
+        status=status,
+        iterations=len(h),
+        runtime_s=run.clock.elapsed(),
+        options=dict(run.opts),
+        seed=run.seed,
+        centre=centre_trajectory(tm, paths),
+        message=message,
+        history=h,
+        extras={
+            "policies": run.policies,
+            "predictors": run.preds,
+            "estimated_costs": None if run.est is None else np.array(run.est),
+            "regret": reg,
+            "finish": finish,
+            "terminal": None if run.assign is None else list(run.assign),
+            "terminal_costs": run.tcost,
+            "grid": model.grid,
+            "b_size": model.size,
+            "model": model,
+            "time_per_iteration": [r["time_s"] for r in h],
+            "memory_bytes": run.memory,
+            "memory_estimate": est["total"],
+            "memory_per_uav": est["per_uav"],
+        },
+    )
 
 
 def solve_ndp(
@@ -124,16 +299,29 @@ def solve_ndp(
     *,
     horizon: int,
     seed: int | None = None,
-    iterations: int | None = None,
-    numbersim: int | None = None,
-    grid: float | None = None,
-    snr=_SCENARIO,
-    exploration: float | None = None,
-    step_size: float | None = None,
     motion: MotionModel | None = None,
-    **options,
+    time_limit: float | None = None,
+    preset: str = "ours",
+    iterations: int = 5,
+    numbersim: int = 64,
+    grid: float | None = None,
+    snr: float | None = None,
+    exploration: float = 0.2,
+    step_size: float | None = None,
+    init: str | None = None,
+    evaluate: bool = True,
+    patience: int = 2,
+    step_rule: str = "constant",
+    update: str | None = None,
+    accept: str | None = None,
+    finish: str | None = None,
+    max_finals: int = 8,
+    coordinate: int = 64,
+    budget: float = NDP_BUDGET,
 ) -> PlanResult:
-    """Plan with the NDP Algorithm (paper Sec. V.C).
+    """Plan with the NDP Algorithm (paper Sec. V.C).  The arguments are trusted: through
+    :func:`optuav.solve` the registry's option specs check them and give the defaults
+    (``snr``: the scenario's ``consensus.snr``).
 
     Parameters
     ----------
@@ -142,216 +330,75 @@ def solve_ndp(
         N, a feasible time over target.
     seed : int, optional
         Seeds the quasi-Monte Carlo draws (noise and exploration).
-    iterations : int, default 5
-        Maximum number of NDP iterations (Step 2).
-    numbersim : int, default 64
-        Simulated runs per value iteration (2a-ii).
-    grid : float, optional
-        Step h of the grid Z (default: the longer side of the region / 40).
-    snr : float or None, default the scenario's ``consensus.snr``
-        Signal-to-noise ratio (dB) of the centre estimates in the simulations; None: no noise.
-    exploration : float, default 0.2
-        Probability that a run's explorer takes a random admissible move at a stage.
-    step_size : float, default 0.5
-        Temporal-difference step γ.
     motion : MotionModel, optional
-        A prebuilt motion model of horizon N (built when None).
-    **options
-        The paper's algorithm: ``evaluate`` (also simulate the pure policies under noise each
-        iteration, default True), ``patience`` (iterations the greedy paths must repeat to
-        stop as converged, default 2), ``step_rule`` (``"constant"``, default, or
-        ``"replace_first"``: γ = 1 at iteration 1), ``max_finals`` (candidate final vertices
-        per UAV in the policy improvement, default 8), ``coordinate`` (assignments compared by
-        a simulated greedy run, default 64; 0: the least Σ c only), ``time_limit`` (seconds),
-        ``init`` (``"target"``, default, or ``"identity"``).  Ours, off by default
-        (docs/ndp.md, "Options of ours"): ``init="solo"`` (the others follow their
-        no-communication plans) or ``"counts"`` (then Ψ from a first batch of runs),
-        ``step_rule="replace_new"`` (rows counted for the first time take their counts),
-        ``update="sequential"`` (from iteration 2 the UAVs improve one at a time, each after
-        a fresh batch), ``accept="simulated"`` (with the sequential update: a change is kept
-        only when the evaluation runs and the greedy run do not get dearer), ``finish="nash"``
-        (exact best responses on the final greedy paths until no UAV gains).  Defaults: :data:`DEFAULTS`
-        (through :func:`optuav.solve`, the scenario's ``[planners.ndp]`` table first).
+        The motion model of horizon N (built when None).
+    time_limit : float, optional
+        Seconds; checked inside every phase (status ``time_limit``).
+    preset : {"ours", "paper"}
+        The values of ``init``, ``update``, ``accept``, ``finish``, ``step_size`` and ``grid``
+        when they are None (:data:`PRESETS`): ``"paper"`` the paper's algorithm, ``"ours"``
+        the sequential update, γ = 1, a finer grid and the Nash finish (docs/ndp.md).
+    iterations, numbersim, grid, snr, exploration, step_size
+        Maximum iterations (Step 2); simulated runs per value iteration (2a-ii); the step h of
+        the grid Z; the SNR (dB) of the centre estimates in the simulations (None: no noise);
+        the probability that a run's explorer explores at a stage; the TD step γ.
+    init, evaluate, patience, step_rule, update, accept, finish, max_finals, coordinate
+        How Ψ starts (``"target"``, ``"identity"``; ours: ``"solo"``, ``"counts"``); also
+        simulate the pure policies under noise each iteration; iterations the greedy paths
+        must repeat to stop as converged; the TD step rule (:data:`STEP_RULES`);
+        ``"simultaneous"`` or ``"sequential"`` (ours); ``"simulated"`` (ours: keep a
+        sequential change only when the simulated costs do not rise) or ``"none"``;
+        ``"nash"`` (ours: exact best responses on the final greedy paths) or ``"none"``;
+        candidate final vertices per UAV; assignments compared by a simulated greedy run.
+    budget : float
+        Memory budget, bytes (:func:`~optuav.planners.ndp.size.size_check`, before any work).
 
     Returns
     -------
     PlanResult
         ``paths``: the team's greedy (noise-free, no exploration) paths under the final
-        policies (collision-repaired for ``collision_free`` missions), ``cost`` their true
-        J; ``history`` one dict per iteration with ``iteration``, ``cost`` (true J of the
-        greedy paths), ``estimated_costs`` (each UAV's J̃_i at its start), ``regret`` (exact,
-        :func:`~optuav.planners.best_response.regret`), ``changed`` (UAVs whose greedy path
-        changed; all at iteration 1), ``mean_cost_noisy`` (mean true J over ``numbersim``
-        noisy runs of the pure policies), ``mean_cost_explore`` (mean true J of the
-        value-iteration runs), ``paths``, ``terminal``, ``policy_changes`` (table entries
-        changed on the states the runs visited; −1 at iteration 1), ``support`` (mean
-        |S_i^k|), ``time_s`` (without the regret); ``extras``: ``policies`` (list of
-        :class:`~optuav.planners.ndp.policy.NDPPolicy`), ``predictors`` (list of
-        :class:`~optuav.planners.ndp.predictor.Predictor`), ``estimated_costs`` (n,),
-        ``regret``, ``terminal``, ``terminal_costs``, ``grid``, ``b_size``, ``model``,
-        ``time_per_iteration``.
+        policies (collision-repaired for ``collision_free`` missions; at the time limit the
+        least-cost admissible paths formed), ``cost`` their true J; ``history`` one dict per
+        iteration (docs/ndp.md); ``extras`` with ``memory_bytes`` (the tables' peak, measured)
+        beside ``memory_estimate`` and ``memory_per_uav`` (the size check's).
 
     Raises
     ------
+    SizeLimitError
+        When the estimate exceeds ``budget``.
     OptuavError
-        On a bad option (the message names it) or a motion model of another horizon.
+        A motion model of another horizon.
     """
-    t0 = time.perf_counter()
-    given = {"iterations": iterations, "numbersim": numbersim, "grid": grid, "exploration": exploration, "step_size": step_size}
-    opts = _resolve_options(tm, given, options, snr)
-    snr = opts["snr"]
-    N = int(horizon)
-    model = build_model(tm, N, opts["grid"], motion=motion)
-    rng = np.random.default_rng(seed)
-    n = tm.n_uavs
-    # the evaluation runs share one set of noise draws over the iterations (common random
-    # numbers: the iterations' mean noisy costs differ by their policies, not their samples)
-    eval_normals = qmc_draws(model, int(opts["numbersim"]), np.random.default_rng(seed).spawn(1)[0])[0]
-    init = "solo" if opts["init"] == "counts" else opts["init"]
-    traj = solo_trajectories(model, solo_plans(model)) if init == "solo" else [None] * n
-    preds = [Predictor(model, init, traj[i]) for i in range(n)]
-    visited = [[np.zeros(0, dtype=np.int64) for _ in range(N + 1)] for _ in range(n)]
-    M = int(opts["numbersim"])
-    new_rows = 1.0 if opts["step_rule"] == "replace_new" else None
-
-    def value_iteration(policies, gamma, uavs=None, draws=None):
-        """2a-ii and 2a-iii: M runs (QMC, one explorer per run, noisy consensus; ``draws``:
-        given (normals, uniforms, explorer uniforms)), then the temporal difference on their
-        counts (of every UAV, or of ``uavs``); the runs' states join the next support."""
-        normals, unif, ue = qmc_draws(model, M, rng) if draws is None else draws
-        explorer = np.minimum((ue * n).astype(np.int64), n - 1)
-        Ysim, Be, Bt, explored = simulate(model, policies, runs=M, snr=snr, exploration=float(opts["exploration"]), normals=normals, uniforms=unif, explorer=explorer)
-        temporal_difference(preds, Be, Bt, explored, explorer, gamma, new_rows, uavs)
-        for i in range(n) if uavs is None else uavs:
-            for k in range(N + 1):
-                visited[i][k] = np.union1d(Bt[:, i, k], Be[:, i, k])
-        return Ysim, Be
-
-    history: list[dict] = []
-    prev_pol = None
-    status = "max_iterations"
-    message = ""
-    it = 0
-    repeats = 0
-    b0 = start_features(model)
-    solo = solo_final_costs(tm, model.mm)
-    K = int(opts["max_finals"])
-    base_cands = [np.argsort(solo[i], kind="stable")[: min(K, int(np.isfinite(solo[i]).sum()))] for i in range(n)]
-    assign = None
-    if opts["init"] == "counts":  # Ψ from the counts of a first batch of runs under the solo predictor's policies
-        value_iteration(improve_team(model, preds, b0, visited, base_cands, int(opts["coordinate"]))[0], 1.0)
-    seq_draws = None
-
-    def _scores(pols):
-        """(mean true J over the evaluation runs, true J of the greedy paths) of a team."""
-        Yev = simulate(model, pols, runs=M, snr=snr, normals=eval_normals)[0]
-        return float(np.mean([team_cost(tm, Y) for Y in Yev])), team_cost(tm, greedy_paths(model, pols))
-
-    for it in range(1, int(opts["iterations"]) + 1):
-        ti = time.perf_counter()
-        # 2a-i policy improvement (one backward pass per UAV, all finals) and coordination
-        cands = [np.union1d(base_cands[i], [] if assign is None else [assign[i]]).astype(np.int64) for i in range(n)]
-        gamma = 1.0 if (opts["step_rule"] == "replace_first" and it == 1) else float(opts["step_size"])
-        if it == 1 or opts["update"] == "simultaneous":  # the paper's step 2: every UAV commits to Ψ at once
-            policies, est, assign, tcost = improve_team(model, preds, b0, visited, cands, int(opts["coordinate"]))
-            # 2a-ii value iteration and 2a-iii temporal difference on the on-policy transitions of the noise-free feature
-            Ysim, Be = value_iteration(policies, gamma)
-        else:  # sequential (ours): each UAV in turn learns from fresh runs of the team as it is, then improves
-            policies, est, assign, tcost = list(policies), est.copy(), list(assign), tcost.copy()
-            if seq_draws is None:  # one Sobol set for the n batches, the same at every iteration
-                seq_draws = qmc_draws(model, M * n, rng)
-            allnorm, allunif, allue = seq_draws
-            current = _scores(policies) if opts["accept"] == "simulated" else None
-            for i in range(n):
-                part = slice(i * M, (i + 1) * M)
-                Ysim, Be = value_iteration(policies, gamma, [i], (allnorm[part], allunif[part], allue[part]))
-                one = improve_one(model, i, preds[i], policies, b0, visited[i], cands[i], int(opts["coordinate"]))
-                if one is not None and opts["accept"] == "simulated":
-                    trial = list(policies)
-                    trial[i] = one[0]
-                    score = _scores(trial)
-                    if score[0] > current[0] + 1e-9 * max(1.0, current[0]) or score[1] > current[1] + 1e-9 * max(1.0, current[1]):
-                        one = None
-                    else:
-                        current = score
-                if one is not None:
-                    policies[i], est[i], assign[i], tcost[i] = one
-        paths = greedy_paths(model, policies)
-        prev_paths = history[-1]["paths"] if history else None
-        row = {
-            "iteration": it,
-            "cost": team_cost(tm, paths),
-            "estimated_costs": est.tolist(),
-            "changed": list(range(n)) if prev_paths is None else [i for i in range(n) if not np.array_equal(paths[i], prev_paths[i])],
-            "mean_cost_explore": float(np.mean([team_cost(tm, Y) for Y in Ysim])),
-            "paths": paths.copy(),
-            "terminal": list(assign),
-            "support": float(np.mean([len(S) for p in policies for S in p.states])),
-        }
-        if opts["evaluate"]:
-            Yev, _, _, _ = simulate(model, policies, runs=M, snr=snr, normals=eval_normals)
-            row["mean_cost_noisy"] = float(np.mean([team_cost(tm, Y) for Y in Yev]))
-        # policy changes on the (y, b) the runs visited
-        if prev_pol is None:
-            row["policy_changes"] = -1
+    clock = Clock(time_limit)
+    given = dict(iterations=iterations, numbersim=numbersim, grid=grid, snr=snr, exploration=exploration, step_size=step_size, init=init, evaluate=evaluate,
+                 patience=patience, step_rule=step_rule, update=update, accept=accept, finish=finish, max_finals=max_finals, coordinate=coordinate, time_limit=time_limit)
+    opts = dict(settle_options(tm, preset, given), preset=preset)
+    model = build_model(tm, int(horizon), opts["grid"], motion=motion)
+    est = size_check(tm, model.mm, numbersim=numbersim, max_finals=max_finals, b_size=model.size, sequential=opts["update"] == "sequential", budget=budget)
+    status, message = "max_iterations", ""
+    run = _setup(tm, model, opts, seed, clock)
+    repeats, prev_pol = 0, None
+    try:
+        if opts["init"] == "counts":
+            _counts_batch(run)
+        for it in range(1, int(iterations) + 1):
+            t_it = clock.elapsed()
+            sims = _improve(run, it)
+            run.history.append(_record(run, it, sims, prev_pol, t_it))
+            run.measure()
+            prev_pol = run.policies
+            repeats, stop, message = _stop(run, repeats)
+            if stop:
+                status = stop
+                break
         else:
-            ch = 0
-            for i in range(n):
-                vis = [(Ysim[:, i, k], Be[:, i, k]) for k in range(N)]
-                ch += policies[i].changes(prev_pol[i], model, vis) if policies[i].terminal == prev_pol[i].terminal else M * N
-            row["policy_changes"] = int(ch)
-        row["time_s"] = time.perf_counter() - ti
-        row["runtime_s"] = time.perf_counter() - t0
-        row["regret"] = regret(tm, paths, mm=model.mm)[0]
-        history.append(row)
-        if it > 1 and not row["changed"] and assign == history[-2]["terminal"]:
-            repeats += 1
-        else:
-            repeats = 0
-        prev_pol = policies
-        if repeats >= int(opts["patience"]):
-            status = "converged"
-            message = f"the greedy paths repeated for {repeats} iteration(s)"
-            break
-        if opts["time_limit"] is not None and time.perf_counter() - t0 > opts["time_limit"]:
-            status = "time_limit"
-            message = f"stopped after iteration {it} at the time limit of {float(opts['time_limit']):g} s"
-            break
-    if status == "max_iterations":
-        message = f"the greedy paths still changed at iteration {it} (iterations={opts['iterations']})"
-    finish = None
-    if opts["finish"] == "nash":
-        before = team_cost(tm, paths)
-        paths, rounds = nash_finish(model, paths)
-        finish = {"cost_before": before, "cost": team_cost(tm, paths), "rounds": rounds, "regret": regret(tm, paths, mm=model.mm)[0]}
-    viol = validate(tm, paths, N)
-    if viol:  # pragma: no cover - the terminal sets and the collision repair make this impossible
-        status, message = "error", "; ".join(map(str, viol))
-    return PlanResult(
-        planner="ndp",
-        scenario=tm.scenario.name,
-        horizon=N,
-        paths=paths,
-        cost=team_cost(tm, paths),
-        status=status,
-        iterations=it,
-        runtime_s=time.perf_counter() - t0,
-        options={k: v for k, v in opts.items()},
-        seed=seed,
-        centre=centre_trajectory(tm, paths),
-        message=message,
-        history=history,
-        extras={
-            "policies": policies,
-            "predictors": preds,
-            "estimated_costs": np.array(history[-1]["estimated_costs"]),
-            "regret": history[-1]["regret"] if finish is None else finish["regret"],
-            "finish": finish,
-            "terminal": list(assign),
-            "terminal_costs": tcost,
-            "grid": model.grid,
-            "b_size": model.size,
-            "model": model,
-            "time_per_iteration": [h["time_s"] for h in history],
-        },
-    )
+            message = f"the greedy paths still changed at iteration {it} (iterations={iterations})"
+    except TimeUp as e:
+        status, message = "time_limit", f"stopped in the {e.phase} of iteration {len(run.history) + 1} at the time limit of {clock.limit:g} s"
+        if run.policies is not None:
+            run.keep(greedy_paths(model, run.policies))
+    paths = run.history[-1]["paths"] if run.history else run.best[1]
+    fin = None
+    if status != "time_limit":
+        paths, fin, status, message = _finish(run, paths, status, message)
+    return _result(run, paths, status, message, fin, est)

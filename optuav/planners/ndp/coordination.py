@@ -125,7 +125,7 @@ def neighbour_assignments(tm: ThreatMap, assign: list, c: np.ndarray, limit: int
     return out[:limit]
 
 
-def _greedy_costs(model: NDPModel, policy_of, assignments: list):
+def _greedy_costs(model: NDPModel, policy_of, assignments: list, clock=None):
     """True J of the noise-free greedy run of every candidate assignment, and its paths
     (with ``collision_free``, after :func:`repair_collisions`); ``policy_of(i, f)``: UAV i's
     policy for final vertex f."""
@@ -136,6 +136,8 @@ def _greedy_costs(model: NDPModel, policy_of, assignments: list):
     Y = np.zeros((R, n, N + 1), dtype=np.int64)
     Y[:, :, 0] = tm.starts
     for k in range(N):
+        if clock is not None:
+            clock.check("coordination")
         B = model.true_features(Y[:, :, k])
         for i in range(n):
             for f in np.unique(A[:, i]).tolist():
@@ -146,7 +148,7 @@ def _greedy_costs(model: NDPModel, policy_of, assignments: list):
     return np.array([team_cost(tm, Y[r]) for r in range(R)]), Y
 
 
-def improve_team(model: NDPModel, predictors: list, b0=None, visited=None, candidates=None, coordinate: int = 0):
+def improve_team(model: NDPModel, predictors: list, b0=None, visited=None, candidates=None, coordinate: int = 0, clock=None, meter=None):
     """Step 2a-i for the team, with the terminal coordination of the module docstring.
 
     ``candidates`` (list of n arrays, optional): the final vertices each UAV's DP covers
@@ -155,7 +157,9 @@ def improve_team(model: NDPModel, predictors: list, b0=None, visited=None, candi
     to ``coordinate`` − 1 of its one-swap / one-move neighbours are each simulated once
     (noise-free, greedy) and the one of least true J is kept (ties: the first).  Returns
     ``(policies, estimated costs (n,), vertices (n,), c (n, V))``: c[i, f] =
-    J̃_i^0(x_i^0, b_i^0; f) (inf where not computed or unreachable).
+    J̃_i^0(x_i^0, b_i^0; f) (inf where not computed or unreachable).  ``clock``: checked in
+    every backward pass and greedy run (:class:`~optuav.planners.ndp.clock.Clock`); ``meter``:
+    called with the n backward passes while they are all held (the memory measure).
     """
     tm, n = model.map, model.n
     b0 = start_features(model) if b0 is None else b0
@@ -164,7 +168,7 @@ def improve_team(model: NDPModel, predictors: list, b0=None, visited=None, candi
         c = np.full((n, tm.n_nodes), np.inf)
         dps = []
         for i in range(n):
-            dp = policy_improvement(model, i, predictors[i], b0[i], None if visited is None else visited[i], finals=None if cands is None else cands[i])
+            dp = policy_improvement(model, i, predictors[i], b0[i], None if visited is None else visited[i], finals=None if cands is None else cands[i], clock=clock)
             c[i, dp.finals] = dp.cost(int(tm.starts[i]), int(b0[i]))
             dps.append(dp)
         return c, dps, assign_finals(tm, c, exhaustive=True)
@@ -172,25 +176,27 @@ def improve_team(model: NDPModel, predictors: list, b0=None, visited=None, candi
     c, dps, assign = run(candidates)
     if assign is None and candidates is not None:
         c, dps, assign = run(None)
+    if meter is not None:
+        meter(dps)
     if assign is None:
         raise OptuavError(f"ndp: no admissible choice of final vertices for the {n} UAVs at N={model.N}")
     if coordinate > 1:
         cands = neighbour_assignments(tm, assign, c, int(coordinate))
         if len(cands) > 1:
-            J, _ = _greedy_costs(model, lambda i, f: dps[i].policy_for(model, f, explore=False), cands)
+            J, _ = _greedy_costs(model, lambda i, f: dps[i].policy_for(model, f, explore=False), cands, clock)
             assign = cands[int(np.argmin(J))]
     policies = [dps[i].policy_for(model, int(assign[i])) for i in range(n)]
     est = np.array([c[i, assign[i]] for i in range(n)])
     return policies, est, [int(v) for v in assign], c
 
 
-def improve_one(model: NDPModel, i: int, predictor, policies: list, b0=None, visited=None, candidates=None, coordinate: int = 0):
+def improve_one(model: NDPModel, i: int, predictor, policies: list, b0=None, visited=None, candidates=None, coordinate: int = 0, clock=None, meter=None):
     """Step 2a-i for UAV i alone, the others keeping ``policies`` (the sequential update,
     ours): its DP over its candidate finals compatible with the others' current finals; with
     ``coordinate`` > 1 each of these finals (up to ``coordinate``) is simulated once, greedy
     and noise-free beside the others' policies, and the one of least true J is kept, else the
     least J̃_i.  Returns ``(policy, estimated cost, final vertex, c_i (V,))``, or None when no
-    compatible final is reachable."""
+    compatible final is reachable.  ``clock`` and ``meter``: as in :func:`improve_team`."""
     tm, n = model.map, model.n
     b0 = start_features(model) if b0 is None else b0
     C = terminal_compatible(tm)
@@ -201,7 +207,9 @@ def improve_one(model: NDPModel, i: int, predictor, policies: list, b0=None, vis
     cands = np.nonzero(ok)[0] if candidates is None else np.asarray(candidates)[ok[np.asarray(candidates)]]
     if not len(cands):
         cands = np.nonzero(ok)[0]
-    dp = policy_improvement(model, i, predictor, b0[i], visited, finals=cands)
+    dp = policy_improvement(model, i, predictor, b0[i], visited, finals=cands, clock=clock)
+    if meter is not None:
+        meter(dp)
     c = np.full(tm.n_nodes, np.inf)
     c[dp.finals] = dp.cost(int(tm.starts[i]), int(b0[i]))
     fin = [int(f) for f in np.nonzero(np.isfinite(c) & ok)[0]]
@@ -212,27 +220,31 @@ def improve_one(model: NDPModel, i: int, predictor, policies: list, b0=None, vis
     if coordinate > 1 and len(fin) > 1:
         fin = fin[: int(coordinate)]
         A = [[policies[j].terminal if j != i else g for j in range(n)] for g in fin]
-        J, _ = _greedy_costs(model, lambda j, g: dp.policy_for(model, g, explore=False) if j == i else policies[j], A)
+        J, _ = _greedy_costs(model, lambda j, g: dp.policy_for(model, g, explore=False) if j == i else policies[j], A, clock)
         f = fin[int(np.argmin(J))]
     return dp.policy_for(model, f), float(c[f]), f, c
 
 
-def nash_finish(model: NDPModel, paths, max_rounds: int = 100) -> tuple[np.ndarray, int]:
+def nash_finish(model: NDPModel, paths, max_rounds: int = 100, clock=None) -> tuple[np.ndarray, int, bool]:
     """Sequential exact best responses on the team's formed paths (ours, ``finish="nash"``):
     in index order each UAV replaces its path by its best response to the others' paths
     (:func:`~optuav.planners.best_response.best_response`, with the terminal rule and
     ``collision_free`` as masks) when that lowers J by more than 1e-9 relative, until a round
     changes nothing: a Nash equilibrium of the path game (regret 0), J never higher than the
-    input's.  Returns (paths, rounds)."""
+    input's.  ``clock`` (:class:`~optuav.planners.ndp.clock.Clock`) is looked at before every
+    best response; past its limit the paths so far are returned.  Returns (paths, rounds,
+    whether the clock stopped it)."""
     tm, n = model.map, model.n
     P = np.array(paths, dtype=np.int64)
     J = team_cost(tm, P)
     for rounds in range(1, max_rounds + 1):
         changed = False
         for i in range(n):
+            if clock is not None and clock.out():
+                return P, rounds, True
             c, path = best_response(tm, P, i, mm=model.mm)
             if path is not None and c < J - 1e-9 * max(1.0, abs(J)):
                 P[i], J, changed = path, c, True
         if not changed:
-            return P, rounds
-    return P, max_rounds
+            return P, rounds, False
+    return P, max_rounds, False

@@ -60,6 +60,10 @@ class NDPPolicy:
     terminal: int = -1
     _slots: list = field(default=None, repr=False)
 
+    def tables(self) -> list:
+        """The arrays the policy stores (for the memory measure, :mod:`.size`)."""
+        return [self.nodes, self.states, self.next, self.explore]
+
     def state_slot(self, model: NDPModel, k: int, b: np.ndarray) -> np.ndarray:
         """The column of the table for b-state indices ``b`` at stage k: the state itself when
         it is in S^k, else the nearest state of S^k (a k-d tree over S^k, built on first use
@@ -103,7 +107,8 @@ class NDPPolicy:
 
 @dataclass
 class TeamDP:
-    """One UAV's backward pass over (y, b) for all its final vertices at once.
+    """One UAV's backward pass over (y, b) for all its final vertices at once, as stored: the
+    moves of every stage, the values of stage 0 and, per stage, which finals each node reaches.
 
     Attributes
     ----------
@@ -111,38 +116,45 @@ class TeamDP:
         R_i^k and S_i^k (sorted node ids and b-state indices).
     finals : ndarray
         The final vertices f (= ``nodes[N]``).
-    value : list of N+1 ndarray, shape (len(nodes[k]), len(states[k]), len(finals))
-        J̃^k(y, b; f) (inf: f cannot be reached from y).
-    policy : list of N ndarray, same shapes, int
-        μ^k(y, b; f) (−1 where the value is inf).
+    value0 : ndarray, shape (len(nodes[0]), len(states[0]), len(finals))
+        J̃^0(y, b; f) (inf: f cannot be reached from y).
+    reach : list of N+1 ndarray, shape (len(nodes[k]), len(finals)), bool
+        Whether f can be reached from y at stage k.
+    policy : list of N ndarray, shape (len(nodes[k]), len(states[k]), len(finals)), int16 or int32
+        μ^k(y, b; f) (−1 where f cannot be reached).
     """
 
     nodes: list = field(repr=False)
     states: list = field(repr=False)
     finals: np.ndarray
-    value: list = field(repr=False)
+    value0: np.ndarray = field(repr=False)
+    reach: list = field(repr=False)
     policy: list = field(repr=False)
     _slots: list = field(default=None, repr=False)
 
-    def cost(self, y: int, b: int, k: int = 0) -> np.ndarray:
-        """J̃^k(y, b; ·) over the finals (inf where a final cannot be reached)."""
-        yi = np.searchsorted(self.nodes[k], y)
-        bi = np.searchsorted(self.states[k], b)
-        if yi >= len(self.nodes[k]) or self.nodes[k][yi] != y or bi >= len(self.states[k]) or self.states[k][bi] != b:
+    def tables(self) -> list:
+        """The arrays the pass stores (for the memory measure, :mod:`.size`)."""
+        return [self.nodes, self.states, self.finals, self.value0, self.reach, self.policy]
+
+    def cost(self, y: int, b: int) -> np.ndarray:
+        """J̃^0(y, b; ·) over the finals (inf where a final cannot be reached or (y, b) is not
+        in the table)."""
+        yi = np.searchsorted(self.nodes[0], y)
+        bi = np.searchsorted(self.states[0], b)
+        if yi >= len(self.nodes[0]) or self.nodes[0][yi] != y or bi >= len(self.states[0]) or self.states[0][bi] != b:
             return np.full(len(self.finals), np.inf)
-        return self.value[k][yi, bi]
+        return self.value0[yi, bi]
 
     def policy_for(self, model: NDPModel, f: int, explore: bool = True) -> NDPPolicy:
         """UAV i's lookup tables for final vertex ``f`` (``explore=False``: without the
         exploration move sets, for greedy evaluation only)."""
         j = int(np.searchsorted(self.finals, f))
-        small = np.int16 if model.map.n_nodes < 2**15 else np.int32
-        nxt = [p[:, :, j].astype(small) for p in self.policy]
+        nxt = [np.ascontiguousarray(p[:, :, j]) for p in self.policy]
         V = model.map.n_nodes
         moves = []
         for k in range(model.N if explore else 0):
             ok = np.zeros(V)
-            ok[self.nodes[k + 1][np.isfinite(self.value[k + 1][:, 0, j])]] = 1.0
+            ok[self.nodes[k + 1][self.reach[k + 1][:, j]]] = 1.0
             M = (model.mm.moves[k + 1] @ sparse.diags(ok)).tocsr().astype(bool)
             M.eliminate_zeros()
             M.sort_indices()
@@ -152,7 +164,7 @@ class TeamDP:
         return NDPPolicy(self.nodes, self.states, nxt, moves, int(f), _slots=self._slots)
 
 
-def policy_improvement(model: NDPModel, i: int, predictor: Predictor, b0, visited=None, support=None, finals=None) -> TeamDP:
+def policy_improvement(model: NDPModel, i: int, predictor: Predictor, b0, visited=None, support=None, finals=None, clock=None) -> TeamDP:
     """Step 2a-i for UAV i: the stochastic backward Bellman equation under its predictor,
     for every final vertex it can reach in one pass (module docstring).
 
@@ -166,6 +178,8 @@ def policy_improvement(model: NDPModel, i: int, predictor: Predictor, b0, visite
         Give S^k explicitly (then only the columns of Ψ inside S^{k+1} are used, renormalised).
     finals : array of int, optional
         The final vertices to compute (default: every one UAV i can reach).
+    clock : Clock, optional
+        Checked at every stage (:class:`~optuav.planners.ndp.clock.Clock`).
     """
     tm, mm, N, n = model.map, model.mm, model.N, model.n
     alpha = tm.scenario.mission.discount
@@ -203,7 +217,6 @@ def policy_improvement(model: NDPModel, i: int, predictor: Predictor, b0, visite
             T.append(P[:, nxt].tocsr())
     s = 1.0 / n
     F = len(finals)
-    value = [None] * (N + 1)
     policy = [None] * N
     pts = [model.point(S) for S in states]
 
@@ -211,12 +224,17 @@ def policy_improvement(model: NDPModel, i: int, predictor: Predictor, b0, visite
         a = s * tm.pos[nodes[k]][:, None, :] + (1.0 - s) * pts[k][None, :, :]
         return w[k] * np.sum((a - tm.target) ** 2, axis=2)
 
+    small = np.int16 if tm.n_nodes < 2**15 else np.int32
     vN = np.full((F, len(states[N]), F), np.inf)
     gN = g(N)
     vN[np.arange(F), :, np.arange(F)] = gN
-    value[N] = vN
+    value = vN  # the values of stage k+1 while stage k is computed: two stages at a time
+    reach = [None] * (N + 1)
+    reach[N] = np.eye(F, dtype=bool)
     for k in range(N - 1, -1, -1):
-        nxt = value[k + 1]  # (R1, S1, F)
+        if clock is not None:
+            clock.check("policy improvement")
+        nxt = value  # (R1, S1, F)
         R1, S1, _ = nxt.shape
         E = T[k] @ nxt.transpose(1, 0, 2).reshape(S1, R1 * F)  # (S0, R1 F)
         S0 = E.shape[0]
@@ -224,7 +242,8 @@ def policy_improvement(model: NDPModel, i: int, predictor: Predictor, b0, visite
         M = mm.moves[k + 1][nodes[k]][:, nodes[k + 1]].tocsr()
         M.sort_indices()
         best, arg = successor_min(M, E)
-        value[k] = g(k)[:, :, None] + best.reshape(len(nodes[k]), S0, F)
+        value = g(k)[:, :, None] + best.reshape(len(nodes[k]), S0, F)
+        reach[k] = np.isfinite(value[:, 0, :])
         pol = np.where(arg >= 0, nodes[k + 1][np.maximum(arg, 0)], -1)
-        policy[k] = pol.reshape(len(nodes[k]), S0, F)
-    return TeamDP(nodes, states, finals, value, policy)
+        policy[k] = pol.reshape(len(nodes[k]), S0, F).astype(small)
+    return TeamDP(nodes, states, finals, value, reach, policy)

@@ -42,7 +42,7 @@ def qmc_draws(model: NDPModel, runs: int, rng: np.random.Generator):
     return normals, unif, U[:, -1]
 
 
-def simulate(model: NDPModel, policies: list, *, runs: int = 1, snr=None, exploration: float = 0.0, normals=None, uniforms=None, explorer=None):
+def simulate(model: NDPModel, policies: list, *, runs: int = 1, snr=None, exploration: float = 0.0, normals=None, uniforms=None, explorer=None, clock=None):
     """Forward simulations of the whole team under ``policies``.
 
     Parameters
@@ -54,6 +54,8 @@ def simulate(model: NDPModel, policies: list, *, runs: int = 1, snr=None, explor
         column 1 picks its move.
     explorer : ndarray (runs,) of int, optional
         The UAV that explores in each run (default: UAV 0).
+    clock : Clock, optional
+        Checked at every stage (:class:`~optuav.planners.ndp.clock.Clock`).
 
     Returns
     -------
@@ -73,6 +75,8 @@ def simulate(model: NDPModel, policies: list, *, runs: int = 1, snr=None, explor
     Y[:, :, 0] = tm.starts
     ex = np.zeros(runs, dtype=np.int64) if explorer is None else np.asarray(explorer, dtype=np.int64)
     for k in range(N + 1):
+        if clock is not None:
+            clock.check("simulations")
         Bt[:, :, k] = model.true_features(Y[:, :, k])
         if snr is not None and normals is not None:
             P = tm.pos[Y[:, :, k]]  # (runs, n, 2)

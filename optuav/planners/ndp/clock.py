@@ -1,0 +1,38 @@
+"""The NDP planner's time limit: one :class:`Clock` per run, checked inside every phase (the
+simulations, the policy improvement, the team's coordination, the finish); past the limit
+:meth:`Clock.check` raises :class:`TimeUp`, which :func:`~optuav.planners.ndp.algorithm.solve_ndp`
+turns into the status ``time_limit`` with the best admissible paths formed so far."""
+
+from __future__ import annotations
+
+import time
+
+__all__ = ["Clock", "TimeUp"]
+
+
+class TimeUp(Exception):
+    """The run's time limit passed during ``phase`` (internal to the NDP planner)."""
+
+    def __init__(self, phase: str):
+        super().__init__(phase)
+        self.phase = phase
+
+
+class Clock:
+    """Seconds since the run started against ``limit`` (None: no limit)."""
+
+    def __init__(self, limit: float | None = None):
+        self.t0 = time.perf_counter()
+        self.limit = None if limit is None else float(limit)
+
+    def elapsed(self) -> float:
+        return time.perf_counter() - self.t0
+
+    def out(self) -> bool:
+        """Whether the limit has passed."""
+        return self.limit is not None and self.elapsed() > self.limit
+
+    def check(self, phase: str) -> None:
+        """Raise :class:`TimeUp` (naming ``phase``) when the limit has passed."""
+        if self.out():
+            raise TimeUp(phase)
