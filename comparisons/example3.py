@@ -11,8 +11,9 @@ Writes to ``--out`` (default comparisons/results/):
 * ``example3[_quick]_fig7.png``: convergence under noise, the global cost against the
   iteration per snr, mean over the initial states with the optimum's mean (the paper's Fig. 7).
 
-``--quick``: three initial states, 2 iterations, numbersim 16 (under a minute).  ``--ours``: the
-NDP with our options (:data:`OURS`), files named ``example3[_quick]_ours*``.
+``--quick``: three initial states, 2 iterations, numbersim 16 (under a minute).  The NDP runs
+the paper's algorithm (``preset="paper"``); ``--ours``: with our options (:data:`OURS`) over
+it, files named ``example3[_quick]_ours*``.
 Run headless: ``python comparisons/example3.py --quick``; ``--jobs K`` or ``--scheduler ADDRESS``
 spread the initial states over processes or a Dask cluster (the same table).  This is the
 project's one Example 3 script (``comparisons/paper_examples.py`` covers Examples 1 and 2).
@@ -48,9 +49,9 @@ def main(argv=None) -> int:
     ap.add_argument("--ours", action="store_true", help=f"the NDP with our options {OURS} (docs/ndp.md) instead of the paper's defaults")
     args = ap.parse_args(argv)
     if args.quick:
-        kw = dict(states=[0, 13, 26], iterations=2, numbersim=args.numbersim or 16)
+        kw = dict(states=[0, 13, 26], iterations=2, numbersim=args.numbersim or 16, preset="paper")
     else:
-        kw = dict(iterations=5, numbersim=args.numbersim or 64)
+        kw = dict(iterations=5, numbersim=args.numbersim or 64, preset="paper")
     if args.ours:
         kw.update(OURS)
     df = example3_sweep(args.scenario, seed=args.seed, jobs=args.jobs, scheduler=args.scheduler, progress=not args.no_progress, **kw)

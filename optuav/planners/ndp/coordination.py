@@ -99,30 +99,36 @@ def greedy_paths(model: NDPModel, policies: list) -> np.ndarray:
 
 
 def neighbour_assignments(tm: ThreatMap, assign: list, c: np.ndarray, limit: int) -> list:
-    """The assignment, then its one-swap and one-move neighbours (compatible, finite c)."""
+    """The assignment (compatible finals), then its one-swap and one-move neighbours with finite
+    c, up to ``limit`` in all (a swap keeps the set of vertices, so it stays compatible; a move
+    is checked against the others' vertices)."""
     C = terminal_compatible(tm)
     n = len(assign)
+    A = np.asarray(assign, dtype=np.int64)
     out = [list(assign)]
     seen = {tuple(assign)}
-
-    def ok(a):
-        return all(np.isfinite(c[i, a[i]]) for i in range(n)) and all(C[a[i], a[j]] for i in range(n) for j in range(i + 1, n))
-
     for i in range(n):
         for j in range(i + 1, n):
-            a = list(assign)
-            a[i], a[j] = a[j], a[i]
-            if tuple(a) not in seen and ok(a):
-                seen.add(tuple(a))
-                out.append(a)
+            if len(out) >= limit:
+                return out
+            if A[i] != A[j] and np.isfinite(c[i, A[j]]) and np.isfinite(c[j, A[i]]):
+                a = list(assign)
+                a[i], a[j] = a[j], a[i]
+                if tuple(a) not in seen:
+                    seen.add(tuple(a))
+                    out.append(a)
     for i in range(n):
-        for f in np.nonzero(np.isfinite(c[i]))[0]:
+        rest = np.delete(A, i)
+        fits = np.isfinite(c[i]) & C[:, rest].all(axis=1)
+        for f in np.nonzero(fits)[0]:
+            if len(out) >= limit:
+                return out
             a = list(assign)
             a[i] = int(f)
-            if tuple(a) not in seen and ok(a):
+            if tuple(a) not in seen:
                 seen.add(tuple(a))
                 out.append(a)
-    return out[:limit]
+    return out
 
 
 def _greedy_costs(model: NDPModel, policy_of, assignments: list, clock=None):

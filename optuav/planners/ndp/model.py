@@ -85,7 +85,7 @@ class NDPModel:
         """The b-state index of every UAV's noise-free consensus feature for joint nodes
         ``Y`` (shape (..., n) -> (..., n))."""
         P = self.map.pos[np.asarray(Y, dtype=np.int64)]
-        return self.b_index(self.features(P, np.einsum("ij,...jd->...id", self.W, P)))
+        return self.b_index(self.features(P, np.matmul(self.W, P)))
 
 
 def build_model(tm: ThreatMap, N: int, h: float | None = None, bpoints=None, *, motion: MotionModel | None = None) -> NDPModel:

@@ -66,8 +66,8 @@ class NDPPolicy:
 
     def state_slot(self, model: NDPModel, k: int, b: np.ndarray) -> np.ndarray:
         """The column of the table for b-state indices ``b`` at stage k: the state itself when
-        it is in S^k, else the nearest state of S^k (a k-d tree over S^k, built on first use
-        and shared by the policies of one backward pass)."""
+        it is in S^k, else the nearest state of S^k (a k-d tree over S^k, built on first use,
+        its answers remembered; shared by the policies of one backward pass)."""
         S = self.states[k]
         b = np.asarray(b, dtype=np.int64)
         pos = np.minimum(np.searchsorted(S, b), len(S) - 1)
@@ -76,8 +76,13 @@ class NDPPolicy:
             if self._slots is None:
                 self._slots = [None] * len(self.states)
             if self._slots[k] is None:
-                self._slots[k] = cKDTree(model.point(S))
-            pos[miss] = self._slots[k].query(model.point(b[miss]))[1]
+                self._slots[k] = (cKDTree(model.point(S)), {})
+            tree, known = self._slots[k]
+            u, inv = np.unique(b[miss], return_inverse=True)
+            new = [x for x in u.tolist() if x not in known]
+            if new:
+                known.update(zip(new, tree.query(model.point(np.array(new, dtype=np.int64)))[1].tolist()))
+            pos[miss] = np.array([known[x] for x in u.tolist()], dtype=np.int64)[inv]
         return pos
 
     def move(self, model: NDPModel, k: int, y: np.ndarray, b: np.ndarray) -> np.ndarray:
