@@ -4,7 +4,8 @@ coordination, :mod:`.coordination`), 2a-ii value iteration (:mod:`.simulation`),
 temporal difference (:mod:`.update`), until the policies stop changing.
 
 :func:`solve_ndp` is a driver over named steps: :func:`settle_options` (the preset's values
-for the options left to it), the size check (:mod:`.size`), :func:`_setup`, then per
+for the options left to it), :func:`candidate_finals`, the size check (:mod:`.size`),
+:func:`_setup`, then per
 iteration :func:`_improve` (2a-i, simultaneous or sequential) with :func:`_value_iteration`
 (2a-ii and 2a-iii), :func:`_record` (the history row) and :func:`_stop`; then
 :func:`_finish` and :func:`_result`.
@@ -41,6 +42,7 @@ from ..partial_information import solo_final_costs
 from .clock import Clock, TimeUp
 from .coordination import greedy_paths, improve_one, improve_team, nash_finish, repair_collisions
 from .model import NDPModel, build_model, start_features
+from .policy import TeamDP
 from .predictor import Predictor, solo_plans, solo_trajectories
 from .simulation import qmc_draws, simulate
 from .size import NDP_BUDGET, size_check, stored_bytes
@@ -108,14 +110,22 @@ class _Run:
         return J
 
     def measure(self, *extra) -> None:
-        """The peak of the bytes the run's tables hold (:func:`~optuav.planners.ndp.size.stored_bytes`)."""
+        """The peak of the bytes the run's tables hold (:func:`~optuav.planners.ndp.size.stored_bytes`;
+        with backward passes in ``extra``, the largest one's working arrays too)."""
+        passes = [x for e in extra for x in (e if isinstance(e, list) else [e]) if isinstance(x, TeamDP)]
         held = stored_bytes(self.policies, self.preds, self.eval_normals, self.seq_draws, *extra)
-        self.memory = max(self.memory, held)
+        self.memory = max(self.memory, held + max((d.work_bytes for d in passes), default=0))
 
 
-def _setup(tm: ThreatMap, model: NDPModel, opts: dict, seed, clock: Clock) -> _Run:
-    """The predictors (``init``), the candidate finals, the shared evaluation draws and the
-    start paths (the no-communication plans, collision-repaired: admissible before any
+def candidate_finals(tm: ThreatMap, mm: MotionModel, max_finals: int) -> list:
+    """Each UAV's ``max_finals`` cheapest final vertices by solo cost (the policy
+    improvement's candidates, with the UAV's current vertex)."""
+    solo = solo_final_costs(tm, mm)
+    return [np.argsort(solo[i], kind="stable")[: min(max_finals, int(np.isfinite(solo[i]).sum()))] for i in range(tm.n_uavs)]
+
+
+def _setup(tm: ThreatMap, model: NDPModel, opts: dict, seed, clock: Clock, base_cands: list) -> _Run:
+    """The predictors (``init``), the shared evaluation draws and the start paths (the no-communication plans, collision-repaired: admissible before any
     iteration)."""
     n = tm.n_uavs
     rng = np.random.default_rng(seed)
@@ -126,9 +136,8 @@ def _setup(tm: ThreatMap, model: NDPModel, opts: dict, seed, clock: Clock) -> _R
     init = "solo" if opts["init"] == "counts" else opts["init"]
     traj = solo_trajectories(model, plans) if init == "solo" else [None] * n
     preds = [Predictor(model, init, traj[i]) for i in range(n)]
-    solo = solo_final_costs(tm, model.mm)
-    K = int(opts["max_finals"])
-    base_cands = [np.argsort(solo[i], kind="stable")[: min(K, int(np.isfinite(solo[i]).sum()))] for i in range(n)]
+    # the solo plans' finals join the candidates: the first improvement always has a compatible assignment
+    base_cands = [np.union1d(base_cands[i], [plans[i, -1]]).astype(np.int64) for i in range(n)]
     start = repair_collisions(model, plans) if tm.scenario.mission.collision_free else plans
     visited = [[np.zeros(0, dtype=np.int64) for _ in range(model.N + 1)] for _ in range(n)]
     return _Run(tm, model, opts, seed, clock, rng, preds, visited, start_features(model), base_cands, eval_normals, (team_cost(tm, start), np.array(start)))
@@ -234,7 +243,7 @@ def _stop(run: _Run, repeats: int) -> tuple[int, str | None, str]:
     repeats = repeats + 1 if len(h) > 1 and not h[-1]["changed"] and h[-1]["terminal"] == h[-2]["terminal"] else 0
     if repeats >= int(run.opts["patience"]):
         return repeats, "converged", f"the greedy paths repeated for {repeats} iteration(s)"
-    if run.clock.out():
+    if run.clock.expired("iterations"):
         return repeats, "time_limit", f"stopped after iteration {h[-1]['iteration']} at the time limit of {run.clock.limit:g} s"
     return repeats, None, ""
 
@@ -374,9 +383,11 @@ def solve_ndp(
                  patience=patience, step_rule=step_rule, update=update, accept=accept, finish=finish, max_finals=max_finals, coordinate=coordinate, time_limit=time_limit)
     opts = dict(settle_options(tm, preset, given), preset=preset)
     model = build_model(tm, int(horizon), opts["grid"], motion=motion)
-    est = size_check(tm, model.mm, numbersim=numbersim, max_finals=max_finals, b_size=model.size, sequential=opts["update"] == "sequential", budget=budget)
+    cands = candidate_finals(tm, model.mm, max_finals)
+    est = size_check(tm, model.mm, numbersim=numbersim, max_finals=max_finals, b_size=model.size, sequential=opts["update"] == "sequential",
+                     noisy=snr is not None, exploration=exploration, finals=cands, counts=opts["init"] == "counts", budget=budget)
     status, message = "max_iterations", ""
-    run = _setup(tm, model, opts, seed, clock)
+    run = _setup(tm, model, opts, seed, clock, cands)
     repeats, prev_pol = 0, None
     try:
         if opts["init"] == "counts":

@@ -28,11 +28,11 @@ class Clock:
     def elapsed(self) -> float:
         return time.perf_counter() - self.t0
 
-    def out(self) -> bool:
-        """Whether the limit has passed."""
+    def expired(self, phase: str) -> bool:
+        """Whether the limit has passed (asked during ``phase``)."""
         return self.limit is not None and self.elapsed() > self.limit
 
     def check(self, phase: str) -> None:
         """Raise :class:`TimeUp` (naming ``phase``) when the limit has passed."""
-        if self.out():
+        if self.expired(phase):
             raise TimeUp(phase)

@@ -246,7 +246,7 @@ def nash_finish(model: NDPModel, paths, max_rounds: int = 100, clock=None) -> tu
     for rounds in range(1, max_rounds + 1):
         changed = False
         for i in range(n):
-            if clock is not None and clock.out():
+            if clock is not None and clock.expired("finish"):
                 return P, rounds, True
             c, path = best_response(tm, P, i, mm=model.mm)
             if path is not None and c < J - 1e-9 * max(1.0, abs(J)):

@@ -127,6 +127,8 @@ class TeamDP:
         Whether f can be reached from y at stage k.
     policy : list of N ndarray, shape (len(nodes[k]), len(states[k]), len(finals)), int16 or int32
         μ^k(y, b; f) (−1 where f cannot be reached).
+    work_bytes : int
+        The largest working arrays of the pass (two stages' values and the expectation), bytes.
     """
 
     nodes: list = field(repr=False)
@@ -135,6 +137,7 @@ class TeamDP:
     value0: np.ndarray = field(repr=False)
     reach: list = field(repr=False)
     policy: list = field(repr=False)
+    work_bytes: int = 0
     _slots: list = field(default=None, repr=False)
 
     def tables(self) -> list:
@@ -236,6 +239,7 @@ def policy_improvement(model: NDPModel, i: int, predictor: Predictor, b0, visite
     value = vN  # the values of stage k+1 while stage k is computed: two stages at a time
     reach = [None] * (N + 1)
     reach[N] = np.eye(F, dtype=bool)
+    work = 0
     for k in range(N - 1, -1, -1):
         if clock is not None:
             clock.check("policy improvement")
@@ -248,7 +252,8 @@ def policy_improvement(model: NDPModel, i: int, predictor: Predictor, b0, visite
         M.sort_indices()
         best, arg = successor_min(M, E)
         value = g(k)[:, :, None] + best.reshape(len(nodes[k]), S0, F)
+        work = max(work, nxt.nbytes + value.nbytes + E.nbytes)
         reach[k] = np.isfinite(value[:, 0, :])
         pol = np.where(arg >= 0, nodes[k + 1][np.maximum(arg, 0)], -1)
         policy[k] = pol.reshape(len(nodes[k]), S0, F).astype(small)
-    return TeamDP(nodes, states, finals, value, reach, policy)
+    return TeamDP(nodes, states, finals, value, reach, policy, work)

@@ -83,6 +83,10 @@ class Predictor:
         self.keys = [np.zeros(0, dtype=np.int64) for _ in range(model.N)]
         self.learned = [sparse.csr_matrix((0, Z)) for _ in range(model.N)]
 
+    def tables(self) -> list:
+        """The arrays the predictor stores (for the memory measure, :mod:`.size`)."""
+        return [self.keys, self.learned]
+
     def initial(self, k: int, b: np.ndarray) -> np.ndarray:
         """The initial rule's (deterministic) successor of each b-state index at stage k."""
         b = np.asarray(b, dtype=np.int64)
