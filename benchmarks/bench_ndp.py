@@ -28,6 +28,7 @@ only (under a minute).
 from __future__ import annotations
 
 import argparse
+import math
 import os
 import platform
 import statistics
@@ -192,6 +193,67 @@ def gap_suite(seeds, ns, ns_sim):
     return rows
 
 
+def large_team_map(n: int, n_threats: int, seed: int = 1):
+    """(map, N*) of the large-team family of issue 20: a ring of n + 4 + n//3 (+ n − 60 past 60)
+    threats about 7 apart round a centred target, the others random outside it, the box grown
+    with the ring, the UAVs spread evenly on the border (the first seed from ``seed`` whose map
+    builds)."""
+    from optuav.errors import OptuavError
+    from optuav.map import build_map
+    from optuav.motion import min_horizon
+    from optuav.scenario import UAV, Mission, Region, Scenario, Threat
+
+    for s in range(seed, seed + 30):
+        rng = np.random.default_rng([s, n_threats, n])
+        n_ring = min(n_threats, n + 4 + n // 3 + max(0, n - 60))
+        R = max(16.0, n_ring * 7.0 / (2 * math.pi))
+        size = float(round(2 * R + 50))
+        c = size / 2
+        th = []
+        ph = rng.uniform(0, 2 * math.pi)
+        for j in range(n_ring):
+            a = ph + 2 * math.pi * j / n_ring
+            r = rng.uniform(R - 0.5, R + 0.5)
+            th.append(Threat(round(c + r * math.cos(a), 3), round(c + r * math.sin(a), 3), round(rng.uniform(1.5, 2.5), 3)))
+        while len(th) < n_threats:
+            x, y = rng.uniform(1, size - 1, 2)
+            rad = rng.uniform(1.0, 4.0)
+            if math.hypot(x - c, y - c) > R + 6 + rad:
+                th.append(Threat(round(float(x), 3), round(float(y), 3), round(float(rad), 3)))
+        uavs = []
+        for j in range(n):
+            side, t = divmod((j + 0.5) / n * 4 * size, size)
+            pt = [(t, 0.0), (size, t), (size - t, size), (0.0, size - t)][int(side) % 4]
+            uavs.append(UAV((round(float(pt[0]), 3), round(float(pt[1]), 3))))
+        try:
+            tm = build_map(Scenario(f"large_n{n}_s{s}", Region(0.0, size, 0.0, size), (c, c), tuple(th), tuple(uavs), Mission()))
+            return tm, min_horizon(tm)
+        except OptuavError:
+            continue
+    raise RuntimeError(f"no large-team map for n={n}")
+
+
+def scale(ns, threats, iterations, time_limit, seed=1):
+    """Both presets and partial-info on the large-team family: J, J / partial-info J, s per
+    iteration, memory (measured, estimated), status."""
+    import optuav
+
+    rows = []
+    for n, m in zip(ns, threats):
+        tm, N = large_team_map(n, m, seed)
+        pi = optuav.solve(tm, "partial-info", horizon=N, seed=seed, time_limit=time_limit)
+        rows.append({"n": n, "nodes": tm.n_nodes, "N": N, "planner": "partial-info", "J": pi.cost, "J/pi": 1.0, "s/it": pi.runtime_s / max(1, pi.iterations),
+                     "iterations": pi.iterations, "memory MiB": float("nan"), "estimate MiB": float("nan"), "status": pi.status})
+        for preset in ("ours", "paper"):
+            r = optuav.solve(tm, "ndp", horizon=N, seed=seed, preset=preset, iterations=iterations, time_limit=time_limit)
+            tpi = r.extras.get("time_per_iteration") or [float("nan")]
+            rows.append({"n": n, "nodes": tm.n_nodes, "N": N, "planner": f"ndp {preset}", "J": r.cost, "J/pi": r.cost / pi.cost, "s/it": float(np.median(tpi)),
+                         "iterations": r.iterations, "memory MiB": r.extras.get("memory_bytes", 0) / 2**20, "estimate MiB": r.extras.get("memory_estimate", 0) / 2**20,
+                         "status": r.status})
+            print(rows[-1], flush=True)
+    return rows
+
+
 def main(argv=None) -> int:
     import pandas as pd
 
@@ -201,12 +263,25 @@ def main(argv=None) -> int:
     ap.add_argument("--ring-only", action="store_true", help="only the ring-map table of the paper's defaults against ours")
     ap.add_argument("--suite-only", action="store_true", help="only the random suite (n = 3-5) of the paper's defaults against ours")
     ap.add_argument("--count", type=int, default=6, help="random-suite missions per size")
+    ap.add_argument("--scale", action="store_true", help="only the large-team family: both presets against partial-info (n = 30, 60, 100)")
+    ap.add_argument("--ns", default="30,60,100", help="--scale: the team sizes")
+    ap.add_argument("--time-limit", type=float, default=120.0, help="--scale: seconds per run")
     args = ap.parse_args(argv)
     warnings.simplefilter("ignore")
     q = args.quick
     machine = f"{platform.platform()}, {platform.processor() or platform.machine()}, {os.cpu_count()} CPUs, Python {platform.python_version()}"
     text = f"# NDP benchmark{' (quick)' if q else ''}\n\nMachine: {machine}. Other jobs shared the machine: read ratios and medians, not absolutes.\n\n"
     t_start = time.perf_counter()
+    if args.scale:
+        ns = [int(x) for x in args.ns.split(",")]
+        threats = [{30: 100, 60: 120, 100: 200}.get(n, 2 * n) for n in ns]
+        df = pd.DataFrame(scale(ns, threats, 2 if q else 5, args.time_limit))
+        text += f"Load: {os.getloadavg()[0]:.1f} (1-min average at the end)\n\n## Large-team family, both presets against partial-info (seed 1, time_limit {args.time_limit:g} s)\n\n" + markdown_table(df)
+        text += f"\nTotal benchmark time {time.perf_counter() - t_start:.0f} s.\n"
+        args.out.mkdir(parents=True, exist_ok=True)
+        (args.out / f"ndp_scale{'_quick' if q else ''}.md").write_text(text)
+        print(text)
+        return 0
     if args.suite_only:
         df, summarize = random_suite(2 if q else args.count, sizes_n=(3,) if q else (3, 4, 5), numbersim=16 if q else 64)
         cols = ["planner", "runs", "admissible", "gap_median", "gap_mean", "gap_max", "optimal_share", "regret_median", "regret_max", "nash_share", "runtime_median_s"]
