@@ -11,9 +11,8 @@ assigns the vertices with :func:`~optuav.planners.partial_information.assign_fin
 Σ_i c[i, f_i]: the Hungarian method for distinct vertices, a branch and bound under
 ``min_separation``); then (``coordinate`` = 64 candidates) that assignment and its one-swap /
 one-move neighbours are each simulated once, noise-free and greedy, and the one of least
-true J is kept: the sum of the UAVs' estimates is not the team's cost, and choosing among
-assignments by simulation moved Example 3 off equilibria with the wrong finals (mean gap at
-iteration 5: 11% -> 7%).  Each UAV keeps the policy of its vertex.
+true J is kept: the sum of the UAVs' estimates is not the team's cost.  Each UAV keeps the
+policy of its vertex.
 
 Collisions (``mission.collision_free``).  The policies stay over (y, b) and cannot see the
 others' nodes; collisions are resolved where the team's paths are formed, in the greedy

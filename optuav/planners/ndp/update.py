@@ -4,10 +4,9 @@ counted in the value-iteration runs moves the predictor's rows.
 Counting.  For UAV i, at the stages where no *other* UAV explored, the transition from its
 b-state at stage k to the b-state of the noise-free consensus feature at k+1 (what the
 simulator knows; the policy's input is the noisy estimate) is counted, from the noise-free
-b_i^k and from the noisy estimate's b̃_i^k.  Why: counting noisy → noisy smeared the counts
-over the neighbouring rows and left the rows of the states the team really passes through
-unlearned (Example 1 at snr 10: the greedy paths did not move for three iterations, 23% gap
-at iteration 5; docs/ndp.md); and the others' exploration moves are not their policy.
+b_i^k and from the noisy estimate's b̃_i^k, so the rows of the states the team really passes
+through are learned (docs/ndp.md gives the measurement); the others' exploration moves are
+not their policy and are not counted.
 
 Update.  Every row of Ψ_i^k that was counted moves toward the counted frequencies F,
 Ψ ← (1 − γ) Ψ + γ F (:meth:`~optuav.planners.ndp.predictor.Predictor.update`); rows not
