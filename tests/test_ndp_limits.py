@@ -77,7 +77,7 @@ def test_time_limit_in_every_phase(monkeypatch, phase, skip, opts):
     tm = random_map(2, n_threats=5, n_uavs=3)
     N = min_horizon(tm)
     clock = PhaseClock(phase, skip)
-    monkeypatch.setattr(algorithm, "Clock", lambda limit: clock)
+    monkeypatch.setattr(algorithm, "Clock", lambda limit, reserve=0.0: clock)
     r = solve_ndp(tm, horizon=N, seed=1, snr=10.0, iterations=3, numbersim=8, grid=2.0, patience=3, time_limit=1e9, **opts)
     assert clock.tripped, clock.asked
     assert r.status == "time_limit"
@@ -95,7 +95,7 @@ def test_time_limit_before_any_iteration_returns_the_repaired_start():
     N = min_horizon(tm) + 1
     clock = PhaseClock("policy improvement")
     mp = pytest.MonkeyPatch()
-    mp.setattr(algorithm, "Clock", lambda limit: clock)
+    mp.setattr(algorithm, "Clock", lambda limit, reserve=0.0: clock)
     try:
         r = solve_ndp(tm, horizon=N, seed=0, snr=None, iterations=2, numbersim=8, grid=2.0, time_limit=1e9)
     finally:
@@ -201,3 +201,24 @@ def test_preset_through_solve_and_planners_listing(ex1, capsys):
     rec = next(x for x in (data if isinstance(data, list) else data["planners"]) if x["name"] == "ndp")
     spec = rec["options"]["preset"]
     assert spec["default"] == "ours" and set(spec["choices"]) == {"ours", "paper"}
+
+
+def test_stored_bytes_counts_arrays_once():
+    from scipy import sparse
+
+    from optuav.planners.ndp.size import stored_bytes
+
+    a = np.zeros(10)
+    m = sparse.csr_matrix(np.eye(3))
+    assert stored_bytes(a, [a, (a,)], None, 7) == 80
+    assert stored_bytes(m) == m.data.nbytes + m.indices.nbytes + m.indptr.nbytes
+    assert stored_bytes([m, m], a) == stored_bytes(m) + 80
+
+
+def test_finish_reserve():
+    """Every phase but the finish stops at 75 % of the limit when the finish is on."""
+    c = Clock(10.0, reserve=0.25)
+    c.t0 -= 8.0  # 8 s in
+    assert c.expired("simulations") and c.expired("iterations") and not c.expired("finish")
+    c.t0 -= 3.0
+    assert c.expired("finish")

@@ -16,7 +16,9 @@ paths of three iterations in a row), i.e. the policies did not change on the sta
 greedy run visits.  Under noise the tables of the states only noisy runs visit keep moving
 (``policy_changes`` in the history counts them); they do not count against convergence.
 Otherwise ``"max_iterations"``, or ``"time_limit"``: the clock (:mod:`.clock`) is checked
-inside every phase, and the run then returns the least-cost admissible paths it formed.
+inside every phase, and the run then returns the least-cost admissible paths it formed
+(with ``finish="nash"`` the iterations stop at 75 % of the limit and the finish improves
+those paths in the rest, :data:`FINISH_RESERVE`).
 
 Presets.  ``preset="paper"`` is the paper's algorithm; ``preset="ours"`` (the default) adds
 the options of ours of docs/ndp.md (:data:`PRESETS`); an option given explicitly overrides
@@ -49,6 +51,9 @@ from .size import NDP_BUDGET, size_check, stored_bytes
 from .update import temporal_difference
 
 __all__ = ["solve_ndp", "PRESETS", "STEP_RULES", "settle_options"]
+
+#: the share of ``time_limit`` kept for ``finish="nash"`` (the iterations stop before it)
+FINISH_RESERVE = 0.25
 
 #: the temporal-difference step rules (:mod:`.update`)
 STEP_RULES = ("constant", "replace_first", "replace_new")
@@ -249,8 +254,9 @@ def _stop(run: _Run, repeats: int) -> tuple[int, str | None, str]:
 
 
 def _finish(run: _Run, paths, status: str, message: str):
-    """``finish="nash"`` on the greedy paths (within the time left); returns (paths, the
-    finish's record or None, status, message)."""
+    """``finish="nash"`` on the greedy paths (within the time left; stopped by the clock, its
+    regret is not computed: None); returns (paths, the finish's record or None, status,
+    message)."""
     if run.opts["finish"] != "nash":
         return paths, None, status, message
     tm = run.tm
@@ -258,8 +264,10 @@ def _finish(run: _Run, paths, status: str, message: str):
     paths, rounds, stopped = nash_finish(run.model, paths, clock=run.clock)
     run.keep(paths)
     if stopped:
-        status, message = "time_limit", f"the finish stopped at the time limit of {run.clock.limit:g} s after {rounds} round(s)"
-    return paths, {"cost_before": before, "cost": team_cost(tm, paths), "rounds": rounds, "regret": regret(tm, paths, mm=run.model.mm)[0]}, status, message
+        note = f"the finish stopped at the time limit of {run.clock.limit:g} s after {rounds} round(s)"
+        status, message = "time_limit", (f"{message}; {note}" if status == "time_limit" and message else note)
+    reg = None if stopped else regret(tm, paths, mm=run.model.mm)[0]  # 0 at a finished equilibrium
+    return paths, {"cost_before": before, "cost": team_cost(tm, paths), "rounds": rounds, "regret": reg}, status, message
 
 
 def _result(run: _Run, paths, status: str, message: str, finish, est: dict) -> PlanResult:
@@ -378,7 +386,7 @@ def solve_ndp(
     OptuavError
         A motion model of another horizon.
     """
-    clock = Clock(time_limit)
+    clock = Clock(time_limit, FINISH_RESERVE if (finish or PRESETS[preset]["finish"]) == "nash" else 0.0)
     given = dict(iterations=iterations, numbersim=numbersim, grid=grid, snr=snr, exploration=exploration, step_size=step_size, init=init, evaluate=evaluate,
                  patience=patience, step_rule=step_rule, update=update, accept=accept, finish=finish, max_finals=max_finals, coordinate=coordinate, time_limit=time_limit)
     opts = dict(settle_options(tm, preset, given), preset=preset)
@@ -408,8 +416,7 @@ def solve_ndp(
         status, message = "time_limit", f"stopped in the {e.phase} of iteration {len(run.history) + 1} at the time limit of {clock.limit:g} s"
         if run.policies is not None:
             run.keep(greedy_paths(model, run.policies))
-    paths = run.history[-1]["paths"] if run.history else run.best[1]
-    fin = None
-    if status != "time_limit":
-        paths, fin, status, message = _finish(run, paths, status, message)
+    # at the time limit the finish (in its reserved time) starts from the best paths formed
+    paths = run.best[1] if status == "time_limit" or not run.history else run.history[-1]["paths"]
+    paths, fin, status, message = _finish(run, paths, status, message)
     return _result(run, paths, status, message, fin, est)

@@ -19,18 +19,22 @@ class TimeUp(Exception):
 
 
 class Clock:
-    """Seconds since the run started against ``limit`` (None: no limit)."""
+    """Seconds since the run started against ``limit`` (None: no limit); every phase but the
+    finish stops at ``limit`` × (1 − ``reserve``), so that the finish has the rest."""
 
-    def __init__(self, limit: float | None = None):
+    def __init__(self, limit: float | None = None, reserve: float = 0.0):
         self.t0 = time.perf_counter()
         self.limit = None if limit is None else float(limit)
+        self.reserve = float(reserve)
 
     def elapsed(self) -> float:
         return time.perf_counter() - self.t0
 
     def expired(self, phase: str) -> bool:
-        """Whether the limit has passed (asked during ``phase``)."""
-        return self.limit is not None and self.elapsed() > self.limit
+        """Whether the limit of ``phase`` has passed."""
+        if self.limit is None:
+            return False
+        return self.elapsed() > self.limit * (1.0 if phase == "finish" else 1.0 - self.reserve)
 
     def check(self, phase: str) -> None:
         """Raise :class:`TimeUp` (naming ``phase``) when the limit has passed."""

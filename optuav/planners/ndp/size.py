@@ -105,40 +105,25 @@ def size_check(tm, mm, *, numbersim: int, max_finals: int, b_size: int, sequenti
     return est
 
 
-def _nbytes(x) -> int:
-    """Bytes of the arrays (numpy or scipy sparse) in ``x``, lists and tuples of them."""
-    if x is None:
-        return 0
-    if isinstance(x, (list, tuple)):
-        return sum(_nbytes(v) for v in x)
-    if isinstance(x, np.ndarray):
-        return int(x.nbytes)
-    if hasattr(x, "data") and hasattr(x, "indices"):  # csr / csc
-        return int(x.data.nbytes + x.indices.nbytes + x.indptr.nbytes)
-    return 0
-
-
 def stored_bytes(*objs) -> int:
-    """Bytes of the tables of the given policies, backward passes and arrays (their numpy and
-    sparse arrays, summed; shared arrays counted once)."""
+    """Bytes of the tables of the given policies, backward passes, predictors and arrays (their
+    numpy and sparse arrays, summed over lists; an array met twice counted once)."""
     seen: set[int] = set()
     total = 0
 
     def add(x):
         nonlocal total
-        if x is None:
-            return
         if isinstance(x, (list, tuple)):
             for v in x:
                 add(v)
-            return
-        if hasattr(x, "tables"):
+        elif hasattr(x, "tables"):
             add(x.tables())
-            return
-        if id(x) in seen:
-            return
-        seen.add(id(x))
-        total += _nbytes(x)
+        elif id(x) not in seen and isinstance(x, np.ndarray):
+            seen.add(id(x))
+            total += int(x.nbytes)
+        elif id(x) not in seen and hasattr(x, "indptr"):  # csr / csc
+            seen.add(id(x))
+            total += int(x.data.nbytes + x.indices.nbytes + x.indptr.nbytes)
 
     for o in objs:
         add(o)
