@@ -233,7 +233,7 @@ def large_team_map(n: int, n_threats: int, seed: int = 1):
     raise RuntimeError(f"no large-team map for n={n}")
 
 
-def scale(ns, threats, iterations, time_limit, seed=1):
+def scale(ns, threats, iterations, time_limit, seed=1, presets=("ours", "paper")):
     """Both presets and partial-info on the large-team family: J, J / partial-info J, s per
     iteration, memory (measured, estimated), status."""
     import optuav
@@ -244,7 +244,7 @@ def scale(ns, threats, iterations, time_limit, seed=1):
         pi = optuav.solve(tm, "partial-info", horizon=N, seed=seed, time_limit=time_limit)
         rows.append({"n": n, "nodes": tm.n_nodes, "N": N, "planner": "partial-info", "J": pi.cost, "J/pi": 1.0, "s/it": pi.runtime_s / max(1, pi.iterations),
                      "iterations": pi.iterations, "memory MiB": float("nan"), "estimate MiB": float("nan"), "status": pi.status})
-        for preset in ("ours", "paper"):
+        for preset in presets:
             r = optuav.solve(tm, "ndp", horizon=N, seed=seed, preset=preset, iterations=iterations, time_limit=time_limit)
             tpi = r.extras.get("time_per_iteration") or [float("nan")]
             rows.append({"n": n, "nodes": tm.n_nodes, "N": N, "planner": f"ndp {preset}", "J": r.cost, "J/pi": r.cost / pi.cost, "s/it": float(np.median(tpi)),
@@ -266,6 +266,7 @@ def main(argv=None) -> int:
     ap.add_argument("--scale", action="store_true", help="only the large-team family: both presets against partial-info (n = 30, 60, 100)")
     ap.add_argument("--ns", default="30,60,100", help="--scale: the team sizes")
     ap.add_argument("--time-limit", type=float, default=120.0, help="--scale: seconds per run")
+    ap.add_argument("--presets", default="ours,paper", help="--scale: the NDP presets")
     args = ap.parse_args(argv)
     warnings.simplefilter("ignore")
     q = args.quick
@@ -275,11 +276,11 @@ def main(argv=None) -> int:
     if args.scale:
         ns = [int(x) for x in args.ns.split(",")]
         threats = [{30: 100, 60: 120, 100: 200}.get(n, 2 * n) for n in ns]
-        df = pd.DataFrame(scale(ns, threats, 2 if q else 5, args.time_limit))
+        df = pd.DataFrame(scale(ns, threats, 2 if q else 5, args.time_limit, presets=tuple(args.presets.split(","))))
         text += f"Load: {os.getloadavg()[0]:.1f} (1-min average at the end)\n\n## Large-team family, both presets against partial-info (seed 1, time_limit {args.time_limit:g} s)\n\n" + markdown_table(df)
         text += f"\nTotal benchmark time {time.perf_counter() - t_start:.0f} s.\n"
         args.out.mkdir(parents=True, exist_ok=True)
-        (args.out / f"ndp_scale{'_quick' if q else ''}.md").write_text(text)
+        (args.out / f"ndp_scale{'_quick' if q else ''}_{'_'.join(map(str, ns))}.md").write_text(text)
         print(text)
         return 0
     if args.suite_only:
