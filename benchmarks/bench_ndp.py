@@ -91,7 +91,7 @@ def before_after(quick):
         t0 = time.perf_counter()
         rb = old.solve_ndp(tm, horizon=N, **kw)
         tb = (time.perf_counter() - t0) / rb.iterations
-        ra = optuav.solve(tm, "ndp", horizon=N, **kw)
+        ra = optuav.solve(tm, "ndp", horizon=N, preset="paper", **kw)
         ta = per_iteration(ra)
         rows.append({"scenario": name, "n": tm.n_uavs, "N": N, "V": tm.n_nodes, "|D|": len(tm.final_domain), "before s/it": tb, "after s/it": ta, "speed-up": tb / ta, "J before": rb.cost, "J after": ra.cost})
         print(rows[-1], flush=True)
@@ -103,7 +103,7 @@ def time_vs_n(ns, ns_sim):
     for n in ns:
         m = 100 if n >= 12 else 40
         tm, N = ring_map(n, m, 1)
-        r = optuav.solve(tm, "ndp", horizon=N, seed=0, snr=10.0, iterations=3, numbersim=ns_sim)
+        r = optuav.solve(tm, "ndp", horizon=N, seed=0, snr=10.0, iterations=3, numbersim=ns_sim, preset="paper")
         pi = optuav.solve(tm, "partial-info", horizon=N, seed=0)
         tp = statistics.median([h["time_s"] for h in pi.history])
         t = per_iteration(r)
@@ -113,7 +113,7 @@ def time_vs_n(ns, ns_sim):
 
 
 #: the options of ours that the ring-map table sets beside the paper's defaults (docs/ndp.md)
-OURS = {"update": "sequential", "step_size": 1.0, "grid": 1.0, "finish": "nash"}
+OURS = {"preset": "paper", "update": "sequential", "step_size": 1.0, "grid": 1.0, "finish": "nash"}
 
 
 def ring_ours(ns, ns_sim, iterations=5, snrs=(10.0, None)):
@@ -127,7 +127,7 @@ def ring_ours(ns, ns_sim, iterations=5, snrs=(10.0, None)):
         row = {"n": n, "threats": m, "N": N, "partial-info J": pi.cost}
         for snr in snrs:
             key = "none" if snr is None else f"{snr:g}"
-            for name, kw in (("paper", {}), ("ours", OURS)):
+            for name, kw in (("paper", {"preset": "paper"}), ("ours", OURS)):
                 r = optuav.solve(tm, "ndp", horizon=N, seed=0, snr=snr, iterations=iterations, numbersim=ns_sim, **kw)
                 row[f"{name} J snr={key}"] = r.cost
                 row[f"{name}/pi snr={key}"] = r.cost / pi.cost
@@ -139,7 +139,7 @@ def ring_ours(ns, ns_sim, iterations=5, snrs=(10.0, None)):
 
 
 #: our options on the random suite (small teams; docs/ndp.md)
-SUITE_OURS = {"init": "counts", "step_size": 1.0, "update": "sequential", "accept": "simulated", "finish": "nash"}
+SUITE_OURS = {"preset": "paper", "init": "counts", "step_size": 1.0, "update": "sequential", "accept": "simulated", "finish": "nash"}
 
 
 def random_suite(count, sizes_n=(3, 4, 5), threats=(12, 24), slacks=(0, 2), seed=0, numbersim=64):
@@ -162,7 +162,7 @@ def random_suite(count, sizes_n=(3, 4, 5), threats=(12, 24), slacks=(0, 2), seed
             drawn = [sc.with_mission(horizon=min_horizon(build_map(sc)) + k) for sc in drawn]
         scenarios += drawn
         size_of += [f"n={n}"] * len(drawn)
-    df = compare(scenarios, ["partial-info", "ndp", "ndp-ours", "milp"], seed=seed, time_limit=60.0, ndp={"numbersim": numbersim}, planner_options={"ndp-ours": {"numbersim": numbersim}})
+    df = compare(scenarios, ["partial-info", "ndp", "ndp-ours", "milp"], seed=seed, time_limit=60.0, ndp={"numbersim": numbersim, "preset": "paper"}, planner_options={"ndp-ours": {"numbersim": numbersim}})
     df.insert(2, "size", [size_of[c] for c in df["case"]])
     return df, summarize
 
@@ -171,7 +171,7 @@ def time_vs_grid(hs, n, ns_sim):
     tm, N = ring_map(n, 40, 1)
     rows = []
     for h in hs:
-        r = optuav.solve(tm, "ndp", horizon=N, seed=0, snr=10.0, iterations=3, numbersim=ns_sim, grid=h)
+        r = optuav.solve(tm, "ndp", horizon=N, seed=0, snr=10.0, iterations=3, numbersim=ns_sim, grid=h, preset="paper")
         rows.append({"h": h, "|Z|": r.extras["b_size"], "mean |S|": r.history[-1]["support"], "work": work(r), "ndp s/it": per_iteration(r), "J": r.cost})
         print(rows[-1], flush=True)
     return rows, tm, N
@@ -182,7 +182,7 @@ def gap_suite(seeds, ns, ns_sim):
     for seed, n, tm, N, ex in certified_instances(seeds, ns, 60):
         row = {"seed": seed, "n": n, "N": N, "J*": ex.cost}
         for snr in (None, 10.0):
-            r = optuav.solve(tm, "ndp", horizon=N, seed=seed, snr=snr, iterations=5, numbersim=ns_sim)
+            r = optuav.solve(tm, "ndp", horizon=N, seed=seed, snr=snr, iterations=5, numbersim=ns_sim, preset="paper")
             key = "none" if snr is None else f"{snr:g}"
             row[f"ndp gap snr={key}"] = (r.cost - ex.cost) / ex.cost
             row[f"ndp it snr={key}"] = f"{r.iterations} {r.status[:4]}"
