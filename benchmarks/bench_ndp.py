@@ -28,6 +28,7 @@ only (under a minute).
 from __future__ import annotations
 
 import argparse
+import math
 import os
 import platform
 import statistics
@@ -90,7 +91,7 @@ def before_after(quick):
         t0 = time.perf_counter()
         rb = old.solve_ndp(tm, horizon=N, **kw)
         tb = (time.perf_counter() - t0) / rb.iterations
-        ra = optuav.solve(tm, "ndp", horizon=N, **kw)
+        ra = optuav.solve(tm, "ndp", horizon=N, preset="paper", **kw)
         ta = per_iteration(ra)
         rows.append({"scenario": name, "n": tm.n_uavs, "N": N, "V": tm.n_nodes, "|D|": len(tm.final_domain), "before s/it": tb, "after s/it": ta, "speed-up": tb / ta, "J before": rb.cost, "J after": ra.cost})
         print(rows[-1], flush=True)
@@ -102,7 +103,7 @@ def time_vs_n(ns, ns_sim):
     for n in ns:
         m = 100 if n >= 12 else 40
         tm, N = ring_map(n, m, 1)
-        r = optuav.solve(tm, "ndp", horizon=N, seed=0, snr=10.0, iterations=3, numbersim=ns_sim)
+        r = optuav.solve(tm, "ndp", horizon=N, seed=0, snr=10.0, iterations=3, numbersim=ns_sim, preset="paper")
         pi = optuav.solve(tm, "partial-info", horizon=N, seed=0)
         tp = statistics.median([h["time_s"] for h in pi.history])
         t = per_iteration(r)
@@ -112,7 +113,7 @@ def time_vs_n(ns, ns_sim):
 
 
 #: the options of ours that the ring-map table sets beside the paper's defaults (docs/ndp.md)
-OURS = {"update": "sequential", "step_size": 1.0, "grid": 1.0, "finish": "nash"}
+OURS = {"preset": "paper", "update": "sequential", "step_size": 1.0, "grid": 1.0, "finish": "nash"}
 
 
 def ring_ours(ns, ns_sim, iterations=5, snrs=(10.0, None)):
@@ -126,7 +127,7 @@ def ring_ours(ns, ns_sim, iterations=5, snrs=(10.0, None)):
         row = {"n": n, "threats": m, "N": N, "partial-info J": pi.cost}
         for snr in snrs:
             key = "none" if snr is None else f"{snr:g}"
-            for name, kw in (("paper", {}), ("ours", OURS)):
+            for name, kw in (("paper", {"preset": "paper"}), ("ours", OURS)):
                 r = optuav.solve(tm, "ndp", horizon=N, seed=0, snr=snr, iterations=iterations, numbersim=ns_sim, **kw)
                 row[f"{name} J snr={key}"] = r.cost
                 row[f"{name}/pi snr={key}"] = r.cost / pi.cost
@@ -138,7 +139,7 @@ def ring_ours(ns, ns_sim, iterations=5, snrs=(10.0, None)):
 
 
 #: our options on the random suite (small teams; docs/ndp.md)
-SUITE_OURS = {"init": "counts", "step_size": 1.0, "update": "sequential", "accept": "simulated", "finish": "nash"}
+SUITE_OURS = {"preset": "paper", "init": "counts", "step_size": 1.0, "update": "sequential", "accept": "simulated", "finish": "nash"}
 
 
 def random_suite(count, sizes_n=(3, 4, 5), threats=(12, 24), slacks=(0, 2), seed=0, numbersim=64):
@@ -161,7 +162,7 @@ def random_suite(count, sizes_n=(3, 4, 5), threats=(12, 24), slacks=(0, 2), seed
             drawn = [sc.with_mission(horizon=min_horizon(build_map(sc)) + k) for sc in drawn]
         scenarios += drawn
         size_of += [f"n={n}"] * len(drawn)
-    df = compare(scenarios, ["partial-info", "ndp", "ndp-ours", "milp"], seed=seed, time_limit=60.0, ndp={"numbersim": numbersim}, planner_options={"ndp-ours": {"numbersim": numbersim}})
+    df = compare(scenarios, ["partial-info", "ndp", "ndp-ours", "milp"], seed=seed, time_limit=60.0, ndp={"numbersim": numbersim, "preset": "paper"}, planner_options={"ndp-ours": {"numbersim": numbersim}})
     df.insert(2, "size", [size_of[c] for c in df["case"]])
     return df, summarize
 
@@ -170,7 +171,7 @@ def time_vs_grid(hs, n, ns_sim):
     tm, N = ring_map(n, 40, 1)
     rows = []
     for h in hs:
-        r = optuav.solve(tm, "ndp", horizon=N, seed=0, snr=10.0, iterations=3, numbersim=ns_sim, grid=h)
+        r = optuav.solve(tm, "ndp", horizon=N, seed=0, snr=10.0, iterations=3, numbersim=ns_sim, grid=h, preset="paper")
         rows.append({"h": h, "|Z|": r.extras["b_size"], "mean |S|": r.history[-1]["support"], "work": work(r), "ndp s/it": per_iteration(r), "J": r.cost})
         print(rows[-1], flush=True)
     return rows, tm, N
@@ -181,7 +182,7 @@ def gap_suite(seeds, ns, ns_sim):
     for seed, n, tm, N, ex in certified_instances(seeds, ns, 60):
         row = {"seed": seed, "n": n, "N": N, "J*": ex.cost}
         for snr in (None, 10.0):
-            r = optuav.solve(tm, "ndp", horizon=N, seed=seed, snr=snr, iterations=5, numbersim=ns_sim)
+            r = optuav.solve(tm, "ndp", horizon=N, seed=seed, snr=snr, iterations=5, numbersim=ns_sim, preset="paper")
             key = "none" if snr is None else f"{snr:g}"
             row[f"ndp gap snr={key}"] = (r.cost - ex.cost) / ex.cost
             row[f"ndp it snr={key}"] = f"{r.iterations} {r.status[:4]}"
@@ -189,6 +190,67 @@ def gap_suite(seeds, ns, ns_sim):
         row["partial-info gap"] = (pi.cost - ex.cost) / ex.cost
         rows.append(row)
         print(rows[-1], flush=True)
+    return rows
+
+
+def large_team_map(n: int, n_threats: int, seed: int = 1):
+    """(map, N*) of the large-team family of issue 20: a ring of n + 4 + n//3 (+ n − 60 past 60)
+    threats about 7 apart round a centred target, the others random outside it, the box grown
+    with the ring, the UAVs spread evenly on the border (the first seed from ``seed`` whose map
+    builds)."""
+    from optuav.errors import OptuavError
+    from optuav.map import build_map
+    from optuav.motion import min_horizon
+    from optuav.scenario import UAV, Mission, Region, Scenario, Threat
+
+    for s in range(seed, seed + 30):
+        rng = np.random.default_rng([s, n_threats, n])
+        n_ring = min(n_threats, n + 4 + n // 3 + max(0, n - 60))
+        R = max(16.0, n_ring * 7.0 / (2 * math.pi))
+        size = float(round(2 * R + 50))
+        c = size / 2
+        th = []
+        ph = rng.uniform(0, 2 * math.pi)
+        for j in range(n_ring):
+            a = ph + 2 * math.pi * j / n_ring
+            r = rng.uniform(R - 0.5, R + 0.5)
+            th.append(Threat(round(c + r * math.cos(a), 3), round(c + r * math.sin(a), 3), round(rng.uniform(1.5, 2.5), 3)))
+        while len(th) < n_threats:
+            x, y = rng.uniform(1, size - 1, 2)
+            rad = rng.uniform(1.0, 4.0)
+            if math.hypot(x - c, y - c) > R + 6 + rad:
+                th.append(Threat(round(float(x), 3), round(float(y), 3), round(float(rad), 3)))
+        uavs = []
+        for j in range(n):
+            side, t = divmod((j + 0.5) / n * 4 * size, size)
+            pt = [(t, 0.0), (size, t), (size - t, size), (0.0, size - t)][int(side) % 4]
+            uavs.append(UAV((round(float(pt[0]), 3), round(float(pt[1]), 3))))
+        try:
+            tm = build_map(Scenario(f"large_n{n}_s{s}", Region(0.0, size, 0.0, size), (c, c), tuple(th), tuple(uavs), Mission()))
+            return tm, min_horizon(tm)
+        except OptuavError:
+            continue
+    raise RuntimeError(f"no large-team map for n={n}")
+
+
+def scale(ns, threats, iterations, time_limit, seed=1, presets=("ours", "paper")):
+    """Both presets and partial-info on the large-team family: J, J / partial-info J, s per
+    iteration, memory (measured, estimated), status."""
+    import optuav
+
+    rows = []
+    for n, m in zip(ns, threats):
+        tm, N = large_team_map(n, m, seed)
+        pi = optuav.solve(tm, "partial-info", horizon=N, seed=seed, time_limit=time_limit)
+        rows.append({"n": n, "nodes": tm.n_nodes, "N": N, "planner": "partial-info", "J": pi.cost, "J/pi": 1.0, "s/it": pi.runtime_s / max(1, pi.iterations),
+                     "iterations": pi.iterations, "memory MiB": float("nan"), "estimate MiB": float("nan"), "status": pi.status})
+        for preset in presets:
+            r = optuav.solve(tm, "ndp", horizon=N, seed=seed, preset=preset, iterations=iterations, time_limit=time_limit)
+            tpi = r.extras.get("time_per_iteration") or [float("nan")]
+            rows.append({"n": n, "nodes": tm.n_nodes, "N": N, "planner": f"ndp {preset}", "J": r.cost, "J/pi": r.cost / pi.cost, "s/it": float(np.median(tpi)),
+                         "iterations": r.iterations, "memory MiB": r.extras.get("memory_bytes", 0) / 2**20, "estimate MiB": r.extras.get("memory_estimate", 0) / 2**20,
+                         "status": r.status})
+            print(rows[-1], flush=True)
     return rows
 
 
@@ -201,12 +263,26 @@ def main(argv=None) -> int:
     ap.add_argument("--ring-only", action="store_true", help="only the ring-map table of the paper's defaults against ours")
     ap.add_argument("--suite-only", action="store_true", help="only the random suite (n = 3-5) of the paper's defaults against ours")
     ap.add_argument("--count", type=int, default=6, help="random-suite missions per size")
+    ap.add_argument("--scale", action="store_true", help="only the large-team family: both presets against partial-info (n = 30, 60, 100)")
+    ap.add_argument("--ns", default="30,60,100", help="--scale: the team sizes")
+    ap.add_argument("--time-limit", type=float, default=120.0, help="--scale: seconds per run")
+    ap.add_argument("--presets", default="ours,paper", help="--scale: the NDP presets")
     args = ap.parse_args(argv)
     warnings.simplefilter("ignore")
     q = args.quick
     machine = f"{platform.platform()}, {platform.processor() or platform.machine()}, {os.cpu_count()} CPUs, Python {platform.python_version()}"
     text = f"# NDP benchmark{' (quick)' if q else ''}\n\nMachine: {machine}. Other jobs shared the machine: read ratios and medians, not absolutes.\n\n"
     t_start = time.perf_counter()
+    if args.scale:
+        ns = [int(x) for x in args.ns.split(",")]
+        threats = [{30: 100, 60: 120, 100: 200}.get(n, 2 * n) for n in ns]
+        df = pd.DataFrame(scale(ns, threats, 2 if q else 5, args.time_limit, presets=tuple(args.presets.split(","))))
+        text += f"Load: {os.getloadavg()[0]:.1f} (1-min average at the end)\n\n## Large-team family, both presets against partial-info (seed 1, time_limit {args.time_limit:g} s)\n\n" + markdown_table(df)
+        text += f"\nTotal benchmark time {time.perf_counter() - t_start:.0f} s.\n"
+        args.out.mkdir(parents=True, exist_ok=True)
+        (args.out / f"ndp_scale{'_quick' if q else ''}_{'_'.join(map(str, ns))}.md").write_text(text)
+        print(text)
+        return 0
     if args.suite_only:
         df, summarize = random_suite(2 if q else args.count, sizes_n=(3,) if q else (3, 4, 5), numbersim=16 if q else 64)
         cols = ["planner", "runs", "admissible", "gap_median", "gap_mean", "gap_max", "optimal_share", "regret_median", "regret_max", "nash_share", "runtime_median_s"]

@@ -11,9 +11,8 @@ assigns the vertices with :func:`~optuav.planners.partial_information.assign_fin
 Σ_i c[i, f_i]: the Hungarian method for distinct vertices, a branch and bound under
 ``min_separation``); then (``coordinate`` = 64 candidates) that assignment and its one-swap /
 one-move neighbours are each simulated once, noise-free and greedy, and the one of least
-true J is kept: the sum of the UAVs' estimates is not the team's cost, and choosing among
-assignments by simulation moved Example 3 off equilibria with the wrong finals (mean gap at
-iteration 5: 11% -> 7%).  Each UAV keeps the policy of its vertex.
+true J is kept: the sum of the UAVs' estimates is not the team's cost.  Each UAV keeps the
+policy of its vertex.
 
 Collisions (``mission.collision_free``).  The policies stay over (y, b) and cannot see the
 others' nodes; collisions are resolved where the team's paths are formed, in the greedy
@@ -99,33 +98,39 @@ def greedy_paths(model: NDPModel, policies: list) -> np.ndarray:
 
 
 def neighbour_assignments(tm: ThreatMap, assign: list, c: np.ndarray, limit: int) -> list:
-    """The assignment, then its one-swap and one-move neighbours (compatible, finite c)."""
+    """The assignment (compatible finals), then its one-swap and one-move neighbours with finite
+    c, up to ``limit`` in all (a swap keeps the set of vertices, so it stays compatible; a move
+    is checked against the others' vertices)."""
     C = terminal_compatible(tm)
     n = len(assign)
+    A = np.asarray(assign, dtype=np.int64)
     out = [list(assign)]
     seen = {tuple(assign)}
-
-    def ok(a):
-        return all(np.isfinite(c[i, a[i]]) for i in range(n)) and all(C[a[i], a[j]] for i in range(n) for j in range(i + 1, n))
-
     for i in range(n):
         for j in range(i + 1, n):
-            a = list(assign)
-            a[i], a[j] = a[j], a[i]
-            if tuple(a) not in seen and ok(a):
-                seen.add(tuple(a))
-                out.append(a)
+            if len(out) >= limit:
+                return out
+            if A[i] != A[j] and np.isfinite(c[i, A[j]]) and np.isfinite(c[j, A[i]]):
+                a = list(assign)
+                a[i], a[j] = a[j], a[i]
+                if tuple(a) not in seen:
+                    seen.add(tuple(a))
+                    out.append(a)
     for i in range(n):
-        for f in np.nonzero(np.isfinite(c[i]))[0]:
+        rest = np.delete(A, i)
+        fits = np.isfinite(c[i]) & C[:, rest].all(axis=1)
+        for f in np.nonzero(fits)[0]:
+            if len(out) >= limit:
+                return out
             a = list(assign)
             a[i] = int(f)
-            if tuple(a) not in seen and ok(a):
+            if tuple(a) not in seen:
                 seen.add(tuple(a))
                 out.append(a)
-    return out[:limit]
+    return out
 
 
-def _greedy_costs(model: NDPModel, policy_of, assignments: list):
+def _greedy_costs(model: NDPModel, policy_of, assignments: list, clock=None):
     """True J of the noise-free greedy run of every candidate assignment, and its paths
     (with ``collision_free``, after :func:`repair_collisions`); ``policy_of(i, f)``: UAV i's
     policy for final vertex f."""
@@ -136,6 +141,8 @@ def _greedy_costs(model: NDPModel, policy_of, assignments: list):
     Y = np.zeros((R, n, N + 1), dtype=np.int64)
     Y[:, :, 0] = tm.starts
     for k in range(N):
+        if clock is not None:
+            clock.check("coordination")
         B = model.true_features(Y[:, :, k])
         for i in range(n):
             for f in np.unique(A[:, i]).tolist():
@@ -146,7 +153,7 @@ def _greedy_costs(model: NDPModel, policy_of, assignments: list):
     return np.array([team_cost(tm, Y[r]) for r in range(R)]), Y
 
 
-def improve_team(model: NDPModel, predictors: list, b0=None, visited=None, candidates=None, coordinate: int = 0):
+def improve_team(model: NDPModel, predictors: list, b0=None, visited=None, candidates=None, coordinate: int = 0, clock=None, meter=None):
     """Step 2a-i for the team, with the terminal coordination of the module docstring.
 
     ``candidates`` (list of n arrays, optional): the final vertices each UAV's DP covers
@@ -155,7 +162,9 @@ def improve_team(model: NDPModel, predictors: list, b0=None, visited=None, candi
     to ``coordinate`` − 1 of its one-swap / one-move neighbours are each simulated once
     (noise-free, greedy) and the one of least true J is kept (ties: the first).  Returns
     ``(policies, estimated costs (n,), vertices (n,), c (n, V))``: c[i, f] =
-    J̃_i^0(x_i^0, b_i^0; f) (inf where not computed or unreachable).
+    J̃_i^0(x_i^0, b_i^0; f) (inf where not computed or unreachable).  ``clock``: checked in
+    every backward pass and greedy run (:class:`~optuav.planners.ndp.clock.Clock`); ``meter``:
+    called with the n backward passes while they are all held (the memory measure).
     """
     tm, n = model.map, model.n
     b0 = start_features(model) if b0 is None else b0
@@ -164,7 +173,7 @@ def improve_team(model: NDPModel, predictors: list, b0=None, visited=None, candi
         c = np.full((n, tm.n_nodes), np.inf)
         dps = []
         for i in range(n):
-            dp = policy_improvement(model, i, predictors[i], b0[i], None if visited is None else visited[i], finals=None if cands is None else cands[i])
+            dp = policy_improvement(model, i, predictors[i], b0[i], None if visited is None else visited[i], finals=None if cands is None else cands[i], clock=clock)
             c[i, dp.finals] = dp.cost(int(tm.starts[i]), int(b0[i]))
             dps.append(dp)
         return c, dps, assign_finals(tm, c, exhaustive=True)
@@ -172,25 +181,27 @@ def improve_team(model: NDPModel, predictors: list, b0=None, visited=None, candi
     c, dps, assign = run(candidates)
     if assign is None and candidates is not None:
         c, dps, assign = run(None)
+    if meter is not None:
+        meter(dps)
     if assign is None:
         raise OptuavError(f"ndp: no admissible choice of final vertices for the {n} UAVs at N={model.N}")
     if coordinate > 1:
         cands = neighbour_assignments(tm, assign, c, int(coordinate))
         if len(cands) > 1:
-            J, _ = _greedy_costs(model, lambda i, f: dps[i].policy_for(model, f, explore=False), cands)
+            J, _ = _greedy_costs(model, lambda i, f: dps[i].policy_for(model, f, explore=False), cands, clock)
             assign = cands[int(np.argmin(J))]
     policies = [dps[i].policy_for(model, int(assign[i])) for i in range(n)]
     est = np.array([c[i, assign[i]] for i in range(n)])
     return policies, est, [int(v) for v in assign], c
 
 
-def improve_one(model: NDPModel, i: int, predictor, policies: list, b0=None, visited=None, candidates=None, coordinate: int = 0):
+def improve_one(model: NDPModel, i: int, predictor, policies: list, b0=None, visited=None, candidates=None, coordinate: int = 0, clock=None, meter=None):
     """Step 2a-i for UAV i alone, the others keeping ``policies`` (the sequential update,
     ours): its DP over its candidate finals compatible with the others' current finals; with
     ``coordinate`` > 1 each of these finals (up to ``coordinate``) is simulated once, greedy
     and noise-free beside the others' policies, and the one of least true J is kept, else the
     least J̃_i.  Returns ``(policy, estimated cost, final vertex, c_i (V,))``, or None when no
-    compatible final is reachable."""
+    compatible final is reachable.  ``clock`` and ``meter``: as in :func:`improve_team`."""
     tm, n = model.map, model.n
     b0 = start_features(model) if b0 is None else b0
     C = terminal_compatible(tm)
@@ -201,7 +212,9 @@ def improve_one(model: NDPModel, i: int, predictor, policies: list, b0=None, vis
     cands = np.nonzero(ok)[0] if candidates is None else np.asarray(candidates)[ok[np.asarray(candidates)]]
     if not len(cands):
         cands = np.nonzero(ok)[0]
-    dp = policy_improvement(model, i, predictor, b0[i], visited, finals=cands)
+    dp = policy_improvement(model, i, predictor, b0[i], visited, finals=cands, clock=clock)
+    if meter is not None:
+        meter(dp)
     c = np.full(tm.n_nodes, np.inf)
     c[dp.finals] = dp.cost(int(tm.starts[i]), int(b0[i]))
     fin = [int(f) for f in np.nonzero(np.isfinite(c) & ok)[0]]
@@ -212,27 +225,31 @@ def improve_one(model: NDPModel, i: int, predictor, policies: list, b0=None, vis
     if coordinate > 1 and len(fin) > 1:
         fin = fin[: int(coordinate)]
         A = [[policies[j].terminal if j != i else g for j in range(n)] for g in fin]
-        J, _ = _greedy_costs(model, lambda j, g: dp.policy_for(model, g, explore=False) if j == i else policies[j], A)
+        J, _ = _greedy_costs(model, lambda j, g: dp.policy_for(model, g, explore=False) if j == i else policies[j], A, clock)
         f = fin[int(np.argmin(J))]
     return dp.policy_for(model, f), float(c[f]), f, c
 
 
-def nash_finish(model: NDPModel, paths, max_rounds: int = 100) -> tuple[np.ndarray, int]:
+def nash_finish(model: NDPModel, paths, max_rounds: int = 100, clock=None) -> tuple[np.ndarray, int, bool]:
     """Sequential exact best responses on the team's formed paths (ours, ``finish="nash"``):
     in index order each UAV replaces its path by its best response to the others' paths
     (:func:`~optuav.planners.best_response.best_response`, with the terminal rule and
     ``collision_free`` as masks) when that lowers J by more than 1e-9 relative, until a round
     changes nothing: a Nash equilibrium of the path game (regret 0), J never higher than the
-    input's.  Returns (paths, rounds)."""
+    input's.  ``clock`` (:class:`~optuav.planners.ndp.clock.Clock`) is looked at before every
+    best response; past its limit the paths so far are returned.  Returns (paths, rounds,
+    whether the clock stopped it)."""
     tm, n = model.map, model.n
     P = np.array(paths, dtype=np.int64)
     J = team_cost(tm, P)
     for rounds in range(1, max_rounds + 1):
         changed = False
         for i in range(n):
+            if clock is not None and clock.expired("finish"):
+                return P, rounds, True
             c, path = best_response(tm, P, i, mm=model.mm)
             if path is not None and c < J - 1e-9 * max(1.0, abs(J)):
                 P[i], J, changed = path, c, True
         if not changed:
-            return P, rounds
-    return P, max_rounds
+            return P, rounds, False
+    return P, max_rounds, False
