@@ -9,6 +9,7 @@
                  [-o PLANNER.KEY=VALUE ...] [--no-progress]
     optuav report DIR [--out DIR2]
     optuav planners [--json]
+    optuav fly replay DIR [--source {plan,waypoints}] [--out DIR2] [--launch-offsets S,...] [--json]
 
 Exit status (``optuav.result.EXIT_CODES``): 0 for a plan (optimal, feasible, converged,
 max_iterations, time_limit), 1 when the mission is infeasible, 2 on bad input (one line
@@ -114,12 +115,11 @@ def _cmd_map(args) -> int:
 def _cmd_solve(args) -> int:
     from .api import solve
     from .map import as_map
-    from .report import export as fly
     from .result import exit_code
 
     _check_figure_path(args.plot, "--plot")
     tm = as_map(args.scenario)
-    fly.check_arguments(args, tm.scenario)  # --mission/--geojson/--animate: before the work
+    _check_fly_arguments(args, tm.scenario)  # --mission/--geojson/--html/--animate: before the work
     options: dict[str, Any] = {}
     for key in ("time_limit", "export", "equilibria", "iterations", "grid", "snr", "numbersim"):
         val = getattr(args, key)
@@ -146,7 +146,7 @@ def _cmd_solve(args) -> int:
         _print_result(tm, res)
         if args.plot and res.paths.size and plot_error is None:
             print(f"figure written to {args.plot}")
-    fly.handle(args, res, tm)
+    _handle_fly(args, res, tm)
     if plot_error:
         print(f"optuav: error: {plot_error}", file=sys.stderr)
         return EXIT_BAD_INPUT
@@ -262,6 +262,155 @@ def _cmd_planners(args) -> int:
     return 0
 
 
+# ----------------------------------------------------------------- flying the plan (--mission, fly)
+
+_GEOJSON_SUFFIXES = (".geojson", ".json")
+
+
+def _add_fly_arguments(parser) -> None:
+    """``--mission DIR``, ``--start-at``, ``--geojson FILE``, ``--html FILE`` and ``--animate FILE`` of ``optuav solve``."""
+    g = parser.add_argument_group("fly the plan", "--mission, --geojson and --html need the scenario's [geo] table and optuav[fly]")
+    g.add_argument("--mission", metavar="DIR", help="write uav<i>.waypoints (QGC WPL 110), uav<i>.plan (QGroundControl), legs.csv and mission.json")
+    g.add_argument("--start-at", dest="start_at", metavar="HH:MM:SS", help="with --mission: the UTC time of the common start (holds until a time of day)")
+    g.add_argument("--geojson", metavar="FILE.geojson", help="write threats, target, final domain and paths as GeoJSON")
+    g.add_argument("--html", metavar="FILE.html", help="write an interactive map of the plan (Leaflet, inlined: works offline)")
+    g.add_argument("--animate", metavar="FILE.gif|FILE.mp4", help="animate the team's flight (mp4 needs ffmpeg)")
+
+
+def _writable(path, option: str) -> None:
+    """The nearest existing ancestor of ``path`` must be a writable directory."""
+    import tempfile
+    from pathlib import Path
+
+    p = Path(path).resolve()
+    while not p.exists():
+        p = p.parent
+    if not p.is_dir():
+        raise OptuavError(f"{option}: {path}: {p} is not a directory")
+    try:
+        with tempfile.TemporaryFile(dir=p):
+            pass
+    except OSError as exc:
+        raise OptuavError(f"{option}: {path}: cannot write in the directory {p}: {exc.strerror}") from None
+
+
+def _check_fly_arguments(args, scenario) -> None:
+    """Check the output options before planning: suffixes, writable places, [geo], packages, folders."""
+    from pathlib import Path
+
+    from .report import export as fly
+
+    if getattr(args, "start_at", None):
+        if not getattr(args, "mission", None):
+            raise OptuavError("--start-at: needs --mission DIR")
+        fly.parse_start_at(args.start_at)
+    if getattr(args, "mission", None):
+        fly.check_mission_folder(args.mission)
+        _writable(Path(args.mission), "--mission")
+        fly.scenario_geo(scenario, "--mission")
+        fly.require("pyproj", "--mission")
+        fly.require("pymavlink.mavwp", "--mission")
+    for option, suffixes in (("geojson", _GEOJSON_SUFFIXES), ("html", (".html", ".htm"))):
+        value = getattr(args, option, None)
+        if value:
+            f = Path(value)
+            if f.suffix.lower() not in suffixes:
+                raise OptuavError(f"--{option}: {f}: the file name must end in {' or '.join(suffixes)}")
+            _writable(f, f"--{option}")
+            fly.scenario_geo(scenario, f"--{option}")
+            fly.require("pyproj", f"--{option}")
+    if getattr(args, "animate", None):
+        from .report.animation import check_animation_path
+
+        check_animation_path(args.animate)
+        _writable(Path(args.animate), "--animate")
+
+
+def _handle_fly(args, result, tm, *, stream=None) -> list[str]:
+    """Write what ``--mission``, ``--geojson``, ``--html`` and ``--animate`` ask for; return the issues.
+
+    Messages go to ``stream`` (default: stdout, or stderr when ``args.json`` keeps stdout
+    for the JSON object); issues always go to stderr as warnings.
+    """
+    import numpy as np
+
+    wanted = [getattr(args, k, None) for k in ("mission", "geojson", "html", "animate")]
+    if not any(wanted):
+        return []
+    stream = stream or (sys.stderr if getattr(args, "json", False) else sys.stdout)
+    if result.status == "infeasible" or np.asarray(result.paths).size == 0:
+        print(f"optuav: nothing to fly: {result.planner} found no paths (status {result.status})", file=sys.stderr)
+        return []
+    from .report import export as fly
+
+    issues: list[str] = []
+    with _writing("--mission", args.mission):
+        if args.mission:
+            exp = fly.export_mission(tm, result, args.mission, start_at=getattr(args, "start_at", None))
+            issues = exp.issues
+            print(f"mission written to {exp.directory}: {', '.join(p.name for p in exp.files)}", file=stream)
+            for msg in issues:
+                print(f"optuav: warning: {msg}", file=sys.stderr)
+    with _writing("--geojson", args.geojson):
+        if args.geojson:
+            print(f"GeoJSON written to {fly.export_geojson(tm, result, args.geojson)}", file=stream)
+    with _writing("--html", getattr(args, "html", None)):
+        if getattr(args, "html", None):
+            from .report.webmap import write_html
+
+            print(f"map written to {write_html(tm, result, args.html)}", file=stream)
+    with _writing("--animate", args.animate):
+        if args.animate:
+            from .report.animation import animate
+
+            print(f"animation written to {animate(tm, result, args.animate)}", file=stream)
+    return issues
+
+
+class _writing:
+    """Turn a failed write into an :class:`OptuavError` naming the option and the file."""
+
+    def __init__(self, option: str, path):
+        self.option, self.path = option, path
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, kind, exc, tb):
+        if isinstance(exc, OSError):
+            raise OptuavError(f"{self.option}: {exc.filename or self.path}: cannot write: {exc.strerror}") from None
+        return False
+
+
+def _cmd_fly_replay(args) -> int:
+    """``optuav fly replay DIR``: the replay's table on stdout, replay.csv and replay.png written."""
+    from .report import flight
+
+    offsets = None
+    if args.launch_offsets:
+        try:
+            offsets = [float(x) for x in args.launch_offsets.split(",")]
+        except ValueError:
+            raise OptuavError(f"--launch-offsets: expected numbers separated by commas, got {args.launch_offsets!r}") from None
+    rep = flight.replay(args.directory, source=args.source, launch_offsets_s=offsets)
+    with _writing("--out", args.out or args.directory):
+        files = flight.write_replay(rep, args.out)
+    if args.json:
+        print(json.dumps({"summary": rep.summary, "rows": rep.rows, "files": [str(f) for f in files]}))
+        return 0
+    s = rep.summary
+    print(f"replay of {args.directory} ({s['uavs']} UAVs, sync {s['sync']}, from the .{args.source} files)")
+    for r in rep.rows:
+        print(f"  UAV {r['uav']}: first leg at {r['first_leg_s']:.2f} s, arrival {r['arrival_s']:.2f} s "
+              f"(planned {r['planned_arrival_s']:.2f}), nearest UAV {r['nearest_uav']} at {r['min_separation_m']:.1f} m, "
+              f"threat clearance {r['threat_clearance_m']:.1f} m, fence clearance {r['fence_clearance_m']:.1f} m")
+    print(f"  arrival spread {s['arrival_spread_s']:.3f} s; minimum 3D separation {s['min_separation_m']:.2f} m "
+          f"(UAVs {s['min_separation_pair'][0]} and {s['min_separation_pair'][1]} at t = {s['min_separation_t_s']:.1f} s); "
+          f"clearances: threats {s['min_threat_clearance_m']:.2f} m, fence {s['min_fence_clearance_m']:.2f} m")
+    print(f"  written: {', '.join(str(f) for f in files)}")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="optuav", description="Cooperative path planning of UAV teams with synchronised arrivals.")
     p.add_argument("--debug", action="store_true", help="print the traceback of an internal error")
@@ -287,9 +436,7 @@ def build_parser() -> argparse.ArgumentParser:
     ps.add_argument("--snr", type=float, help="ndp: noise of the centre estimates, dB (default: the scenario's consensus.snr; -o snr=null for none)")
     ps.add_argument("--numbersim", type=int, help="ndp: simulated runs per iteration")
     ps.add_argument("-o", "--option", action="append", metavar="KEY=VALUE", help="any option of the planner (a JSON value; see `optuav planners`)")
-    from .report.export import add_arguments as add_fly_arguments
-
-    add_fly_arguments(ps)
+    _add_fly_arguments(ps)
     ps.set_defaults(func=_cmd_solve)
 
     pc = sub.add_parser("compare", help="every planner against the certified optimum: cost, gap, regret, validity")
@@ -316,6 +463,16 @@ def build_parser() -> argparse.ArgumentParser:
     pp = sub.add_parser("planners", help="the planners: capabilities and options")
     pp.add_argument("--json", action="store_true", help="a list of objects: name, exact, proves_bound, supports, options")
     pp.set_defaults(func=_cmd_planners)
+
+    pf = sub.add_parser("fly", help="check written missions: replay a mission folder in a point-mass autopilot model")
+    fsub = pf.add_subparsers(dest="fly_command", required=True)
+    pfr = fsub.add_parser("replay", help="fly a --mission DIR in the model: arrivals, spread, separation, clearances")
+    pfr.add_argument("directory", metavar="DIR", help="a folder written by `optuav solve --mission DIR`")
+    pfr.add_argument("--source", choices=["plan", "waypoints"], default="plan", help="which file of each UAV to execute (default plan)")
+    pfr.add_argument("--out", metavar="DIR2", help="write replay.csv and replay.png here instead of DIR")
+    pfr.add_argument("--launch-offsets", dest="launch_offsets", metavar="S,S,...", help="each UAV's launch time after the first, seconds")
+    pfr.add_argument("--json", action="store_true", help="print the summary and the rows as a JSON object")
+    pfr.set_defaults(func=_cmd_fly_replay)
     return p
 
 

@@ -1,4 +1,4 @@
-"""Fly the plan: a planned joint path as mission files a ground station loads, and as GeoJSON.
+"""Fly the plan: a planned joint path as mission folders a ground station loads, and as GeoJSON.
 
 Geo-reference.  A scenario with a ``[geo]`` table (:class:`optuav.scenario.Geo`) places
 its region on the Earth: the point (x, y) lies
@@ -11,56 +11,78 @@ coordinates of the azimuthal-equidistant projection centred on the origin (PROJ'
 from the origin are exact, and over a region of a few kilometres the other distances
 differ from the planar ones by less than a part in 10^6.
 
-Timing.  Every stage k = 1..N lasts ``stage_s`` seconds, the same for every UAV, so the
-team reaches the final domain together at t = N·stage_s.  UAV i flies the leg from
-p(x_i^{k−1}) to p(x_i^k), of geodesic length L_i^k, at the speed
+Timing.  Every stage k = 1..N lasts ``stage_s`` seconds, the same for every UAV.  The
+times are planned with the point-mass autopilot of :mod:`optuav.report.flight`
+(:class:`~optuav.report.flight.Autopilot`: a vertical takeoff at ``climb_ms``, each leg
+from rest to rest at acceleration ``accel_ms2``), from the common launch t = 0, the moment
+every UAV is switched to its mission.  ``[geo] sync`` chooses what keeps the team together:
 
-    v_i^k = L_i^k / stage_s,
+- ``"start"`` (the default): after its takeoff each UAV holds (``MAV_CMD_NAV_DELAY``) until
+  the common start T0 = max_i(altitude_i / climb_ms) + 5 s, so that leg 1 starts at the
+  same moment for all; then each leg k is flown at the speed whose modelled duration ends
+  it at T0 + k·stage_s (a leg that ends late at the fastest admissible speed is made up by
+  the next ones).  It asks of the vehicle only that it fly the commanded speeds; errors
+  of the model add up over the stages.
+- ``"stages"``: a check-in at every stage: each waypoint is reached 10 % of a stage early,
+  then a ``NAV_DELAY`` waits until its scheduled time (a waypoint the model cannot reach at
+  least 1 s early gets no check-in: the next legs make up the delay, as in "start").  It asks the vehicle to hover on the
+  waypoints (multicopters); errors do not add up from stage to stage.
+- ``"none"``: no common start and no check-in: each UAV starts leg 1 when its own takeoff
+  ends and flies each leg at L / stage_s (the unsynchronised reference).
 
-set by a ``MAV_CMD_DO_CHANGE_SPEED`` (ground speed) before the leg.  A leg with
-v_i^k outside ``[min_speed_ms, max_speed_ms]`` is still written (changing its speed would
-break the synchronised arrival) and reported in :attr:`MissionExport.issues`; with
-``strict=True`` nothing is written.  A leg of length 0 (a loitering UAV, or a final stage
-that stays on its vertex of D) is a ``MAV_CMD_NAV_LOITER_TIME`` of ``stage_s`` seconds,
-flown at no speed, and is not checked against the speed range.
+With ``start_at`` (``optuav solve --start-at HH:MM:SS``, UTC) the holds are
+``NAV_DELAY`` until that time of day (and, in "stages", until each check-in's time), so the
+UAVs need not be launched at the same moment; without it they are holds of the computed
+length after each UAV's takeoff, which assume a common launch.
 
-Files.  Per UAV i, in the mission directory:
+Speeds.  No leg is commanded below ``min_speed_ms`` or above ``max_speed_ms`` (nor outside
+the model's firmware range): a slow leg is a ``NAV_DELAY`` hold on its first node and a move
+at an admissible speed that together last the stage.  A leg that needs more than
+``max_speed_ms`` (its length / stage_s) is refused before anything is written, naming the
+UAV, the stage and the speed needed.  A UAV whose modelled arrival would still be late by
+more than 0.5 s is reported in :attr:`MissionExport.issues` (``strict=True`` refuses).  A leg
+of length 0 (a UAV staying on its node) is a ``MAV_CMD_NAV_LOITER_TIME`` until the stage's
+end.
+
+Files.  A mission folder is written whole or not at all: into a temporary folder beside it,
+then renamed into place.  ``mission.json``, the manifest, lists the files optuav wrote there;
+an existing folder is replaced only when every file in it is listed in its manifest (or it
+is empty), otherwise nothing is written.  Per UAV i:
 
 - ``uav<i>.waypoints``: the QGC WPL 110 text format, written by pymavlink's
-  ``MAVWPLoader``.  Item 0 is the home position (the start node on the ground, the
-  ArduPilot convention), item 1 a ``MAV_CMD_NAV_TAKEOFF`` to the UAV's altitude above the
-  start (stage 0), then for each stage a speed change and a ``MAV_CMD_NAV_WAYPOINT`` on
-  the stage's node (or the loiter item above).  Altitudes are relative to home
-  (``MAV_FRAME_GLOBAL_RELATIVE_ALT``): UAV i flies at ``altitude_m + i·altitude_step_m``.
+  ``MAVWPLoader``.  Line 0 is the home position (current = 1, ``MAV_FRAME_GLOBAL``, the start
+  node on the ground: the line Mission Planner and ArduPilot treat as home), line 1 a
+  ``MAV_CMD_NAV_TAKEOFF`` to the UAV's altitude, the launch hold, then per stage the
+  items above, then the end: ``[geo] end`` = "rtl" (``MAV_CMD_NAV_RETURN_TO_LAUNCH``),
+  "land" (``MAV_CMD_NAV_LAND`` on the final vertex) or "none".  Altitudes are relative
+  to home (``MAV_FRAME_GLOBAL_RELATIVE_ALT``): UAV i flies at
+  ``altitude_m + i·altitude_step_m``.  Unused parameters are 0 (never NaN).
 - ``uav<i>.plan``: the same items as a QGroundControl plan (``fileType`` "Plan",
-  ``version`` 1; ``mission.items`` of ``SimpleItem``\\ s, ``mission.plannedHomePosition``
-  the start), with the threat zones as exclusion circles and the region as an inclusion
-  polygon of its ``geoFence``, and no rally points.
+  ``version`` 1; ``mission.items`` of ``SimpleItem``\\ s, ``plannedHomePosition`` the start,
+  integer ``cruiseSpeed``/``hoverSpeed``), with the threat zones as exclusion circles and the
+  region grown by ``[geo] fence_margin_m`` as the inclusion polygon of its ``geoFence``.
 
-and ``legs.csv``, one row per leg (UAV, stage, nodes, length, speed, within limits).
-
-The mission starts every UAV's first leg when it reaches its takeoff altitude: launching
-the team together (one command to all) is left to the operator.
+and ``legs.csv``, one row per leg (UAV, stage, nodes, length, the speed L / stage_s, the
+commanded speed, the hold, the planned end), and ``mission.json`` (the schedule, the target,
+the stage items of each UAV: what :func:`optuav.report.flight.replay` reads).
 
 GeoJSON.  :func:`geojson` gives one FeatureCollection (RFC 7946, (lon, lat) order): the
-region and each threat zone as polygons, the target as a point, the final domain D as a
-multipoint, and each UAV's path as a LineString with the node ids, the stage times, the
-leg speeds, the planner, the cost J and the status in its properties.
+region, the fence and each threat zone as polygons, the target as a point, the final
+domain D as a multipoint, and each UAV's path as a LineString with the node ids, the stage
+times, the leg speeds, the planner, the cost J and the status in its properties.
+Geometries that cross the antimeridian are split there (the ``antimeridian`` package), as
+RFC 7946 section 3.1.9 asks.
 """
 
 from __future__ import annotations
 
-# absolute imports: optuav/report/ may be a namespace package (no __init__.py), which
-# pytest's doctest collection imports as a top-level directory
-
-import contextlib
 import csv
-import importlib
 import json
 import math
-import sys
+import os
+import shutil
 import tempfile
-from dataclasses import dataclass, field
+from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -68,9 +90,12 @@ import numpy as np
 
 from ..errors import OptuavError, PathError, ScenarioError
 from ..scenario import Geo, Scenario
+from .flight import CMD, FLY_EXTRA, MANIFEST, REPLAY_FILES, Autopilot, leg_time, require, speed_for
 
 __all__ = [
     "FLY_EXTRA",
+    "SYNC_MODES",
+    "END_MODES",
     "GeoFrame",
     "Leg",
     "MissionExport",
@@ -78,26 +103,29 @@ __all__ = [
     "scenario_geo",
     "geo_frame",
     "mission_legs",
+    "parse_start_at",
+    "check_mission_folder",
     "export_mission",
     "geojson",
     "export_geojson",
-    "add_arguments",
-    "check_arguments",
-    "handle",
 ]
 
-#: how to install what this module needs
-FLY_EXTRA = "pip install optuav[fly]"
-
+SYNC_MODES = ("start", "stages", "none")
+END_MODES = ("rtl", "land", "none")
+#: seconds between the last UAV's modelled end of takeoff and the common start
+LAUNCH_MARGIN_S = 5.0
+#: in "stages", each waypoint is planned this fraction of a stage before its time
+CHECKIN_FRACTION = 0.1
+#: a check-in hold is written only when the model reaches the waypoint at least this early
+CHECKIN_MIN_S = 1.0
+#: a modelled arrival later than this is reported
+LATE_S = 0.5
 _CIRCLE_VERTICES = 64
+_FRAME_GLOBAL, _FRAME_MISSION, _FRAME_RELATIVE = 0, 2, 3
 
 
-def require(module: str, what: str):
-    """Import ``module`` or raise an :class:`OptuavError` naming the extra to install."""
-    try:
-        return importlib.import_module(module)
-    except ImportError:
-        raise OptuavError(f"{what} needs the package {module.split('.')[0]}, which is not installed: {FLY_EXTRA}") from None
+def _geo_value(geo: Geo, name: str, default):
+    return getattr(geo, name, default)
 
 
 def scenario_geo(scenario: Scenario, what: str) -> Geo:
@@ -157,6 +185,12 @@ class GeoFrame:
         ll[-1] = ll[0]
         return ll
 
+    def rectangle(self, margin_m: float = 0.0) -> np.ndarray:
+        """The region grown by ``margin_m`` metres on every side: a closed counter-clockwise (lon, lat) ring."""
+        r, m = self.region, margin_m / self.geo.unit_m
+        return self.lonlat([[r.xmin - m, r.ymin - m], [r.xmax + m, r.ymin - m], [r.xmax + m, r.ymax + m],
+                            [r.xmin - m, r.ymax + m], [r.xmin - m, r.ymin - m]])
+
 
 def geo_frame(scenario: Scenario, what: str = "geo-referencing") -> GeoFrame:
     """The :class:`GeoFrame` of a scenario (its ``[geo]`` table is required)."""
@@ -165,7 +199,13 @@ def geo_frame(scenario: Scenario, what: str = "geo-referencing") -> GeoFrame:
 
 @dataclass(frozen=True)
 class Leg:
-    """Stage ``stage`` of UAV ``uav``: from node ``start`` to node ``end`` in ``stage_s`` seconds."""
+    """Stage ``stage`` of UAV ``uav``: from node ``start`` to node ``end`` in ``stage_s`` seconds.
+
+    ``speed_ms`` is the plan's speed L / stage_s; ``within_limits`` whether it lies in the
+    ``[geo]`` range (a hold always does).  After :func:`export_mission`, ``commanded_ms`` is
+    the speed the mission commands (0 for a hold), ``hold_s`` the timed hold of the stage
+    and ``end_s`` the modelled time, from the common launch, at which the stage ends.
+    """
 
     uav: int
     stage: int
@@ -174,6 +214,9 @@ class Leg:
     length_m: float
     speed_ms: float
     within_limits: bool
+    commanded_ms: float = 0.0
+    hold_s: float = 0.0
+    end_s: float = 0.0
 
     @property
     def hold(self) -> bool:
@@ -189,17 +232,20 @@ class MissionExport:
     ----------
     directory : Path
     files : list of Path
-        ``uav<i>.waypoints`` and ``uav<i>.plan`` for each UAV, then ``legs.csv``.
+        ``uav<i>.waypoints`` and ``uav<i>.plan`` for each UAV, then ``legs.csv`` and ``mission.json``.
     legs : list of Leg
-        Every leg, UAV by UAV and stage by stage.
+        Every leg, UAV by UAV and stage by stage, with its commanded speed and schedule.
     issues : list of str
-        One line per leg whose speed lies outside ``[min_speed_ms, max_speed_ms]``.
+        One line per UAV whose modelled arrival is late by more than 0.5 s.
+    manifest : dict
+        The contents of ``mission.json``.
     """
 
     directory: Path
     files: list[Path] = field(default_factory=list)
     legs: list[Leg] = field(default_factory=list)
     issues: list[str] = field(default_factory=list)
+    manifest: dict = field(default_factory=dict)
 
 
 def _paths(tm, result) -> np.ndarray:
@@ -215,21 +261,22 @@ def _paths(tm, result) -> np.ndarray:
 
 
 def mission_legs(tm, result, frame: GeoFrame | None = None) -> tuple[list[Leg], list[str]]:
-    """Every leg of ``result``'s paths with its length and speed, and the speed issues.
+    """Every leg of ``result``'s paths with its length and plan speed, and the legs too fast to fly.
 
     Returns
     -------
     legs : list of Leg
-    issues : list of str
-        One message per leg (not a hold) whose speed L / stage_s lies outside the
-        ``[geo]`` speed range.
+    too_fast : list of str
+        One message per leg whose speed L / stage_s exceeds ``max_speed_ms``, naming the
+        UAV, the stage and the speed needed.  (A leg slower than ``min_speed_ms`` is
+        flown as a hold and a move, so it is not listed.)
     """
     frame = frame or geo_frame(tm.scenario, "mission export")
     g = frame.geo
     P = _paths(tm, result)
     ll = frame.lonlat(tm.pos[P])  # (n, N+1, 2)
     lengths = frame.distance_m(ll[:, :-1], ll[:, 1:])
-    legs, issues = [], []
+    legs, too_fast = [], []
     for i, path in enumerate(P):
         for k in range(1, P.shape[1]):
             u, v = int(path[k - 1]), int(path[k])
@@ -237,15 +284,27 @@ def mission_legs(tm, result, frame: GeoFrame | None = None) -> tuple[list[Leg], 
             speed = length / g.stage_s
             ok = u == v or g.min_speed_ms <= speed <= g.max_speed_ms
             legs.append(Leg(i, k, u, v, length, speed, ok))
-            if not ok:
-                issues.append(
+            if speed > g.max_speed_ms:
+                too_fast.append(
                     f"UAV {i} stage {k} (node {u} -> {v}): {length:.1f} m in stage_s = {g.stage_s:g} s needs "
-                    f"{speed:.2f} m/s, outside [geo] min_speed_ms..max_speed_ms = [{g.min_speed_ms:g}, {g.max_speed_ms:g}]"
+                    f"{speed:.2f} m/s, more than [geo] max_speed_ms = {g.max_speed_ms:g}"
                 )
-    return legs, issues
+    return legs, too_fast
 
 
-# --------------------------------------------------------------------------- mission items
+def parse_start_at(text: str) -> float:
+    """``HH:MM:SS`` (UTC, seconds may have a fraction) as seconds of the day."""
+    parts = str(text).split(":")
+    try:
+        h, m, sec = int(parts[0]), int(parts[1]), float(parts[2])
+        if len(parts) != 3 or not (0 <= h < 24 and 0 <= m < 60 and 0 <= sec < 60):
+            raise ValueError
+    except (ValueError, IndexError):
+        raise OptuavError(f"--start-at: expected a UTC time of day HH:MM:SS, got {text!r}") from None
+    return h * 3600.0 + m * 60.0 + sec
+
+
+# --------------------------------------------------------------------------- the schedule
 
 
 @dataclass(frozen=True)
@@ -259,44 +318,72 @@ class _Item:
     lon: float = 0.0
     alt: float = 0.0
 
-    @property
-    def has_position(self) -> bool:
-        return self.frame != _MAV["FRAME_MISSION"]
+
+def _delay(seconds: float | None = None, clock: float | None = None) -> _Item:
+    """A NAV_DELAY of ``seconds``, or until the UTC second of the day ``clock``."""
+    if clock is None:
+        return _Item(CMD["DELAY"], _FRAME_MISSION, (float(seconds), -1.0, -1.0, -1.0))
+    c = clock % 86400.0
+    return _Item(CMD["DELAY"], _FRAME_MISSION, (-1.0, float(c // 3600), float(c % 3600 // 60), round(c % 60, 3)))
 
 
-_MAV: dict[str, int] = {}
+def _uav_items(ll, legs, geo, uav, model, *, sync, end, start, clock):
+    """The items of one UAV and its legs with their commanded speeds and times.
 
-
-def _mav():
-    """MAVLink enum values used here (from pymavlink, loaded on first use)."""
-    if not _MAV:
-        mavutil = require("pymavlink.mavutil", "mission export")
-        m = mavutil.mavlink
-        _MAV.update(
-            WAYPOINT=m.MAV_CMD_NAV_WAYPOINT, TAKEOFF=m.MAV_CMD_NAV_TAKEOFF, LOITER_TIME=m.MAV_CMD_NAV_LOITER_TIME,
-            CHANGE_SPEED=m.MAV_CMD_DO_CHANGE_SPEED, FRAME_GLOBAL=m.MAV_FRAME_GLOBAL,
-            FRAME_RELATIVE=m.MAV_FRAME_GLOBAL_RELATIVE_ALT, FRAME_MISSION=m.MAV_FRAME_MISSION,
-        )
-    return _MAV
-
-
-def _uav_items(ll: np.ndarray, legs: list[Leg], geo: Geo, uav: int) -> list[_Item]:
-    """Home, takeoff, and per stage a speed change and a waypoint (or a timed loiter)."""
-    m = _mav()
-    nan = math.nan
+    ``ll`` (N+1, 2) are the path's (lon, lat); ``start`` is T0 (for "none", this UAV's
+    end of takeoff); ``clock`` the UTC second of the day of T0 or None.
+    """
     alt = geo.altitude(uav)
+    lo = max(geo.min_speed_ms, model.min_speed_ms)
+    hi = min(geo.max_speed_ms, model.max_speed_ms)
     (lon0, lat0) = ll[0]
     items = [
-        _Item(m["WAYPOINT"], m["FRAME_GLOBAL"], (0.0, 0.0, 0.0, 0.0), lat0, lon0, 0.0),
-        _Item(m["TAKEOFF"], m["FRAME_RELATIVE"], (0.0, 0.0, 0.0, nan), lat0, lon0, alt),
+        _Item(CMD["WAYPOINT"], _FRAME_GLOBAL, (0.0, 0.0, 0.0, 0.0), lat0, lon0, 0.0),
+        _Item(CMD["TAKEOFF"], _FRAME_RELATIVE, (0.0, 0.0, 0.0, 0.0), lat0, lon0, alt),
     ]
+    t = alt / model.climb_ms
+    if sync != "none":
+        items.append(_delay(clock=clock) if clock is not None else _delay(start - t))
+        t = start
+    n_stages = len(legs)
+    stage_items, out = [], []
+    checkin = CHECKIN_FRACTION * geo.stage_s
     for leg, (lon, lat) in zip(legs, ll[1:]):
+        due = start + leg.stage * geo.stage_s
+        check = sync == "stages" and leg.stage < n_stages
+        goal = due - checkin if check else due
+        hold = 0.0
         if leg.hold:
-            items.append(_Item(m["LOITER_TIME"], m["FRAME_RELATIVE"], (geo.stage_s, 0.0, 0.0, 0.0), lat, lon, alt))
-            continue
-        items.append(_Item(m["CHANGE_SPEED"], m["FRAME_MISSION"], (1.0, leg.speed_ms, -1.0, 0.0)))
-        items.append(_Item(m["WAYPOINT"], m["FRAME_RELATIVE"], (0.0, 0.0, 0.0, nan), lat, lon, alt))
-    return items
+            hold = max(goal - t, 0.0)
+            stage_items.append(len(items))
+            items.append(_Item(CMD["LOITER_TIME"], _FRAME_RELATIVE, (hold, 0.0, 0.0, 0.0), lat, lon, alt))
+            t += hold
+            v = 0.0
+        else:
+            if sync == "none":
+                v = min(max(leg.speed_ms, lo), hi)
+            else:
+                v = speed_for(leg.length_m, goal - t, model.accel_ms2, lo, hi)
+                hold = 0.0 if check else max(goal - t - leg_time(leg.length_m, v, model.accel_ms2), 0.0)
+            if hold > 0:
+                items.append(_delay(hold))
+                t += hold
+            items.append(_Item(CMD["CHANGE_SPEED"], _FRAME_MISSION, (1.0, v, -1.0, 0.0)))
+            stage_items.append(len(items))
+            items.append(_Item(CMD["WAYPOINT"], _FRAME_RELATIVE, (0.0, 0.0, 0.0, 0.0), lat, lon, alt))
+            t += leg_time(leg.length_m, v, model.accel_ms2)
+        if check and t <= due - CHECKIN_MIN_S:
+            # a check-in the model reaches early enough (a time of day already past would wait a day)
+            items.append(_delay(clock=clock + (due - start)) if clock is not None else _delay(due - t))
+            hold += due - t
+            t = due
+        out.append(Leg(**{**asdict(leg), "commanded_ms": v, "hold_s": hold, "end_s": t}))
+    if end == "rtl":
+        items.append(_Item(CMD["RETURN_TO_LAUNCH"], _FRAME_MISSION, (0.0, 0.0, 0.0, 0.0)))
+    elif end == "land":
+        lon, lat = ll[-1]
+        items.append(_Item(CMD["LAND"], _FRAME_RELATIVE, (0.0, 0.0, 0.0, 0.0), lat, lon, 0.0))
+    return items, out, stage_items
 
 
 def _write_waypoints(items: list[_Item], path: Path) -> None:
@@ -309,11 +396,15 @@ def _write_waypoints(items: list[_Item], path: Path) -> None:
     loader.save(str(path))
 
 
-def _json_number(x: float):
-    return None if math.isnan(x) else x
+def _dumps(data, what: str, **kw) -> str:
+    """Strict JSON (no NaN or Infinity); a non-finite number is an :class:`OptuavError`."""
+    try:
+        return json.dumps(data, allow_nan=False, **kw) + "\n"
+    except ValueError:
+        raise OptuavError(f"{what}: a non-finite number would be written; nothing written") from None
 
 
-def _plan(items: list[_Item], tm, frame: GeoFrame, speeds: list[float]) -> dict[str, Any]:
+def _plan(items: list[_Item], tm, frame: GeoFrame, speeds: list[float], margin_m: float) -> dict[str, Any]:
     """A QGroundControl plan (file version 1, mission version 2) of one UAV's items."""
     home, rest = items[0], items[1:]
     mission_items = []
@@ -323,10 +414,10 @@ def _plan(items: list[_Item], tm, frame: GeoFrame, speeds: list[float]) -> dict[
             "command": it.command,
             "doJumpId": jump_id,
             "frame": it.frame,
-            "params": [_json_number(p) for p in it.params] + [it.lat, it.lon, it.alt],
+            "params": [float(p) for p in it.params] + [it.lat, it.lon, it.alt],
             "type": "SimpleItem",
         }
-        if it.has_position:
+        if it.frame != _FRAME_MISSION:
             entry.update({"AMSLAltAboveTerrain": None, "Altitude": it.alt, "AltitudeMode": 1})
         mission_items.append(entry)
     g = frame.geo
@@ -335,9 +426,8 @@ def _plan(items: list[_Item], tm, frame: GeoFrame, speeds: list[float]) -> dict[
         if r > 0:
             lon, lat = frame.lonlat([x, y])
             circles.append({"circle": {"center": [float(lat), float(lon)], "radius": float(r * g.unit_m)}, "inclusion": False, "version": 1})
-    reg = tm.scenario.region
-    corners = frame.lonlat([[reg.xmin, reg.ymin], [reg.xmax, reg.ymin], [reg.xmax, reg.ymax], [reg.xmin, reg.ymax]])
-    cruise = float(np.mean(speeds)) if speeds else g.max_speed_ms
+    corners = frame.rectangle(margin_m)[:-1]
+    cruise = max(1, int(round(max(speeds)))) if speeds else max(1, int(round(g.max_speed_ms)))
     return {
         "fileType": "Plan",
         "version": 1,
@@ -361,8 +451,63 @@ def _plan(items: list[_Item], tm, frame: GeoFrame, speeds: list[float]) -> dict[
     }
 
 
-def export_mission(tm, result, directory: str | Path, *, strict: bool = False) -> MissionExport:
-    """Write one MAVLink waypoint file and one QGroundControl plan per UAV, and ``legs.csv``.
+# --------------------------------------------------------------------------- whole folders
+
+
+def check_mission_folder(directory: str | Path) -> None:
+    """Refuse (an :class:`OptuavError`) a mission folder optuav may not replace.
+
+    A missing or empty folder is fine; an existing one only when every entry in it is a
+    file that its ``mission.json`` lists (or the manifest itself).
+    """
+    d = Path(directory)
+    if not d.exists():
+        return
+    if not d.is_dir():
+        raise OptuavError(f"--mission: {d} exists and is not a directory")
+    present = sorted(p.name for p in d.iterdir())
+    if not present:
+        return
+    try:
+        data = json.loads((d / MANIFEST).read_text(encoding="utf-8"))
+        ours = set(data["files"]) | {MANIFEST} if data.get("format") == "optuav-mission" else None
+    except (OSError, ValueError, KeyError, TypeError):
+        ours = None
+    if ours is None:
+        raise OptuavError(f"--mission: {d}: the folder is not empty and has no optuav {MANIFEST}: nothing written (choose a new or empty folder)")
+    foreign = [name for name in present if name not in ours or not (d / name).is_file()]
+    if foreign:
+        raise OptuavError(f"--mission: {d}: holds {', '.join(foreign[:5])}{' ...' if len(foreign) > 5 else ''}, "
+                          f"which optuav did not write: nothing written")
+
+
+def _replace_folder(directory: Path, write) -> None:
+    """Call ``write(tmp)`` on a new temporary folder beside ``directory``, then put it in
+    the place of ``directory`` (whose old contents are removed only after the swap)."""
+    directory = directory.absolute()
+    directory.parent.mkdir(parents=True, exist_ok=True)
+    tmp = Path(tempfile.mkdtemp(prefix=f".{directory.name}.", suffix=".new", dir=directory.parent))
+    old = None
+    try:
+        write(tmp)
+        if directory.exists():
+            old = Path(tempfile.mkdtemp(prefix=f".{directory.name}.", suffix=".old", dir=directory.parent))
+            os.rmdir(old)
+            directory.rename(old)
+        tmp.rename(directory)
+    except BaseException:
+        shutil.rmtree(tmp, ignore_errors=True)
+        if old is not None and old.exists() and not directory.exists():
+            old.rename(directory)
+        raise
+    if old is not None:
+        shutil.rmtree(old, ignore_errors=True)
+
+
+def export_mission(tm, result, directory: str | Path, *, strict: bool = False, start_at: str | float | None = None,
+                   sync: str | None = None, end: str | None = None, model: Autopilot = Autopilot()) -> MissionExport:
+    """Write the mission folder: per UAV a MAVLink waypoint file and a QGroundControl plan,
+    ``legs.csv`` and ``mission.json``.
 
     Parameters
     ----------
@@ -371,51 +516,99 @@ def export_mission(tm, result, directory: str | Path, *, strict: bool = False) -
     result : PlanResult
         A result with paths (not infeasible).
     directory : path
-        Created when missing.
+        Created when missing; replaced whole when it holds only files of an earlier export.
     strict : bool
-        Refuse (an :class:`OptuavError` listing them) when a leg's speed is out of range,
-        writing nothing; by default such legs are written and listed in ``issues``.
-
-    Returns
-    -------
-    MissionExport
+        Refuse when a UAV's modelled arrival is late by more than 0.5 s.
+    start_at : "HH:MM:SS" or seconds of the day, optional
+        UTC time of the common start: the holds become ``NAV_DELAY`` until a time of day.
+    sync, end : str, optional
+        Override ``[geo] sync`` and ``[geo] end``.
+    model : Autopilot
+        The autopilot model the times are planned with.
 
     Raises
     ------
     ScenarioError
         The scenario has no ``[geo]`` table.
     OptuavError
-        The result has no paths, pyproj or pymavlink is missing, or (``strict``) a speed
-        is out of range.
+        The result has no paths, a leg needs more than ``max_speed_ms`` (every such leg
+        named), the folder holds files optuav did not write, pyproj or pymavlink is missing,
+        or (``strict``) a modelled arrival is late.  Nothing is written then.
     """
     frame = geo_frame(tm.scenario, "mission export")
-    _mav()
+    g = frame.geo
+    require("pymavlink.mavwp", "mission export")
+    sync = sync or _geo_value(g, "sync", "start")
+    end = end or _geo_value(g, "end", "land")
+    margin = float(_geo_value(g, "fence_margin_m", 5.0))
+    if sync not in SYNC_MODES:
+        raise OptuavError(f"sync: must be one of {', '.join(SYNC_MODES)}, got {sync!r}")
+    if end not in END_MODES:
+        raise OptuavError(f"end: must be one of {', '.join(END_MODES)}, got {end!r}")
+    clock0 = parse_start_at(start_at) if isinstance(start_at, str) else (None if start_at is None else float(start_at) % 86400.0)
     P = _paths(tm, result)
-    legs, issues = mission_legs(tm, result, frame)
-    if strict and issues:
-        raise OptuavError("speeds outside the [geo] range, nothing written:\n  " + "\n  ".join(issues))
     directory = Path(directory)
-    directory.mkdir(parents=True, exist_ok=True)
-    out = MissionExport(directory, legs=legs, issues=issues)
+    check_mission_folder(directory)
+    legs, too_fast = mission_legs(tm, result, frame)
+    if too_fast:
+        raise OptuavError("legs faster than the [geo] range allows, nothing written:\n  " + "\n  ".join(too_fast))
+    n, n_stages = P.shape[0], P.shape[1] - 1
     ll = frame.lonlat(tm.pos[P])
-    n_stages = P.shape[1] - 1
-    for i in range(P.shape[0]):
-        mine = legs[i * n_stages : (i + 1) * n_stages]
-        items = _uav_items(ll[i], mine, frame.geo, i)
-        wp = directory / f"uav{i}.waypoints"
-        _write_waypoints(items, wp)
-        plan = directory / f"uav{i}.plan"
-        speeds = [leg.speed_ms for leg in mine if not leg.hold]
-        plan.write_text(json.dumps(_plan(items, tm, frame, speeds), indent=2) + "\n", encoding="utf-8")
-        out.files += [wp, plan]
-    table = directory / "legs.csv"
-    with table.open("w", newline="", encoding="utf-8") as fh:
-        w = csv.writer(fh)
-        w.writerow(["uav", "stage", "from_node", "to_node", "length_m", "speed_ms", "hold", "within_limits"])
-        for leg in legs:
-            w.writerow([leg.uav, leg.stage, leg.start, leg.end, f"{leg.length_m:.3f}", f"{leg.speed_ms:.4f}", leg.hold, leg.within_limits])
-    out.files.append(table)
-    return out
+    climbs = [g.altitude(i) / model.climb_ms for i in range(n)]
+    launch_s = max(climbs) + LAUNCH_MARGIN_S
+    per_uav, all_legs, issues, uavs = [], [], [], []
+    for i in range(n):
+        start = climbs[i] if sync == "none" else launch_s
+        items, mine, stage_items = _uav_items(ll[i], legs[i * n_stages:(i + 1) * n_stages], g, i, model, sync=sync, end=end,
+                                              start=start, clock=None if sync == "none" else clock0)
+        planned = start + n_stages * g.stage_s
+        late = mine[-1].end_s - planned if mine else 0.0
+        if sync != "none" and late > LATE_S:
+            issues.append(f"UAV {i}: arrives {late:.1f} s late in the model (the fastest admissible speeds cannot make up its stages)")
+        per_uav.append((items, mine))
+        all_legs += mine
+        uavs.append({"uav": i, "name": tm.scenario.uavs[i].name, "plan": f"uav{i}.plan", "waypoints": f"uav{i}.waypoints",
+                     "altitude_m": g.altitude(i), "home": [float(ll[i, 0, 1]), float(ll[i, 0, 0])],
+                     "stage_items": stage_items, "planned_arrival_s": planned,
+                     "stage_end_s": [leg.end_s for leg in mine]})
+    if strict and issues:
+        raise OptuavError("modelled arrivals late, nothing written:\n  " + "\n  ".join(issues))
+    tlon, tlat = frame.lonlat(tm.target)
+    files = [f"uav{i}.{s}" for i in range(n) for s in ("waypoints", "plan")] + ["legs.csv"]
+    manifest = {
+        "format": "optuav-mission", "version": 1, "files": files, "scenario": tm.scenario.name,
+        "planner": result.planner, "horizon": n_stages, "stage_s": g.stage_s, "sync": sync, "end": end,
+        "start_at": None if clock0 is None or sync == "none" else _hms(clock0 % 86400.0),
+        "launch_s": launch_s if sync != "none" else None, "fence_margin_m": margin,
+        "target": [float(tlat), float(tlon)], "model": asdict(model), "uavs": uavs,
+    }
+    texts = {}
+    for i, (items, mine) in enumerate(per_uav):
+        speeds = [leg.commanded_ms for leg in mine if not leg.hold]
+        texts[f"uav{i}.plan"] = _dumps(_plan(items, tm, frame, speeds, margin), f"uav{i}.plan", indent=2)
+    texts[MANIFEST] = _dumps(manifest, MANIFEST, indent=2)
+
+    def write(tmp: Path) -> None:
+        for i, (items, _) in enumerate(per_uav):
+            _write_waypoints(items, tmp / f"uav{i}.waypoints")
+        for name, text in texts.items():
+            (tmp / name).write_text(text, encoding="utf-8")
+        with (tmp / "legs.csv").open("w", newline="", encoding="utf-8") as fh:
+            w = csv.writer(fh)
+            w.writerow(["uav", "stage", "from_node", "to_node", "length_m", "speed_ms", "hold", "within_limits",
+                        "commanded_ms", "hold_s", "end_s"])
+            for leg in all_legs:
+                w.writerow([leg.uav, leg.stage, leg.start, leg.end, f"{leg.length_m:.3f}", f"{leg.speed_ms:.4f}", leg.hold,
+                            leg.within_limits, f"{leg.commanded_ms:.4f}", f"{leg.hold_s:.3f}", f"{leg.end_s:.3f}"])
+
+    _replace_folder(directory, write)
+    return MissionExport(directory, [directory / f for f in files] + [directory / MANIFEST], all_legs, issues, manifest)
+
+
+def _hms(seconds: float) -> str:
+    h, rest = divmod(seconds, 3600.0)
+    m, s = divmod(rest, 60.0)
+    return f"{int(h):02d}:{int(m):02d}:{s:06.3f}"
 
 
 # --------------------------------------------------------------------------- GeoJSON
@@ -426,25 +619,40 @@ def _coords(a: np.ndarray) -> list:
 
 
 def _feature(geometry_type: str, coordinates, **properties) -> dict[str, Any]:
-    return {"type": "Feature", "geometry": {"type": geometry_type, "coordinates": coordinates}, "properties": properties}
+    geometry = {"type": geometry_type, "coordinates": coordinates}
+    if geometry_type in ("Polygon", "LineString"):
+        geometry = _split_antimeridian(geometry)
+    return {"type": "Feature", "geometry": geometry, "properties": properties}
+
+
+def _split_antimeridian(geometry: dict) -> dict:
+    """``geometry`` split at the antimeridian (a Multi* geometry when it crosses it)."""
+    lons = np.asarray([c[0] for c in (geometry["coordinates"][0] if geometry["type"] == "Polygon" else geometry["coordinates"])])
+    if lons.size < 2 or np.abs(np.diff(lons)).max() <= 180.0:
+        return geometry
+    am = require("antimeridian", "GeoJSON export across the antimeridian")
+    fixed = am.fix_geojson(geometry)
+    return json.loads(json.dumps(fixed))  # tuples to lists
 
 
 def geojson(tm, result) -> dict[str, Any]:
     """The map and the plan as one GeoJSON FeatureCollection ((lon, lat) coordinates).
 
-    Features, in order: the region (Polygon), each threat zone of positive radius
-    (Polygon, a 64-gon), the target (Point), the final domain D (MultiPoint), and each
-    UAV's path (LineString of its N + 1 nodes).  Every feature's properties have a
+    Features, in order: the region (Polygon), the fence (the region grown by
+    ``[geo] fence_margin_m``, Polygon), each threat zone of positive radius (Polygon, a
+    64-gon), the target (Point), the final domain D (MultiPoint), and each UAV's path
+    (LineString of its N + 1 nodes).  A polygon or path that crosses the antimeridian is
+    a MultiPolygon or MultiLineString split there.  Every feature's properties have a
     ``kind``; a path's properties hold ``uav``, ``name``, ``nodes``, ``times_s``
-    (k·stage_s), ``speeds_ms`` (per leg), ``altitude_m``, ``planner``, ``cost``,
-    ``status``, ``horizon`` and ``scenario``.
+    (k·stage_s), ``speeds_ms`` (per leg, L / stage_s), ``altitude_m``, ``planner``,
+    ``cost``, ``status``, ``horizon`` and ``scenario``.
     """
     frame = geo_frame(tm.scenario, "GeoJSON export")
     g = frame.geo
     P = _paths(tm, result)
-    reg = tm.scenario.region
-    corners = frame.lonlat([[reg.xmin, reg.ymin], [reg.xmax, reg.ymin], [reg.xmax, reg.ymax], [reg.xmin, reg.ymax], [reg.xmin, reg.ymin]])
-    feats = [_feature("Polygon", [_coords(corners)], kind="region", scenario=tm.scenario.name)]
+    feats = [_feature("Polygon", [_coords(frame.rectangle())], kind="region", scenario=tm.scenario.name)]
+    margin = float(_geo_value(g, "fence_margin_m", 5.0))
+    feats.append(_feature("Polygon", [_coords(frame.rectangle(margin))], kind="fence", margin_m=margin))
     for j, (x, y, r) in enumerate(tm.threats):
         if r > 0:
             feats.append(_feature("Polygon", [_coords(frame.circle((x, y), r))], kind="threat", index=j, radius_m=float(r * g.unit_m)))
@@ -467,102 +675,9 @@ def geojson(tm, result) -> dict[str, Any]:
 
 
 def export_geojson(tm, result, path: str | Path) -> Path:
-    """Write :func:`geojson` to ``path`` (creating the folder)."""
-    data = geojson(tm, result)
+    """Write :func:`geojson` to ``path`` (creating the folder); strict JSON (no NaN/Infinity)."""
+    text = _dumps(geojson(tm, result), str(path))
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    path.write_text(json.dumps(data) + "\n", encoding="utf-8")
+    path.write_text(text, encoding="utf-8")
     return path
-
-
-# --------------------------------------------------------------------------- command line
-
-_GEOJSON_SUFFIXES = (".geojson", ".json")
-
-
-def add_arguments(parser) -> None:
-    """Add ``--mission DIR``, ``--geojson FILE`` and ``--animate FILE`` to ``optuav solve``."""
-    g = parser.add_argument_group("fly the plan", "--mission and --geojson need the scenario's [geo] table and optuav[fly]")
-    g.add_argument("--mission", metavar="DIR", help="write uav<i>.waypoints (QGC WPL 110), uav<i>.plan (QGroundControl) and legs.csv")
-    g.add_argument("--geojson", metavar="FILE.geojson", help="write threats, target, final domain and paths as GeoJSON")
-    g.add_argument("--animate", metavar="FILE.gif|FILE.mp4", help="animate the team's flight (mp4 needs ffmpeg)")
-
-
-def _writable(path: Path, option: str) -> None:
-    """The nearest existing ancestor of ``path`` must be a writable directory."""
-    p = path.resolve()
-    while not p.exists():
-        p = p.parent
-    if not p.is_dir():
-        raise OptuavError(f"{option}: {path}: {p} is not a directory")
-    try:
-        with tempfile.TemporaryFile(dir=p):
-            pass
-    except OSError as exc:
-        raise OptuavError(f"{option}: {path}: cannot write in the directory {p}: {exc.strerror}") from None
-
-
-def check_arguments(args, scenario: Scenario) -> None:
-    """Check the output options before planning: suffixes, writable places, [geo], packages."""
-    if getattr(args, "mission", None):
-        d = Path(args.mission)
-        if d.exists() and not d.is_dir():
-            raise OptuavError(f"--mission: {d} exists and is not a directory")
-        _writable(d, "--mission")
-        scenario_geo(scenario, "--mission")
-        require("pyproj", "--mission")
-        require("pymavlink.mavwp", "--mission")
-    if getattr(args, "geojson", None):
-        f = Path(args.geojson)
-        if f.suffix.lower() not in _GEOJSON_SUFFIXES:
-            raise OptuavError(f"--geojson: {f}: the file name must end in {' or '.join(_GEOJSON_SUFFIXES)}")
-        _writable(f, "--geojson")
-        scenario_geo(scenario, "--geojson")
-        require("pyproj", "--geojson")
-    if getattr(args, "animate", None):
-        from .animation import check_animation_path
-
-        check_animation_path(args.animate)
-        _writable(Path(args.animate), "--animate")
-
-
-def handle(args, result, tm, *, stream=None) -> list[str]:
-    """Write what ``--mission``, ``--geojson`` and ``--animate`` ask for; return the issues.
-
-    Messages go to ``stream`` (default: stdout, or stderr when ``args.json`` keeps stdout
-    for the JSON object); speed issues always go to stderr as warnings.
-    """
-    wanted = [getattr(args, k, None) for k in ("mission", "geojson", "animate")]
-    if not any(wanted):
-        return []
-    stream = stream or (sys.stderr if getattr(args, "json", False) else sys.stdout)
-    if result.status == "infeasible" or np.asarray(result.paths).size == 0:
-        print(f"optuav: nothing to fly: {result.planner} found no paths (status {result.status})", file=sys.stderr)
-        return []
-    issues: list[str] = []
-    with _writing("--mission", args.mission):
-        if args.mission:
-            exp = export_mission(tm, result, args.mission)
-            issues = exp.issues
-            print(f"mission written to {exp.directory}: {', '.join(p.name for p in exp.files)}", file=stream)
-            for msg in issues:
-                print(f"optuav: warning: {msg}", file=sys.stderr)
-    with _writing("--geojson", args.geojson):
-        if args.geojson:
-            print(f"GeoJSON written to {export_geojson(tm, result, args.geojson)}", file=stream)
-    with _writing("--animate", args.animate):
-        if args.animate:
-            from .animation import animate
-
-            print(f"animation written to {animate(tm, result, args.animate)}", file=stream)
-    return issues
-
-
-@contextlib.contextmanager
-def _writing(option: str, path):
-    """Turn a failed write into an :class:`OptuavError` naming the option and the file."""
-    try:
-        yield
-    except OSError as exc:
-        raise OptuavError(f"{option}: {exc.filename or path}: cannot write: {exc.strerror}") from None
-
