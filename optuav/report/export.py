@@ -37,7 +37,8 @@ length after each UAV's takeoff, which assume a common launch.
 
 Speeds.  No leg is commanded below ``min_speed_ms`` or above ``max_speed_ms`` (nor outside
 the model's firmware range): a slow leg is a ``NAV_DELAY`` hold on its first node and a move
-at an admissible speed that together last the stage.  A leg that needs more than
+at an admissible speed that together last the stage.  The last leg is timed to come within
+the model's acceptance radius of the final vertex at N·stage_s after the start.  A leg that needs more than
 ``max_speed_ms`` (its length / stage_s) is refused before anything is written, naming the
 UAV, the stage and the speed needed.  A UAV whose modelled arrival would still be late by
 more than 0.5 s is reported in :attr:`MissionExport.issues` (``strict=True`` refuses).  A leg
@@ -90,7 +91,7 @@ import numpy as np
 
 from ..errors import OptuavError, PathError, ScenarioError
 from ..scenario import Geo, Scenario
-from .flight import CMD, FLY_EXTRA, MANIFEST, REPLAY_FILES, Autopilot, leg_time, require, speed_for
+from .flight import CMD, FLY_EXTRA, MANIFEST, Autopilot, leg_time, leg_time_to, require, speed_for
 
 __all__ = [
     "FLY_EXTRA",
@@ -354,24 +355,28 @@ def _uav_items(ll, legs, geo, uav, model, *, sync, end, start, clock):
         goal = due - checkin if check else due
         hold = 0.0
         if leg.hold:
-            hold = max(goal - t, 0.0)
+            hold = geo.stage_s if sync == "none" else max(goal - t, 0.0)
             stage_items.append(len(items))
             items.append(_Item(CMD["LOITER_TIME"], _FRAME_RELATIVE, (hold, 0.0, 0.0, 0.0), lat, lon, alt))
             t += hold
             v = 0.0
         else:
+            # the last waypoint is due when the UAV comes within the acceptance radius of it
+            radius = model.accept_radius_m if leg.stage == n_stages else 0.0
+            L, a = leg.length_m, model.accel_ms2
             if sync == "none":
                 v = min(max(leg.speed_ms, lo), hi)
             else:
-                v = speed_for(leg.length_m, goal - t, model.accel_ms2, lo, hi)
-                hold = 0.0 if check else max(goal - t - leg_time(leg.length_m, v, model.accel_ms2), 0.0)
+                v = speed_for(L, goal - t, a, lo, hi, radius)
+                move = leg_time_to(max(L - radius, 0.0), L, v, a) if radius else leg_time(L, v, a)
+                hold = 0.0 if check else max(goal - t - move, 0.0)
             if hold > 0:
                 items.append(_delay(hold))
                 t += hold
             items.append(_Item(CMD["CHANGE_SPEED"], _FRAME_MISSION, (1.0, v, -1.0, 0.0)))
             stage_items.append(len(items))
             items.append(_Item(CMD["WAYPOINT"], _FRAME_RELATIVE, (0.0, 0.0, 0.0, 0.0), lat, lon, alt))
-            t += leg_time(leg.length_m, v, model.accel_ms2)
+            t += leg_time_to(max(L - radius, 0.0), L, v, a) if radius else leg_time(L, v, a)
         if check and t <= due - CHECKIN_MIN_S:
             # a check-in the model reaches early enough (a time of day already past would wait a day)
             items.append(_delay(clock=clock + (due - start)) if clock is not None else _delay(due - t))

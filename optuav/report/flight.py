@@ -44,8 +44,9 @@ The model (:class:`Autopilot`, defaults after ArduCopter 4.x parameters):
   ``rtl_alt_m`` when lower, flies home at ``rtl_speed_ms``, then lands as above.
 - Other ``DO_*`` items are ignored; any other navigation command is refused.
 
-Separation and clearance are measured on samples every ``dt`` seconds (default 0.1 s),
-so a minimum between two samples can be missed by at most the distance flown in ``dt``.
+Separation and clearance are measured on samples every ``dt`` seconds (default 0.1 s; for a
+flight longer than 20 000 samples, its duration / 20 000), so a minimum between two samples
+can be missed by at most the distance flown in ``dt``.
 """
 
 from __future__ import annotations
@@ -105,6 +106,8 @@ CMD = {
 }
 _FRAME_MISSION = 2
 _DAY_S = 86400.0
+#: at most this many samples per UAV (the sampling step grows for longer flights)
+MAX_SAMPLES = 20000
 
 
 @dataclass(frozen=True)
@@ -177,20 +180,33 @@ def leg_time_to(distance: float, length: float, speed: float, accel: float) -> f
     return 2.0 * ta + tc - math.sqrt(2.0 * (length - distance) / accel)
 
 
-def speed_for(length: float, duration: float, accel: float, lo: float, hi: float) -> float:
-    """The cruise speed in [lo, hi] whose :func:`leg_time` is ``duration``.
+def speed_for(length: float, duration: float, accel: float, lo: float, hi: float, radius: float = 0.0) -> float:
+    """The cruise speed in [lo, hi] whose leg reaches ``radius`` metres short of its end
+    after ``duration`` seconds (``radius`` 0: the leg's :func:`leg_time` is ``duration``).
 
     ``hi`` when even ``hi`` is too slow (the leg ends late), ``lo`` when even ``lo`` is
-    too fast (the caller holds for the rest).  Between them, the root of
-    L/v + v/a = duration (trapezoid) is v = (a·d − sqrt((a·d)² − 4·a·L)) / 2.
+    too fast (the caller holds for the rest).  Between them, for ``radius`` 0, the root of
+    L/v + v/a = duration (trapezoid) is v = (a·d − sqrt((a·d)² − 4·a·L)) / 2; otherwise the
+    speed is found by bisection (the time is non-increasing in the speed).
     """
-    if leg_time(length, hi, accel) >= duration:
+    target = max(length - radius, 0.0)
+
+    def reach(v: float) -> float:
+        return leg_time_to(target, length, v, accel) if radius > 0 else leg_time(length, v, accel)
+
+    if reach(hi) >= duration:
         return hi
-    if leg_time(length, lo, accel) <= duration:
+    if reach(lo) <= duration:
         return lo
-    ad = accel * duration
-    # leg_time(hi) < duration < leg_time(lo): a trapezoid at the root, so the discriminant is positive
-    return (ad - math.sqrt(ad * ad - 4.0 * accel * length)) / 2.0
+    if radius <= 0:
+        ad = accel * duration
+        # leg_time(hi) < duration < leg_time(lo): a trapezoid at the root, so the discriminant is positive
+        return (ad - math.sqrt(ad * ad - 4.0 * accel * length)) / 2.0
+    a, b = lo, hi
+    for _ in range(100):
+        m = 0.5 * (a + b)
+        a, b = (m, b) if reach(m) > duration else (a, m)
+    return 0.5 * (a + b)
 
 
 # --------------------------------------------------------------------------- reading missions
@@ -520,6 +536,7 @@ def replay(directory: str | Path, model: Autopilot = Autopilot(), *, source: str
         flights.append(fly_items(items, to_en(home[0], home[1]), to_en, model, t0=float(offsets[i]), clock0=clock0,
                                  where=str(directory / u[source])))
     end = max(f.end_s for f in flights)
+    dt = max(dt, end / MAX_SAMPLES)  # a mission that waits a day is sampled more coarsely
     times = np.arange(0.0, end + dt, dt)
     pos = np.stack([f.positions(times, model.accel_ms2) for f in flights])  # (n, T, 3)
     target = to_en(*manifest["target"])
@@ -585,6 +602,7 @@ def replay(directory: str | Path, model: Autopilot = Autopilot(), *, source: str
         "end_min_threat_clearance_m": min(r["end_threat_clearance_m"] for r in rows),
         "end_min_fence_clearance_m": min(r["end_fence_clearance_m"] for r in rows),
         "ignored_speed_changes": sum(r["ignored_speed_changes"] for r in rows),
+        "dt_s": dt,
         "model": asdict(model),
     }
     return Replay(directory, rows, summary, times, pos, dist_target, sep, flights)
