@@ -390,7 +390,7 @@ def test_late_arrivals_are_reported_and_strict_refuses(tm, tmp_path):
 def test_bad_sync_and_end(tm, tmp_path):
     with pytest.raises(OptuavError, match="sync: must be one of start, stages, none"):
         export.export_mission(tm, result(tm, OPTIMUM), tmp_path, sync="later")
-    with pytest.raises(OptuavError, match="end: must be one of rtl, land, none"):
+    with pytest.raises(OptuavError, match="end: must be one of land, rtl, none"):
         export.export_mission(tm, result(tm, OPTIMUM), tmp_path, end="crash")
 
 
@@ -677,3 +677,37 @@ def test_cli_infeasible_result_writes_nothing(tmp_path, capsys, monkeypatch):
     monkeypatch.setattr("optuav.api.solve", lambda *a, **k: empty)
     main(["solve", str(EXAMPLE1), "--mission", str(tmp_path / "m")])
     assert "nothing to fly" in capsys.readouterr().err and not (tmp_path / "m").exists()
+
+
+# --------------------------------------------------------------------------- the [geo] schema
+
+
+@pytest.mark.parametrize("line, words", [
+    ('sync = "often"', "geo.sync: must be one of 'start', 'stages', 'none', got 'often'"),
+    ('end = "crash"', "geo.end: must be one of 'land', 'rtl', 'none', got 'crash'"),
+    ("fence_margin_m = -1.0", "geo.fence_margin_m: must be non-negative, got -1.0"),
+    ("stage_s = 1e-320", "geo.stage_s: 9.99989e-321 s is too short: a leg across the region would need an infinite speed"),
+    ("stage_s = 100000.0", "geo.stage_s: must be at most 86400 s (a day), got 100000"),
+    ("altitude_step_m = 1e308", "geo.altitude_step_m: gives UAV 2 a non-finite altitude"),
+])
+def test_geo_values_that_would_give_non_finite_numbers_or_unknown_modes_are_refused(tmp_path, line, words):
+    key = line.split(" = ")[0]
+    text = EXAMPLE1.read_text()
+    text = "\n".join(ln for ln in text.splitlines() if not ln.startswith(f"{key} ="))
+    s = tmp_path / "g.toml"
+    s.write_text(text.replace("[geo]", f"[geo]\n{line}"))
+    with pytest.raises(ScenarioError, match=f"^g.toml: {words}".replace("(", r"\(").replace(")", r"\)").replace("+", r"\+")):
+        load_scenario(s)
+
+
+def test_geo_modes_round_trip(tmp_path):
+    from optuav.scenario import loads_scenario, save_scenario
+
+    text = EXAMPLE1.read_text().replace("[geo]", '[geo]\nsync = "stages"\nend = "rtl"\nfence_margin_m = 8.0')
+    sc = loads_scenario(text, "x.toml")
+    assert (sc.geo.sync, sc.geo.end, sc.geo.fence_margin_m) == ("stages", "rtl", 8.0)
+    save_scenario(sc, tmp_path / "y.toml")
+    back = load_scenario(tmp_path / "y.toml")
+    assert back.geo == sc.geo
+    g = load_scenario(EXAMPLE1).geo
+    assert (g.sync, g.end, g.fence_margin_m) == ("start", "land", 5.0)  # the defaults

@@ -91,6 +91,7 @@ import numpy as np
 
 from ..errors import OptuavError, PathError, ScenarioError
 from ..scenario import Geo, Scenario
+from ..scenario.schema import GEO_END_MODES, GEO_SYNC_MODES
 from .flight import CMD, FLY_EXTRA, MANIFEST, Autopilot, leg_time, leg_time_to, require, speed_for
 
 __all__ = [
@@ -111,8 +112,8 @@ __all__ = [
     "export_geojson",
 ]
 
-SYNC_MODES = ("start", "stages", "none")
-END_MODES = ("rtl", "land", "none")
+SYNC_MODES = GEO_SYNC_MODES
+END_MODES = GEO_END_MODES
 #: seconds between the last UAV's modelled end of takeoff and the common start
 LAUNCH_MARGIN_S = 5.0
 #: in "stages", each waypoint is planned this fraction of a stage before its time
@@ -123,10 +124,6 @@ CHECKIN_MIN_S = 1.0
 LATE_S = 0.5
 _CIRCLE_VERTICES = 64
 _FRAME_GLOBAL, _FRAME_MISSION, _FRAME_RELATIVE = 0, 2, 3
-
-
-def _geo_value(geo: Geo, name: str, default):
-    return getattr(geo, name, default)
 
 
 def scenario_geo(scenario: Scenario, what: str) -> Geo:
@@ -543,9 +540,9 @@ def export_mission(tm, result, directory: str | Path, *, strict: bool = False, s
     frame = geo_frame(tm.scenario, "mission export")
     g = frame.geo
     require("pymavlink.mavwp", "mission export")
-    sync = sync or _geo_value(g, "sync", "start")
-    end = end or _geo_value(g, "end", "land")
-    margin = float(_geo_value(g, "fence_margin_m", 5.0))
+    sync = sync or g.sync
+    end = end or g.end
+    margin = float(g.fence_margin_m)
     if sync not in SYNC_MODES:
         raise OptuavError(f"sync: must be one of {', '.join(SYNC_MODES)}, got {sync!r}")
     if end not in END_MODES:
@@ -656,7 +653,7 @@ def geojson(tm, result) -> dict[str, Any]:
     g = frame.geo
     P = _paths(tm, result)
     feats = [_feature("Polygon", [_coords(frame.rectangle())], kind="region", scenario=tm.scenario.name)]
-    margin = float(_geo_value(g, "fence_margin_m", 5.0))
+    margin = float(g.fence_margin_m)
     feats.append(_feature("Polygon", [_coords(frame.rectangle(margin))], kind="fence", margin_m=margin))
     for j, (x, y, r) in enumerate(tm.threats):
         if r > 0:

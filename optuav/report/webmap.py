@@ -22,7 +22,7 @@ from typing import Any
 
 import numpy as np
 
-from .export import _geo_value, _paths, geo_frame
+from .export import _paths, geo_frame
 
 __all__ = ["OSM_TILES", "map_data", "html_map", "write_html"]
 
@@ -47,7 +47,7 @@ def map_data(tm, result) -> dict[str, Any]:
     g = frame.geo
     P = _paths(tm, result)
     N = P.shape[1] - 1
-    margin = float(_geo_value(g, "fence_margin_m", 5.0))
+    margin = float(g.fence_margin_m)
     threats = []
     for j, (x, y, r) in enumerate(tm.threats):
         if r > 0:

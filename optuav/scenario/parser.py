@@ -13,7 +13,10 @@ from typing import Any
 from ..errors import ScenarioError
 from .schema import (
     DIRECTIONS,
+    GEO_END_MODES,
     GEO_MAX_EXTENT_M,
+    GEO_MAX_STAGE_S,
+    GEO_SYNC_MODES,
     MAX_COORDINATE,
     MIN_REGION_SIDE,
     TOPOLOGIES,
@@ -381,9 +384,15 @@ def _parse_geo(raw: Any, source: str | None, region: Region, n_uavs: int) -> Geo
         g.fail(f"longitude must lie in [-180, 180] degrees, got {lon}", "origin")
     values = {}
     for key, default in (("stage_s", ...), ("unit_m", 1.0), ("altitude_m", 50.0), ("altitude_step_m", 0.0),
-                         ("min_speed_ms", 1.0), ("max_speed_ms", 15.0)):
+                         ("min_speed_ms", 1.0), ("max_speed_ms", 15.0), ("fence_margin_m", 5.0)):
         values[key] = g.get(key, "finite", default)
+    for key, default, allowed in (("sync", "start", GEO_SYNC_MODES), ("end", "land", GEO_END_MODES)):
+        values[key] = g.get(key, "str", default)
+        if values[key] not in allowed:
+            g.fail(f"must be one of {', '.join(map(repr, allowed))}, got {values[key]!r}", key)
     g.finish()
+    if values["fence_margin_m"] < 0:
+        g.fail(f"must be non-negative, got {values['fence_margin_m']}", "fence_margin_m")
     for key in ("stage_s", "unit_m", "altitude_m", "max_speed_ms"):
         if values[key] <= 0:
             g.fail(f"must be positive, got {values[key]}", key)
@@ -395,7 +404,15 @@ def _parse_geo(raw: Any, source: str | None, region: Region, n_uavs: int) -> Geo
     if extent > GEO_MAX_EXTENT_M:
         g.fail(f"the region spans {extent / 1000:.6g} km, more than the {GEO_MAX_EXTENT_M / 1000:g} km "
                "a local projection covers", "unit_m")
+    # every number the exports derive must stay finite: leg speeds up to extent / stage_s,
+    # stage times k·stage_s, altitudes
+    if values["stage_s"] > GEO_MAX_STAGE_S:
+        g.fail(f"must be at most {GEO_MAX_STAGE_S:g} s (a day), got {values['stage_s']:g}", "stage_s")
+    if not math.isfinite(extent / values["stage_s"]):
+        g.fail(f"{values['stage_s']:g} s is too short: a leg across the region would need an infinite speed", "stage_s")
     geo = Geo((lat, lon), **values)
+    if not all(math.isfinite(geo.altitude(i)) for i in (0, n_uavs - 1)):
+        g.fail(f"gives UAV {n_uavs - 1} a non-finite altitude", "altitude_step_m")
     if geo.altitude(n_uavs - 1) <= 0:  # altitude_m > 0, so only a negative step can do this
         g.fail(f"gives UAV {n_uavs - 1} the altitude {geo.altitude(n_uavs - 1):g} m: every UAV must fly "
                "above its home (altitude > 0)", "altitude_step_m")

@@ -107,7 +107,10 @@ class Geo:
     north of ``origin``, the WGS 84 position of the region's (xmin, ymin) corner; UAV i flies
     at ``altitude_m + i·altitude_step_m`` metres above home, and every stage lasts
     ``stage_s`` seconds, so that a leg of length L is flown at L / stage_s m/s, which should
-    lie in [min_speed_ms, max_speed_ms].
+    lie in [min_speed_ms, max_speed_ms].  ``sync`` ("start", "stages" or "none") is how the
+    exported missions keep the team together, ``fence_margin_m`` how far the inclusion fence
+    lies outside the region, ``end`` ("land", "rtl" or "none") what each mission ends with
+    (see :mod:`optuav.report.export`).
     """
 
     origin: tuple[float, float]
@@ -117,6 +120,9 @@ class Geo:
     altitude_step_m: float = 0.0
     min_speed_ms: float = 1.0
     max_speed_ms: float = 15.0
+    sync: str = "start"
+    fence_margin_m: float = 5.0
+    end: str = "land"
 
     def altitude(self, uav: int) -> float:
         """Flight altitude of UAV ``uav`` above its home, metres."""
@@ -125,6 +131,11 @@ class Geo:
 
 #: the largest region a [geo] table may span (metres, diagonal): a local projection
 GEO_MAX_EXTENT_M = 1_000_000.0
+#: the longest stage a [geo] table may ask for (seconds): a day
+GEO_MAX_STAGE_S = 86_400.0
+#: the values of [geo] sync and end
+GEO_SYNC_MODES = ("start", "stages", "none")
+GEO_END_MODES = ("land", "rtl", "none")
 
 
 @dataclass(frozen=True)
@@ -210,8 +221,9 @@ def _to_dict(s: Scenario) -> dict[str, Any]:
     if s.geo is not None:
         g = s.geo
         out["geo"] = {"origin": [float(g.origin[0]), float(g.origin[1])]} | {
-            k: float(getattr(g, k)) for k in ("stage_s", "unit_m", "altitude_m", "altitude_step_m", "min_speed_ms", "max_speed_ms")
-        }
+            k: float(getattr(g, k)) for k in ("stage_s", "unit_m", "altitude_m", "altitude_step_m", "min_speed_ms", "max_speed_ms",
+                                              "fence_margin_m")
+        } | {"sync": g.sync, "end": g.end}
     if s.planners:
         out["planners"] = {k: dict(v) for k, v in s.planners.items()}
     return out
