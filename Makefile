@@ -21,7 +21,7 @@ demo: $(STAMP)
 	$(BIN)/optuav map models/example1.toml
 	$(BIN)/python comparisons/paper_examples.py --demo --out out
 	$(BIN)/optuav solve models/example1.toml --planner full-info --mission out/example1_mission \
-		--geojson out/example1.geojson --animate out/example1.gif
+		--geojson out/example1.geojson --html out/example1.html --animate out/example1.gif
 
 test: $(STAMP)
 	$(BIN)/python -m pytest tests optuav
