@@ -22,7 +22,7 @@ from PIL import Image  # noqa: E402
 from optuav import build_map, load_scenario  # noqa: E402
 from optuav.cli import main  # noqa: E402
 from optuav.cost import team_cost, validate  # noqa: E402
-from optuav.errors import OptuavError, ScenarioError  # noqa: E402
+from optuav.errors import OptuavError, PathError, ScenarioError  # noqa: E402
 from optuav.report import animation, export, flight  # noqa: E402
 from optuav.result import PlanResult  # noqa: E402
 
@@ -711,3 +711,43 @@ def test_geo_modes_round_trip(tmp_path):
     assert back.geo == sc.geo
     g = load_scenario(EXAMPLE1).geo
     assert (g.sync, g.end, g.fence_margin_m) == ("start", "land", 5.0)  # the defaults
+
+
+@pytest.mark.parametrize("paths", [OPTIMUM, HOLD])
+def test_replay_of_the_waypoint_files_equals_the_plans(tm, tmp_path, paths):
+    export.export_mission(tm, result(tm, paths), tmp_path, sync="stages")
+    a, b = flight.replay(tmp_path), flight.replay(tmp_path, source="waypoints")
+    # the waypoint files hold positions to 1e-6 degrees (< 0.1 m): the same flight within 0.2 s and 0.2 m
+    assert a.summary["arrival_spread_s"] <= 1.0 and b.summary["arrival_spread_s"] <= 1.0
+    for ra, rb in zip(a.rows, b.rows):
+        assert rb["arrival_s"] == pytest.approx(ra["arrival_s"], abs=0.2)
+        assert rb["min_separation_m"] == pytest.approx(ra["min_separation_m"], abs=0.2)
+    if paths is HOLD:  # UAV 2 stays on its vertex of D for stage 5: it arrives when that loiter ends
+        assert a.rows[2]["arrival_s"] == pytest.approx(250.0, abs=1e-6)
+
+
+def test_malformed_paths_and_zero_radius_threats(tm, tmp_path):
+    bad = PlanResult("x", "example1", 5, np.array(OPTIMUM)[:2], 1.0, "optimal")
+    with pytest.raises(PathError, match=r"paths must have shape \(n_uavs, N\+1\) = \(3, N\+1\)"):
+        export.export_mission(tm, bad, tmp_path)
+    ids = np.array(OPTIMUM)
+    ids[0, 0] = 99
+    with pytest.raises(PathError, match="paths name node ids outside 0..31"):
+        export.geojson(tm, PlanResult("x", "example1", 5, ids, 1.0, "optimal"))
+    from optuav.scenario import Threat
+
+    sc = tm.scenario.replace(threats=tm.scenario.threats + (Threat(95.0, 95.0, 0.0),))
+    tm0 = build_map(sc)
+    res0 = optuav_solve(tm0)
+    export.export_mission(tm0, res0, tmp_path / "m")
+    circles = json.loads((tmp_path / "m" / "uav0.plan").read_text())["geoFence"]["circles"]
+    assert len(circles) == 14  # a generator without a zone is no exclusion circle
+    assert [f["properties"]["kind"] for f in export.geojson(tm0, res0)["features"]].count("threat") == 14
+
+
+def test_cli_animation_and_json_messages(tmp_path, capsys, monkeypatch):
+    monkeypatch.setattr(animation, "animate", lambda tm_, res_, path: Path(path).write_bytes(b"GIF89a") and Path(path))
+    out = tmp_path / "a.gif"
+    assert main(["solve", str(EXAMPLE1), "--planner", "full-info", "--animate", str(out), "--html", str(tmp_path / "m.html"), "--json"]) == 0
+    o, e = capsys.readouterr()
+    assert json.loads(o)["planner"] == "full-info" and f"animation written to {out}" in e and "map written to" in e

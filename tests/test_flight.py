@@ -271,3 +271,25 @@ def test_cli_fly_replay(tmp_path, capsys):
     assert "--launch-offsets: expected numbers separated by commas" in capsys.readouterr().err
     assert main(["fly", "replay", str(tmp_path / "none")]) == 2
     assert "not an optuav mission folder" in capsys.readouterr().err
+
+
+def test_items_that_change_nothing():
+    items = [
+        item(1, CMD["TAKEOFF"], alt=10),
+        item(2, CMD["CHANGE_SPEED"], (1, -1, -1, 0), at=None, frame=2),  # -1: keep the speed (5 m/s)
+        item(3, CMD["TAKEOFF"], alt=5),  # already above: nothing
+        item(4, CMD["LOITER_TIME"], (0, 0, 0, 0), at=(0, 0), alt=10),  # here, for 0 s
+        item(5, CMD["WAYPOINT"], at=(10, 0), alt=10),  # 10 m at 5 m/s: 10/5 + 5/2.5 = 4 s
+        item(6, CMD["LAND"], at=(10, 0)),  # lands where it is: 10 m at 0.5 m/s
+        item(7, CMD["LAND"], at=None),  # on the ground already
+    ]
+    fl = flight.fly_items(items, np.zeros(2), to_en, M)
+    assert fl.item_end[4] == pytest.approx(4.0) and fl.item_end[5] == pytest.approx(8.0)
+    assert fl.end_s == pytest.approx(28.0) and fl.item_end[7] == pytest.approx(28.0) and fl.speeds == [5.0]
+
+
+def test_waypoints_parser_skips_blank_lines(tmp_path):
+    p = tmp_path / "b.waypoints"
+    p.write_text("QGC WPL 110\n0\t1\t0\t16\t0\t0\t0\t0\t40\t-113\t0\t1\n\n1\t0\t3\t22\t0\t0\t0\t0\t40\t-113\t30\t1\n")
+    home, items = flight.read_waypoints(p)
+    assert home.seq == 0 and [it.seq for it in items] == [1] and items[0].alt == 30.0
