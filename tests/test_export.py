@@ -751,3 +751,26 @@ def test_cli_animation_and_json_messages(tmp_path, capsys, monkeypatch):
     assert main(["solve", str(EXAMPLE1), "--planner", "full-info", "--animate", str(out), "--html", str(tmp_path / "m.html"), "--json"]) == 0
     o, e = capsys.readouterr()
     assert json.loads(o)["planner"] == "full-info" and f"animation written to {out}" in e and "map written to" in e
+
+
+@pytest.mark.parametrize("model, none_spread, separation, pair, threat", [
+    ("example1.toml", 13.9, 106.6, None, 4.5),
+    ("team7.toml", 58.7, 4.6, [3, 4], 6.6),
+])
+def test_the_readme_replay_table(tmp_path, model, none_spread, separation, pair, threat):
+    tm_ = build_map(load_scenario(EXAMPLE1.parent / model))
+    res = optuav_solve(tm_)
+    for sync in ("none", "start", "stages"):
+        export.export_mission(tm_, res, tmp_path / sync, sync=sync)
+        s = flight.replay(tmp_path / sync).summary
+        if sync == "none":
+            assert s["arrival_spread_s"] == pytest.approx(none_spread, abs=0.05)
+            continue
+        assert s["arrival_spread_s"] <= 1e-3
+        assert s["min_separation_m"] == pytest.approx(separation, abs=0.05)
+        assert pair is None or s["min_separation_pair"] == pair
+        assert s["min_threat_clearance_m"] == pytest.approx(threat, abs=0.05)
+        assert s["min_fence_clearance_m"] == pytest.approx(5.0, abs=1e-3)
+    if model == "example1.toml":
+        export.export_mission(tm_, res, tmp_path / "rtl", end="rtl")
+        assert flight.replay(tmp_path / "rtl").summary["end_min_threat_clearance_m"] == pytest.approx(-54.6, abs=0.05)
