@@ -10,7 +10,7 @@ from ...consensus import Grid, consensus_matrix, laplacian
 from ...cost import centre_trajectory, team_cost, validate
 from ...errors import OptuavError
 from ...map import ThreatMap
-from ...motion import MotionModel, feasibility, model_for
+from ...motion import MotionModel, feasibility
 from ...result import PlanResult
 from ..best_response import regret
 from ..kernels import assign_finals, solo_final_costs
