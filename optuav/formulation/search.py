@@ -27,7 +27,7 @@ import numpy as np
 
 from .lagrangian import MotionTables, motion_tables, root_bound, subset_bound, terminal_subsets
 from .search_kernel import SearchBounds, SearchResult, joint_search, labelled_search, prove_threshold, radius_order, search_bounds, state_bytes
-from .solve import SolveOutcome
+from .outcome import SolveOutcome
 
 __all__ = ["SearchBounds", "search_bounds", "SearchResult", "joint_search", "labelled_search", "prove_threshold", "solve_search", "SEARCH_DEFAULTS", "ORDERS", "search_max_states"]
 

@@ -26,7 +26,6 @@ from __future__ import annotations
 
 import math
 import time
-from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
@@ -40,30 +39,10 @@ from ..motion import feasibility
 from ..result import PlanResult
 from .heuristic import heuristic_paths
 from .model import Formulation, build_model
+from .outcome import SolveOutcome
 
 __all__ = ["solve_milp", "solve_formulation", "outer_approximation", "export_model", "integer_stage_bounds", "BACKENDS", "METHODS", "SolveOutcome"]
 
-
-@dataclass
-class SolveOutcome:
-    """What a solver backend found: the one type every backend returns.
-
-    ``status`` is one of ``optimal``, ``time_limit``, ``infeasible``, ``error``; ``cost`` is
-    the objective at ``paths`` (inf when there are none); ``lower_bound`` a proven bound on
-    the optimum of that objective; ``stats`` backend-specific scalars."""
-
-    status: str
-    paths: np.ndarray | None
-    cost: float
-    lower_bound: float | None
-    message: str = ""
-    iterations: int = 0
-    nodes: int = 0
-    cuts: int = 0
-    retries: int = 0
-    solver_time_s: float = 0.0
-    method: str = "oa"
-    stats: dict = field(default_factory=dict)
 
 BACKENDS = ("highs", "scip")
 #: "oa": the outer approximation (independent of the planners); "auto": the exact joint DP
