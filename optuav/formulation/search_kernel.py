@@ -386,7 +386,7 @@ def _sub_layer(tb: MotionTables, sb: SearchBounds, lay: _Layer, k: int, j: int, 
     the others at k−1; at j = n−1 every UAV at stage k, stage k's cost still in h), and only
     the moves it keeps get their rows; at j = n−1 their stage cost goes into g, the
     accumulators are rebuilt for stage k + 1 and the (tighter) bound is applied again."""
-    n, N, L = tb.n, tb.N, sb.lookahead
+    n, N = tb.n, tb.N
     parent, s, _, e = _expand(tb, lay.rows, k, j, dtype)
     dlin, dbox = _edge_deltas(tb, sb, k)
     ln = lay.lin[parent] + dlin[e]
