@@ -31,7 +31,6 @@ from __future__ import annotations
 
 import math
 import time
-from dataclasses import dataclass, field
 from types import MappingProxyType
 from typing import Any
 
@@ -45,6 +44,7 @@ from ..map import ThreatMap
 from ..motion import feasibility
 from .heuristic import heuristic_paths
 from .model import Formulation, build_model
+from .outcome import SolveOutcome
 
 __all__ = [
     "solve_mission",
@@ -61,28 +61,6 @@ __all__ = [
     "SCIP_STATUS",
     "SolveOutcome",
 ]
-
-
-@dataclass
-class SolveOutcome:
-    """What a solver backend found: the one type every backend and method returns.
-
-    ``status`` is one of ``optimal``, ``time_limit``, ``infeasible``, ``error``; ``cost`` is
-    the objective at ``paths`` (inf when there are none); ``lower_bound`` a proven bound on
-    the optimum of that objective; ``stats`` backend-specific scalars."""
-
-    status: str
-    paths: np.ndarray | None
-    cost: float
-    lower_bound: float | None
-    message: str = ""
-    iterations: int = 0
-    nodes: int = 0
-    cuts: int = 0
-    retries: int = 0
-    solver_time_s: float = 0.0
-    method: str = "oa"
-    stats: dict = field(default_factory=dict)
 
 
 BACKENDS = ("highs", "scip")
