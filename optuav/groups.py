@@ -272,7 +272,8 @@ def group_best_costs(motion: MotionModel, paths, groups, *, discount: float | No
     max_cells : int
         Largest stacked DP array of one chunk of groups, in cells (memory ~ 8 · 4 · max_cells bytes).
     deadline : float, optional
-        A ``time.perf_counter()`` value checked between chunks: past it, None is returned.
+        A ``time.perf_counter()`` value checked before the tables are built and between
+        chunks: past it, None is returned.
 
     Returns
     -------
@@ -288,6 +289,8 @@ def group_best_costs(motion: MotionModel, paths, groups, *, discount: float | No
         When ``paths`` has the wrong shape or a group names a UAV twice or one that does not exist.
     """
     P, G = _check(motion, paths, groups)
+    if deadline is not None and time.perf_counter() > deadline:
+        return None
     gt = group_tables(motion)
     w = _weights(motion, discount)
     g = G.shape[1]
