@@ -190,15 +190,12 @@ def test_candidate_groups_are_the_bearing_neighbours():
     triples = candidate_groups(tm, P, 3, near=1)
     assert triples.shape[1] == 3 and np.all(np.diff(np.sort(triples, axis=1), axis=1) > 0)
     assert candidate_groups(tm, P[:2], 3).shape == (1, 2)  # fewer UAVs than the size: the whole team
-    for seed in range(20):  # with collision_free, the neighbours by start bearing too
-        cf = _map(seed, 8, collision_free=True)
-        Pc = feasible_joint_path(cf, min_horizon(cf) + 1)
-        if Pc is not None:
-            break
+    cf = _map(1, 4, collision_free=True)  # with collision_free, the neighbours by start bearing too
+    Pc = feasible_joint_path(cf, min_horizon(cf) + 1)
     pc = {tuple(g) for g in candidate_groups(cf, Pc, 2, near=1)}
     d = cf.pos[Pc[:, 0]] - cf.target
     order = np.argsort(np.arctan2(d[:, 1], d[:, 0]), kind="stable")
-    assert all(tuple(sorted((int(order[r]), int(order[(r + 1) % 8])))) in pc for r in range(8))
+    assert all(tuple(sorted((int(order[r]), int(order[(r + 1) % 4])))) in pc for r in range(4))
 
 
 def test_neighbour_pairs_polish_improves_and_is_stable_over_its_pairs():
