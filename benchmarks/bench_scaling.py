@@ -21,7 +21,7 @@ over the sizes it ran); the figure draws time per iteration against n, log-log.
 Writes benchmarks/results/scaling.{csv,md,png} (``_quick`` in the names with ``--quick``).
 Maps are built once and kept in ``--cache`` (pickles).
 
-    python benchmarks/bench_scaling.py --quick          # n = 10, 30; a few minutes
+    python benchmarks/bench_scaling.py --quick          # n = 10, 30; a few minutes on an idle machine
     python benchmarks/bench_scaling.py                  # n = 10 .. 300, 3 missions: hours
     python benchmarks/bench_scaling.py --ns 60,100 --planners partial-info,partial-info+pairs
 """
@@ -261,7 +261,7 @@ def figure(rows, path: Path) -> None:
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--quick", action="store_true", help="n = 10, 30, one mission, N* only, 20 s limits (a few minutes)")
+    ap.add_argument("--quick", action="store_true", help="n = 10, 30, one mission, N* only, 10 s limits (a few minutes on an idle machine)")
     ap.add_argument("--ns", default=None, help="team sizes (default 10,30,60,100,200,300)")
     ap.add_argument("--families", default="large,corner")
     ap.add_argument("--slacks", default=None, help="N - N* values (default 0,2)")
@@ -272,14 +272,23 @@ def main(argv=None) -> int:
     ap.add_argument("--base-up-to", type=int, default=100, help="largest n of the baseline's runs")
     ap.add_argument("--cache", default=str(Path(tempfile.gettempdir()) / "optuav_scaling_maps"))
     ap.add_argument("--out", default=None, help="stem of the outputs (default benchmarks/results/scaling[_quick])")
+    ap.add_argument("--render", action="store_true", help="only rewrite the .md and .png from the existing .csv of --out")
     ap.add_argument("--child", default=None, help=argparse.SUPPRESS)
     a = ap.parse_args(argv)
     if a.child:
         return child(json.loads(a.child))
+    if a.render:
+        import pandas as pd
+
+        stem = Path(a.out) if a.out else OUT / ("scaling_quick" if a.quick else "scaling")
+        rows = [{k: (None if isinstance(v, float) and math.isnan(v) else v) for k, v in r.items()} for r in pd.read_csv(stem.with_suffix(".csv")).to_dict("records")]
+        print(render(rows, stem.with_suffix(".md"), f"Rendered from {stem.with_suffix('.csv').name} (the run's machine and command are in its first report)."))
+        figure(rows, stem.with_suffix(".png"))
+        return 0
     ns = [int(x) for x in (a.ns or ("10,30" if a.quick else "10,30,60,100,200,300")).split(",")]
     slacks = [int(x) for x in (a.slacks or ("0" if a.quick else "0,2")).split(",")]
     missions = a.missions or (1 if a.quick else 3)
-    tl = a.time_limit or (20.0 if a.quick else 60.0)
+    tl = a.time_limit or (10.0 if a.quick else 60.0)
     planners = a.planners.split(",")
     cache = Path(a.cache)
     cache.mkdir(parents=True, exist_ok=True)
