@@ -41,7 +41,7 @@ from pathlib import Path
 from optuav.errors import OptuavError
 from optuav.map import build_map
 from optuav.motion import min_horizon
-from optuav.formulation import solve_milp
+from optuav.planners.milp import solve_milp
 from optuav.report.instances import certificate_scenario
 from optuav.scenario import Scenario
 

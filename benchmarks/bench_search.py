@@ -23,7 +23,7 @@ from pathlib import Path
 from bench_certificate import OUT, _fmt, _parse, instance, machine, run_isolated
 
 from optuav import build_map, load_scenario
-from optuav.formulation import solve_milp
+from optuav.planners.milp import solve_milp
 from optuav.motion import MotionModel
 from optuav.planners.full_information import dp_size
 

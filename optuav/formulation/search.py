@@ -31,7 +31,7 @@ from .outcome import SolveOutcome
 
 __all__ = ["SearchBounds", "search_bounds", "SearchResult", "joint_search", "labelled_search", "prove_threshold", "solve_search", "SEARCH_DEFAULTS", "ORDERS", "search_max_states"]
 
-#: options of ``method="search"`` (``search_options`` of :func:`optuav.formulation.solve_milp`);
+#: options of ``method="search"`` (``search_options`` of :func:`optuav.planners.milp.solve_milp`);
 #: ``max_states`` None: derived from ``budget`` (:func:`search_max_states`)
 SEARCH_DEFAULTS = dict(max_states=None, beam=8192, lookahead=2, lns=True, lns_share=0.1, bisection=True, root_iterations=60, terminal_subsets=True, work_limit=None, budget=2**31, order="id")
 

@@ -101,7 +101,8 @@ SEARCH_KEYS = (
     O("root_iterations", "int", 60, "column-generation iterations of the root bound", low=1),
     O("terminal_subsets", "bool", True, "lift the root bound by the terminal vertex sets"),
     O("work_limit", "int", None, "expanded states for the whole search (deterministic; None: no limit)", low=1, nullable=True),
-    O("budget", "float", None, "memory of the search's layers, bytes (None: the search's, 2 GiB)", low=0, low_open=True, nullable=True, default_doc="2 GiB"),
+    O("budget", "float", float(2**31), "memory of the search's layers, bytes (max_states is derived from it when not given)", low=0, low_open=True),
+    O("order", "choice", "id", "the order in which the UAVs of a stage move: node id, or farthest from the target first (radius)", choices=("id", "radius")),
 )
 
 
