@@ -20,7 +20,7 @@ from optuav.cost import team_cost
 from optuav.motion import MotionModel
 from optuav.planners import available, check_supports, get, names
 from optuav.planners.options import COMMON, OptionSpec, check_value
-from optuav.planners.registry import FEATURES, Planner
+from optuav.planners.registry import CAPABILITIES, FEATURES, Planner
 from optuav.result import EXIT_CODES, HISTORY_KEYS, STATUSES
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -48,7 +48,7 @@ def test_registry_records():
     for r in recs:
         assert isinstance(r, Planner) and callable(r.run) and r.summary
         assert set(COMMON) <= set(r.options) and all(isinstance(s, OptionSpec) for s in r.options.values())
-        assert r.supports <= set(FEATURES)
+        assert r.supports <= set(FEATURES) | set(CAPABILITIES)
         with pytest.raises(dataclasses.FrozenInstanceError):
             r.name = "x"  # type: ignore[misc]
     assert get("milp").exact and get("milp").proves_bound and get("full-info").exact

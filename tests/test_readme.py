@@ -125,8 +125,8 @@ def test_command_line_errors_have_the_documented_form(capsys):
     code = cli.main(["solve", str(ROOT / "models" / "example1.toml"), "-o", "bogus=1"])
     err = capsys.readouterr().err.strip()
     assert code == 2 and len(err.splitlines()) == 1
-    assert err.startswith("optuav: error: command line: milp: unknown option 'bogus'")
-    assert "optuav: error: command line: milp: unknown option 'bogus'" in " ".join(README.split())
+    assert err.startswith("optuav: error: -o: milp: unknown option 'bogus'")
+    assert "optuav: error: -o: milp: unknown option 'bogus'" in " ".join(README.split())
 
 
 # ------------------------------------------------------------------ claims about results

@@ -110,7 +110,7 @@ def solve_milp(
     out = solve_mission(tm, horizon=horizon, seed=0 if seed is None else seed, motion=motion, start=start, time_limit=time_limit,
                         objective=objective, backend=backend, method=method, export=export,
                         joint_solver=partial(joint_dp, budget=float(dp_budget)), **options)
-    record = dict(options, objective=objective, backend=backend, horizon=horizon, method=method, dp_budget=dp_budget)
+    record = dict(options, objective=objective, backend=backend, horizon=horizon, method=method if method is not None else default_method(objective), dp_budget=dp_budget)
     record.update({k: v for k, v in (("time_limit", time_limit), ("export", export)) if v is not None})
     return _plan_result(tm, out, horizon=horizon, seed=seed, objective=objective, discount=options.get("discount"),
                         record=record, runtime=time.perf_counter() - t0, backend=backend)

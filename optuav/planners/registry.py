@@ -187,7 +187,7 @@ def _records() -> list[Planner]:
                 O("numbersim", "int", 64, "simulated runs per value iteration", low=1),
                 O("grid", "float", None, "step h of the grid Z of centre estimates", low=0, low_open=True, nullable=True, check=grid_check,
                   default_doc="by preset: the region's longer side / 100 (ours) or / 40 (paper)"),
-                O("snr", "float", _scenario_snr, "signal-to-noise ratio of the centre estimates in the simulations, dB (None: no noise)", nullable=True,
+                O("snr", "float", _scenario_snr, "signal-to-noise ratio of the centre estimates in the simulations, dB (None: no noise)", nullable=True, check=_snr_check,
                   default_doc="the scenario's consensus.snr"),
                 O("exploration", "float", 0.2, "probability that a run's explorer takes a random admissible move", low=0, high=1),
                 O("step_size", "float", None, "temporal-difference step gamma", low=0, low_open=True, high=1, nullable=True,
@@ -247,6 +247,14 @@ def _records() -> list[Planner]:
             summary="certificate: the integer program, solved to proven optimality (or a proven gap)",
         ),
     ]
+
+
+def _snr_check(snr: float, tm) -> str | None:
+    """Why an ``snr`` would make the simulations' noise level non-finite (None: usable); the
+    scenario's own rule (:func:`optuav.scenario.snr_problem`)."""
+    from ..scenario import snr_problem
+
+    return snr_problem(float(snr), tm.scenario.region.diameter)
 
 
 def _scenario_snr(tm) -> float | None:
