@@ -259,6 +259,14 @@ def figure(rows, path: Path) -> None:
 # ------------------------------------------------------------------------------- main
 
 
+def read_rows(csv: Path) -> list[dict]:
+    """The rows of an earlier run's .csv (NaN cells as None)."""
+    import pandas as pd
+
+    return [{k: (None if isinstance(v, float) and math.isnan(v) else v) for k, v in r.items()} for r in pd.read_csv(csv).to_dict("records")]
+
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="n = 10, 30, one mission, N* only, 10 s limits (a few minutes on an idle machine)")
@@ -270,6 +278,10 @@ def main(argv=None) -> int:
     ap.add_argument("--time-limit", type=float, default=None, help="seconds per run (default 60; quick 20)")
     ap.add_argument("--base", default="/work/wt/base", help="the baseline tree ('' for none)")
     ap.add_argument("--base-up-to", type=int, default=100, help="largest n of the baseline's runs")
+    ap.add_argument("--base-ns", default=None, help="only these n get baseline runs (default: every n up to --base-up-to)")
+    ap.add_argument("--base-slacks", default=None, help="only these N - N* get baseline runs (default: every slack)")
+    ap.add_argument("--overrun", type=float, default=300.0, help="seconds past 1.1 x the limit + the map load before a child is stopped (status killed)")
+    ap.add_argument("--resume", action="store_true", help="keep the rows of the existing .csv of --out and skip their cells")
     ap.add_argument("--cache", default=str(Path(tempfile.gettempdir()) / "optuav_scaling_maps"))
     ap.add_argument("--out", default=None, help="stem of the outputs (default benchmarks/results/scaling[_quick])")
     ap.add_argument("--render", action="store_true", help="only rewrite the .md and .png from the existing .csv of --out")
@@ -278,10 +290,8 @@ def main(argv=None) -> int:
     if a.child:
         return child(json.loads(a.child))
     if a.render:
-        import pandas as pd
-
         stem = Path(a.out) if a.out else OUT / ("scaling_quick" if a.quick else "scaling")
-        rows = [{k: (None if isinstance(v, float) and math.isnan(v) else v) for k, v in r.items()} for r in pd.read_csv(stem.with_suffix(".csv")).to_dict("records")]
+        rows = read_rows(stem.with_suffix(".csv"))
         print(render(rows, stem.with_suffix(".md"), f"Rendered from {stem.with_suffix('.csv').name} (the run's machine and command are in its first report)."))
         figure(rows, stem.with_suffix(".png"))
         return 0
@@ -296,8 +306,15 @@ def main(argv=None) -> int:
     header = (f"Machine: {machine()}.  Time limit {tl:g} s per run; seed 1; medians over {missions} mission(s) per size.  "
               f"Command: `python benchmarks/bench_scaling.py {' '.join(argv if argv is not None else sys.argv[1:])}`.")
     print(header, flush=True)
-    rows = []
     csv = stem.with_suffix(".csv")
+    rows = read_rows(csv) if a.resume and csv.exists() else []
+    base_ns = None if a.base_ns is None else {int(x) for x in a.base_ns.split(",")}
+    base_slacks = None if a.base_slacks is None else {int(x) for x in a.base_slacks.split(",")}
+
+    def with_base(n, slack):
+        return (bool(a.base) and "partial-info" in planners and n <= a.base_up_to and (base_ns is None or n in base_ns)
+                and (base_slacks is None or slack in base_slacks))
+
     for fam in a.families.split(","):
         for n in ns:
             seed = 1
@@ -306,10 +323,12 @@ def main(argv=None) -> int:
                 pkl, toml, seed, nodes, nstar = mission(fam, n, seed, cache)
                 load = time.perf_counter() - t
                 for slack in slacks:
-                    for pl in planners + (["partial-info (baseline)"] if a.base and "partial-info" in planners and n <= a.base_up_to else []):
+                    for pl in planners + (["partial-info (baseline)"] if with_base(n, slack) else []):
+                        if any((r["family"], r["n"], r["seed"], r["slack"], r["planner"]) == (fam, n, seed, slack, pl) for r in rows):
+                            continue
                         base = a.base if pl.endswith("(baseline)") else None
                         spec = {"planner": pl.split(" ")[0], "horizon": nstar + slack, "time_limit": tl, "pickle": None if base else pkl, "toml": toml}
-                        res = run(spec, base, cap=1.1 * tl + 300 + (10 * load if base else load))
+                        res = run(spec, base, cap=1.1 * tl + a.overrun + (10 * load if base else load))
                         row = {"family": fam, "n": n, "seed": seed, "nodes": nodes, "N": nstar + slack, "slack": slack, "planner": pl, **res}
                         row.pop("optuav", None)
                         rows.append(row)
