@@ -219,6 +219,7 @@ def render(rows, path: Path, header: str) -> str:
         for (fam, pl), (b, ns) in sorted(fits.items()):
             lines.append(f"| {fam} | {pl} | {b:.2f} | {', '.join(map(str, ns))} |")
         lines.append("")
+    lines += limits_table(rows)
     msgs = sorted({(r["planner"], r["n"], r["status"], r.get("message", "")) for r in rows if r["status"] in ("size_limit", "killed", "error")})
     if msgs:
         lines += ["## Refusals and stops", ""]
@@ -227,6 +228,26 @@ def render(rows, path: Path, header: str) -> str:
     text = "\n".join(lines)
     path.write_text(text)
     return text
+
+
+def limits_table(rows) -> list[str]:
+    """Per planner and n: the longest run (wall, around ``optuav.solve``) against time_limit + 10 % + 2 s."""
+    out = {}
+    for r in rows:
+        tl, wall = r.get("time_limit"), r.get("wall_s")
+        if tl is None or wall is None:
+            continue
+        key = (r["planner"], r["n"], tl)
+        if key not in out or wall > out[key][0]:
+            out[key] = (wall, r["status"])
+    if not out:
+        return []
+    lines = ["## Time limits (the longest run per planner and n, wall clock around `optuav.solve`)", "",
+             "| planner | n | time_limit | longest run (s) | its status | allowed: limit + 10 % + 2 s | kept |", "|---|---|---|---|---|---|---|"]
+    for (pl, n, tl), (wall, st) in sorted(out.items()):
+        allowed = 1.1 * tl + 2
+        lines.append(f"| {pl} | {n} | {tl:g} | {wall:.2f} | {st} | {allowed:.2f} | {'yes' if wall <= allowed else '**no**'} |")
+    return lines + [""]
 
 
 def figure(rows, path: Path) -> None:
@@ -280,6 +301,7 @@ def main(argv=None) -> int:
     ap.add_argument("--base-up-to", type=int, default=100, help="largest n of the baseline's runs")
     ap.add_argument("--base-ns", default=None, help="only these n get baseline runs (default: every n up to --base-up-to)")
     ap.add_argument("--base-slacks", default=None, help="only these N - N* get baseline runs (default: every slack)")
+    ap.add_argument("--base-pickle", action="store_true", help="the baseline loads the same map pickles (when its map code is ours)")
     ap.add_argument("--overrun", type=float, default=300.0, help="seconds past 1.1 x the limit + the map load before a child is stopped (status killed)")
     ap.add_argument("--resume", action="store_true", help="keep the rows of the existing .csv of --out and skip their cells")
     ap.add_argument("--cache", default=str(Path(tempfile.gettempdir()) / "optuav_scaling_maps"))
@@ -327,9 +349,9 @@ def main(argv=None) -> int:
                         if any((r["family"], r["n"], r["seed"], r["slack"], r["planner"]) == (fam, n, seed, slack, pl) for r in rows):
                             continue
                         base = a.base if pl.endswith("(baseline)") else None
-                        spec = {"planner": pl.split(" ")[0], "horizon": nstar + slack, "time_limit": tl, "pickle": None if base else pkl, "toml": toml}
+                        spec = {"planner": pl.split(" ")[0], "horizon": nstar + slack, "time_limit": tl, "pickle": None if base and not a.base_pickle else pkl, "toml": toml}
                         res = run(spec, base, cap=1.1 * tl + a.overrun + (10 * load if base else load))
-                        row = {"family": fam, "n": n, "seed": seed, "nodes": nodes, "N": nstar + slack, "slack": slack, "planner": pl, **res}
+                        row = {"family": fam, "n": n, "seed": seed, "nodes": nodes, "N": nstar + slack, "slack": slack, "planner": pl, "time_limit": tl, **res}
                         row.pop("optuav", None)
                         rows.append(row)
                         print(f"{fam} n={n} seed={seed} N={nstar + slack} {pl}: {row['status']} J={row.get('cost')} "

@@ -337,3 +337,38 @@ def test_team_deviation_masks_are_each_uavs_masks(mission):
             assert not a.any()
         else:
             np.testing.assert_array_equal(avoid[j], a)
+
+
+@pytest.fixture(scope="module")
+def team30():
+    from optuav.report.instances import large_team_scenario
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        return build_map(large_team_scenario(1, 30))
+
+
+@pytest.mark.parametrize("limit", [1e-6, 0.05, 0.3, 1.0])
+@pytest.mark.parametrize("polish", ["none", "pairs"])
+def test_time_limit_is_kept_in_every_phase_of_a_30_uav_run(team30, limit, polish):
+    """A run on 30 UAVs (the unlimited run takes seconds) ends within the limit + 10 % + 2 s
+    wherever the limit falls (the set-up, the sweeps, the local search, the polish), with
+    admissible paths and their true cost; a limit spent before the assignment of final
+    vertices takes the feasibility check's assignment."""
+    import time
+
+    from optuav.api import prepare
+    from optuav.motion import feasibility, plan_horizon
+
+    mm = plan_horizon(team30, None)
+    prepare(team30, "partial-info", polish=polish)  # the planners' imports, before the clock
+    t = time.perf_counter()
+    res = optuav.solve(team30, "partial-info", seed=1, time_limit=limit, polish=polish, motion=mm)
+    wall = time.perf_counter() - t
+    assert wall <= 1.1 * limit + 2.0
+    assert res.status == "time_limit" or (limit >= 0.3 and res.status == "converged")  # a last iteration may end both
+    assert validate(team30, res.paths, res.horizon) == []
+    assert res.cost == pytest.approx(team_cost(team30, res.paths), rel=1e-12)
+    if limit == 1e-6:
+        assert res.extras["assigned_finals"] == list(feasibility(team30, mm.N, mm).finals)
+        assert [h.get("move") for h in res.history] == [None] + ([polish] if polish != "none" else [])

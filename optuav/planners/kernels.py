@@ -431,19 +431,22 @@ def reduced_dp(
 def solo_final_costs(tm: ThreatMap, mm: MotionModel, discount: float | None = None) -> np.ndarray:
     """Each UAV's least solo cost Σ_k w_k ||p(x^k) − ω||² of ending at each node, shape (n, V).
 
-    A forward DP (min over predecessors); inf where the UAV cannot end at the node.
+    A forward DP (min over predecessors) over the reachable states of the team's
+    :class:`TeamGraph`; inf where the UAV cannot end at the node.
     """
     N = mm.N
     alpha = tm.scenario.mission.discount if discount is None else discount
     w = stage_weights(N, alpha)
     d2 = np.sum((tm.pos - tm.target) ** 2, axis=1)
-    back = stage_tables(mm)["back"]
-    reach = mm.reachable.transpose(1, 2, 0)  # (N+1, V, n): one column per UAV
-    c = np.where(reach[0], w[0] * d2[:, None], np.inf)
+    g = team_graph(mm)
+    c = w[0] * d2[g.node[0]]
     for k in range(1, N + 1):
-        best, _ = padded_min(back[k], c)
-        c = np.where(reach[k], w[k] * d2[:, None] + best, np.inf)
-    return np.ascontiguousarray(c.T)
+        best = np.full(len(g.node[k]), np.inf)
+        np.minimum.at(best, g.dst[k - 1], c[g.src[k - 1]])
+        c = w[k] * d2[g.node[k]] + best
+    out = np.full((tm.n_uavs, tm.n_nodes), np.inf)
+    out[g.uav[N], g.node[N]] = c
+    return out
 
 
 def assign_finals(tm: ThreatMap, pref: np.ndarray, *, exhaustive: bool = False, max_nodes: int = 200_000) -> list[int] | None:

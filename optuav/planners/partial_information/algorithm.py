@@ -104,15 +104,20 @@ def solve_partial_information(
     if not feas.feasible:
         return PlanResult.without_paths(tm, "partial-info", "infeasible", feas.reason, dict(record_opts, horizon=N), horizon=N, seed=seed, runtime_s=time.perf_counter() - t0)
     team = _make_team(tm, motion, seed, h, tol, stretch, deadline)
-    assigned = assign_finals(tm, solo_final_costs(tm, motion)) or list(feas.finals)
+    assigned = list(feas.finals) if team.expired() else (assign_finals(tm, solo_final_costs(tm, motion)) or list(feas.finals))
     P, history, status, message = _run(team, assigned, iterations, update, inertia, tries if local_search else 0)
     return _result(tm, N, P, history, status, message, record_opts, seed, t0, history[-1]["estimated_costs"], assigned, h)
 
 
 def _make_team(tm, mm, seed, h, tol, stretch, deadline) -> _Team:
-    """The run's shared state: the consensus matrix (eq. (3)), the grid Z, the seeded generator."""
+    """The run's shared state: the consensus matrix (eq. (3), built when iteration 2 first
+    needs it), the grid Z, the seeded generator."""
     cons = tm.scenario.consensus
-    W = consensus_matrix(laplacian(tm.n_uavs, cons.topology, cons.edges), cons.duration)
+    n = tm.n_uavs
+
+    def W():
+        return consensus_matrix(laplacian(n, cons.topology, cons.edges), cons.duration)
+
     rng = np.random.default_rng(0 if seed is None else seed)
     return _Team(tm, mm, W, cons.snr, Grid.over(tm.scenario.region, h), rng, tol, stretch=max(2, int(stretch)), deadline=deadline)
 

@@ -33,10 +33,12 @@ def _sub_paths(mm: MotionModel, i: int, k0: int, k1: int, u: int, v: int) -> lis
 
 class _Team:
     """State shared by the steps of one run: the map, motion model, protocol, grid and deadline
-    (a ``time.perf_counter`` value, or None)."""
+    (a ``time.perf_counter`` value, or None).  ``W`` is the consensus matrix, or a function
+    that builds it (called once, when the protocol first runs)."""
 
     def __init__(self, tm, mm, W, snr, grid, rng, tol, stretch=3, deadline=None):
-        self.tm, self.mm, self.W, self.snr, self.grid, self.rng, self.tol = tm, mm, W, snr, grid, rng, tol
+        self.tm, self.mm, self.snr, self.grid, self.rng, self.tol = tm, mm, snr, grid, rng, tol
+        self._W = W
         self.N = mm.N
         self.stretch = stretch
         self.deadline = deadline
@@ -45,6 +47,12 @@ class _Team:
         self.s = 1.0 / tm.n_uavs
         self.own = self.s * tm.pos  # (V, 2): UAV i's share of the centre at each node
         self.graph = team_graph(mm)
+
+    @property
+    def W(self) -> np.ndarray:
+        if callable(self._W):
+            self._W = self._W()
+        return self._W
 
     def expired(self) -> bool:
         return self.deadline is not None and time.perf_counter() > self.deadline
