@@ -7,9 +7,10 @@ For each family, n and mission (seeded; the first seed from 1, 2, ... whose map 
 N* and N* + 2, each planner runs through ``optuav.solve`` in a child process of its own (time
 limit ``--time-limit``; a child is stopped past 1.1 x that + the map load + 300 s, row status
 "killed"): full-info, partial-info, partial-info + pairs (``polish="pairs"``), ndp and milp
-with their defaults.  The same partial-info runs are made with the baseline code
-(``--base``, default /work/wt/base: the child runs with that tree on its path, from that
-directory) up to ``--base-up-to`` UAVs, side by side in the same run.  A row records the
+with their defaults.  The runs of ``--base-planners`` (default partial-info) are made with the
+baseline code too (``--base``, default /work/wt/base: the child runs with that tree on its
+path, from that directory) up to ``--base-up-to`` UAVs (``--base-ns``, ``--base-slacks``: only
+those cells), side by side in the same run.  A row records the
 status, J, iterations, the time of the run and per iteration (the median of the history's
 ``time_s`` where a planner keeps one, else the run's time over its iterations), the CPU time
 of the run over its iterations (the figure that a loaded machine disturbs least) and the peak
@@ -46,6 +47,7 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 OUT = ROOT / "benchmarks" / "results"
 PLANNERS = ["full-info", "partial-info", "partial-info+pairs", "ndp", "milp"]
+ALL_ROWS = PLANNERS + [f"{p} (baseline)" for p in PLANNERS]
 FAMILIES = {"large": "spread", "corner": "corner"}
 
 
@@ -178,7 +180,7 @@ def slopes(rows) -> dict:
 
 def render(rows, path: Path, header: str) -> str:
     lines = [f"# Scaling with the team size ({'quick' if 'quick' in path.name else 'full'} run)", "", header, ""]
-    planners = [p for p in PLANNERS + ["partial-info (baseline)"] if any(r["planner"] == p for r in rows)]
+    planners = [p for p in ALL_ROWS if any(r["planner"] == p for r in rows)]
     for fam in sorted({r["family"] for r in rows}):
         for slack in sorted({r["slack"] for r in rows}):
             sub = [r for r in rows if r["family"] == fam and r["slack"] == slack]
@@ -259,7 +261,7 @@ def figure(rows, path: Path) -> None:
     fams = sorted({r["family"] for r in rows})
     fig, axes = plt.subplots(1, len(fams), figsize=(6 * len(fams), 4.5), squeeze=False)
     for ax, fam in zip(axes[0], fams):
-        for pl in PLANNERS + ["partial-info (baseline)"]:
+        for pl in ALL_ROWS:
             pts = {}
             for r in rows:
                 if r["family"] == fam and r["planner"] == pl and r["slack"] == 0 and r.get("per_iteration_s") and r["status"] not in ("size_limit", "killed", "error"):
@@ -301,6 +303,7 @@ def main(argv=None) -> int:
     ap.add_argument("--base-up-to", type=int, default=100, help="largest n of the baseline's runs")
     ap.add_argument("--base-ns", default=None, help="only these n get baseline runs (default: every n up to --base-up-to)")
     ap.add_argument("--base-slacks", default=None, help="only these N - N* get baseline runs (default: every slack)")
+    ap.add_argument("--base-planners", default="partial-info", help="the planners run with the baseline code too")
     ap.add_argument("--base-pickle", action="store_true", help="the baseline loads the same map pickles (when its map code is ours)")
     ap.add_argument("--overrun", type=float, default=300.0, help="seconds past 1.1 x the limit + the map load before a child is stopped (status killed)")
     ap.add_argument("--resume", action="store_true", help="keep the rows of the existing .csv of --out and skip their cells")
@@ -334,7 +337,7 @@ def main(argv=None) -> int:
     base_slacks = None if a.base_slacks is None else {int(x) for x in a.base_slacks.split(",")}
 
     def with_base(n, slack):
-        return (bool(a.base) and "partial-info" in planners and n <= a.base_up_to and (base_ns is None or n in base_ns)
+        return (bool(a.base) and n <= a.base_up_to and (base_ns is None or n in base_ns)
                 and (base_slacks is None or slack in base_slacks))
 
     for fam in a.families.split(","):
@@ -345,7 +348,7 @@ def main(argv=None) -> int:
                 pkl, toml, seed, nodes, nstar = mission(fam, n, seed, cache)
                 load = time.perf_counter() - t
                 for slack in slacks:
-                    for pl in planners + (["partial-info (baseline)"] if with_base(n, slack) else []):
+                    for pl in planners + ([f"{p} (baseline)" for p in a.base_planners.split(",") if p in planners] if with_base(n, slack) else []):
                         if any((r["family"], r["n"], r["seed"], r["slack"], r["planner"]) == (fam, n, seed, slack, pl) for r in rows):
                             continue
                         base = a.base if pl.endswith("(baseline)") else None
