@@ -163,18 +163,60 @@ def _fmt(x, nd=3):
     return f"{x:.{nd}g}"
 
 
+RAN = ("size_limit", "killed", "error")
+
+
+def _points(rows, fam, pl, key) -> dict:
+    """n -> the values of ``key`` of the (fam, pl) rows at N* that ran (no refusal, kill or error)."""
+    pts: dict = {}
+    for r in rows:
+        if r["family"] == fam and r["planner"] == pl and r["slack"] == 0 and r.get(key) and r["status"] not in RAN:
+            pts.setdefault(r["n"], []).append(r[key])
+    return pts
+
+
+def _fit(pts: dict):
+    ns = sorted(pts)
+    if len(ns) < 2:
+        return None
+    return float(np.polyfit(np.log(ns), np.log([np.median(pts[n]) for n in ns]), 1)[0]), ns
+
+
+def joint_states(message: str | None) -> float | None:
+    """The joint states of full-info's size estimate, from its size_limit message."""
+    import re
+
+    m = re.search(r"([\d.]+e[+]\d+|inf|[\d.]+) joint states", message or "")
+    return None if m is None else float(m.group(1))
+
+
 def slopes(rows) -> dict:
-    """Per (family, planner), at N*: the slope of log(median time per iteration) on log(n)."""
+    """Per (family, planner), at N*: the slopes of log(median CPU per iteration) and of
+    log(median CPU of the run) on log(n), with the sizes fitted and those where the run hit its
+    time limit (its run time is then the limit, not its growth)."""
     out = {}
     for fam in sorted({r["family"] for r in rows}):
         for pl in sorted({r["planner"] for r in rows}):
-            pts = {}
-            for r in rows:
-                if r["family"] == fam and r["planner"] == pl and r["slack"] == 0 and r.get("per_iteration_s") and r["status"] not in ("size_limit", "killed", "error"):
-                    pts.setdefault(r["n"], []).append(r["per_iteration_s"])
-            if len(pts) >= 2:
-                ns = sorted(pts)
-                out[(fam, pl)] = (float(np.polyfit(np.log(ns), np.log([np.median(pts[n]) for n in ns]), 1)[0]), ns)
+            per = None if pl.startswith("milp") else _fit(_points(rows, fam, pl, "cpu_per_iteration_s"))  # milp's rounds are no iterations
+            run = _fit(_points(rows, fam, pl, "cpu_s"))
+            if per or run:
+                capped = sorted({r["n"] for r in rows if r["family"] == fam and r["planner"] == pl and r["slack"] == 0 and r["status"] == "time_limit"})
+                out[(fam, pl)] = (per, run, capped)
+    return out
+
+
+def states_growth(rows) -> dict:
+    """Per family: the slope of log10(full-info's estimated joint states, median) on n, with the sizes."""
+    out = {}
+    for fam in sorted({r["family"] for r in rows}):
+        pts: dict = {}
+        for r in rows:
+            st = joint_states(r.get("message")) if r["planner"] == "full-info" and r["family"] == fam and r["slack"] == 0 else None
+            if st is not None and math.isfinite(st):
+                pts.setdefault(r["n"], []).append(st)
+        if len(pts) >= 2:
+            ns = sorted(pts)
+            out[fam] = (float(np.polyfit(ns, np.log10([np.median(pts[n]) for n in ns]), 1)[0]), {n: float(np.median(pts[n])) for n in ns})
     return out
 
 
@@ -215,21 +257,36 @@ def render(rows, path: Path, header: str) -> str:
                 lines.append(f"| {n} | {int(_median([r['nodes'] for r in rn]))} | {int(_median([r['N'] for r in rn]))} | " + " | ".join(cells) +
                              f" | {ratio} | {'–' if g is None else f'{g:.2f} % better'} |")
             lines.append("")
-    fits = slopes(rows)
-    if fits:
-        lines += ["## Growth of the time per iteration with n (at N*)", "", "| family | planner | slope d log t / d log n | sizes |", "|---|---|---|---|"]
-        for (fam, pl), (b, ns) in sorted(fits.items()):
-            lines.append(f"| {fam} | {pl} | {b:.2f} | {', '.join(map(str, ns))} |")
-        lines.append("")
+    lines += exponent_table(rows)
     lines += limits_table(rows)
-    msgs = sorted({(r["planner"], r["n"], r["status"], r.get("message", "")) for r in rows if r["status"] in ("size_limit", "killed", "error")})
+    msgs: dict = {}
+    for r in rows:
+        if r["status"] in RAN:
+            msgs.setdefault((r["planner"], r["n"], r["status"]), (r.get("message") or "")[:200])
     if msgs:
-        lines += ["## Refusals and stops", ""]
-        lines += [f"- {pl}, n = {n}: {st}: {m}" for pl, n, st, m in msgs]
+        lines += ["## Refusals and stops (the first message per planner, n and status)", ""]
+        lines += [f"- {pl}, n = {n}: {st}: {m}" for (pl, n, st), m in sorted(msgs.items())]
         lines.append("")
     text = "\n".join(lines)
     path.write_text(text)
     return text
+
+
+def exponent_table(rows) -> list[str]:
+    """The growth exponents of :func:`slopes` and full-info's joint states (:func:`states_growth`)."""
+    fits, growth = slopes(rows), states_growth(rows)
+    if not fits and not growth:
+        return []
+    lines = ["## Growth with n (at N*, medians over the missions)", "",
+             "| family | planner | exponent of the CPU per iteration | exponent of the CPU of the run | sizes | at the time limit |", "|---|---|---|---|---|---|"]
+    for (fam, pl), (per, run, capped) in sorted(fits.items()):
+        ns = sorted(set((per or (0, []))[1]) | set((run or (0, []))[1]))
+        lines.append(f"| {fam} | {pl} | {'–' if per is None else f'{per[0]:.2f}'} | {'–' if run is None else f'{run[0]:.2f}'} | "
+                     f"{', '.join(map(str, ns))} | {', '.join(map(str, capped)) or '–'} |")
+    for fam, (b, pts) in sorted(growth.items()):
+        lines.append(f"| {fam} | full-info (its size estimate) | exponential: log10(joint states) grows by {b:.2f} per UAV | – | "
+                     f"{', '.join(f'{n}: {v:.2g}' for n, v in pts.items())} | refused at every size |")
+    return lines + [""]
 
 
 def limits_table(rows) -> list[str]:
@@ -253,30 +310,55 @@ def limits_table(rows) -> list[str]:
 
 
 def figure(rows, path: Path) -> None:
+    """Per family (a row of panels): CPU per iteration, the run's wall time (the limit drawn),
+    and full-info's estimated joint states, against n (log-log; the states semi-log)."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
     fams = sorted({r["family"] for r in rows})
-    fig, axes = plt.subplots(1, len(fams), figsize=(6 * len(fams), 4.5), squeeze=False)
-    for ax, fam in zip(axes[0], fams):
+    fig, axes = plt.subplots(len(fams), 3, figsize=(16, 4.5 * len(fams)), squeeze=False)
+    growth = states_growth(rows)
+    for row, fam in zip(axes, fams):
         for pl in ALL_ROWS:
-            pts = {}
-            for r in rows:
-                if r["family"] == fam and r["planner"] == pl and r["slack"] == 0 and r.get("per_iteration_s") and r["status"] not in ("size_limit", "killed", "error"):
-                    pts.setdefault(r["n"], []).append(r["per_iteration_s"])
-            if pts:
-                ns = sorted(pts)
-                ax.loglog(ns, [np.median(pts[n]) for n in ns], "o-" if "baseline" not in pl else "o--", label=pl)
-        ax.set_xlabel("UAVs n")
-        ax.set_ylabel("time per iteration (s), median")
-        ax.set_title(f"{fam} family, N = N*")
-        ax.grid(True, which="both", alpha=0.3)
-        ax.legend(fontsize=8)
+            style = "o--" if "baseline" in pl else "o-"
+            for ax, key in ((row[0], "cpu_per_iteration_s"), (row[1], "wall_s")):
+                pts = _points(rows, fam, pl, key)
+                if pts and pl != "full-info" and not (key == "cpu_per_iteration_s" and pl.startswith("milp")):
+                    ns = sorted(pts)
+                    ax.loglog(ns, [np.median(pts[n]) for n in ns], style, label=pl)
+        tls = sorted({r["time_limit"] for r in rows if r.get("time_limit")})
+        for tl in tls:
+            row[1].axhline(tl, color="grey", lw=0.8)
+            row[1].axhline(1.1 * tl + 2, color="red", lw=0.8, ls=":")
+        _reference_slopes(row[0], rows, fam)
+        if fam in growth:
+            b, pts = growth[fam]
+            row[2].semilogy(list(pts), list(pts.values()), "o-", color="C0", label=f"full-info estimate: x10^{b:.2f} per UAV")
+            row[2].legend(fontsize=8)
+        for ax, title, ylab in zip(row, ("CPU per iteration", "run (wall; grey: limit, red: + 10 % + 2 s)", "full-info: joint states it would need"),
+                                   ("s, median", "s, median", "joint states")):
+            ax.set_xlabel("UAVs n")
+            ax.set_ylabel(ylab)
+            ax.set_title(f"{fam} family, N = N*: {title}", fontsize=9)
+            ax.grid(True, which="both", alpha=0.3)
+        row[0].legend(fontsize=7)
     fig.tight_layout()
-    fig.savefig(path, dpi=120)
+    fig.savefig(path, dpi=110)
     plt.close(fig)
+
+
+def _reference_slopes(ax, rows, fam) -> None:
+    """Dotted n^1 and n^2 lines through partial-info's first point (the eye's reference)."""
+    pts = _points(rows, fam, "partial-info", "cpu_per_iteration_s")
+    if len(pts) < 2:
+        return
+    ns = np.array(sorted(pts), dtype=float)
+    y0 = float(np.median(pts[int(ns[0])]))
+    for k in (1, 2):
+        ax.loglog(ns, y0 * (ns / ns[0]) ** k, ":", color="grey", lw=0.8)
+        ax.annotate(f"n^{k}", (ns[-1], y0 * (ns[-1] / ns[0]) ** k), fontsize=7, color="grey")
 
 
 # ------------------------------------------------------------------------------- main
