@@ -1,7 +1,5 @@
 """The dynamic-programming kernels the planners and the certificate share.
 
-* :func:`stage_weights` (re-exported from :mod:`optuav.cost`): w_k = α^k for k < N, w_N = 1
-  (docs/model.md section 4);
 * :func:`stage_norm`: the stage cost of centre offsets under the squared (paper eq. (5)) or a
   linear norm;
 * :func:`successor_min`: the min-over-successors step of every backward DP here;
@@ -17,10 +15,9 @@ import math
 import numpy as np
 from scipy import sparse
 
-from .cost import stage_weights
 from .motion import MotionModel
 
-__all__ = ["stage_weights", "stage_norm", "successor_min", "single_path_dp"]
+__all__ = ["stage_norm", "successor_min", "single_path_dp"]
 
 
 def stage_norm(d: np.ndarray, objective: str = "l2") -> np.ndarray:

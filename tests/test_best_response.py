@@ -12,7 +12,8 @@ from optuav.cost import team_cost, validate
 from optuav.errors import PathError
 from optuav.map import build_map
 from optuav.motion import min_horizon
-from optuav.planners.best_response import best_response, regret, successor_min
+from optuav.dp import successor_min
+from optuav.planners.best_response import best_response, regret
 from optuav.scenario import load_scenario
 
 MISSIONS = [

@@ -8,7 +8,8 @@ import pytest
 from oracle import random_map, walks
 from scipy import sparse
 
-from optuav.dp import single_path_dp, stage_norm, stage_weights, successor_min
+from optuav.cost import stage_weights
+from optuav.dp import single_path_dp, stage_norm, successor_min
 from optuav.motion import MotionModel, min_horizon
 
 

@@ -14,7 +14,7 @@ from optuav import OptionError, build_map, load_scenario
 from optuav.cli import main
 from optuav.planners import get, resolve_options
 from optuav.planners.options import COMMON, OptionSpec, check_value, resolve
-from optuav.planners.registry import SEARCH_KEYS, grid_check
+from optuav.planners.registry import grid_check, search_keys
 
 EX1 = str(Path(__file__).resolve().parents[1] / "models" / "example1.toml")
 
@@ -70,7 +70,7 @@ def test_search_options_errors_name_the_scenario_table(tmp_path):
 
 def test_search_options_resolved_with_defaults(ex1):
     o = resolve_options(get("milp"), ex1, {"search_options": {"beam": 16}})["search_options"]
-    declared = {k.name: k.default for k in SEARCH_KEYS if k.default is not None}
+    declared = {k.name: k.default for k in search_keys() if k.default is not None}
     assert o == {**declared, "beam": 16}
     r = optuav.solve(ex1, "milp", search_options={"beam": 16, "lns": False})
     assert r.status == "optimal" and r.cost == pytest.approx(optuav.solve(ex1, "full-info").cost, rel=1e-9)

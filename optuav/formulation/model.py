@@ -42,7 +42,8 @@ import networkx as nx
 import numpy as np
 from scipy import sparse
 
-from ..dp import stage_norm, stage_weights
+from ..cost import stage_weights
+from ..dp import stage_norm
 from ..errors import OptuavError
 from ..map import ThreatMap
 from ..motion import MotionModel, model_for, terminal_compatible

@@ -31,8 +31,10 @@ from .outcome import SolveOutcome
 
 __all__ = ["SearchBounds", "search_bounds", "SearchResult", "joint_search", "labelled_search", "prove_threshold", "solve_search", "SEARCH_DEFAULTS", "ORDERS", "search_max_states"]
 
-#: options of ``method="search"`` (``search_options`` of :func:`optuav.planners.milp.solve_milp`);
-#: ``max_states`` None: derived from ``budget`` (:func:`search_max_states`)
+#: options of ``method="search"`` (``search_options`` of :func:`optuav.planners.milp.solve_milp`)
+#: when not given: the one table of these values (the milp record's ``search_options`` specs in
+#: :mod:`optuav.planners.registry` read their defaults from it); ``max_states`` None: derived
+#: from ``budget`` (:func:`search_max_states`)
 SEARCH_DEFAULTS = dict(max_states=None, beam=8192, lookahead=2, lns=True, lns_share=0.1, bisection=True, root_iterations=60, terminal_subsets=True, work_limit=None, budget=2**31, order="id")
 
 #: group evaluations of one group-move run under a work limit (:func:`_lns`)

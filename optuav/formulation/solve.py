@@ -69,8 +69,8 @@ BACKENDS = ("highs", "scip")
 #: full-info joint DP where its tables fit), else "search"
 METHODS = ("oa", "auto", "search")
 
-#: the outer approximation's settings when not given (the milp record of
-#: :mod:`optuav.planners.registry` declares the same values; a test keeps them equal)
+#: the outer approximation's settings when not given: the one table of these values (the milp
+#: record of :mod:`optuav.planners.registry` reads its defaults from it)
 OA_DEFAULTS = MappingProxyType(
     dict(rel_gap=1e-6, abs_gap=1e-9, cutoff=True, ring=16, callback_cuts=True, radii=(0.7, 1.0, 1.4), cut_spread=0.15,
          stage_lb=True, stage_lb_time=0.25, symmetry=True, restarts=False, max_iterations=200, threads=None,

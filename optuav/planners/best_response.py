@@ -33,13 +33,14 @@ from __future__ import annotations
 import numpy as np
 
 from ..cost import check_paths, team_cost, validate
-from ..dp import stage_weights, successor_min
+from ..cost import stage_weights
+from ..dp import successor_min
 from ..errors import PathError
 from ..map import ThreatMap
 from ..motion import MotionModel, terminal_compatible
 from .kernels import team_graph
 
-__all__ = ["successor_min", "stage_weights", "deviation_masks", "team_deviation_masks", "best_response", "best_responses", "regret"]  # the first two re-exported from optuav.dp
+__all__ = ["deviation_masks", "team_deviation_masks", "best_response", "best_responses", "regret"]
 
 
 def deviation_masks(tm: ThreatMap, paths, i: int, C: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:

@@ -55,7 +55,7 @@ from typing import Any
 import numpy as np
 
 from ..cost import centre_trajectory, team_cost
-from ..dp import stage_weights
+from ..cost import stage_weights
 from ..errors import OptuavError, SizeLimitError
 from ..map import ThreatMap
 from ..motion import MotionModel, model_for, terminal_compatible

@@ -23,7 +23,8 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy import sparse
 
-from ..dp import stage_weights, successor_min
+from ..cost import stage_weights
+from ..dp import successor_min
 from ..errors import OptuavError
 from ..map import ThreatMap
 from ..motion import MotionModel, compatible_assignment, terminal_compatible

@@ -83,6 +83,12 @@ class Planner:
         }
 
 
+def _default(fn: Callable, name: str) -> Any:
+    """The default of ``fn``'s keyword parameter ``name``: a record that declares an option a
+    lower layer's function also takes reads its default from there (one owner)."""
+    return inspect.signature(fn).parameters[name].default
+
+
 def _takes(fn: Callable, name: str) -> bool:
     """Whether ``fn`` has a keyword parameter ``name``."""
     return name in inspect.signature(fn).parameters
@@ -90,20 +96,25 @@ def _takes(fn: Callable, name: str) -> bool:
 
 O = OptionSpec
 
-#: the keys of the milp planner's ``search_options`` (``method="search"``, :func:`optuav.formulation.search.solve_search`)
-SEARCH_KEYS = (
-    O("max_states", "int", None, "states per layer of the exact search (its memory cap; None: the search's, from budget)", low=1, nullable=True, default_doc="from budget"),
-    O("beam", "int", 8192, "the widest beam (0: no beam phase)", low=0),
-    O("lookahead", "int", 2, "stages of box bounds in the search's cost-to-go", low=0),
-    O("lns", "bool", True, "group moves on the incumbent"),
-    O("lns_share", "float", 0.1, "share of the time left the group moves may take", low=0, high=1),
-    O("bisection", "bool", True, "threshold proofs between the bound and the incumbent"),
-    O("root_iterations", "int", 60, "column-generation iterations of the root bound", low=1),
-    O("terminal_subsets", "bool", True, "lift the root bound by the terminal vertex sets"),
-    O("work_limit", "int", None, "expanded states for the whole search (deterministic; None: no limit)", low=1, nullable=True),
-    O("budget", "float", float(2**31), "memory of the search's layers, bytes (max_states is derived from it when not given)", low=0, low_open=True),
-    O("order", "choice", "id", "the order in which the UAVs of a stage move: node id, or farthest from the target first (radius)", choices=("id", "radius")),
-)
+def search_keys() -> tuple[OptionSpec, ...]:
+    """The specs of the milp planner's ``search_options`` (``method="search"``,
+    :func:`optuav.formulation.search.solve_search`): types, ranges and docs here, the values
+    from the search's own :data:`~optuav.formulation.search.SEARCH_DEFAULTS` (one table)."""
+    from ..formulation.search import ORDERS, SEARCH_DEFAULTS as D
+
+    return (
+        O("max_states", "int", D["max_states"], "states per layer of the exact search (its memory cap; None: the search's, from budget)", low=1, nullable=True, default_doc="from budget"),
+        O("beam", "int", D["beam"], "the widest beam (0: no beam phase)", low=0),
+        O("lookahead", "int", D["lookahead"], "stages of box bounds in the search's cost-to-go", low=0),
+        O("lns", "bool", D["lns"], "group moves on the incumbent"),
+        O("lns_share", "float", D["lns_share"], "share of the time left the group moves may take", low=0, high=1),
+        O("bisection", "bool", D["bisection"], "threshold proofs between the bound and the incumbent"),
+        O("root_iterations", "int", D["root_iterations"], "column-generation iterations of the root bound", low=1),
+        O("terminal_subsets", "bool", D["terminal_subsets"], "lift the root bound by the terminal vertex sets"),
+        O("work_limit", "int", D["work_limit"], "expanded states for the whole search (deterministic; None: no limit)", low=1, nullable=True),
+        O("budget", "float", float(D["budget"]), "memory of the search's layers, bytes (max_states is derived from it when not given)", low=0, low_open=True),
+        O("order", "choice", D["order"], "the order in which the UAVs of a stage move: node id, or farthest from the target first (radius)", choices=tuple(ORDERS)),
+    )
 
 
 def grid_check(h: float, tm) -> str | None:
@@ -131,6 +142,8 @@ def _specs(*own: OptionSpec) -> Mapping[str, OptionSpec]:
 
 def _records() -> list[Planner]:
     from .full_information import DEFAULT_BUDGET, solve_full_information
+    from ..formulation.model import build_model
+    from ..formulation.solve import OA_DEFAULTS as OA, solve_formulation
     from .milp import METHODS, default_method, solve_milp
     from .ndp.algorithm import PRESETS, STEP_RULES
     from .ndp.predictor import INITS
@@ -149,9 +162,9 @@ def _records() -> list[Planner]:
             proves_bound=False,
             supports=frozenset(FEATURES),
             options=_specs(
-                O("equilibria", "choice", "best", "the best Nash equilibrium (the optimum) or all pure ones", choices=("best", "all")),
+                O("equilibria", "choice", _default(solve_full_information, "equilibria"), "the best Nash equilibrium (the optimum) or all pure ones", choices=("best", "all")),
                 O("budget", "float", float(DEFAULT_BUDGET), "memory budget of the joint DP, bytes (refused past it, status size_limit)", low=0, low_open=True),
-                O("tol", "float", 1e-9, "relative tolerance of the equilibrium test", low=0),
+                O("tol", "float", _default(solve_full_information, "tol"), "relative tolerance of the equilibrium test", low=0),
             ),
             summary="full information: exact Nash equilibria by the joint-state DP (exponential in n)",
         ),
@@ -217,32 +230,32 @@ def _records() -> list[Planner]:
             proves_bound=True,
             supports=frozenset(FEATURES) | ({"start"} if _takes(solve_milp, "start") else set()),
             options=_specs(
-                O("objective", "choice", "l2", "the paper's squared distance, or a linear variant (cost is still the true J)", choices=("l2", "l1", "linf")),
-                O("backend", "choice", "highs", "HiGHS outer approximation or cvxpy + SCIP", choices=("highs", "scip")),
+                O("objective", "choice", _default(build_model, "objective"), "the paper's squared distance, or a linear variant (cost is still the true J)", choices=("l2", "l1", "linf")),
+                O("backend", "choice", _default(solve_formulation, "backend"), "HiGHS outer approximation or cvxpy + SCIP", choices=("highs", "scip")),
                 O("method", "choice", None, "search: the exact joint search (Lagrangian bound, multiset states); oa: the outer approximation; auto: the full-info joint DP where it fits, else search (not independent of full-info)", choices=tuple(METHODS), nullable=True,
                   default_doc=f"{default_method('l2')} ({default_method('l1')} for objective l1/linf; optuav.formulation.solve.default_method)"),
-                O("search_options", "mapping", None, "method=search: settings of the search (optuav.formulation.search)", nullable=True, keys=SEARCH_KEYS),
+                O("search_options", "mapping", None, "method=search: settings of the search (optuav.formulation.search)", nullable=True, keys=search_keys()),
                 O("start", "paths", None, "a joint path at the run's horizon to start from (e.g. another planner's paths): the search's first incumbent", nullable=True),
-                O("export", "str", None, "also write the integer program to this .mps / .lp file", nullable=True),
-                O("warm_start", "bool", True, "start from the heuristic's joint path"),
-                O("heuristic_starts", "int", 4, "planning orders of the warm-start heuristic", low=1),
-                O("cutoff", "bool", True, "prune MILP nodes at the incumbent"),
-                O("stage_bounds", "bool", True, "per-stage bounds on the centre variables"),
-                O("stage_lb", "bool", True, "per-stage integer lower bounds on t_k"),
-                O("stage_lb_time", "float", 0.25, "seconds per stage for stage_lb", low=0, low_open=True),
-                O("callback_cuts", "bool", True, "tangent cuts at every improving incumbent"),
-                O("rel_gap", "float", 1e-6, "relative gap to stop at", low=0),
-                O("abs_gap", "float", 1e-9, "absolute gap to stop at", low=0),
-                O("max_iterations", "int", 200, "MILP solves of the outer approximation", low=1),
-                O("ring", "int", 16, "initial tangents per stage", low=0),
-                O("radii", "numbers", (0.7, 1.0, 1.4), "rings of initial tangents, as multiples of the warm start's centre distance", low=0, low_open=True),
-                O("cut_spread", "float", 0.15, "spread of the extra tangents around every new cut point", low=0),
-                O("symmetry", "bool", True, "ordered final vertices for UAVs with identical starts"),
-                O("restarts", "bool", False, "HiGHS mip_allow_restart"),
-                O("dp_budget", "float", 2.0e8, "method=auto: memory budget of the exact joint DP, bytes", low=0, low_open=True),
-                O("threads", "int", None, "HiGHS threads (None: HiGHS's default)", low=1, nullable=True),
-                O("highs_options", "scalars", None, "extra HiGHS options (name = value)", nullable=True),
-                O("verbose", "bool", False, "solver log on stderr"),
+                O("export", "str", _default(solve_milp, "export"), "also write the integer program to this .mps / .lp file", nullable=True),
+                O("warm_start", "bool", _default(solve_formulation, "warm_start"), "start from the heuristic's joint path"),
+                O("heuristic_starts", "int", _default(solve_formulation, "heuristic_starts"), "planning orders of the warm-start heuristic", low=1),
+                O("cutoff", "bool", OA["cutoff"], "prune MILP nodes at the incumbent"),
+                O("stage_bounds", "bool", _default(build_model, "stage_bounds"), "per-stage bounds on the centre variables"),
+                O("stage_lb", "bool", OA["stage_lb"], "per-stage integer lower bounds on t_k"),
+                O("stage_lb_time", "float", OA["stage_lb_time"], "seconds per stage for stage_lb", low=0, low_open=True),
+                O("callback_cuts", "bool", OA["callback_cuts"], "tangent cuts at every improving incumbent"),
+                O("rel_gap", "float", OA["rel_gap"], "relative gap to stop at", low=0),
+                O("abs_gap", "float", OA["abs_gap"], "absolute gap to stop at", low=0),
+                O("max_iterations", "int", OA["max_iterations"], "MILP solves of the outer approximation", low=1),
+                O("ring", "int", OA["ring"], "initial tangents per stage", low=0),
+                O("radii", "numbers", tuple(OA["radii"]), "rings of initial tangents, as multiples of the warm start's centre distance", low=0, low_open=True),
+                O("cut_spread", "float", OA["cut_spread"], "spread of the extra tangents around every new cut point", low=0),
+                O("symmetry", "bool", OA["symmetry"], "ordered final vertices for UAVs with identical starts"),
+                O("restarts", "bool", OA["restarts"], "HiGHS mip_allow_restart"),
+                O("dp_budget", "float", _default(solve_milp, "dp_budget"), "method=auto: memory budget of the exact joint DP, bytes", low=0, low_open=True),
+                O("threads", "int", OA["threads"], "HiGHS threads (None: HiGHS's default)", low=1, nullable=True),
+                O("highs_options", "scalars", OA["highs_options"], "extra HiGHS options (name = value)", nullable=True),
+                O("verbose", "bool", OA["verbose"], "solver log on stderr"),
             ),
             summary="certificate: the integer program, solved to proven optimality (or a proven gap)",
         ),

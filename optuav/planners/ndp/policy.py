@@ -27,7 +27,8 @@ from scipy import sparse
 from scipy.spatial import cKDTree
 
 from ...errors import OptuavError
-from ..best_response import stage_weights, successor_min
+from ...cost import stage_weights
+from ...dp import successor_min
 from .model import NDPModel
 from .predictor import Predictor
 

@@ -17,7 +17,7 @@ import numpy as np
 from ...cost import validate
 from ...errors import OptuavError
 from ...motion import MotionModel, feasible_joint_path, terminal_compatible
-from ...dp import stage_weights
+from ...cost import stage_weights
 from ..best_response import deviation_masks, team_deviation_masks
 from ..kernels import reduced_dp, team_graph
 
