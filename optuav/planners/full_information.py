@@ -561,71 +561,65 @@ def solve_full_information(
     ('optimal', 5)
     """
     t0 = time.perf_counter()
-    mode = equilibria
     alpha = tm.scenario.mission.discount
     N = int(horizon)
-    record = dict(equilibria=mode, budget=budget, tol=tol, time_limit=time_limit, horizon=N)
+    record = dict(equilibria=equilibria, budget=budget, tol=tol, time_limit=time_limit, horizon=N)
 
     def result(status, paths, cost, message="", extras=None, centre=None):
-        return PlanResult(
-            planner=_PLANNER,
-            scenario=tm.scenario.name,
-            horizon=N,
-            paths=paths,
-            cost=cost,
-            status=status,
-            iterations=1,
-            runtime_s=time.perf_counter() - t0,
-            options=record,
-            seed=seed,
-            centre=centre,
-            message=message,
-            extras=extras or {},
-        )
+        return PlanResult(planner=_PLANNER, scenario=tm.scenario.name, horizon=N, paths=paths, cost=cost, status=status, iterations=1,
+                          runtime_s=time.perf_counter() - t0, options=record, seed=seed, centre=centre, message=message, extras=extras or {})
 
     empty = np.zeros((tm.n_uavs, 0), dtype=int)
     mm = model_for(tm, N, motion)  # step 1
     if not mm.individually_feasible().all():
         bad = ", ".join(f"UAV {i}" for i in np.nonzero(~mm.individually_feasible())[0])
         return result("infeasible", empty, float("nan"), f"{bad} cannot reach the final domain at stage N={N}")
-    est = dp_size(mm)
-    est.check(budget)
-    if mode == "all":  # the DP tables stay alive while the joint-path tensor is built: both must fit
-        eq = equilibria_size(mm)
-        SizeEstimate(eq.what, eq.bytes + est.bytes, eq.work + est.work, eq.cells, eq.detail + f", plus {_fmt_bytes(est.bytes)} for the DP").check(budget)
+    est = _check_size(mm, equilibria, budget)
     deadline = None if time_limit is None else t0 + time_limit
     policy = backward_dp(tm, mm, discount=alpha, deadline=deadline)  # step 2
     if policy is None:
         return result("time_limit", empty, float("nan"), f"the backward DP did not finish within time_limit={time_limit:g} s")
     x0 = np.asarray(tm.starts, dtype=int)
     v0 = policy.value(0, x0)
-    sizes = [tuple(int(s) for s in v.shape) for v in policy.values]
-    extras: dict[str, Any] = {"policy": policy, "dp_value": v0, "joint_states": sizes, "estimate": est}
+    extras: dict[str, Any] = {"policy": policy, "dp_value": v0, "joint_states": [tuple(int(s) for s in v.shape) for v in policy.values], "estimate": est}
     if not math.isfinite(v0):
         return result("infeasible", empty, float("nan"), f"no joint path satisfies the terminal direction rules at N={N}", extras)
     paths = policy.simulate(x0)  # step 3
     cost = team_cost(tm, paths, alpha)
-    message = ""
-    if mode == "all":
-        if deadline is not None and time.perf_counter() > deadline:
-            return result("time_limit", paths, cost, "time_limit reached before listing the equilibria", extras, centre_trajectory(tm, paths))
-        P, costs, n_joint, n_adm = all_equilibria(tm, mm, discount=alpha, tol=tol, budget=budget)
-        df = _equilibria_frame(P, costs, cost)
-        worst = int(np.argmax(costs)) if len(costs) else None
-        pos = costs[0] / cost if len(costs) and cost > 0 else 1.0
-        poa = costs[worst] / cost if worst is not None and cost > 0 else 1.0
-        extras.update(
-            equilibria=df,
-            equilibrium_paths=P,
-            n_equilibria=len(costs),
-            worst_equilibrium={"paths": P[worst] if worst is not None else None, "cost": float(costs[worst]) if worst is not None else None},
-            price_of_stability=float(pos),
-            price_of_anarchy=float(poa),
-            n_joint_paths=n_joint,
-            n_admissible=n_adm,
-        )
-        message = (
-            f"{len(costs)} pure Nash equilibria among {n_adm} admissible joint paths; "
-            f"worst J = {costs[worst]:.6g}; price of stability {pos:.4g}, price of anarchy {poa:.4g}"
-        )
+    if equilibria != "all":
+        return result("optimal", paths, cost, "", extras, centre_trajectory(tm, paths))
+    if deadline is not None and time.perf_counter() > deadline:
+        return result("time_limit", paths, cost, "time_limit reached before listing the equilibria", extras, centre_trajectory(tm, paths))
+    message = _list_equilibria(tm, mm, alpha, tol, budget, cost, extras)
     return result("optimal", paths, cost, message, extras, centre_trajectory(tm, paths))
+
+
+def _check_size(mm: MotionModel, equilibria: str, budget: float) -> SizeEstimate:
+    """The DP's size estimate, refused past ``budget`` (:class:`SizeLimitError`); with
+    ``equilibria="all"`` the DP tables stay alive while the joint-path tensor is built, so both must fit."""
+    est = dp_size(mm)
+    est.check(budget)
+    if equilibria == "all":
+        eq = equilibria_size(mm)
+        SizeEstimate(eq.what, eq.bytes + est.bytes, eq.work + est.work, eq.cells, eq.detail + f", plus {_fmt_bytes(est.bytes)} for the DP").check(budget)
+    return est
+
+
+def _list_equilibria(tm, mm, alpha, tol, budget, cost, extras) -> str:
+    """Every pure Nash equilibrium into ``extras`` (with the prices of stability and anarchy); the message."""
+    P, costs, n_joint, n_adm = all_equilibria(tm, mm, discount=alpha, tol=tol, budget=budget)
+    worst = int(np.argmax(costs)) if len(costs) else None
+    pos = costs[0] / cost if len(costs) and cost > 0 else 1.0
+    poa = costs[worst] / cost if worst is not None and cost > 0 else 1.0
+    extras.update(
+        equilibria=_equilibria_frame(P, costs, cost),
+        equilibrium_paths=P,
+        n_equilibria=len(costs),
+        worst_equilibrium={"paths": P[worst] if worst is not None else None, "cost": float(costs[worst]) if worst is not None else None},
+        price_of_stability=float(pos),
+        price_of_anarchy=float(poa),
+        n_joint_paths=n_joint,
+        n_admissible=n_adm,
+    )
+    return (f"{len(costs)} pure Nash equilibria among {n_adm} admissible joint paths; "
+            f"worst J = {costs[worst]:.6g}; price of stability {pos:.4g}, price of anarchy {poa:.4g}")

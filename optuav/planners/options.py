@@ -159,73 +159,72 @@ def _is_number(v) -> bool:
     return (_is_int(v) or isinstance(v, (float, np.floating))) and not isinstance(v, (bool, np.bool_))
 
 
-def check_value(spec: OptionSpec, value: Any, planner: str, where: str, *, prefix: str = "option") -> Any:
-    """``value`` checked against ``spec`` (and normalised: ints to float for a float option,
-    lists to tuples of floats for ``numbers``, a ``mapping``'s defaults filled in); an
-    :class:`OptionError` otherwise (``prefix`` names a nested key: ``"option search_options: key"``)."""
+def _horizon(spec, value, bad, planner, where):
+    if value == "min":
+        return "min"
+    if not _is_int(value):
+        raise bad('must be "min" or an integer >= 1')
+    if value < 1:
+        raise bad("must be at least 1")
+    return int(value)
 
-    given = value
 
-    def bad(what: str):
-        return OptionError(f"{where}: {planner}: {prefix} {spec.name}: {what}, got {_short(given)}", planner=planner, option=spec.name, source=where)
+def _bool(spec, value, bad, planner, where):
+    if not isinstance(value, (bool, np.bool_)):
+        raise bad("must be true or false")
+    return bool(value)
 
-    if value is None:
-        if spec.kind == "mapping":  # not set: every key at its default
-            return _check_mapping(spec, {}, planner, where)
-        if spec.nullable:
-            return None
-        raise bad(f"must be {spec.range_text()}")
-    kind = spec.kind
-    if kind == "horizon":
-        if value == "min":
-            return "min"
-        if not _is_int(value):
-            raise bad('must be "min" or an integer >= 1')
-        if value < 1:
-            raise bad("must be at least 1")
-        return int(value)
-    if kind == "bool":
-        if not isinstance(value, (bool, np.bool_)):
-            raise bad("must be true or false")
-        return bool(value)
-    if kind == "str":
-        if not isinstance(value, str):
-            raise bad("must be a string")
-        if "\x00" in value:
-            raise bad("must not contain a NUL character")
-        return value
-    if kind == "choice":
-        if not isinstance(value, str) or value not in (spec.choices or ()):
-            raise bad(f"must be one of {spec.range_text()}")
-        return value
-    if kind in ("dict", "mapping", "scalars"):
-        if not isinstance(value, Mapping):
-            raise bad("must be a table of settings")
-        if kind == "mapping":
-            return _check_mapping(spec, value, planner, where)
-        if kind == "scalars":
-            for k, v in value.items():
-                if not isinstance(k, str) or not isinstance(v, (bool, int, float, str, np.integer, np.floating)):
-                    raise OptionError(f"{where}: {planner}: option {spec.name}: key {k!r}: must be a bool, int, float or str, got {v!r}",
-                                      planner=planner, option=spec.name, source=where)
-        return dict(value)
-    if kind == "paths":
-        arr = np.asarray(value) if isinstance(value, (list, tuple, np.ndarray)) else None
-        if arr is None or arr.ndim != 2 or arr.shape[1] < 2 or arr.dtype.kind not in "iu":
-            raise bad("must be an (n, N+1) array of integer node ids (a joint path)")
-        return arr.astype(int)
-    if kind == "numbers":
-        if not isinstance(value, (list, tuple)) or not value or not all(_is_number(x) and math.isfinite(float(x)) for x in value):
-            raise bad("must be a non-empty list of finite numbers")
-        vals = tuple(float(x) for x in value)
-        for x in vals:
-            _check_range(spec, x, bad)
-        return vals
-    if kind == "int":
+
+def _str(spec, value, bad, planner, where):
+    if not isinstance(value, str):
+        raise bad("must be a string")
+    if "\x00" in value:
+        raise bad("must not contain a NUL character")
+    return value
+
+
+def _choice(spec, value, bad, planner, where):
+    if not isinstance(value, str) or value not in (spec.choices or ()):
+        raise bad(f"must be one of {spec.range_text()}")
+    return value
+
+
+def _table(spec, value, bad, planner, where):
+    if not isinstance(value, Mapping):
+        raise bad("must be a table of settings")
+    if spec.kind == "mapping":
+        return _check_mapping(spec, value, planner, where)
+    if spec.kind == "scalars":
+        for k, v in value.items():
+            if not isinstance(k, str) or not isinstance(v, (bool, int, float, str, np.integer, np.floating)):
+                raise OptionError(f"{where}: {planner}: option {spec.name}: key {k!r}: must be a bool, int, float or str, got {v!r}",
+                                  planner=planner, option=spec.name, source=where)
+    return dict(value)
+
+
+def _paths(spec, value, bad, planner, where):
+    arr = np.asarray(value) if isinstance(value, (list, tuple, np.ndarray)) else None
+    if arr is None or arr.ndim != 2 or arr.shape[1] < 2 or arr.dtype.kind not in "iu":
+        raise bad("must be an (n, N+1) array of integer node ids (a joint path)")
+    return arr.astype(int)
+
+
+def _numbers(spec, value, bad, planner, where):
+    if not isinstance(value, (list, tuple)) or not value or not all(_is_number(x) and math.isfinite(float(x)) for x in value):
+        raise bad("must be a non-empty list of finite numbers")
+    vals = tuple(float(x) for x in value)
+    for x in vals:
+        _check_range(spec, x, bad)
+    return vals
+
+
+def _scalar(spec, value, bad, planner, where):
+    """An ``int`` or a finite ``float`` option, within its range."""
+    if spec.kind == "int":
         if not _is_int(value):
             raise bad("must be an integer")
         value = int(value)
-    elif kind == "float":
+    else:
         if not _is_number(value):
             raise bad("must be a number")
         value = float(value)
@@ -233,6 +232,28 @@ def check_value(spec: OptionSpec, value: Any, planner: str, where: str, *, prefi
             raise bad("must be finite")
     _check_range(spec, value, bad)
     return value
+
+
+#: the check of each kind of option: (spec, value, bad, planner, where) -> the normalised value
+_KIND_CHECKS = {"horizon": _horizon, "bool": _bool, "str": _str, "choice": _choice, "dict": _table, "mapping": _table,
+                "scalars": _table, "paths": _paths, "numbers": _numbers, "int": _scalar, "float": _scalar}
+
+
+def check_value(spec: OptionSpec, value: Any, planner: str, where: str, *, prefix: str = "option") -> Any:
+    """``value`` checked against ``spec`` (and normalised: ints to float for a float option,
+    lists to tuples of floats for ``numbers``, a ``mapping``'s defaults filled in); an
+    :class:`OptionError` otherwise (``prefix`` names a nested key: ``"option search_options: key"``)."""
+
+    def bad(what: str):
+        return OptionError(f"{where}: {planner}: {prefix} {spec.name}: {what}, got {_short(value)}", planner=planner, option=spec.name, source=where)
+
+    if value is None:
+        if spec.kind == "mapping":  # not set: every key at its default
+            return _check_mapping(spec, {}, planner, where)
+        if spec.nullable:
+            return None
+        raise bad(f"must be {spec.range_text()}")
+    return _KIND_CHECKS[spec.kind](spec, value, bad, planner, where)
 
 
 def _check_mapping(spec: OptionSpec, value: Mapping, planner: str, where: str) -> dict[str, Any]:

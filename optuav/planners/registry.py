@@ -141,125 +141,145 @@ def _specs(*own: OptionSpec) -> Mapping[str, OptionSpec]:
 
 
 def _records() -> list[Planner]:
-    from .full_information import DEFAULT_BUDGET, solve_full_information
-    from ..formulation.model import build_model
-    from ..formulation.solve import OA_DEFAULTS as OA, solve_formulation
-    from .milp import METHODS, default_method, solve_milp
-    from .ndp.algorithm import PRESETS, STEP_RULES
-    from .ndp.predictor import INITS
-    from .ndp.size import NDP_BUDGET
-    from .ndp import solve_ndp
-    from .partial_information import UPDATES, solve_partial_information
+    """The built-in planners' records (their modules are imported here, on first use)."""
     from .polish import POLISH_MODES
 
     grid = O("grid", "float", None, "step h of the grid Z of centre estimates (None: the planner's default)", low=0, low_open=True, nullable=True, check=grid_check)
     polish = O("polish", "choice", "none", "ours: then pair moves (pairs), or pair and triple moves (triples), until no group improves", choices=POLISH_MODES)
-    return [
-        Planner(
-            "full-info",
-            solve_full_information,
-            exact=True,
-            proves_bound=False,
-            supports=frozenset(FEATURES),
-            options=_specs(
-                O("equilibria", "choice", _default(solve_full_information, "equilibria"), "the best Nash equilibrium (the optimum) or all pure ones", choices=("best", "all")),
-                O("budget", "float", float(DEFAULT_BUDGET), "memory budget of the joint DP, bytes (refused past it, status size_limit)", low=0, low_open=True),
-                O("tol", "float", _default(solve_full_information, "tol"), "relative tolerance of the equilibrium test", low=0),
-            ),
-            summary="full information: exact Nash equilibria by the joint-state DP (exponential in n)",
+    return [_full_info_record(), _partial_info_record(grid, polish), _ndp_record(polish), _milp_record()]
+
+
+def _full_info_record() -> Planner:
+    """The full-info record."""
+    from .full_information import DEFAULT_BUDGET, solve_full_information
+
+    return Planner(
+        "full-info",
+        solve_full_information,
+        exact=True,
+        proves_bound=False,
+        supports=frozenset(FEATURES),
+        options=_specs(
+            O("equilibria", "choice", _default(solve_full_information, "equilibria"), "the best Nash equilibrium (the optimum) or all pure ones", choices=("best", "all")),
+            O("budget", "float", float(DEFAULT_BUDGET), "memory budget of the joint DP, bytes (refused past it, status size_limit)", low=0, low_open=True),
+            O("tol", "float", _default(solve_full_information, "tol"), "relative tolerance of the equilibrium test", low=0),
         ),
-        Planner(
-            "partial-info",
-            solve_partial_information,
-            exact=False,
-            proves_bound=False,
-            supports=frozenset(FEATURES),
-            options=_specs(
-                O("iterations", "int", 10, "maximum iterations (iteration 1 is the no-communication plan)", low=1),
-                grid,
-                O("update", "choice", "sequential", "one UAV at a time, or all at once", choices=tuple(UPDATES)),
-                O("local_search", "bool", True, "perturb and re-plan when an iteration changes nothing"),
-                O("local_search_tries", "int", None, "perturbations per stall (None: min(max(6, 2n), 20))", low=1, nullable=True),
-                O("stretch", "int", 3, "length of the stretches the local search re-plans", low=2),
-                O("tol", "float", 1e-9, "relative improvement a UAV needs to change its path", low=0),
-                O("inertia", "float", 0.5, "simultaneous update: probability a UAV holds back an improving proposal", low=0, high=1, high_open=True),
-                polish,
-            ),
-            summary="partial information: iterated best responses on consensus estimates of the centre",
+        summary="full information: exact Nash equilibria by the joint-state DP (exponential in n)",
+    )
+
+
+def _partial_info_record(grid: OptionSpec, polish: OptionSpec) -> Planner:
+    """The partial-info record."""
+    from .partial_information import UPDATES, solve_partial_information
+
+    return Planner(
+        "partial-info",
+        solve_partial_information,
+        exact=False,
+        proves_bound=False,
+        supports=frozenset(FEATURES),
+        options=_specs(
+            O("iterations", "int", 10, "maximum iterations (iteration 1 is the no-communication plan)", low=1),
+            grid,
+            O("update", "choice", "sequential", "one UAV at a time, or all at once", choices=tuple(UPDATES)),
+            O("local_search", "bool", True, "perturb and re-plan when an iteration changes nothing"),
+            O("local_search_tries", "int", None, "perturbations per stall (None: min(max(6, 2n), 20))", low=1, nullable=True),
+            O("stretch", "int", 3, "length of the stretches the local search re-plans", low=2),
+            O("tol", "float", 1e-9, "relative improvement a UAV needs to change its path", low=0),
+            O("inertia", "float", 0.5, "simultaneous update: probability a UAV holds back an improving proposal", low=0, high=1, high_open=True),
+            polish,
         ),
-        Planner(
-            "ndp",
-            solve_ndp,
-            exact=False,
-            proves_bound=False,
-            supports=frozenset(FEATURES),
-            options=_specs(
-                O("preset", "choice", "ours", "the values of init, update, accept, finish, step_size and grid left unset: ours (sequential update, "
-                  "step_size 1, grid region/100, finish nash) or paper (the paper's algorithm: simultaneous, 0.5, region/40, no finish)", choices=tuple(PRESETS)),
-                O("iterations", "int", 5, "maximum NDP iterations", low=1),
-                O("numbersim", "int", 64, "simulated runs per value iteration", low=1),
-                O("grid", "float", None, "step h of the grid Z of centre estimates", low=0, low_open=True, nullable=True, check=grid_check,
-                  default_doc="by preset: the region's longer side / 100 (ours) or / 40 (paper)"),
-                O("snr", "float", _scenario_snr, "signal-to-noise ratio of the centre estimates in the simulations, dB (None: no noise)", nullable=True, check=_snr_check,
-                  default_doc="the scenario's consensus.snr"),
-                O("exploration", "float", 0.2, "probability that a run's explorer takes a random admissible move", low=0, high=1),
-                O("step_size", "float", None, "temporal-difference step gamma", low=0, low_open=True, high=1, nullable=True,
-                  default_doc="by preset: 1 (ours) or 0.5 (paper)"),
-                O("init", "choice", None, "how the predictor starts (target, identity: the paper's; solo, counts: ours)", choices=INITS, nullable=True,
-                  default_doc="by preset: target"),
-                O("evaluate", "bool", True, "also simulate the pure policies under noise each iteration"),
-                O("patience", "int", 2, "iterations the greedy paths must repeat to stop as converged", low=1),
-                O("step_rule", "choice", "constant", "TD step rule (replace_new: ours)", choices=STEP_RULES),
-                O("update", "choice", None, "all UAVs improve at once (the paper's), or one at a time (ours)", choices=("simultaneous", "sequential"), nullable=True,
-                  default_doc="by preset: sequential (ours) or simultaneous (paper)"),
-                O("accept", "choice", None, "ours, with update=sequential: keep a change only when the simulated costs do not rise", choices=("none", "simulated"), nullable=True,
-                  default_doc="by preset: none"),
-                O("finish", "choice", None, "ours: exact best responses on the final greedy paths until no UAV gains", choices=("none", "nash"), nullable=True,
-                  default_doc="by preset: nash (ours) or none (paper)"),
-                polish,
-                O("max_finals", "int", 8, "candidate final vertices per UAV in the policy improvement", low=1),
-                O("coordinate", "int", 64, "final-vertex assignments compared by a simulated greedy run (0: least total cost only)", low=0),
-                O("budget", "float", NDP_BUDGET, "memory budget of the run, bytes (estimated before any work; refused past it, status size_limit)", low=0, low_open=True),
-            ),
-            summary="neuro-dynamic programming: a learned predictor of the rest of the team (polynomial in n)",
+        summary="partial information: iterated best responses on consensus estimates of the centre",
+    )
+
+
+def _ndp_record(polish: OptionSpec) -> Planner:
+    """The ndp record."""
+    from .ndp import solve_ndp
+    from .ndp.algorithm import PRESETS, STEP_RULES
+    from .ndp.predictor import INITS
+    from .ndp.size import NDP_BUDGET
+
+    return Planner(
+        "ndp",
+        solve_ndp,
+        exact=False,
+        proves_bound=False,
+        supports=frozenset(FEATURES),
+        options=_specs(
+            O("preset", "choice", "ours", "the values of init, update, accept, finish, step_size and grid left unset: ours (sequential update, "
+              "step_size 1, grid region/100, finish nash) or paper (the paper's algorithm: simultaneous, 0.5, region/40, no finish)", choices=tuple(PRESETS)),
+            O("iterations", "int", 5, "maximum NDP iterations", low=1),
+            O("numbersim", "int", 64, "simulated runs per value iteration", low=1),
+            O("grid", "float", None, "step h of the grid Z of centre estimates", low=0, low_open=True, nullable=True, check=grid_check,
+              default_doc="by preset: the region's longer side / 100 (ours) or / 40 (paper)"),
+            O("snr", "float", _scenario_snr, "signal-to-noise ratio of the centre estimates in the simulations, dB (None: no noise)", nullable=True, check=_snr_check,
+              default_doc="the scenario's consensus.snr"),
+            O("exploration", "float", 0.2, "probability that a run's explorer takes a random admissible move", low=0, high=1),
+            O("step_size", "float", None, "temporal-difference step gamma", low=0, low_open=True, high=1, nullable=True,
+              default_doc="by preset: 1 (ours) or 0.5 (paper)"),
+            O("init", "choice", None, "how the predictor starts (target, identity: the paper's; solo, counts: ours)", choices=INITS, nullable=True,
+              default_doc="by preset: target"),
+            O("evaluate", "bool", True, "also simulate the pure policies under noise each iteration"),
+            O("patience", "int", 2, "iterations the greedy paths must repeat to stop as converged", low=1),
+            O("step_rule", "choice", "constant", "TD step rule (replace_new: ours)", choices=STEP_RULES),
+            O("update", "choice", None, "all UAVs improve at once (the paper's), or one at a time (ours)", choices=("simultaneous", "sequential"), nullable=True,
+              default_doc="by preset: sequential (ours) or simultaneous (paper)"),
+            O("accept", "choice", None, "ours, with update=sequential: keep a change only when the simulated costs do not rise", choices=("none", "simulated"), nullable=True,
+              default_doc="by preset: none"),
+            O("finish", "choice", None, "ours: exact best responses on the final greedy paths until no UAV gains", choices=("none", "nash"), nullable=True,
+              default_doc="by preset: nash (ours) or none (paper)"),
+            polish,
+            O("max_finals", "int", 8, "candidate final vertices per UAV in the policy improvement", low=1),
+            O("coordinate", "int", 64, "final-vertex assignments compared by a simulated greedy run (0: least total cost only)", low=0),
+            O("budget", "float", NDP_BUDGET, "memory budget of the run, bytes (estimated before any work; refused past it, status size_limit)", low=0, low_open=True),
         ),
-        Planner(
-            "milp",
-            solve_milp,
-            exact=True,
-            proves_bound=True,
-            supports=frozenset(FEATURES) | ({"start"} if _takes(solve_milp, "start") else set()),
-            options=_specs(
-                O("objective", "choice", _default(build_model, "objective"), "the paper's squared distance, or a linear variant (cost is still the true J)", choices=("l2", "l1", "linf")),
-                O("backend", "choice", _default(solve_formulation, "backend"), "HiGHS outer approximation or cvxpy + SCIP", choices=("highs", "scip")),
-                O("method", "choice", None, "search: the exact joint search (Lagrangian bound, multiset states); oa: the outer approximation; auto: the full-info joint DP where it fits, else search (not independent of full-info)", choices=tuple(METHODS), nullable=True,
-                  default_doc=f"{default_method('l2')} ({default_method('l1')} for objective l1/linf; optuav.formulation.solve.default_method)"),
-                O("search_options", "mapping", None, "method=search: settings of the search (optuav.formulation.search)", nullable=True, keys=search_keys()),
-                O("start", "paths", None, "a joint path at the run's horizon to start from (e.g. another planner's paths): the search's first incumbent", nullable=True),
-                O("export", "str", _default(solve_milp, "export"), "also write the integer program to this .mps / .lp file", nullable=True),
-                O("warm_start", "bool", _default(solve_formulation, "warm_start"), "start from the heuristic's joint path"),
-                O("heuristic_starts", "int", _default(solve_formulation, "heuristic_starts"), "planning orders of the warm-start heuristic", low=1),
-                O("cutoff", "bool", OA["cutoff"], "prune MILP nodes at the incumbent"),
-                O("stage_bounds", "bool", _default(build_model, "stage_bounds"), "per-stage bounds on the centre variables"),
-                O("stage_lb", "bool", OA["stage_lb"], "per-stage integer lower bounds on t_k"),
-                O("stage_lb_time", "float", OA["stage_lb_time"], "seconds per stage for stage_lb", low=0, low_open=True),
-                O("callback_cuts", "bool", OA["callback_cuts"], "tangent cuts at every improving incumbent"),
-                O("rel_gap", "float", OA["rel_gap"], "relative gap to stop at", low=0),
-                O("abs_gap", "float", OA["abs_gap"], "absolute gap to stop at", low=0),
-                O("max_iterations", "int", OA["max_iterations"], "MILP solves of the outer approximation", low=1),
-                O("ring", "int", OA["ring"], "initial tangents per stage", low=0),
-                O("radii", "numbers", tuple(OA["radii"]), "rings of initial tangents, as multiples of the warm start's centre distance", low=0, low_open=True),
-                O("cut_spread", "float", OA["cut_spread"], "spread of the extra tangents around every new cut point", low=0),
-                O("symmetry", "bool", OA["symmetry"], "ordered final vertices for UAVs with identical starts"),
-                O("restarts", "bool", OA["restarts"], "HiGHS mip_allow_restart"),
-                O("dp_budget", "float", _default(solve_milp, "dp_budget"), "method=auto: memory budget of the exact joint DP, bytes", low=0, low_open=True),
-                O("threads", "int", OA["threads"], "HiGHS threads (None: HiGHS's default)", low=1, nullable=True),
-                O("highs_options", "scalars", OA["highs_options"], "extra HiGHS options (name = value)", nullable=True),
-                O("verbose", "bool", OA["verbose"], "solver log on stderr"),
-            ),
-            summary="certificate: the integer program, solved to proven optimality (or a proven gap)",
+        summary="neuro-dynamic programming: a learned predictor of the rest of the team (polynomial in n)",
+    )
+
+
+def _milp_record() -> Planner:
+    """The milp record."""
+    from ..formulation.model import build_model
+    from ..formulation.solve import OA_DEFAULTS as OA, solve_formulation
+    from .milp import METHODS, default_method, solve_milp
+
+    return Planner(
+        "milp",
+        solve_milp,
+        exact=True,
+        proves_bound=True,
+        supports=frozenset(FEATURES) | ({"start"} if _takes(solve_milp, "start") else set()),
+        options=_specs(
+            O("objective", "choice", _default(build_model, "objective"), "the paper's squared distance, or a linear variant (cost is still the true J)", choices=("l2", "l1", "linf")),
+            O("backend", "choice", _default(solve_formulation, "backend"), "HiGHS outer approximation or cvxpy + SCIP", choices=("highs", "scip")),
+            O("method", "choice", None, "search: the exact joint search (Lagrangian bound, multiset states); oa: the outer approximation; auto: the full-info joint DP where it fits, else search (not independent of full-info)", choices=tuple(METHODS), nullable=True,
+              default_doc=f"{default_method('l2')} ({default_method('l1')} for objective l1/linf; optuav.formulation.solve.default_method)"),
+            O("search_options", "mapping", None, "method=search: settings of the search (optuav.formulation.search)", nullable=True, keys=search_keys()),
+            O("start", "paths", None, "a joint path at the run's horizon to start from (e.g. another planner's paths): the search's first incumbent", nullable=True),
+            O("export", "str", _default(solve_milp, "export"), "also write the integer program to this .mps / .lp file", nullable=True),
+            O("warm_start", "bool", _default(solve_formulation, "warm_start"), "start from the heuristic's joint path"),
+            O("heuristic_starts", "int", _default(solve_formulation, "heuristic_starts"), "planning orders of the warm-start heuristic", low=1),
+            O("cutoff", "bool", OA["cutoff"], "prune MILP nodes at the incumbent"),
+            O("stage_bounds", "bool", _default(build_model, "stage_bounds"), "per-stage bounds on the centre variables"),
+            O("stage_lb", "bool", OA["stage_lb"], "per-stage integer lower bounds on t_k"),
+            O("stage_lb_time", "float", OA["stage_lb_time"], "seconds per stage for stage_lb", low=0, low_open=True),
+            O("callback_cuts", "bool", OA["callback_cuts"], "tangent cuts at every improving incumbent"),
+            O("rel_gap", "float", OA["rel_gap"], "relative gap to stop at", low=0),
+            O("abs_gap", "float", OA["abs_gap"], "absolute gap to stop at", low=0),
+            O("max_iterations", "int", OA["max_iterations"], "MILP solves of the outer approximation", low=1),
+            O("ring", "int", OA["ring"], "initial tangents per stage", low=0),
+            O("radii", "numbers", tuple(OA["radii"]), "rings of initial tangents, as multiples of the warm start's centre distance", low=0, low_open=True),
+            O("cut_spread", "float", OA["cut_spread"], "spread of the extra tangents around every new cut point", low=0),
+            O("symmetry", "bool", OA["symmetry"], "ordered final vertices for UAVs with identical starts"),
+            O("restarts", "bool", OA["restarts"], "HiGHS mip_allow_restart"),
+            O("dp_budget", "float", _default(solve_milp, "dp_budget"), "method=auto: memory budget of the exact joint DP, bytes", low=0, low_open=True),
+            O("threads", "int", OA["threads"], "HiGHS threads (None: HiGHS's default)", low=1, nullable=True),
+            O("highs_options", "scalars", OA["highs_options"], "extra HiGHS options (name = value)", nullable=True),
+            O("verbose", "bool", OA["verbose"], "solver log on stderr"),
         ),
-    ]
+        summary="certificate: the integer program, solved to proven optimality (or a proven gap)",
+    )
 
 
 def _snr_check(snr: float, tm) -> str | None:

@@ -541,13 +541,7 @@ def export_mission(tm, result, directory: str | Path, *, strict: bool = False, s
     frame = geo_frame(tm.scenario, "mission export")
     g = frame.geo
     require("pymavlink.mavwp", "mission export")
-    sync = sync or g.sync
-    end = end or g.end
-    margin = float(g.fence_margin_m)
-    if sync not in SYNC_MODES:
-        raise OptuavError(f"sync: must be one of {', '.join(SYNC_MODES)}, got {sync!r}")
-    if end not in END_MODES:
-        raise OptuavError(f"end: must be one of {', '.join(END_MODES)}, got {end!r}")
+    sync, end = _export_modes(sync or g.sync, end or g.end)
     clock0 = parse_start_at(start_at) if isinstance(start_at, str) else (None if start_at is None else float(start_at) % 86400.0)
     P = _paths(tm, result)
     directory = Path(directory)
@@ -555,11 +549,45 @@ def export_mission(tm, result, directory: str | Path, *, strict: bool = False, s
     legs, too_fast = mission_legs(tm, result, frame)
     if too_fast:
         raise OptuavError("legs faster than the [geo] range allows, nothing written:\n  " + "\n  ".join(too_fast))
-    n, n_stages = P.shape[0], P.shape[1] - 1
     ll = frame.lonlat(tm.pos[P])
-    climbs = [g.altitude(i) / model.climb_ms for i in range(n)]
+    climbs = [g.altitude(i) / model.climb_ms for i in range(P.shape[0])]
     launch_s = max(climbs) + LAUNCH_MARGIN_S
-    per_uav, all_legs, issues, uavs = [], [], [], []
+    per_uav, uavs, issues = _uav_missions(tm, ll, legs, g, model, sync, end, climbs, launch_s, clock0)
+    if strict and issues:
+        raise OptuavError("modelled arrivals late, nothing written:\n  " + "\n  ".join(issues))
+    n = P.shape[0]
+    tlon, tlat = frame.lonlat(tm.target)
+    files = [f"uav{i}.{s}" for i in range(n) for s in ("waypoints", "plan")] + ["legs.csv"]
+    manifest = {
+        "format": "optuav-mission", "version": 1, "files": files, "scenario": tm.scenario.name,
+        "planner": result.planner, "horizon": P.shape[1] - 1, "stage_s": g.stage_s, "sync": sync, "end": end,
+        "start_at": None if clock0 is None or sync == "none" else _hms(clock0 % 86400.0),
+        "launch_s": launch_s if sync != "none" else None, "fence_margin_m": float(g.fence_margin_m),
+        "target": [float(tlat), float(tlon)], "model": asdict(model), "uavs": uavs,
+    }
+    texts = {}
+    for i, (items, mine) in enumerate(per_uav):
+        speeds = [leg.commanded_ms for leg in mine if not leg.hold]
+        texts[f"uav{i}.plan"] = _dumps(_plan(items, tm, frame, speeds, float(g.fence_margin_m)), f"uav{i}.plan", indent=2)
+    texts[MANIFEST] = _dumps(manifest, MANIFEST, indent=2)
+    all_legs = [leg for _, mine in per_uav for leg in mine]
+    _replace_folder(directory, lambda tmp: _write_folder(tmp, per_uav, texts, all_legs))
+    return MissionExport(directory, [directory / f for f in files] + [directory / MANIFEST], all_legs, issues, manifest)
+
+
+def _export_modes(sync: str, end: str) -> tuple[str, str]:
+    """``sync`` and ``end`` checked against :data:`SYNC_MODES` / :data:`END_MODES`."""
+    if sync not in SYNC_MODES:
+        raise OptuavError(f"sync: must be one of {', '.join(SYNC_MODES)}, got {sync!r}")
+    if end not in END_MODES:
+        raise OptuavError(f"end: must be one of {', '.join(END_MODES)}, got {end!r}")
+    return sync, end
+
+
+def _uav_missions(tm, ll, legs, g, model, sync, end, climbs, launch_s, clock0):
+    """Each UAV's mission items and timed legs, its manifest entry, and the late arrivals."""
+    n, n_stages = ll.shape[0], ll.shape[1] - 1
+    per_uav, uavs, issues = [], [], []
     for i in range(n):
         start = climbs[i] if sync == "none" else launch_s
         items, mine, stage_items = _uav_items(ll[i], legs[i * n_stages:(i + 1) * n_stages], g, i, model, sync=sync, end=end,
@@ -569,43 +597,26 @@ def export_mission(tm, result, directory: str | Path, *, strict: bool = False, s
         if sync != "none" and late > LATE_S:
             issues.append(f"UAV {i}: arrives {late:.1f} s late in the model (the fastest admissible speeds cannot make up its stages)")
         per_uav.append((items, mine))
-        all_legs += mine
         uavs.append({"uav": i, "name": tm.scenario.uavs[i].name, "plan": f"uav{i}.plan", "waypoints": f"uav{i}.waypoints",
                      "altitude_m": g.altitude(i), "home": [float(ll[i, 0, 1]), float(ll[i, 0, 0])],
                      "stage_items": stage_items, "planned_arrival_s": planned,
                      "stage_end_s": [leg.end_s for leg in mine]})
-    if strict and issues:
-        raise OptuavError("modelled arrivals late, nothing written:\n  " + "\n  ".join(issues))
-    tlon, tlat = frame.lonlat(tm.target)
-    files = [f"uav{i}.{s}" for i in range(n) for s in ("waypoints", "plan")] + ["legs.csv"]
-    manifest = {
-        "format": "optuav-mission", "version": 1, "files": files, "scenario": tm.scenario.name,
-        "planner": result.planner, "horizon": n_stages, "stage_s": g.stage_s, "sync": sync, "end": end,
-        "start_at": None if clock0 is None or sync == "none" else _hms(clock0 % 86400.0),
-        "launch_s": launch_s if sync != "none" else None, "fence_margin_m": margin,
-        "target": [float(tlat), float(tlon)], "model": asdict(model), "uavs": uavs,
-    }
-    texts = {}
-    for i, (items, mine) in enumerate(per_uav):
-        speeds = [leg.commanded_ms for leg in mine if not leg.hold]
-        texts[f"uav{i}.plan"] = _dumps(_plan(items, tm, frame, speeds, margin), f"uav{i}.plan", indent=2)
-    texts[MANIFEST] = _dumps(manifest, MANIFEST, indent=2)
+    return per_uav, uavs, issues
 
-    def write(tmp: Path) -> None:
-        for i, (items, _) in enumerate(per_uav):
-            _write_waypoints(items, tmp / f"uav{i}.waypoints")
-        for name, text in texts.items():
-            (tmp / name).write_text(text, encoding="utf-8")
-        with (tmp / "legs.csv").open("w", newline="", encoding="utf-8") as fh:
-            w = csv.writer(fh)
-            w.writerow(["uav", "stage", "from_node", "to_node", "length_m", "speed_ms", "hold", "within_limits",
-                        "commanded_ms", "hold_s", "end_s"])
-            for leg in all_legs:
-                w.writerow([leg.uav, leg.stage, leg.start, leg.end, f"{leg.length_m:.3f}", f"{leg.speed_ms:.4f}", leg.hold,
-                            leg.within_limits, f"{leg.commanded_ms:.4f}", f"{leg.hold_s:.3f}", f"{leg.end_s:.3f}"])
 
-    _replace_folder(directory, write)
-    return MissionExport(directory, [directory / f for f in files] + [directory / MANIFEST], all_legs, issues, manifest)
+def _write_folder(tmp: Path, per_uav, texts: dict, all_legs) -> None:
+    """The mission's files into the (temporary) folder ``tmp``."""
+    for i, (items, _) in enumerate(per_uav):
+        _write_waypoints(items, tmp / f"uav{i}.waypoints")
+    for name, text in texts.items():
+        (tmp / name).write_text(text, encoding="utf-8")
+    with (tmp / "legs.csv").open("w", newline="", encoding="utf-8") as fh:
+        w = csv.writer(fh)
+        w.writerow(["uav", "stage", "from_node", "to_node", "length_m", "speed_ms", "hold", "within_limits",
+                    "commanded_ms", "hold_s", "end_s"])
+        for leg in all_legs:
+            w.writerow([leg.uav, leg.stage, leg.start, leg.end, f"{leg.length_m:.3f}", f"{leg.speed_ms:.4f}", leg.hold,
+                        leg.within_limits, f"{leg.commanded_ms:.4f}", f"{leg.hold_s:.3f}", f"{leg.end_s:.3f}"])
 
 
 def _hms(seconds: float) -> str:

@@ -350,6 +350,92 @@ def _seconds_of_day(hour: float, minute: float, second: float, now: float) -> fl
     return (target - now % _DAY_S) % _DAY_S
 
 
+class _Flight:
+    """One UAV flying mission items in the model: the position, the clock and the segments so far."""
+
+    def __init__(self, home_en, model: Autopilot, t0: float, clock0: float | None, where: str):
+        self.fl = UavFlight()
+        self.pos = np.array([home_en[0], home_en[1], 0.0])
+        self.home = self.pos.copy()
+        self.t = t0
+        self.speed = model.default_speed_ms
+        self.model, self.clock0, self.where = model, clock0, where
+
+    def add(self, kind, target, seq, duration, v=0.0):
+        target = np.asarray(target, dtype=float).copy()
+        self.fl.segments.append(Segment(self.t, self.t + duration, self.pos.copy(), target, kind, seq, v))
+        self.t += duration
+        self.pos = target.copy()
+
+    def hold(self, seconds, seq):
+        if seconds > 0:
+            self.add("hold", self.pos, seq, seconds)
+
+    def vertical(self, z, seq):
+        dz = z - self.pos[2]
+        if dz != 0:
+            self.add("vertical", [self.pos[0], self.pos[1], z], seq, abs(dz) / (self.model.climb_ms if dz > 0 else self.model.descent_ms))
+
+    def move(self, target_en, z, seq, v):
+        self.vertical(z, seq)
+        length = float(math.hypot(target_en[0] - self.pos[0], target_en[1] - self.pos[1]))
+        if length > 0:
+            self.fl.speeds.append(v)
+            self.add("leg", [target_en[0], target_en[1], z], seq, leg_time(length, v, self.model.accel_ms2), v)
+
+    def land(self, seq):
+        m = self.model
+        if self.pos[2] > m.land_alt_low_m:
+            self.add("vertical", [self.pos[0], self.pos[1], m.land_alt_low_m], seq, (self.pos[2] - m.land_alt_low_m) / m.descent_ms)
+        if self.pos[2] > 0:
+            self.add("vertical", [self.pos[0], self.pos[1], 0.0], seq, self.pos[2] / m.land_ms)
+
+    def change_speed(self, it):
+        want, m = it.params[1], self.model
+        if want < 0:
+            return
+        if want < m.min_speed_ms:
+            self.fl.ignored_speeds.append((it.seq, want))
+        elif want > m.max_speed_ms:
+            self.fl.clipped_speeds.append((it.seq, want))
+            self.speed = m.max_speed_ms
+        else:
+            self.speed = want
+
+    def delay(self, it):
+        if it.params[0] >= 0:
+            self.hold(it.params[0], it.seq)
+            return
+        if self.clock0 is None:
+            raise OptuavError(f"{self.where}: item {it.seq}: NAV_DELAY until a time of day needs the replay's clock (the manifest's start_at)")
+        self.hold(_seconds_of_day(it.params[1], it.params[2], it.params[3], self.clock0 + self.t), it.seq)
+
+    def item(self, it, to_en):
+        """Act on one mission item."""
+        c, m = it.command, self.model
+        if c == CMD["CHANGE_SPEED"]:
+            self.change_speed(it)
+        elif c == CMD["TAKEOFF"]:
+            if it.alt > self.pos[2]:
+                self.add("vertical", [self.pos[0], self.pos[1], it.alt], it.seq, (it.alt - self.pos[2]) / m.climb_ms)
+        elif c in (CMD["WAYPOINT"], CMD["LOITER_TIME"]):
+            self.move(to_en(it.lat, it.lon), it.alt, it.seq, self.speed)
+            self.hold(it.params[0], it.seq)
+        elif c == CMD["DELAY"]:
+            self.delay(it)
+        elif c == CMD["LAND"]:
+            if it.lat != 0 or it.lon != 0:
+                self.move(to_en(it.lat, it.lon), self.pos[2], it.seq, self.speed)
+            self.land(it.seq)
+        elif c == CMD["RETURN_TO_LAUNCH"]:
+            if self.pos[2] < m.rtl_alt_m:
+                self.vertical(m.rtl_alt_m, it.seq)
+            self.move(self.home[:2], self.pos[2], it.seq, m.rtl_speed_ms)
+            self.land(it.seq)
+        elif not (it.frame == _FRAME_MISSION and c >= 176):  # a DO_* item the model does not act on
+            raise OptuavError(f"{self.where}: item {it.seq}: command {c} is not in the replay's model")
+
+
 def fly_items(items: list[MissionItem], home_en: np.ndarray, to_en, model: Autopilot = Autopilot(), *,
               t0: float = 0.0, clock0: float | None = None, where: str = "mission") -> UavFlight:
     """Execute ``items`` from the ground at ``home_en`` (east, north metres) starting at ``t0``.
@@ -357,86 +443,14 @@ def fly_items(items: list[MissionItem], home_en: np.ndarray, to_en, model: Autop
     ``to_en(lat, lon)`` maps a position to (east, north) metres; ``clock0`` is the UTC
     second of the day at t = 0 (needed by an absolute ``NAV_DELAY``).
     """
-    fl = UavFlight()
-    pos = np.array([home_en[0], home_en[1], 0.0])
-    t = t0
-    speed = model.default_speed_ms
-    home = pos.copy()
-
-    def add(kind, target, seq, duration, v=0.0):
-        nonlocal pos, t
-        fl.segments.append(Segment(t, t + duration, pos.copy(), np.asarray(target, dtype=float).copy(), kind, seq, v))
-        t += duration
-        pos = np.asarray(target, dtype=float).copy()
-
-    def vertical(z, seq):
-        dz = z - pos[2]
-        if dz != 0:
-            add("vertical", [pos[0], pos[1], z], seq, abs(dz) / (model.climb_ms if dz > 0 else model.descent_ms))
-
-    def move(target_en, z, seq, v):
-        vertical(z, seq)
-        length = float(math.hypot(target_en[0] - pos[0], target_en[1] - pos[1]))
-        if length > 0:
-            fl.speeds.append(v)
-            add("leg", [target_en[0], target_en[1], z], seq, leg_time(length, v, model.accel_ms2), v)
-
-    def land(seq):
-        if pos[2] > model.land_alt_low_m:
-            add("vertical", [pos[0], pos[1], model.land_alt_low_m], seq, (pos[2] - model.land_alt_low_m) / model.descent_ms)
-        if pos[2] > 0:
-            add("vertical", [pos[0], pos[1], 0.0], seq, pos[2] / model.land_ms)
-
+    f = _Flight(home_en, model, t0, clock0, where)
     for it in items:
-        fl.item_start[it.seq] = t
-        c = it.command
-        if c == CMD["CHANGE_SPEED"]:
-            want = it.params[1]
-            if want >= 0:
-                if want < model.min_speed_ms:
-                    fl.ignored_speeds.append((it.seq, want))
-                elif want > model.max_speed_ms:
-                    fl.clipped_speeds.append((it.seq, want))
-                    speed = model.max_speed_ms
-                else:
-                    speed = want
-        elif c == CMD["TAKEOFF"]:
-            if it.alt > pos[2]:
-                add("vertical", [pos[0], pos[1], it.alt], it.seq, (it.alt - pos[2]) / model.climb_ms)
-        elif c == CMD["WAYPOINT"]:
-            move(to_en(it.lat, it.lon), it.alt, it.seq, speed)
-            if it.params[0] > 0:
-                add("hold", pos, it.seq, it.params[0])
-        elif c == CMD["LOITER_TIME"]:
-            move(to_en(it.lat, it.lon), it.alt, it.seq, speed)
-            if it.params[0] > 0:
-                add("hold", pos, it.seq, it.params[0])
-        elif c == CMD["DELAY"]:
-            if it.params[0] >= 0:
-                wait = it.params[0]
-            else:
-                if clock0 is None:
-                    raise OptuavError(f"{where}: item {it.seq}: NAV_DELAY until a time of day needs the replay's clock (the manifest's start_at)")
-                wait = _seconds_of_day(it.params[1], it.params[2], it.params[3], clock0 + t)
-            if wait > 0:
-                add("hold", pos, it.seq, wait)
-        elif c == CMD["LAND"]:
-            if it.lat != 0 or it.lon != 0:
-                move(to_en(it.lat, it.lon), pos[2], it.seq, speed)
-            land(it.seq)
-        elif c == CMD["RETURN_TO_LAUNCH"]:
-            if pos[2] < model.rtl_alt_m:
-                vertical(model.rtl_alt_m, it.seq)
-            move(home[:2], pos[2], it.seq, model.rtl_speed_ms)
-            land(it.seq)
-        elif it.frame == _FRAME_MISSION and c >= 176:
-            pass  # a DO_* item the model does not act on
-        else:
-            raise OptuavError(f"{where}: item {it.seq}: command {c} is not in the replay's model")
-        fl.item_end[it.seq] = t
-    if not fl.segments:
-        add("hold", pos, 0, 0.0)
-    return fl
+        f.fl.item_start[it.seq] = f.t
+        f.item(it, to_en)
+        f.fl.item_end[it.seq] = f.t
+    if not f.fl.segments:
+        f.add("hold", f.pos, 0, 0.0)
+    return f.fl
 
 
 # --------------------------------------------------------------------------- the replay
@@ -481,6 +495,133 @@ def _polygon_clearance(points: np.ndarray, poly: np.ndarray) -> np.ndarray:
     return np.where(inside, d, -d)
 
 
+def _read_folder(directory: Path, source: str, dt, launch_offsets_s):
+    """The checked arguments and the folder's manifest, UAVs, plans and launch offsets."""
+    if source not in ("plan", "waypoints"):
+        raise OptuavError(f"source: must be 'plan' or 'waypoints', got {source!r}")
+    if not (isinstance(dt, (int, float)) and math.isfinite(dt) and dt > 0):
+        raise OptuavError(f"dt: must be a positive number of seconds, got {dt!r}")
+    try:
+        manifest = json.loads((directory / MANIFEST).read_text(encoding="utf-8"))
+        uavs = manifest["uavs"]
+    except (OSError, ValueError, KeyError, TypeError) as exc:
+        raise OptuavError(f"{directory}: not an optuav mission folder ({MANIFEST}: {exc})") from None
+    n = len(uavs)
+    offsets = np.zeros(n) if launch_offsets_s is None else np.asarray(launch_offsets_s, dtype=float)
+    if offsets.shape != (n,) or not np.all(np.isfinite(offsets)):
+        raise OptuavError(f"launch_offsets_s: expected {n} finite numbers (one per UAV), got {launch_offsets_s!r}")
+    return manifest, uavs, [read_plan(directory / u["plan"]) for u in uavs], offsets
+
+
+def _local_frame(plans):
+    """(lat, lon) -> (east, north) metres in an azimuthal equidistant frame at the homes' mean."""
+    pyproj = _pyproj()
+    lat0, lon0 = np.array([[p[0][0], p[0][1]] for p in plans]).mean(axis=0)
+    crs = pyproj.CRS(proj="aeqd", lat_0=float(lat0), lon_0=float(lon0), datum="WGS84", units="m")
+    tr = pyproj.Transformer.from_crs("EPSG:4326", crs, always_xy=True)
+
+    def to_en(lat, lon):
+        e, nn = tr.transform(lon, lat)
+        return np.array([e, nn], dtype=float)
+
+    return to_en
+
+
+def _fly_all(directory, manifest, uavs, plans, offsets, source, model, to_en) -> list[UavFlight]:
+    """Every UAV's flight of its ``source`` file, on the manifest's clock."""
+    clock0 = None
+    if manifest.get("start_at"):
+        clock0 = (_hms(manifest["start_at"]) - float(manifest["launch_s"])) % _DAY_S
+    flights = []
+    for i, (u, (home, items, _)) in enumerate(zip(uavs, plans)):
+        if source == "waypoints":
+            wp_home, items = read_waypoints(directory / u["waypoints"])
+            home = (wp_home.lat, wp_home.lon, wp_home.alt)
+        flights.append(fly_items(items, to_en(home[0], home[1]), to_en, model, t0=float(offsets[i]), clock0=clock0,
+                                 where=str(directory / u[source])))
+    return flights
+
+
+def _pair_separations(pos: np.ndarray, times: np.ndarray):
+    """The team's closest pair at each sample, and each pair's closest approach (distance, time)."""
+    n = len(pos)
+    sep = np.full(len(times), math.inf)
+    pair_min = {}
+    for a in range(n):
+        for b in range(a + 1, n):
+            d = np.linalg.norm(pos[a] - pos[b], axis=-1)
+            j = int(np.argmin(d))
+            pair_min[(a, b)] = (float(d[j]), float(times[j]))
+            sep = np.minimum(sep, d)
+    return sep, pair_min
+
+
+def _fence_shapes(fence, to_en):
+    """The fence's exclusion circles (centre, radius) and inclusion polygons, in metres."""
+    circles = [(to_en(*c["circle"]["center"]), float(c["circle"]["radius"])) for c in fence.get("circles", []) if not c.get("inclusion", False)]
+    polys = [np.array([to_en(lat, lon) for lat, lon in p["polygon"]]) for p in fence.get("polygons", []) if p.get("inclusion", False)]
+    return circles, polys
+
+
+def _arrival(fl: UavFlight, last: int, model: Autopilot) -> float:
+    """When the UAV enters the acceptance radius of its last stage item."""
+    seg = [s for s in fl.segments if s.seq == last and s.kind == "leg"]
+    if not seg:
+        return fl.item_end[last]
+    s = seg[-1]
+    length = float(np.linalg.norm(s.p1[:2] - s.p0[:2]))
+    return s.t0 + leg_time_to(max(length - model.accept_radius_m, 0.0), length, s.speed, model.accel_ms2)
+
+
+def _uav_row(i, n, u, fl, xy, times, arrival, offset, pair_min, shapes) -> dict:
+    """One row of ``replay.csv``: UAV i's times, clearances before/after arrival and nearest UAV."""
+    circles, polys = shapes
+    clear = {}
+    for prefix, m in {"": times <= arrival, "end_": times > arrival}.items():
+        p = xy[m]
+        clear[prefix + "threat_clearance_m"] = min((float((np.linalg.norm(p - c, axis=-1) - r).min()) for c, r in circles if len(p)), default=math.inf)
+        clear[prefix + "fence_clearance_m"] = min((float(_polygon_clearance(p, poly).min()) for poly in polys if len(p)), default=math.inf)
+    others = [(pair_min[tuple(sorted((i, j)))], j) for j in range(n) if j != i]
+    (near, _), near_j = min(others) if others else ((math.inf, math.nan), -1)
+    return {
+        "uav": i,
+        "name": u.get("name") or f"uav{i}",
+        "launch_s": float(offset),
+        "first_leg_s": float(fl.item_start[u["stage_items"][0]]),
+        "arrival_s": float(arrival),
+        "planned_arrival_s": float(u.get("planned_arrival_s", math.nan)),
+        "end_s": float(fl.end_s),
+        "min_separation_m": near,
+        "nearest_uav": near_j,
+        **clear,
+        "max_speed_ms": float(max(fl.speeds, default=0.0)),
+        "ignored_speed_changes": len(fl.ignored_speeds),
+    }
+
+
+def _summary(rows, pair_min, manifest, source, dt, model) -> dict:
+    """The team's figures of :class:`Replay`."""
+    arrivals = [r["arrival_s"] for r in rows]
+    (best_pair, (best_d, best_t)) = min(pair_min.items(), key=lambda kv: kv[1][0]) if pair_min else ((-1, -1), (math.inf, math.nan))
+    return {
+        "uavs": len(rows),
+        "source": source,
+        "sync": manifest.get("sync"),
+        "arrival_spread_s": float(max(arrivals) - min(arrivals)),
+        "first_leg_spread_s": float(max(r["first_leg_s"] for r in rows) - min(r["first_leg_s"] for r in rows)),
+        "min_separation_m": best_d,
+        "min_separation_pair": list(best_pair),
+        "min_separation_t_s": best_t,
+        "min_threat_clearance_m": min(r["threat_clearance_m"] for r in rows),
+        "min_fence_clearance_m": min(r["fence_clearance_m"] for r in rows),
+        "end_min_threat_clearance_m": min(r["end_threat_clearance_m"] for r in rows),
+        "end_min_fence_clearance_m": min(r["end_fence_clearance_m"] for r in rows),
+        "ignored_speed_changes": sum(r["ignored_speed_changes"] for r in rows),
+        "dt_s": dt,
+        "model": asdict(model),
+    }
+
+
 def replay(directory: str | Path, model: Autopilot = Autopilot(), *, source: str = "plan",
            launch_offsets_s=None, dt: float = 0.1) -> Replay:
     """Fly every UAV's mission of an optuav mission folder in the model.
@@ -499,112 +640,22 @@ def replay(directory: str | Path, model: Autopilot = Autopilot(), *, source: str
     dt : float
         Sampling step of the separation and clearance measurements, seconds.
     """
-    pyproj = _pyproj()
     directory = Path(directory)
-    if source not in ("plan", "waypoints"):
-        raise OptuavError(f"source: must be 'plan' or 'waypoints', got {source!r}")
-    if not (isinstance(dt, (int, float)) and math.isfinite(dt) and dt > 0):
-        raise OptuavError(f"dt: must be a positive number of seconds, got {dt!r}")
-    try:
-        manifest = json.loads((directory / MANIFEST).read_text(encoding="utf-8"))
-        uavs = manifest["uavs"]
-    except (OSError, ValueError, KeyError, TypeError) as exc:
-        raise OptuavError(f"{directory}: not an optuav mission folder ({MANIFEST}: {exc})") from None
-    n = len(uavs)
-    offsets = np.zeros(n) if launch_offsets_s is None else np.asarray(launch_offsets_s, dtype=float)
-    if offsets.shape != (n,) or not np.all(np.isfinite(offsets)):
-        raise OptuavError(f"launch_offsets_s: expected {n} finite numbers (one per UAV), got {launch_offsets_s!r}")
-    plans = [read_plan(directory / u["plan"]) for u in uavs]
-    homes = np.array([[p[0][0], p[0][1]] for p in plans])
-    lat0, lon0 = homes.mean(axis=0)
-    crs = pyproj.CRS(proj="aeqd", lat_0=float(lat0), lon_0=float(lon0), datum="WGS84", units="m")
-    tr = pyproj.Transformer.from_crs("EPSG:4326", crs, always_xy=True)
-
-    def to_en(lat, lon):
-        e, nn = tr.transform(lon, lat)
-        return np.array([e, nn], dtype=float)
-
-    clock0 = None
-    if manifest.get("start_at"):
-        clock0 = (_hms(manifest["start_at"]) - float(manifest["launch_s"])) % _DAY_S
-    flights = []
-    for i, (u, (home, plan_items, _)) in enumerate(zip(uavs, plans)):
-        items = plan_items
-        if source == "waypoints":
-            wp_home, items = read_waypoints(directory / u["waypoints"])
-            home = (wp_home.lat, wp_home.lon, wp_home.alt)
-        flights.append(fly_items(items, to_en(home[0], home[1]), to_en, model, t0=float(offsets[i]), clock0=clock0,
-                                 where=str(directory / u[source])))
+    manifest, uavs, plans, offsets = _read_folder(directory, source, dt, launch_offsets_s)
+    to_en = _local_frame(plans)
+    flights = _fly_all(directory, manifest, uavs, plans, offsets, source, model, to_en)
     end = max(f.end_s for f in flights)
     dt = max(dt, end / MAX_SAMPLES)  # a mission that waits a day is sampled more coarsely
     times = np.arange(0.0, end + dt, dt)
     pos = np.stack([f.positions(times, model.accel_ms2) for f in flights])  # (n, T, 3)
-    target = to_en(*manifest["target"])
-    dist_target = np.linalg.norm(pos[..., :2] - target, axis=-1)
-    # separation: every pair at every sample
-    sep = np.full(len(times), math.inf)
-    pair_min = {}
-    for a in range(n):
-        for b in range(a + 1, n):
-            d = np.linalg.norm(pos[a] - pos[b], axis=-1)
-            j = int(np.argmin(d))
-            pair_min[(a, b)] = (float(d[j]), float(times[j]))
-            sep = np.minimum(sep, d)
-    # clearances from the .plan's fence (the first UAV's; every plan carries the same fence)
-    fence = plans[0][2]
-    circles = [(to_en(*c["circle"]["center"]), float(c["circle"]["radius"])) for c in fence.get("circles", []) if not c.get("inclusion", False)]
-    polys = [np.array([to_en(lat, lon) for lat, lon in p["polygon"]]) for p in fence.get("polygons", []) if p.get("inclusion", False)]
+    dist_target = np.linalg.norm(pos[..., :2] - to_en(*manifest["target"]), axis=-1)
+    sep, pair_min = _pair_separations(pos, times)
+    shapes = _fence_shapes(plans[0][2], to_en)  # every plan carries the same fence
     rows = []
     for i, (u, fl) in enumerate(zip(uavs, flights)):
-        stage_items = u["stage_items"]
-        last = stage_items[-1]
-        arrival = fl.item_end[last]
-        seg = [s for s in fl.segments if s.seq == last and s.kind == "leg"]
-        if seg:
-            s = seg[-1]
-            length = float(np.linalg.norm(s.p1[:2] - s.p0[:2]))
-            arrival = s.t0 + leg_time_to(max(length - model.accept_radius_m, 0.0), length, s.speed, model.accel_ms2)
-        phases = {"": times <= arrival, "end_": times > arrival}
-        clear = {}
-        for prefix, m in phases.items():
-            xy = pos[i, m, :2]
-            clear[prefix + "threat_clearance_m"] = min((float((np.linalg.norm(xy - c, axis=-1) - r).min()) for c, r in circles if len(xy)), default=math.inf)
-            clear[prefix + "fence_clearance_m"] = min((float(_polygon_clearance(xy, p).min()) for p in polys if len(xy)), default=math.inf)
-        others = [(pair_min[tuple(sorted((i, j)))], j) for j in range(n) if j != i]
-        (near, near_t), near_j = min(others) if others else ((math.inf, math.nan), -1)
-        rows.append({
-            "uav": i,
-            "name": u.get("name") or f"uav{i}",
-            "launch_s": float(offsets[i]),
-            "first_leg_s": float(fl.item_start[stage_items[0]]),
-            "arrival_s": float(arrival),
-            "planned_arrival_s": float(u.get("planned_arrival_s", math.nan)),
-            "end_s": float(fl.end_s),
-            "min_separation_m": near,
-            "nearest_uav": near_j,
-            **clear,
-            "max_speed_ms": float(max(fl.speeds, default=0.0)),
-            "ignored_speed_changes": len(fl.ignored_speeds),
-        })
-    arrivals = [r["arrival_s"] for r in rows]
-    (best_pair, (best_d, best_t)) = min(pair_min.items(), key=lambda kv: kv[1][0]) if pair_min else ((-1, -1), (math.inf, math.nan))
-    summary = {
-        "uavs": n,
-        "source": source,
-        "sync": manifest.get("sync"),
-        "arrival_spread_s": float(max(arrivals) - min(arrivals)),
-        "first_leg_spread_s": float(max(r["first_leg_s"] for r in rows) - min(r["first_leg_s"] for r in rows)),
-        "min_separation_m": best_d,
-        "min_separation_pair": list(best_pair),
-        "min_separation_t_s": best_t,
-        "min_threat_clearance_m": min(r["threat_clearance_m"] for r in rows),
-        "min_fence_clearance_m": min(r["fence_clearance_m"] for r in rows),
-        "end_min_threat_clearance_m": min(r["end_threat_clearance_m"] for r in rows),
-        "end_min_fence_clearance_m": min(r["end_fence_clearance_m"] for r in rows),
-        "ignored_speed_changes": sum(r["ignored_speed_changes"] for r in rows),
-        "dt_s": dt,
-        "model": asdict(model),
-    }
+        arrival = _arrival(fl, u["stage_items"][-1], model)
+        rows.append(_uav_row(i, len(uavs), u, fl, pos[i, :, :2], times, arrival, offsets[i], pair_min, shapes))
+    summary = _summary(rows, pair_min, manifest, source, dt, model)
     return Replay(directory, rows, summary, times, pos, dist_target, sep, flights)
 
 
