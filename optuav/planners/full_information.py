@@ -242,8 +242,8 @@ def _successor_table(rows: np.ndarray, cols: np.ndarray, moves) -> tuple[np.ndar
 def _contract(W: np.ndarray, axis: int, table: np.ndarray) -> np.ndarray:
     """Min-plus contraction of one axis: out[..., u, ...] = min_d W[..., table[u, d], ...].
 
-    W is viewed as (A, |R_i^{k+1}|, B) and gathered with fancy indexing (measured faster
-    than ``np.take(..., out=)`` here), the minimum accumulated in place.
+    W is viewed as (A, |R_i^{k+1}|, B) and gathered with fancy indexing, the minimum
+    accumulated in place.
     """
     shape = W.shape
     A = int(np.prod(shape[:axis], dtype=np.int64))
