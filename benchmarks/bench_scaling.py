@@ -123,7 +123,7 @@ def child(spec: dict) -> int:
     its = max(1, int(r.iterations or 0))
     per = float(np.median(hist)) if hist else wall / its
     cost = r.cost if r.cost is not None and math.isfinite(r.cost) else None
-    print(json.dumps({"status": r.status, "cost": cost, "iterations": r.iterations, "wall_s": wall, "cpu_s": cpu, "per_iteration_s": per, "cpu_per_iteration_s": cpu / its,
+    print(json.dumps({"status": r.status, "cost": cost, "iterations": r.iterations, "wall_s": wall, "cpu_s": cpu, "per_iteration_s": per, "cpu_per_iteration_s": cpu / its, "runtime_s": r.runtime_s,
                       "peak_mb": peak, "message": (r.message or "")[:240], "optuav": optuav.__file__}))
     return 0
 
@@ -290,7 +290,8 @@ def exponent_table(rows) -> list[str]:
 
 
 def limits_table(rows) -> list[str]:
-    """Per planner and n: the longest run (wall, around ``optuav.solve``) against time_limit + 10 % + 2 s."""
+    """Per planner and n: the longest run (wall, around ``optuav.solve``; and the planner's own
+    ``runtime_s``, which starts after the motion model) against time_limit + 10 % + 2 s."""
     out = {}
     for r in rows:
         tl, wall = r.get("time_limit"), r.get("wall_s")
@@ -298,14 +299,16 @@ def limits_table(rows) -> list[str]:
             continue
         key = (r["planner"], r["n"], tl)
         if key not in out or wall > out[key][0]:
-            out[key] = (wall, r["status"])
+            out[key] = (wall, r.get("runtime_s"), r["status"])
     if not out:
         return []
-    lines = ["## Time limits (the longest run per planner and n, wall clock around `optuav.solve`)", "",
-             "| planner | n | time_limit | longest run (s) | its status | allowed: limit + 10 % + 2 s | kept |", "|---|---|---|---|---|---|---|"]
-    for (pl, n, tl), (wall, st) in sorted(out.items()):
+    lines = ["## Time limits (the longest run per planner and n)", "",
+             "| planner | n | time_limit | longest run: `optuav.solve` (s) | its planner's runtime_s | its status | allowed: limit + 10 % + 2 s | kept (solve / planner) |",
+             "|---|---|---|---|---|---|---|---|"]
+    for (pl, n, tl), (wall, own, st) in sorted(out.items()):
         allowed = 1.1 * tl + 2
-        lines.append(f"| {pl} | {n} | {tl:g} | {wall:.2f} | {st} | {allowed:.2f} | {'yes' if wall <= allowed else '**no**'} |")
+        mark = "–" if own is None else ("yes" if own <= allowed else "**no**")
+        lines.append(f"| {pl} | {n} | {tl:g} | {wall:.2f} | {_fmt(own)} | {st} | {allowed:.2f} | {'yes' if wall <= allowed else '**no**'} / {mark} |")
     return lines + [""]
 
 

@@ -174,28 +174,55 @@ def test_partial_info_option_triples_on_three_uavs_is_the_optimum():
 # ------------------------------------------------------------------ large teams: the groups tried, the time limit
 
 
-def test_candidate_groups_are_the_bearing_neighbours():
+def _circular(tm, nodes):
+    d = tm.pos[nodes] - tm.target
+    return np.argsort(np.arctan2(d[:, 1], d[:, 0]), kind="stable")
+
+
+def test_candidate_groups_are_the_bearing_neighbours_and_the_opposite_ones():
     from optuav.planners.polish import candidate_groups
 
     tm = _map(4, 8)
     N = min_horizon(tm) + 1
     P = feasible_joint_path(tm, N)
     pairs = {tuple(g) for g in candidate_groups(tm, P, 2, near=1)}
-    for nodes in (P[:, -1],):  # each UAV with the next one round the target, by the bearing of its final
-        d = tm.pos[nodes] - tm.target
-        order = np.argsort(np.arctan2(d[:, 1], d[:, 0]), kind="stable")
-        for r in range(8):
-            assert tuple(sorted((int(order[r]), int(order[(r + 1) % 8])))) in pairs
-    assert len(pairs) <= 8
+    fin, st = _circular(tm, P[:, -1]), _circular(tm, P[:, 0])
+    want = set()
+    for r in range(8):
+        for order, steps in ((fin, (1,)), (st, (1,)), (fin, (2, 3, 4, 5, 6))):  # next by final / start bearing; the opposite final ± 2
+            for d in steps:
+                a, b = int(order[r]), int(order[(r + d) % 8])
+                want.add((min(a, b), max(a, b)))
+    assert pairs == want
     triples = candidate_groups(tm, P, 3, near=1)
     assert triples.shape[1] == 3 and np.all(np.diff(np.sort(triples, axis=1), axis=1) > 0)
     assert candidate_groups(tm, P[:2], 3).shape == (1, 2)  # fewer UAVs than the size: the whole team
-    cf = _map(1, 4, collision_free=True)  # with collision_free, the neighbours by start bearing too
-    Pc = feasible_joint_path(cf, min_horizon(cf) + 1)
-    pc = {tuple(g) for g in candidate_groups(cf, Pc, 2, near=1)}
-    d = cf.pos[Pc[:, 0]] - cf.target
-    order = np.argsort(np.arctan2(d[:, 1], d[:, 0]), kind="stable")
-    assert all(tuple(sorted((int(order[r]), int(order[(r + 1) % 4])))) in pc for r in range(4))
+
+
+def test_auto_groups_widen_to_every_pair_when_the_neighbours_are_stable(monkeypatch):
+    """Past ALL_GROUPS_UP_TO and up to ALL_PAIRS_UP_TO, "auto" ends stable against every pair
+    (the oracle over the pairs' walks); past ALL_PAIRS_UP_TO it stops at the neighbours."""
+    import optuav.planners.polish as pol
+
+    tm = _map(5, 5)
+    N = min_horizon(tm) + 1
+    singles = [walks(tm, i, N) for i in range(5)]
+    P = _random_joint(tm, N, singles, np.random.default_rng(4))
+    monkeypatch.setattr(pol, "ALL_GROUPS_UP_TO", 3)
+    assert pol._levels(5, [2, 3], "auto") == [(2, "neighbours"), (2, "all"), (3, "neighbours")]
+    Q, info = polish(tm, P, group_size=(2,))
+    J = team_cost(tm, Q)
+    assert info["groups"] == "all" and info["status"] == "stable" and info["pair_regret"] == 0.0 and not validate(tm, Q, N)
+    for i, j in pol.all_groups(5, 2):
+        for wi in singles[i]:
+            for wj in singles[j]:
+                R = Q.copy()
+                R[i], R[j] = wi, wj
+                if not validate(tm, R, N):
+                    assert team_cost(tm, R) >= J - 1e-9 * max(1.0, J)
+    monkeypatch.setattr(pol, "ALL_PAIRS_UP_TO", 4)
+    assert pol._levels(5, [2], "auto") == [(2, "neighbours")]
+    assert polish(tm, P)[1]["groups"] == "neighbours"
 
 
 def test_neighbour_pairs_polish_improves_and_is_stable_over_its_pairs():

@@ -7,7 +7,8 @@ optimum when a better plan needs two UAVs to change at once (two UAVs swapping f
 say).  The polish repeats, until no group improves:
 
 1. for every group G of ``group_size`` UAVs tried (every pair of a team of up to
-   :data:`ALL_GROUPS_UP_TO`; in a larger team the neighbours of :func:`candidate_groups`), the
+   :data:`ALL_GROUPS_UP_TO`; in a larger team the neighbours of :func:`candidate_groups`,
+   then, when none of them improves, every pair up to :data:`ALL_PAIRS_UP_TO` UAVs), the
    least J that a joint change of G's paths reaches with the other UAVs fixed, by the exact
    group DP of :func:`optuav.groups.group_best_costs` (the full-information DP restricted to
    G, with the terminal direction rule and ``collision_free`` as masks);
@@ -20,7 +21,7 @@ its end no pair (group) tried can gain, so the joint path is stable against ever
 deviation and every two-UAV deviation of the pairs tried.  The *pair regret* is the most any pair could still gain, max_G (J − min J_G),
 beside the one-UAV regret of :func:`optuav.planners.best_response.regret`.
 
-Cost per pass: one pair DP per pair tried (C(n, 2), or about 4n neighbours past
+Cost per pass: one pair DP per pair tried (C(n, 2), or about 9n neighbours past
 :data:`ALL_GROUPS_UP_TO`) of N stages each, a stage costing 2·|R|²·Δ (one min-plus contraction
 per member axis), all pairs stacked into one vectorised batch: polynomial in n.
 """
@@ -39,7 +40,7 @@ from ..map import ThreatMap
 from ..motion import MotionModel
 from .best_response import regret
 
-__all__ = ["polish", "polish_mode", "polish_run", "candidate_groups", "POLISH_MODES", "MODE_SIZES", "ALL_GROUPS_UP_TO"]
+__all__ = ["polish", "polish_mode", "polish_run", "candidate_groups", "POLISH_MODES", "MODE_SIZES", "ALL_GROUPS_UP_TO", "ALL_PAIRS_UP_TO"]
 
 #: Values of the planners' ``polish`` option: the paper's method alone, pair moves after it, or
 #: pair moves and, when no pair improves, triple moves (C(n, 3) DPs over |R|³ states a round:
@@ -62,12 +63,15 @@ def _bearing_order(tm: ThreatMap, nodes: np.ndarray) -> np.ndarray:
 def candidate_groups(tm: ThreatMap, paths, size: int, near: int = 3) -> np.ndarray:
     """The groups of ``size`` UAVs a joint move is tried for in a large team, shape (B, size).
 
-    The UAVs are ordered by the bearing round the target of their final vertex (and, with
-    ``collision_free``, again of their start); a group is any ``size`` UAVs within a window
-    of ``near`` + ``size`` − 1 consecutive UAVs of one of these circular orders (for pairs:
-    each UAV with its ``near`` neighbours on either side).  These are the groups whose joint
-    change can do what no single UAV can: trade or shift neighbouring final vertices of D
-    (the direction rule blocks each alone), or pass each other near the start.
+    The UAVs are ordered round the target by the bearing of their final vertex and, in a
+    second order, of their start; a group is any ``size`` UAVs within a window of ``near`` +
+    ``size`` − 1 consecutive UAVs of one of these circular orders (for pairs: each UAV with
+    its ``near`` neighbours on either side), and, for pairs, each UAV with the ``near`` + 1
+    UAVs on either side of the opposite place (n/2 further) in the order of final bearings.
+    These are the groups whose joint change can do what no single UAV can: trade or shift
+    neighbouring final vertices of D (the direction rule blocks each alone), pass each other
+    near the start, or move on opposite sides of the target so that the centre, which every
+    UAV's cost depends on, stays where it is.
     """
     from itertools import combinations
 
@@ -77,18 +81,37 @@ def candidate_groups(tm: ThreatMap, paths, size: int, near: int = 3) -> np.ndarr
         return all_groups(n, min(size, n))
     width = min(n, near + size - 1)
     out = set()
-    orders = [_bearing_order(tm, P[:, -1])]
-    if tm.scenario.mission.collision_free:
-        orders.append(_bearing_order(tm, P[:, 0]))
-    for order in orders:
+    finals = _bearing_order(tm, P[:, -1])
+    for order in (finals, _bearing_order(tm, P[:, 0])):
         for r in range(n):
             window = [int(order[(r + d) % n]) for d in range(width)]
             out.update(tuple(sorted(c)) for c in combinations(window, size) if window[0] in c)
+    if size == 2:
+        for r in range(n):
+            for d in range(-near - 1, near + 2):
+                a, b = int(finals[r]), int(finals[(r + n // 2 + d) % n])
+                if a != b:
+                    out.add((min(a, b), max(a, b)))
     return np.array(sorted(out), dtype=np.intp).reshape(-1, size)
 
 
+#: In a team larger than :data:`ALL_GROUPS_UP_TO` and up to this size, ``groups="auto"`` tries
+#: every pair once the pairs of :func:`candidate_groups` are stable (C(n, 2) pair DPs a pass).
+ALL_PAIRS_UP_TO = 100
+
+
+def _levels(n: int, sizes: list[int], scope: str) -> list[tuple[int, str]]:
+    """The (group size, scope) steps of a polish, tried in order (a move goes back to the first)."""
+    if scope == "auto":
+        if n <= ALL_GROUPS_UP_TO:
+            return [(g, "all") for g in sizes]
+        wide = [(2, "all")] if 2 in sizes and n <= ALL_PAIRS_UP_TO else []
+        return [x for g in sizes for x in [(g, "neighbours")] + (wide if g == 2 else [])]
+    return [(g, scope) for g in sizes]
+
+
 def _groups(tm: ThreatMap, P: np.ndarray, size: int, scope: str) -> np.ndarray:
-    if scope == "all" or (scope == "auto" and tm.n_uavs <= ALL_GROUPS_UP_TO):
+    if scope == "all":
         return all_groups(tm.n_uavs, size)
     return candidate_groups(tm, P, size)
 
@@ -144,7 +167,8 @@ def polish(
     groups : {"auto", "all", "neighbours"}
         The groups tried: every one (``"all"``), those of :func:`candidate_groups`
         (``"neighbours"``), or every one up to n = :data:`ALL_GROUPS_UP_TO` and the
-        neighbours past it (``"auto"``).
+        neighbours past it, then, once they are stable, every pair up to n =
+        :data:`ALL_PAIRS_UP_TO` (``"auto"``).
 
     Returns
     -------
@@ -184,34 +208,34 @@ def polish(
     mm, tm, P, sizes = _polish_input(motion_or_map, paths, group_size, groups)
     J0 = J = team_cost(tm, P, discount)
     history: list[dict] = []
-    status, level, fresh = "stable", 0, None  # fresh: (size, gains) of the current P, when known
+    levels = _levels(tm.n_uavs, sizes, groups)
+    status, level, fresh = "stable", 0, {}  # fresh: (size, scope) -> the gains at the current P, when known
     while True:
-        G = _groups(tm, P, sizes[level], groups)
+        G = _groups(tm, P, *levels[level])
         gains = _gains(mm, P, G, J, discount, deadline)
         if gains is None:
             status = "time_limit"
             break
         P, J, status, moved = _pass(mm, P, J, G, gains, history, discount, tol, max_rounds, deadline)
-        fresh = None if moved else (sizes[level], gains)
+        fresh = {} if moved else {**fresh, levels[level]: gains}
         if status != "stable":
             break
         if moved:
             level = 0
             continue
-        if level + 1 == len(sizes):
+        if level + 1 == len(levels):
             break
         level += 1
-    info: dict = {"status": status, "rounds": len(history), "cost": J, "initial_cost": J0,
-                  "groups": "all" if groups == "all" or (groups == "auto" and tm.n_uavs <= ALL_GROUPS_UP_TO) else "neighbours"}
+    widest = {g: sc for g, sc in levels}  # the widest scope of each size (the regrets are taken over it)
+    info: dict = {"status": status, "rounds": len(history), "cost": J, "initial_cost": J0, "groups": widest.get(2, widest[sizes[-1]])}
     thr = tol * max(1.0, abs(J))
 
     def regret_of(g):
-        if fresh is not None and fresh[0] == g:
-            v = fresh[1]
-        elif deadline is not None and time.perf_counter() > deadline:
-            return math.nan
-        else:
-            v = _gains(mm, P, _groups(tm, P, g, groups), J, discount, deadline)
+        v = fresh.get((g, widest.get(g, "all")))
+        if v is None:
+            if deadline is not None and time.perf_counter() > deadline:
+                return math.nan
+            v = _gains(mm, P, _groups(tm, P, g, widest.get(g, "all")), J, discount, deadline)
             if v is None:
                 return math.nan
         return float(np.where(v <= thr, 0.0, v).max(initial=0.0))
