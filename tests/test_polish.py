@@ -174,6 +174,18 @@ def test_partial_info_option_triples_on_three_uavs_is_the_optimum():
 # ------------------------------------------------------------------ large teams: the groups tried, the time limit
 
 
+def _assert_no_pair_gains(tm, Q, N, singles, pairs):
+    """No pair of ``pairs`` lowers J by changing its two paths (the oracle over their walks)."""
+    J = team_cost(tm, Q)
+    for i, j in pairs:
+        for wi in singles[i]:
+            for wj in singles[j]:
+                R = Q.copy()
+                R[i], R[j] = wi, wj
+                if not validate(tm, R, N):
+                    assert team_cost(tm, R) >= J - 1e-9 * max(1.0, J)
+
+
 def _circular(tm, nodes):
     d = tm.pos[nodes] - tm.target
     return np.argsort(np.arctan2(d[:, 1], d[:, 0]), kind="stable")
@@ -211,15 +223,8 @@ def test_auto_groups_widen_to_every_pair_when_the_neighbours_are_stable(monkeypa
     monkeypatch.setattr(pol, "ALL_GROUPS_UP_TO", 3)
     assert pol._levels(5, [2, 3], "auto") == [(2, "neighbours"), (2, "all"), (3, "neighbours")]
     Q, info = polish(tm, P, group_size=(2,))
-    J = team_cost(tm, Q)
     assert info["groups"] == "all" and info["status"] == "stable" and info["pair_regret"] == 0.0 and not validate(tm, Q, N)
-    for i, j in pol.all_groups(5, 2):
-        for wi in singles[i]:
-            for wj in singles[j]:
-                R = Q.copy()
-                R[i], R[j] = wi, wj
-                if not validate(tm, R, N):
-                    assert team_cost(tm, R) >= J - 1e-9 * max(1.0, J)
+    _assert_no_pair_gains(tm, Q, N, singles, pol.all_groups(5, 2))
     monkeypatch.setattr(pol, "ALL_PAIRS_UP_TO", 4)
     assert pol._levels(5, [2], "auto") == [(2, "neighbours")]
     assert polish(tm, P)[1]["groups"] == "neighbours"
@@ -236,13 +241,7 @@ def test_neighbour_pairs_polish_improves_and_is_stable_over_its_pairs():
     J = team_cost(tm, Q)
     assert info["groups"] == "neighbours" and info["status"] == "stable" and not validate(tm, Q, N)
     assert J <= team_cost(tm, P) + 1e-12 and info["pair_regret"] == 0.0
-    for i, j in candidate_groups(tm, Q, 2):  # no pair tried can gain (the oracle over its walks)
-        for wi in singles[i]:
-            for wj in singles[j]:
-                R = Q.copy()
-                R[i], R[j] = wi, wj
-                if not validate(tm, R, N):
-                    assert team_cost(tm, R) >= J - 1e-9 * max(1.0, J)
+    _assert_no_pair_gains(tm, Q, N, singles, candidate_groups(tm, Q, 2))
     with pytest.raises(OptuavError, match="groups"):
         polish(tm, P, groups="some")
 
