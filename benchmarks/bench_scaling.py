@@ -108,9 +108,7 @@ def child(spec: dict) -> int:
         tm = pickle.loads(Path(spec["pickle"]).read_bytes())
     else:
         tm = optuav.build_map(optuav.load_scenario(spec["toml"]))
-    planner, opts = spec["planner"], {}
-    if planner == "partial-info+pairs":
-        planner, opts = "partial-info", {"polish": "pairs"}
+    planner, opts = planner_options(spec["planner"])
     from optuav.api import prepare
 
     prepare(tm, planner, horizon=spec["horizon"], **opts)  # imports the planners before the clock starts
@@ -126,6 +124,17 @@ def child(spec: dict) -> int:
     print(json.dumps({"status": r.status, "cost": cost, "iterations": r.iterations, "wall_s": wall, "cpu_s": cpu, "per_iteration_s": per, "cpu_per_iteration_s": cpu / its, "runtime_s": r.runtime_s,
                       "peak_mb": peak, "message": (r.message or "")[:240], "optuav": optuav.__file__}))
     return 0
+
+
+def planner_options(name: str) -> tuple[str, dict]:
+    """(planner, options) of a row's name: ``partial-info+pairs`` is partial-info with
+    ``polish="pairs"``; a tail ``[k=v,...]`` adds options (values as JSON), e.g.
+    ``partial-info[iterations=40]``."""
+    name, _, tail = name.partition("[")
+    opts = {k: json.loads(v) for k, v in (kv.split("=", 1) for kv in tail.rstrip("]").split(",") if kv)}
+    if name == "partial-info+pairs":
+        name, opts = "partial-info", {"polish": "pairs", **opts}
+    return name, opts
 
 
 def run(spec: dict, base: str | None, cap: float) -> dict:
@@ -222,7 +231,7 @@ def states_growth(rows) -> dict:
 
 def render(rows, path: Path, header: str) -> str:
     lines = [f"# Scaling with the team size ({'quick' if 'quick' in path.name else 'full'} run)", "", header, ""]
-    planners = [p for p in ALL_ROWS if any(r["planner"] == p for r in rows)]
+    planners = [p for p in ALL_ROWS if any(r["planner"] == p for r in rows)] + sorted({r["planner"] for r in rows} - set(ALL_ROWS))
     for fam in sorted({r["family"] for r in rows}):
         for slack in sorted({r["slack"] for r in rows}):
             sub = [r for r in rows if r["family"] == fam and r["slack"] == slack]
@@ -249,8 +258,8 @@ def render(rows, path: Path, header: str) -> str:
                 ratio = f"{base / ours:.1f}x" if ours and base else "–"
                 gains = []
                 for r in rn:
-                    if r["planner"] == "partial-info+pairs" and r.get("cost") is not None:
-                        pi = [q for q in rn if q["planner"] == "partial-info" and q["seed"] == r["seed"] and q.get("cost")]
+                    if r["planner"].startswith("partial-info+pairs") and "baseline" not in r["planner"] and r.get("cost") is not None:
+                        pi = [q for q in rn if q["planner"] == r["planner"].replace("+pairs", "") and q["seed"] == r["seed"] and q.get("cost")]
                         if pi:
                             gains.append(100 * (1 - r["cost"] / pi[0]["cost"]))
                 g = _median(gains)
@@ -324,7 +333,7 @@ def figure(rows, path: Path) -> None:
     fig, axes = plt.subplots(len(fams), 3, figsize=(16, 4.5 * len(fams)), squeeze=False)
     growth = states_growth(rows)
     for row, fam in zip(axes, fams):
-        for pl in ALL_ROWS:
+        for pl in ALL_ROWS + sorted({r["planner"] for r in rows} - set(ALL_ROWS)):
             style = "o--" if "baseline" in pl else "o-"
             for ax, key in ((row[0], "cpu_per_iteration_s"), (row[1], "wall_s")):
                 pts = _points(rows, fam, pl, key)
