@@ -2,7 +2,10 @@
 
 * :func:`stage_norm`: the stage cost of centre offsets under the squared (paper eq. (5)) or a
   linear norm;
-* :func:`successor_min`: the min-over-successors step of every backward DP here;
+* :func:`successor_reduce`: a reduction (min, max, bitwise or) of node values over each
+  node's successors, the step of every backward table here and in the certificate;
+* :func:`successor_min`: the same minimum with the minimising successor, the step of every
+  backward DP that keeps its policy;
 * :func:`single_path_dp`: one UAV's cheapest path through its reachable sets for given stage
   costs, by backward DP (the best response of paper Sec. III, the warm-start heuristic of the
   certificate).
@@ -17,7 +20,7 @@ from scipy import sparse
 
 from .motion import MotionModel
 
-__all__ = ["stage_norm", "successor_min", "single_path_dp"]
+__all__ = ["stage_norm", "successor_reduce", "successor_min", "single_path_dp"]
 
 
 def stage_norm(d: np.ndarray, objective: str = "l2") -> np.ndarray:
@@ -28,6 +31,41 @@ def stage_norm(d: np.ndarray, objective: str = "l2") -> np.ndarray:
     if objective == "l1":
         return np.sum(np.abs(d), axis=-1)
     return np.max(np.abs(d), axis=-1)
+
+
+def successor_reduce(M, values: np.ndarray, op=np.minimum, fill=np.inf) -> np.ndarray:
+    """``op`` of ``values`` over the successors of each node.
+
+    Parameters
+    ----------
+    M : csr_matrix (or csc_matrix), shape (V, V), bool
+        ``M[u, v]``: the move u -> v is admissible.  A csc matrix reduces over predecessors
+        instead (its compressed axis is the column).
+    values : ndarray, shape (V,) or (V, Q)
+        The value of each successor node (per column).
+    op : numpy ufunc
+        ``np.minimum``, ``np.maximum`` or ``np.bitwise_or`` (any ufunc with ``reduceat``).
+    fill : scalar
+        The result of a node without successors (of ``values``' dtype).
+
+    Returns
+    -------
+    ndarray, shape like ``values`` (its dtype)
+
+    Examples
+    --------
+    >>> M = sparse.csr_matrix(np.array([[0, 1, 1], [0, 0, 1], [0, 0, 0]], dtype=bool))
+    >>> successor_reduce(M, np.array([5.0, 2.0, 3.0])).tolist()
+    [2.0, 3.0, inf]
+    >>> successor_reduce(M, np.array([1, 2, 4], dtype=np.uint64), np.bitwise_or, 0).tolist()
+    [6, 4, 0]
+    """
+    vals = np.asarray(values)
+    out = np.full((len(M.indptr) - 1,) + vals.shape[1:], fill, dtype=vals.dtype)
+    nz = np.diff(M.indptr) > 0
+    if len(M.indices):
+        out[nz] = op.reduceat(vals[M.indices], M.indptr[:-1][nz], axis=0)
+    return out
 
 
 def successor_min(M: sparse.csr_matrix, values: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
