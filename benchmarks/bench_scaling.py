@@ -332,14 +332,16 @@ def figure(rows, path: Path) -> None:
     fams = sorted({r["family"] for r in rows})
     fig, axes = plt.subplots(len(fams), 3, figsize=(16, 4.5 * len(fams)), squeeze=False)
     growth = states_growth(rows)
+    names = [p for p in ALL_ROWS if any(r["planner"] == p for r in rows)] + sorted({r["planner"] for r in rows} - set(ALL_ROWS))
+    colour = {p: f"C{j % 10}" for j, p in enumerate(names)}  # one colour per planner in every panel
     for row, fam in zip(axes, fams):
-        for pl in ALL_ROWS + sorted({r["planner"] for r in rows} - set(ALL_ROWS)):
+        for pl in names:
             style = "o--" if "baseline" in pl else "o-"
             for ax, key in ((row[0], "cpu_per_iteration_s"), (row[1], "wall_s")):
                 pts = _points(rows, fam, pl, key)
                 if pts and pl != "full-info" and not (key == "cpu_per_iteration_s" and pl.startswith("milp")):
                     ns = sorted(pts)
-                    ax.loglog(ns, [np.median(pts[n]) for n in ns], style, label=pl)
+                    ax.loglog(ns, [np.median(pts[n]) for n in ns], style, color=colour[pl], label=pl)
         tls = sorted({r["time_limit"] for r in rows if r.get("time_limit")})
         for tl in tls:
             row[1].axhline(tl, color="grey", lw=0.8)
@@ -356,6 +358,7 @@ def figure(rows, path: Path) -> None:
             ax.set_title(f"{fam} family, N = N*: {title}", fontsize=9)
             ax.grid(True, which="both", alpha=0.3)
         row[0].legend(fontsize=7)
+        row[1].legend(fontsize=7)
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)
