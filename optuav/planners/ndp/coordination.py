@@ -37,7 +37,7 @@ from ...motion import feasible_joint_path, terminal_compatible
 from ..best_response import best_response
 from ..partial_information import assign_finals, reduced_dp
 from .model import NDPModel, start_features
-from .policy import policy_improvement
+from .policy import TeamMoves, policy_improvement
 from .simulation import simulate
 
 __all__ = ["improve_team", "improve_one", "nash_finish", "repair_collisions", "greedy_paths", "neighbour_assignments"]
@@ -137,17 +137,16 @@ def _greedy_costs(model: NDPModel, policy_of, assignments: list, clock=None):
     tm, n, N = model.map, model.n, model.N
     R = len(assignments)
     A = np.asarray(assignments, dtype=np.int64)  # (R, n)
-    pols = {(i, f): policy_of(i, f) for i in range(n) for f in np.unique(A[:, i]).tolist()}
+    keys = [(i, f) for i in range(n) for f in np.unique(A[:, i]).tolist()]
+    slot = {key: p for p, key in enumerate(keys)}
+    team = TeamMoves(model, [policy_of(i, f) for i, f in keys])
+    which = np.array([[slot[i, int(A[r, i])] for i in range(n)] for r in range(R)], dtype=np.int64)
     Y = np.zeros((R, n, N + 1), dtype=np.int64)
     Y[:, :, 0] = tm.starts
     for k in range(N):
         if clock is not None:
             clock.check("coordination")
-        B = model.true_features(Y[:, :, k])
-        for i in range(n):
-            for f in np.unique(A[:, i]).tolist():
-                sel = A[:, i] == f
-                Y[sel, i, k + 1] = pols[i, f].move(model, k, Y[sel, i, k], B[sel, i])
+        Y[:, :, k + 1] = team.move(k, which, Y[:, :, k], model.true_features(Y[:, :, k]))
     if tm.scenario.mission.collision_free:
         Y = np.stack([repair_collisions(model, Y[r]) for r in range(R)])
     return np.array([team_cost(tm, Y[r]) for r in range(R)]), Y

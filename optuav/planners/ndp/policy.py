@@ -31,7 +31,7 @@ from ..best_response import stage_weights, successor_min
 from .model import NDPModel
 from .predictor import Predictor
 
-__all__ = ["NDPPolicy", "TeamDP", "policy_improvement"]
+__all__ = ["NDPPolicy", "TeamDP", "TeamMoves", "policy_improvement"]
 
 
 @dataclass
@@ -110,6 +110,52 @@ class NDPPolicy:
         return total
 
 
+class TeamMoves:
+    """μ^k of many policies at once (the team's moves in one gather per stage).
+
+    ``policies``: a list of :class:`NDPPolicy`; :meth:`move` takes, per entry, the index of
+    the policy that acts, its node and its b-state.  Per stage the policies' tables are laid
+    end to end (built on first use): a (len(policies), V) map from node to table row, the
+    policies' states as one sorted key p·|Z| + b, and the tables' entries.  A b-state outside
+    a policy's S^k takes that policy's nearest state (:meth:`NDPPolicy.state_slot`), so the
+    answers are :meth:`NDPPolicy.move`'s.
+    """
+
+    def __init__(self, model: NDPModel, policies: list):
+        self.model, self.policies = model, list(policies)
+        self._stages: dict = {}
+
+    def _stage(self, k: int) -> tuple:
+        hit = self._stages.get(k)
+        if hit is None:
+            pols, V, Z = self.policies, self.model.map.n_nodes, self.model.size
+            rows = np.full((len(pols), V), -1, dtype=np.int64)
+            for p, pol in enumerate(pols):
+                rows[p, pol.nodes[k]] = np.arange(len(pol.nodes[k]))
+            width = np.array([len(pol.states[k]) for pol in pols], dtype=np.int64)
+            start = np.concatenate([[0], np.cumsum(width)[:-1]])
+            keys = np.concatenate([p * Z + pol.states[k] for p, pol in enumerate(pols)])
+            size = np.array([pol.next[k].size for pol in pols], dtype=np.int64)
+            off = np.concatenate([[0], np.cumsum(size)[:-1]])
+            flat = np.concatenate([pol.next[k].ravel() for pol in pols])
+            hit = self._stages[k] = (rows, width, start, keys, off, flat)
+        return hit
+
+    def move(self, k: int, which: np.ndarray, y: np.ndarray, b: np.ndarray) -> np.ndarray:
+        """μ^k(y, b) of policy ``which`` per entry (arrays of one shape, int)."""
+        rows, width, start, keys, off, flat = self._stage(k)
+        which, y, b = (np.asarray(a, dtype=np.int64) for a in (which, y, b))
+        key = which * self.model.size + b
+        pos = np.minimum(np.searchsorted(keys, key), len(keys) - 1)
+        col = pos - start[which]
+        miss = keys[pos] != key
+        if miss.any():
+            for p in np.unique(which[miss]).tolist():
+                sel = miss & (which == p)
+                col[sel] = self.policies[p].state_slot(self.model, k, b[sel])
+        return flat[off[which] + rows[which, y] * width[which] + col].astype(np.int64)
+
+
 @dataclass
 class TeamDP:
     """One UAV's backward pass over (y, b) for all its final vertices at once, as stored: the
@@ -158,18 +204,23 @@ class TeamDP:
         exploration move sets, for greedy evaluation only)."""
         j = int(np.searchsorted(self.finals, f))
         nxt = [np.ascontiguousarray(p[:, :, j]) for p in self.policy]
-        V = model.map.n_nodes
-        moves = []
-        for k in range(model.N if explore else 0):
-            ok = np.zeros(V)
-            ok[self.nodes[k + 1][self.reach[k + 1][:, j]]] = 1.0
-            M = (model.mm.moves[k + 1] @ sparse.diags(ok)).tocsr().astype(bool)
-            M.eliminate_zeros()
-            M.sort_indices()
-            moves.append(M)
+        moves = [_keep_columns(model.mm.moves[k + 1], self.nodes[k + 1][self.reach[k + 1][:, j]]) for k in range(model.N if explore else 0)]
         if self._slots is None:  # the state look-up tables depend on S only: shared by the finals' policies
             self._slots = [None] * len(self.states)
         return NDPPolicy(self.nodes, self.states, nxt, moves, int(f), _slots=self._slots)
+
+
+def _keep_columns(M, cols: np.ndarray) -> sparse.csr_matrix:
+    """The boolean CSR matrix of the entries of ``M`` in the columns ``cols`` (sorted indices)."""
+    M = sparse.csr_matrix(M)
+    ok = np.zeros(M.shape[1], dtype=bool)
+    ok[cols] = True
+    keep = ok[M.indices] & (M.data != 0)
+    row = np.repeat(np.arange(M.shape[0]), np.diff(M.indptr))
+    ptr = np.concatenate([[0], np.cumsum(np.bincount(row[keep], minlength=M.shape[0]))])
+    out = sparse.csr_matrix((np.ones(int(keep.sum()), dtype=bool), M.indices[keep], ptr), shape=M.shape)
+    out.sort_indices()
+    return out
 
 
 def policy_improvement(model: NDPModel, i: int, predictor: Predictor, b0, visited=None, support=None, finals=None, clock=None) -> TeamDP:

@@ -99,21 +99,24 @@ class Predictor:
         return np.asarray(self.model.b_index(p + (w - p) / (self.model.N - k)), dtype=np.int64)
 
     def matrix(self, k: int, states: np.ndarray) -> sparse.csr_matrix:
-        """Rows ``states`` of Ψ^k, shape (len(states), Z)."""
+        """Rows ``states`` of Ψ^k, shape (len(states), Z) (canonical: columns sorted per row)."""
         states = np.asarray(states, dtype=np.int64)
-        Z, keys = self.model.size, self.keys[k]
+        keys, L = self.keys[k], self.learned[k]
         pos = np.minimum(np.searchsorted(keys, states), max(len(keys) - 1, 0))
         hit = (keys[pos] == states) if len(keys) else np.zeros(len(states), dtype=bool)
-        r_init = np.nonzero(~hit)[0]
-        rows, cols, vals = [r_init], [self.initial(k, states[r_init])], [np.ones(len(r_init))]
+        lens = np.ones(len(states), dtype=np.int64)
+        lens[hit] = np.diff(L.indptr)[pos[hit]]
+        indptr = np.concatenate([[0], np.cumsum(lens)])
+        indices = np.empty(int(indptr[-1]), dtype=np.int64)
+        data = np.ones(len(indices))
+        miss = np.nonzero(~hit)[0]
+        indices[indptr[miss]] = self.initial(k, states[miss])
         if hit.any():
-            sub = self.learned[k][pos[hit]].tocoo()
-            rows.append(np.nonzero(hit)[0][sub.row])
-            cols.append(sub.col.astype(np.int64))
-            vals.append(sub.data)
-        out = sparse.csr_matrix((np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))), shape=(len(states), Z))
-        out.sort_indices()
-        return out
+            src = _row_entries(L.indptr, pos[hit])
+            dst = _row_entries(indptr, np.nonzero(hit)[0])
+            indices[dst] = L.indices[src]
+            data[dst] = L.data[src]
+        return _csr(data, indices, indptr, (len(states), self.model.size))
 
     def full(self, k: int) -> sparse.csr_matrix:
         """The whole Ψ^k, shape (Z, Z) (for small Z: tests, inspection)."""
@@ -133,18 +136,50 @@ class Predictor:
         gam = np.full(len(seen), float(step_size))
         if new_rows is not None:
             gam[~np.isin(seen, self.keys[k])] = float(new_rows)
-        old = self.matrix(k, seen).tocoo()
-        rows = np.concatenate([old.row, r])
-        cols = np.concatenate([old.col, dst])
-        vals = np.concatenate([(1.0 - gam[old.row]) * old.data, gam[r] / tot[r]])
-        new = sparse.csr_matrix((vals, (rows, cols)), shape=(len(seen), Z))
-        new.sum_duplicates()
-        new.data[new.data < 1e-15] = 0.0  # (γ = 1 zeroes the old row: no explicit zeros, 0 · inf is nan)
-        new.eliminate_zeros()
-        keys = self.keys[k]
-        keep = ~np.isin(keys, seen)
+        old = self.matrix(k, seen)
+        old_rows = np.repeat(np.arange(len(seen)), np.diff(old.indptr))
+        code, cnt = np.unique(r * Z + dst, return_counts=True)
+        rows = np.concatenate([old_rows, code // Z])
+        cols = np.concatenate([old.indices, code % Z])
+        vals = np.concatenate([(1.0 - gam[old_rows]) * old.data, gam[code // Z] * cnt / tot[code // Z]])
+        order = np.lexsort((cols, rows))
+        rows, cols, vals = rows[order], cols[order], vals[order]
+        first = np.concatenate([[True], (rows[1:] != rows[:-1]) | (cols[1:] != cols[:-1])])
+        vals = np.add.reduceat(vals, np.nonzero(first)[0]) if len(vals) else vals
+        rows, cols = rows[first], cols[first]
+        good = vals >= 1e-15  # (γ = 1 zeroes the old row: no explicit zeros, 0 · inf is nan)
+        rows, cols, vals = rows[good], cols[good], vals[good]
+        new_ptr = np.concatenate([[0], np.cumsum(np.bincount(rows, minlength=len(seen)))])
+        keys, L = self.keys[k], self.learned[k]
+        keep = np.nonzero(~np.isin(keys, seen))[0]
         allkeys = np.concatenate([keys[keep], seen])
         order = np.argsort(allkeys, kind="stable")
+        # the kept rows, then the new ones, as one set of rows; then taken in key order
+        lens = np.concatenate([np.diff(L.indptr)[keep], np.diff(new_ptr)])
+        ent = _row_entries(L.indptr, keep)
+        indices = np.concatenate([L.indices[ent], cols])
+        data = np.concatenate([L.data[ent], vals])
+        ptr = np.concatenate([[0], np.cumsum(lens)])
+        take = _row_entries(ptr, order)
         self.keys[k] = allkeys[order]
-        self.learned[k] = sparse.vstack([self.learned[k][np.nonzero(keep)[0]], new], format="csr")[order]
+        self.learned[k] = _csr(data[take], indices[take], np.concatenate([[0], np.cumsum(lens[order])]), (len(allkeys), Z))
         return len(seen)
+
+
+def _row_entries(indptr: np.ndarray, rows: np.ndarray) -> np.ndarray:
+    """The positions in a CSR matrix's data of the entries of ``rows``, row after row."""
+    rows = np.asarray(rows, dtype=np.int64)
+    starts, lens = indptr[rows], indptr[rows + 1] - indptr[rows]
+    total = int(lens.sum())
+    if not total:
+        return np.zeros(0, dtype=np.int64)
+    ends = np.cumsum(lens)
+    return np.repeat(starts - (ends - lens), lens) + np.arange(total)
+
+
+def _csr(data, indices, indptr, shape) -> sparse.csr_matrix:
+    """A CSR matrix from canonical arrays (columns sorted within each row, no duplicates)."""
+    out = sparse.csr_matrix((data, indices, indptr), shape=shape, copy=False)
+    out.has_sorted_indices = True
+    out.has_canonical_format = True
+    return out

@@ -23,6 +23,7 @@ from scipy.stats import norm, qmc
 
 from ...consensus import estimates
 from .model import NDPModel
+from .policy import TeamMoves
 
 __all__ = ["qmc_draws", "simulate"]
 
@@ -74,6 +75,7 @@ def simulate(model: NDPModel, policies: list, *, runs: int = 1, snr=None, explor
     explored = np.zeros((runs, N), dtype=bool)
     Y[:, :, 0] = tm.starts
     ex = np.zeros(runs, dtype=np.int64) if explorer is None else np.asarray(explorer, dtype=np.int64)
+    team, uav = TeamMoves(model, policies), np.broadcast_to(np.arange(n), (runs, n))
     for k in range(N + 1):
         if clock is not None:
             clock.check("simulations")
@@ -88,15 +90,13 @@ def simulate(model: NDPModel, policies: list, *, runs: int = 1, snr=None, explor
             break
         if exploration > 0 and uniforms is not None:
             explored[:, k] = uniforms[:, k, 0] < exploration
-        for i in range(n):
-            y = Y[:, i, k]
-            u = policies[i].move(model, k, y, Be[:, i, k])
+        u = team.move(k, uav, Y[:, :, k], Be[:, :, k])  # (runs, n)
+        for i in np.unique(ex[explored[:, k]]).tolist():  # the explorers' random moves
             sel = explored[:, k] & (ex == i)
-            if sel.any():
-                M = policies[i].explore[k]
-                ys = y[sel]
-                cnt = M.indptr[ys + 1] - M.indptr[ys]
-                slot = np.minimum((uniforms[sel, k, 1] * cnt).astype(np.int64), cnt - 1)
-                u[sel] = M.indices[M.indptr[ys] + slot]
-            Y[:, i, k + 1] = u
+            M = policies[i].explore[k]
+            ys = Y[sel, i, k]
+            cnt = M.indptr[ys + 1] - M.indptr[ys]
+            slot = np.minimum((uniforms[sel, k, 1] * cnt).astype(np.int64), cnt - 1)
+            u[sel, i] = M.indices[M.indptr[ys] + slot]
+        Y[:, :, k + 1] = u
     return Y, Be, Bt, explored
