@@ -151,7 +151,8 @@ def test_memory_estimate_covers_what_is_stored_within_2x(ex1, preset, case):
     used, est = r.extras["memory_bytes"], r.extras["memory_estimate"]
     assert 0 < used <= est <= 2 * used, (used, est)
     mm = MotionModel(tm, N)
-    e = estimate(tm, mm, numbersim=32, max_finals=8, b_size=r.extras["b_size"], sequential=preset == "ours", finals=algorithm.candidate_finals(tm, mm, 8))
+    e = estimate(tm, mm, numbersim=32, max_finals=8, b_size=r.extras["b_size"], sequential=preset == "ours", finals=algorithm.candidate_finals(tm, mm, 8),
+                 batches=algorithm.PRESETS[preset]["batches"])
     assert e["total"] == pytest.approx(est)
     assert e["per_uav"].shape == (tm.n_uavs,) and e["per_uav"].sum() == pytest.approx(e["tables"])
 

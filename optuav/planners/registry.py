@@ -206,6 +206,8 @@ def _records() -> list[Planner]:
                 polish,
                 O("max_finals", "int", 8, "candidate final vertices per UAV in the policy improvement", low=1),
                 O("coordinate", "int", 64, "final-vertex assignments compared by a simulated greedy run (0: least total cost only)", low=0),
+                O("batches", "int", None, "ours, with update=sequential: fresh batches of runs per sweep, one per block of UAVs (None: by preset)", low=1, nullable=True,
+                  default_doc="by preset: 4 (ours) or one per UAV (paper)"),
                 O("budget", "float", NDP_BUDGET, "memory budget of the run, bytes (estimated before any work; refused past it, status size_limit)", low=0, low_open=True),
             ),
             summary="neuro-dynamic programming: a learned predictor of the rest of the team (polynomial in n)",

@@ -45,7 +45,7 @@ from .clock import Clock, TimeUp
 from .coordination import greedy_paths, improve_one, improve_team, nash_finish, repair_collisions
 from .model import NDPModel, build_model, start_features
 from .policy import TeamDP
-from .predictor import Predictor, solo_plans, solo_trajectories
+from .predictor import Predictor, partial_plans, solo_plans, solo_trajectories
 from .simulation import qmc_draws, simulate
 from .size import NDP_BUDGET, size_check, stored_bytes
 from .update import temporal_difference
@@ -55,14 +55,17 @@ __all__ = ["solve_ndp", "PRESETS", "STEP_RULES", "settle_options"]
 #: the share of ``time_limit`` kept for ``finish="nash"`` (the iterations stop before it)
 FINISH_RESERVE = 0.25
 
+#: the share of ``time_limit`` that ``init="partial"`` gives the partial information planner
+PARTIAL_SHARE = 0.25
+
 #: the temporal-difference step rules (:mod:`.update`)
 STEP_RULES = ("constant", "replace_first", "replace_new")
 
 #: the values each preset gives the options left to it (None); ``grid_cells``: the grid step
 #: is the longer side of the region / grid_cells when ``grid`` is None
 PRESETS = {
-    "paper": {"init": "target", "update": "simultaneous", "accept": "none", "finish": "none", "step_size": 0.5, "grid_cells": 40},
-    "ours": {"init": "target", "update": "sequential", "accept": "none", "finish": "nash", "step_size": 1.0, "grid_cells": 100},
+    "paper": {"init": "target", "update": "simultaneous", "accept": "none", "finish": "none", "step_size": 0.5, "grid_cells": 40, "batches": None},
+    "ours": {"init": "target", "update": "sequential", "accept": "none", "finish": "nash", "step_size": 1.0, "grid_cells": 100, "batches": 4},
 }
 
 
@@ -102,6 +105,7 @@ class _Run:
     tcost: np.ndarray | None = None
     seq_draws: tuple | None = None
     memory: int = 0
+    pass_peak: int = 0
 
     @property
     def M(self) -> int:
@@ -116,10 +120,15 @@ class _Run:
 
     def measure(self, *extra) -> None:
         """The peak of the bytes the run's tables hold (:func:`~optuav.planners.ndp.size.stored_bytes`;
-        with backward passes in ``extra``, the largest one's working arrays too)."""
+        with backward passes in ``extra``, the largest one's working arrays too).  One UAV's
+        pass alone (the sequential update) is measured by itself and added to the tables
+        held at the next full measure."""
+        if len(extra) == 1 and isinstance(extra[0], TeamDP):
+            self.pass_peak = max(self.pass_peak, stored_bytes(extra[0]) + extra[0].work_bytes)
+            return
         passes = [x for e in extra for x in (e if isinstance(e, list) else [e]) if isinstance(x, TeamDP)]
         held = stored_bytes(self.policies, self.preds, self.eval_normals, self.seq_draws, *extra)
-        self.memory = max(self.memory, held + max((d.work_bytes for d in passes), default=0))
+        self.memory = max(self.memory, held + max([d.work_bytes for d in passes] + [self.pass_peak]))
 
 
 def candidate_finals(tm: ThreatMap, mm: MotionModel, max_finals: int) -> list:
@@ -137,13 +146,14 @@ def _setup(tm: ThreatMap, model: NDPModel, opts: dict, seed, clock: Clock, base_
     # the evaluation runs share one set of noise draws over the iterations (common random
     # numbers: the iterations' mean noisy costs differ by their policies, not their samples)
     eval_normals = qmc_draws(model, int(opts["numbersim"]), np.random.default_rng(seed).spawn(1)[0])[0]
-    plans = solo_plans(model)
-    init = "solo" if opts["init"] == "counts" else opts["init"]
+    partial = opts["init"] == "partial"
+    plans = partial_plans(model, seed, None if clock.limit is None else PARTIAL_SHARE * clock.limit) if partial else solo_plans(model)
+    init = "solo" if opts["init"] in ("counts", "partial") else opts["init"]
     traj = solo_trajectories(model, plans) if init == "solo" else [None] * n
     preds = [Predictor(model, init, traj[i]) for i in range(n)]
-    # the solo plans' finals join the candidates: the first improvement always has a compatible assignment
+    # the plans' finals join the candidates: the first improvement always has a compatible assignment
     base_cands = [np.union1d(base_cands[i], [plans[i, -1]]).astype(np.int64) for i in range(n)]
-    start = repair_collisions(model, plans) if tm.scenario.mission.collision_free else plans
+    start = repair_collisions(model, plans) if tm.scenario.mission.collision_free and not partial else plans
     visited = [[np.zeros(0, dtype=np.int64) for _ in range(model.N + 1)] for _ in range(n)]
     return _Run(tm, model, opts, seed, clock, rng, preds, visited, start_features(model), base_cands, eval_normals, (team_cost(tm, start), np.array(start)))
 
@@ -179,8 +189,8 @@ def _scores(run: _Run, pols) -> tuple[float, float]:
 
 def _improve(run: _Run, it: int):
     """2a-i with 2a-ii and 2a-iii: every UAV at once (iteration 1, or ``update="simultaneous"``,
-    the paper's: each commits to Ψ), else one UAV at a time (ours), each after a fresh batch of
-    runs of the team as it is.  Returns the last batch's (paths, estimated b-states)."""
+    the paper's: each commits to Ψ), else one UAV at a time (ours, :func:`_sweep`).  Returns
+    the last batch's (paths, estimated b-states)."""
     opts, n = run.opts, run.tm.n_uavs
     cands = [np.union1d(run.base_cands[i], [] if run.assign is None else [run.assign[i]]).astype(np.int64) for i in range(n)]
     gamma = 1.0 if (opts["step_rule"] == "replace_first" and it == 1) else float(opts["step_size"])
@@ -188,28 +198,52 @@ def _improve(run: _Run, it: int):
         out = improve_team(run.model, run.preds, run.b0, run.visited, cands, int(opts["coordinate"]), run.clock, run.measure)
         run.policies, run.est, run.assign, run.tcost = out
         return _value_iteration(run, run.policies, gamma)
+    return _sweep(run, cands, gamma)
+
+
+def sweep_blocks(n: int, batches: int | None) -> list:
+    """The blocks of UAVs of a sequential sweep, one fresh batch of runs each: ``batches``
+    consecutive blocks of near-equal size (None: one UAV per block)."""
+    return [b.tolist() for b in np.array_split(np.arange(n), n if batches is None else min(n, int(batches)))]
+
+
+def _sweep(run: _Run, cands: list, gamma: float):
+    """The sequential update (ours): per block of UAVs (:func:`sweep_blocks`) a fresh batch of
+    runs of the team as it is moves the block's Ψ_i, then the block's UAVs improve one at a
+    time (:func:`_improve_uav`).  One Sobol set serves the batches, the same at every
+    iteration.  Returns the last batch's (paths, estimated b-states)."""
     run.policies, run.est, run.assign, run.tcost = list(run.policies), run.est.copy(), list(run.assign), run.tcost.copy()
-    if run.seq_draws is None:  # one Sobol set for the n batches, the same at every iteration
-        run.seq_draws = qmc_draws(run.model, run.M * n, run.rng)
-    current = _scores(run, run.policies) if opts["accept"] == "simulated" else None
-    for i in range(n):
-        part = slice(i * run.M, (i + 1) * run.M)
-        sims = _value_iteration(run, run.policies, gamma, [i], tuple(d[part] for d in run.seq_draws))
-        one = improve_one(run.model, i, run.preds[i], run.policies, run.b0, run.visited[i], cands[i], int(opts["coordinate"]), run.clock, run.measure)
-        if one is not None and current is not None:
-            trial = list(run.policies)
-            trial[i] = one[0]
-            score = _scores(run, trial)
-            if score[0] > current[0] + 1e-9 * max(1.0, current[0]) or score[1] > current[1] + 1e-9 * max(1.0, current[1]):
-                one = None
-            else:
-                current = score
-        if one is not None:
-            run.policies[i], run.est[i], run.assign[i], run.tcost[i] = one
+    blocks = sweep_blocks(run.tm.n_uavs, run.opts["batches"])
+    if run.seq_draws is None:
+        run.seq_draws = qmc_draws(run.model, run.M * len(blocks), run.rng)
+    current = _scores(run, run.policies) if run.opts["accept"] == "simulated" else None
+    for b, block in enumerate(blocks):
+        part = slice(b * run.M, (b + 1) * run.M)
+        sims = _value_iteration(run, run.policies, gamma, block, tuple(d[part] for d in run.seq_draws))
+        for i in block:
+            current = _improve_uav(run, i, cands[i], current)
     return sims
 
 
-def _record(run: _Run, it: int, sims, prev_pol, t_start: float) -> dict:
+def _improve_uav(run: _Run, i: int, cands, current):
+    """UAV i's improvement against the team as it is (:func:`improve_one`); with
+    ``accept="simulated"`` kept only when neither simulated score rises.  Returns the team's
+    scores after it (None without ``accept``)."""
+    one = improve_one(run.model, i, run.preds[i], run.policies, run.b0, run.visited[i], cands, int(run.opts["coordinate"]), run.clock, run.measure)
+    if one is not None and current is not None:
+        trial = list(run.policies)
+        trial[i] = one[0]
+        score = _scores(run, trial)
+        if score[0] > current[0] + 1e-9 * max(1.0, current[0]) or score[1] > current[1] + 1e-9 * max(1.0, current[1]):
+            one = None
+        else:
+            current = score
+    if one is not None:
+        run.policies[i], run.est[i], run.assign[i], run.tcost[i] = one
+    return current
+
+
+def _record(run: _Run, it: int, sims, prev_pol, t_start: tuple) -> dict:
     """The history row of iteration ``it`` (the contract keys and ours, docs/ndp.md)."""
     tm, model, n, N, M = run.tm, run.model, run.tm.n_uavs, run.model.N, run.M
     Ysim, Be = sims
@@ -236,7 +270,8 @@ def _record(run: _Run, it: int, sims, prev_pol, t_start: float) -> dict:
             vis = [(Ysim[:, i, k], Be[:, i, k]) for k in range(N)]
             ch += run.policies[i].changes(prev_pol[i], model, vis) if run.policies[i].terminal == prev_pol[i].terminal else M * N
         row["policy_changes"] = int(ch)
-    row["time_s"] = run.clock.elapsed() - t_start
+    row["time_s"] = run.clock.elapsed() - t_start[0]
+    row["cpu_s"] = run.clock.cpu() - t_start[1]
     row["runtime_s"] = run.clock.elapsed()
     row["regret"] = regret(tm, paths, mm=model.mm)[0]
     return row
@@ -253,21 +288,31 @@ def _stop(run: _Run, repeats: int) -> tuple[int, str | None, str]:
     return repeats, None, ""
 
 
-def _finish(run: _Run, paths, status: str, message: str):
-    """``finish="nash"`` on the greedy paths (within the time left; stopped by the clock, its
-    regret is not computed: None); returns (paths, the finish's record or None, status,
+def _finish(run: _Run, starts: list, status: str, message: str):
+    """``finish="nash"`` from each of ``starts`` (the last greedy paths, the least-cost paths
+    formed; within the time left), keeping the least-cost result; stopped by the clock, its
+    regret is not computed: None.  Returns (paths, the finish's record or None, status,
     message)."""
     if run.opts["finish"] != "nash":
-        return paths, None, status, message
+        return starts[0], None, status, message
     tm = run.tm
-    before = team_cost(tm, paths)
-    paths, rounds, stopped = nash_finish(run.model, paths, clock=run.clock)
-    run.keep(paths)
+    uniq = [P for j, P in enumerate(starts) if not any(np.array_equal(P, Q) for Q in starts[:j])]
+    best = None
+    for P in uniq:
+        before = team_cost(tm, P)
+        P, rounds, stopped = nash_finish(run.model, P, clock=run.clock)
+        J = run.keep(P)
+        if best is None or J < best[1]["cost"]:
+            best = (P, {"cost_before": before, "cost": J, "rounds": rounds, "regret": None, "starts": len(uniq)}, stopped)
+        if stopped:
+            break
+    paths, fin, stopped = best
     if stopped:
-        note = f"the finish stopped at the time limit of {run.clock.limit:g} s after {rounds} round(s)"
+        note = f"the finish stopped at the time limit of {run.clock.limit:g} s after {fin['rounds']} round(s)"
         status, message = "time_limit", (f"{message}; {note}" if status == "time_limit" and message else note)
-    reg = None if stopped else regret(tm, paths, mm=run.model.mm)[0]  # 0 at a finished equilibrium
-    return paths, {"cost_before": before, "cost": team_cost(tm, paths), "rounds": rounds, "regret": reg}, status, message
+    else:
+        fin["regret"] = regret(tm, paths, mm=run.model.mm)[0]  # 0 at a finished equilibrium
+    return paths, fin, status, message
 
 
 def _result(run: _Run, paths, status: str, message: str, finish, est: dict) -> PlanResult:
@@ -304,6 +349,7 @@ def _result(run: _Run, paths, status: str, message: str, finish, est: dict) -> P
             "b_size": model.size,
             "model": model,
             "time_per_iteration": [r["time_s"] for r in h],
+            "cpu_per_iteration": [r["cpu_s"] for r in h],
             "memory_bytes": run.memory,
             "memory_estimate": est["total"],
             "memory_per_uav": est["per_uav"],
@@ -334,6 +380,7 @@ def solve_ndp(
     finish: str | None = None,
     max_finals: int = 8,
     coordinate: int = 64,
+    batches: int | None = None,
     budget: float = NDP_BUDGET,
 ) -> PlanResult:
     """Plan with the NDP Algorithm (paper Sec. V.C).  The arguments are trusted: through
@@ -388,12 +435,12 @@ def solve_ndp(
     """
     clock = Clock(time_limit, FINISH_RESERVE if (finish or PRESETS[preset]["finish"]) == "nash" else 0.0)
     given = dict(iterations=iterations, numbersim=numbersim, grid=grid, snr=snr, exploration=exploration, step_size=step_size, init=init, evaluate=evaluate,
-                 patience=patience, step_rule=step_rule, update=update, accept=accept, finish=finish, max_finals=max_finals, coordinate=coordinate, time_limit=time_limit)
+                 patience=patience, step_rule=step_rule, update=update, accept=accept, finish=finish, max_finals=max_finals, coordinate=coordinate, batches=batches, time_limit=time_limit)
     opts = dict(settle_options(tm, preset, given), preset=preset)
     model = build_model(tm, int(horizon), opts["grid"], motion=motion)
     cands = candidate_finals(tm, model.mm, max_finals)
     est = size_check(tm, model.mm, numbersim=numbersim, max_finals=max_finals, b_size=model.size, sequential=opts["update"] == "sequential",
-                     noisy=snr is not None, exploration=exploration, finals=cands, counts=opts["init"] == "counts", budget=budget)
+                     noisy=snr is not None, exploration=exploration, finals=cands, counts=opts["init"] == "counts", batches=opts["batches"], budget=budget)
     status, message = "max_iterations", ""
     run = _setup(tm, model, opts, seed, clock, cands)
     repeats, prev_pol = 0, None
@@ -401,7 +448,7 @@ def solve_ndp(
         if opts["init"] == "counts":
             _counts_batch(run)
         for it in range(1, int(iterations) + 1):
-            t_it = clock.elapsed()
+            t_it = (clock.elapsed(), clock.cpu())
             sims = _improve(run, it)
             run.history.append(_record(run, it, sims, prev_pol, t_it))
             run.measure()
@@ -416,7 +463,8 @@ def solve_ndp(
         status, message = "time_limit", f"stopped in the {e.phase} of iteration {len(run.history) + 1} at the time limit of {clock.limit:g} s"
         if run.policies is not None:
             run.keep(greedy_paths(model, run.policies))
-    # at the time limit the finish (in its reserved time) starts from the best paths formed
-    paths = run.best[1] if status == "time_limit" or not run.history else run.history[-1]["paths"]
-    paths, fin, status, message = _finish(run, paths, status, message)
+    # the paths: the last greedy ones, or at the time limit (or before any iteration) the
+    # least-cost ones formed; the finish starts from both
+    last = run.best[1] if status == "time_limit" or not run.history else run.history[-1]["paths"]
+    paths, fin, status, message = _finish(run, [last, run.best[1]], status, message)
     return _result(run, paths, status, message, fin, est)

@@ -24,11 +24,16 @@ class Clock:
 
     def __init__(self, limit: float | None = None, reserve: float = 0.0):
         self.t0 = time.perf_counter()
+        self.c0 = time.process_time()
         self.limit = None if limit is None else float(limit)
         self.reserve = float(reserve)
 
     def elapsed(self) -> float:
         return time.perf_counter() - self.t0
+
+    def cpu(self) -> float:
+        """CPU seconds of the process since the run started."""
+        return time.process_time() - self.c0
 
     def expired(self, phase: str) -> bool:
         """Whether the limit of ``phase`` has passed."""

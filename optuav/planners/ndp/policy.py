@@ -29,9 +29,9 @@ from scipy.spatial import cKDTree
 from ...errors import OptuavError
 from ..best_response import stage_weights, successor_min
 from .model import NDPModel
-from .predictor import Predictor
+from .predictor import Predictor, csr_from_arrays, row_entries
 
-__all__ = ["NDPPolicy", "TeamDP", "TeamMoves", "policy_improvement"]
+__all__ = ["NDPPolicy", "TeamDP", "TeamMoves", "policy_improvement", "table_nodes", "grown_support", "given_support", "backward_pass"]
 
 
 @dataclass
@@ -75,14 +75,14 @@ class NDPPolicy:
         if miss.any():
             if self._slots is None:
                 self._slots = [None] * len(self.states)
-            if self._slots[k] is None:
-                self._slots[k] = (cKDTree(model.point(S)), {})
+            if self._slots[k] is None:  # (the k-d tree, the nearest state found for each b-state, −1: not yet)
+                self._slots[k] = (cKDTree(model.point(S)), np.full(model.size, -1, dtype=np.int32))
             tree, known = self._slots[k]
-            u, inv = np.unique(b[miss], return_inverse=True)
-            new = [x for x in u.tolist() if x not in known]
-            if new:
-                known.update(zip(new, tree.query(model.point(np.array(new, dtype=np.int64)))[1].tolist()))
-            pos[miss] = np.array([known[x] for x in u.tolist()], dtype=np.int64)[inv]
+            bm = b[miss]
+            new = np.unique(bm[known[bm] < 0])
+            if len(new):
+                known[new] = tree.query(model.point(new))[1]
+            pos[miss] = known[bm]
         return pos
 
     def move(self, model: NDPModel, k: int, y: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -225,7 +225,9 @@ def _keep_columns(M, cols: np.ndarray) -> sparse.csr_matrix:
 
 def policy_improvement(model: NDPModel, i: int, predictor: Predictor, b0, visited=None, support=None, finals=None, clock=None) -> TeamDP:
     """Step 2a-i for UAV i: the stochastic backward Bellman equation under its predictor,
-    for every final vertex it can reach in one pass (module docstring).
+    for every final vertex it can reach in one pass (module docstring): the nodes
+    (:func:`table_nodes`), the support and its transitions (:func:`grown_support` or
+    :func:`given_support`), then the backward pass (:func:`backward_pass`).
 
     Parameters
     ----------
@@ -240,9 +242,15 @@ def policy_improvement(model: NDPModel, i: int, predictor: Predictor, b0, visite
     clock : Clock, optional
         Checked at every stage (:class:`~optuav.planners.ndp.clock.Clock`).
     """
-    tm, mm, N, n = model.map, model.mm, model.N, model.n
-    alpha = tm.scenario.mission.discount
-    w = stage_weights(N, alpha)
+    nodes = table_nodes(model, i, finals)
+    states, T = given_support(predictor, support) if support is not None else grown_support(predictor, b0, visited)
+    return backward_pass(model, nodes, states, T, clock)
+
+
+def table_nodes(model: NDPModel, i: int, finals=None) -> list:
+    """R_i^k per stage (sorted node ids), restricted to the nodes that can reach one of
+    ``finals`` (None: every final vertex UAV i can reach)."""
+    tm, mm, N = model.map, model.mm, model.N
     allowed = mm.reachable[i].copy()
     if finals is not None:
         keep = np.zeros(tm.n_nodes, dtype=bool)
@@ -250,33 +258,59 @@ def policy_improvement(model: NDPModel, i: int, predictor: Predictor, b0, visite
         allowed[N] &= keep
         for k in range(N - 1, -1, -1):  # prune the nodes that cannot reach the kept finals
             allowed[k] &= (mm.moves[k + 1] @ allowed[k + 1].astype(float)) > 0
-    nodes = [np.nonzero(allowed[k])[0] for k in range(N + 1)]
-    finals = nodes[N]
-    # the support S^k and the transitions restricted to it
-    states, T = [], []
-    if support is not None:
-        states = [np.unique(np.asarray(s, dtype=np.int64)) for s in support]
-        for k in range(N):
-            P = predictor.matrix(k, states[k])[:, states[k + 1]].tocsr()
-            tot = np.asarray(P.sum(axis=1)).ravel()
-            if np.any(tot <= 0):
-                raise OptuavError(f"ndp: the given support of stage {k + 1} misses every successor of a state of stage {k}")
-            T.append(sparse.diags(1.0 / tot) @ P)
-    else:
-        S = np.unique(np.atleast_1d(np.asarray(b0, dtype=np.int64)))
+    return [np.nonzero(allowed[k])[0] for k in range(N + 1)]
+
+
+def grown_support(predictor: Predictor, b0, visited=None) -> tuple[list, list]:
+    """(S^k per stage, Ψ^k restricted to S^k × S^{k+1}): S^0 = b0 (with the visited states),
+    S^{k+1} the successors of S^k under Ψ^k with the states visited at k+1."""
+    N = predictor.model.N
+    S = np.unique(np.atleast_1d(np.asarray(b0, dtype=np.int64)))
+    states = [S if visited is None else np.union1d(S, visited[0])]
+    T = []
+    for k in range(N):
+        P = predictor.matrix(k, states[k])
+        nxt = np.unique(P.indices).astype(np.int64)
         if visited is not None:
-            S = np.union1d(S, visited[0])
-        states.append(S)
-        for k in range(N):
-            P = predictor.matrix(k, states[k])
-            nxt = np.unique(P.indices)
-            if visited is not None:
-                nxt = np.union1d(nxt, visited[k + 1])
-            states.append(nxt.astype(np.int64))
-            T.append(P[:, nxt].tocsr())
-    s = 1.0 / n
+            nxt = np.union1d(nxt, visited[k + 1]).astype(np.int64)
+        states.append(nxt)
+        T.append(csr_from_arrays(P.data, np.searchsorted(nxt, P.indices), P.indptr, (len(states[k]), len(nxt))))
+    return states, T
+
+
+def given_support(predictor: Predictor, support) -> tuple[list, list]:
+    """(S^k, Ψ^k restricted to S^k × S^{k+1}, renormalised per row) for a given support."""
+    states = [np.unique(np.asarray(s, dtype=np.int64)) for s in support]
+    T = []
+    for k in range(len(states) - 1):
+        P = predictor.matrix(k, states[k])[:, states[k + 1]].tocsr()
+        tot = np.asarray(P.sum(axis=1)).ravel()
+        if np.any(tot <= 0):
+            raise OptuavError(f"ndp: the given support of stage {k + 1} misses every successor of a state of stage {k}")
+        T.append(sparse.diags(1.0 / tot) @ P)
+    return states, T
+
+
+def _submatrix(M, rows: np.ndarray, cols: np.ndarray) -> sparse.csr_matrix:
+    """M[rows][:, cols] for sorted ``cols`` (CSR, sorted indices)."""
+    M = sparse.csr_matrix(M)
+    ok = np.zeros(M.shape[1], dtype=bool)
+    ok[cols] = True
+    ent = row_entries(M.indptr, rows)
+    keep = ok[M.indices[ent]]
+    ent, lens = ent[keep], np.bincount(np.repeat(np.arange(len(rows)), np.diff(M.indptr)[rows])[keep], minlength=len(rows))
+    out = sparse.csr_matrix((M.data[ent], np.searchsorted(cols, M.indices[ent]), np.concatenate([[0], np.cumsum(lens)])), shape=(len(rows), len(cols)))
+    out.sort_indices()
+    return out
+
+
+def backward_pass(model: NDPModel, nodes: list, states: list, T: list, clock=None) -> TeamDP:
+    """The backward Bellman equation over (y, b) on ``nodes`` × ``states`` with the
+    transitions ``T`` (module docstring), every final vertex (= ``nodes[N]``) at once."""
+    tm, mm, N, n = model.map, model.mm, model.N, model.n
+    w = stage_weights(N, tm.scenario.mission.discount)
+    s, finals = 1.0 / n, nodes[N]
     F = len(finals)
-    policy = [None] * N
     pts = [model.point(S) for S in states]
 
     def g(k):  # (|R_k|, |S_k|) stage cost w_k ||a(y, b) − ω||²
@@ -284,13 +318,9 @@ def policy_improvement(model: NDPModel, i: int, predictor: Predictor, b0, visite
         return w[k] * np.sum((a - tm.target) ** 2, axis=2)
 
     small = np.int16 if tm.n_nodes < 2**15 else np.int32
-    vN = np.full((F, len(states[N]), F), np.inf)
-    gN = g(N)
-    vN[np.arange(F), :, np.arange(F)] = gN
-    value = vN  # the values of stage k+1 while stage k is computed: two stages at a time
-    reach = [None] * (N + 1)
-    reach[N] = np.eye(F, dtype=bool)
-    work = 0
+    value = np.full((F, len(states[N]), F), np.inf)  # the values of stage k+1 while stage k is computed
+    value[np.arange(F), :, np.arange(F)] = g(N)
+    reach, policy, work = [None] * N + [np.eye(F, dtype=bool)], [None] * N, 0
     for k in range(N - 1, -1, -1):
         if clock is not None:
             clock.check("policy improvement")
@@ -299,9 +329,7 @@ def policy_improvement(model: NDPModel, i: int, predictor: Predictor, b0, visite
         E = T[k] @ nxt.transpose(1, 0, 2).reshape(S1, R1 * F)  # (S0, R1 F)
         S0 = E.shape[0]
         E = np.asarray(E).reshape(S0, R1, F).transpose(1, 0, 2).reshape(R1, S0 * F)
-        M = mm.moves[k + 1][nodes[k]][:, nodes[k + 1]].tocsr()
-        M.sort_indices()
-        best, arg = successor_min(M, E)
+        best, arg = successor_min(_submatrix(mm.moves[k + 1], nodes[k], nodes[k + 1]), E)
         value = g(k)[:, :, None] + best.reshape(len(nodes[k]), S0, F)
         work = max(work, nxt.nbytes + value.nbytes + E.nbytes)
         reach[k] = np.isfinite(value[:, 0, :])

@@ -28,11 +28,12 @@ from ...errors import OptuavError
 from ..partial_information import assign_finals, reduced_dp, solo_final_costs
 from .model import NDPModel
 
-__all__ = ["INITS", "Predictor", "solo_plans", "solo_trajectories"]
+__all__ = ["INITS", "Predictor", "solo_plans", "partial_plans", "solo_trajectories"]
 
 #: the initial rules of Ψ (``"counts"``, ours: ``"solo"``, then replaced by the counts of a
-#: first batch of simulations, see :func:`~optuav.planners.ndp.algorithm.solve_ndp`)
-INITS = ("target", "identity", "solo", "counts")
+#: first batch of simulations; ``"partial"``, ours: the ``"solo"`` rule along the partial
+#: information planner's paths, see :func:`~optuav.planners.ndp.algorithm.solve_ndp`)
+INITS = ("target", "identity", "solo", "counts", "partial")
 
 
 def solo_plans(model: NDPModel) -> np.ndarray:
@@ -52,6 +53,17 @@ def solo_plans(model: NDPModel) -> np.ndarray:
             mask[assigned[i]] = True
         out[i] = reduced_dp(tm, mm, i, zero, self_weight=1.0, final_mask=mask).path(int(tm.starts[i]))
     return out
+
+
+def partial_plans(model: NDPModel, seed: int | None, time_limit: float | None) -> np.ndarray:
+    """The partial information planner's paths, shape (n, N+1) (its record's options, the
+    scenario's ``[planners.partial-info]`` table, ``seed`` and ``time_limit``): admissible
+    paths for ``init="partial"`` to predict from and start at."""
+    from ..registry import get, resolve_options, run_planner
+
+    rec = get("partial-info")
+    opts = resolve_options(rec, model.map, {"horizon": model.N, "seed": seed, "time_limit": time_limit})
+    return np.asarray(run_planner(rec, model.map, model.mm, opts).paths, dtype=np.int64)
 
 
 def solo_trajectories(model: NDPModel, plans: np.ndarray) -> np.ndarray:
@@ -112,11 +124,11 @@ class Predictor:
         miss = np.nonzero(~hit)[0]
         indices[indptr[miss]] = self.initial(k, states[miss])
         if hit.any():
-            src = _row_entries(L.indptr, pos[hit])
-            dst = _row_entries(indptr, np.nonzero(hit)[0])
+            src = row_entries(L.indptr, pos[hit])
+            dst = row_entries(indptr, np.nonzero(hit)[0])
             indices[dst] = L.indices[src]
             data[dst] = L.data[src]
-        return _csr(data, indices, indptr, (len(states), self.model.size))
+        return csr_from_arrays(data, indices, indptr, (len(states), self.model.size))
 
     def full(self, k: int) -> sparse.csr_matrix:
         """The whole Ψ^k, shape (Z, Z) (for small Z: tests, inspection)."""
@@ -156,17 +168,17 @@ class Predictor:
         order = np.argsort(allkeys, kind="stable")
         # the kept rows, then the new ones, as one set of rows; then taken in key order
         lens = np.concatenate([np.diff(L.indptr)[keep], np.diff(new_ptr)])
-        ent = _row_entries(L.indptr, keep)
+        ent = row_entries(L.indptr, keep)
         indices = np.concatenate([L.indices[ent], cols])
         data = np.concatenate([L.data[ent], vals])
         ptr = np.concatenate([[0], np.cumsum(lens)])
-        take = _row_entries(ptr, order)
+        take = row_entries(ptr, order)
         self.keys[k] = allkeys[order]
-        self.learned[k] = _csr(data[take], indices[take], np.concatenate([[0], np.cumsum(lens[order])]), (len(allkeys), Z))
+        self.learned[k] = csr_from_arrays(data[take], indices[take], np.concatenate([[0], np.cumsum(lens[order])]), (len(allkeys), Z))
         return len(seen)
 
 
-def _row_entries(indptr: np.ndarray, rows: np.ndarray) -> np.ndarray:
+def row_entries(indptr: np.ndarray, rows: np.ndarray) -> np.ndarray:
     """The positions in a CSR matrix's data of the entries of ``rows``, row after row."""
     rows = np.asarray(rows, dtype=np.int64)
     starts, lens = indptr[rows], indptr[rows + 1] - indptr[rows]
@@ -177,9 +189,9 @@ def _row_entries(indptr: np.ndarray, rows: np.ndarray) -> np.ndarray:
     return np.repeat(starts - (ends - lens), lens) + np.arange(total)
 
 
-def _csr(data, indices, indptr, shape) -> sparse.csr_matrix:
+def csr_from_arrays(data, indices, indptr, shape) -> sparse.csr_matrix:
     """A CSR matrix from canonical arrays (columns sorted within each row, no duplicates)."""
-    out = sparse.csr_matrix((data, indices, indptr), shape=shape, copy=False)
+    out = sparse.csr_matrix((data, np.asarray(indices, dtype=np.int32), np.asarray(indptr, dtype=np.int32)), shape=shape, copy=False)
     out.has_sorted_indices = True
     out.has_canonical_format = True
     return out

@@ -19,7 +19,8 @@ from __future__ import annotations
 import warnings
 
 import numpy as np
-from scipy.stats import norm, qmc
+from scipy.special import ndtri
+from scipy.stats import qmc
 
 from ...consensus import estimates
 from .model import NDPModel
@@ -38,7 +39,7 @@ def qmc_draws(model: NDPModel, runs: int, rng: np.random.Generator):
         warnings.simplefilter("ignore", UserWarning)  # balance warning when runs is not a power of 2
         U = eng.random(runs)
     U = np.clip(U, 1e-12, 1 - 1e-12)
-    normals = norm.ppf(U[:, :d_norm]).reshape(runs, N + 1, n, 2)
+    normals = ndtri(U[:, :d_norm]).reshape(runs, N + 1, n, 2)  # the inverse normal CDF
     unif = U[:, d_norm : d_norm + d_unif].reshape(runs, N, 2)
     return normals, unif, U[:, -1]
 

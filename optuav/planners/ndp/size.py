@@ -25,8 +25,8 @@ node) and the predictor's learned rows (36 bytes per state);
 
 and for the simulations, per run, UAV and stage: nodes, estimated and true b-states (8 bytes
 each) of one batch and the two normals of the shared evaluation draws (16 bytes), for
-numbersim runs, and with the sequential update the n batches' draws (numbersim n runs of
-normals, exploration and explorer uniforms).
+numbersim runs, and with the sequential update the draws of its B batches per sweep (B =
+``batches``, at most n; numbersim B runs of normals, exploration and explorer uniforms).
 """
 
 from __future__ import annotations
@@ -56,14 +56,16 @@ def _reach(mm, i: int, finals) -> np.ndarray:
     return np.array([float(a.sum()) for a in allowed])
 
 
-def estimate(tm, mm, *, numbersim: int, max_finals: int, b_size: int, sequential: bool, noisy: bool = True, exploration: float = 0.2, finals=None, counts: bool = False) -> dict:
+def estimate(tm, mm, *, numbersim: int, max_finals: int, b_size: int, sequential: bool, noisy: bool = True, exploration: float = 0.2, finals=None, counts: bool = False,
+             batches: int | None = None) -> dict:
     """The memory of a run, bytes, before any work (module docstring): ``per_uav`` (n,) the
     tables of each UAV, ``tables`` their sum, ``transient`` one UAV's backward-pass values,
     ``sims`` the simulations, ``total``.  ``finals``: each UAV's candidate final vertices
     (the reachable sets are then those that reach them; the run adds its current vertex).
     ``counts``: ``init="counts"`` (the team's first improvement already sees a batch's states;
     otherwise, with the sequential update, the n passes held at once are those of iteration 1,
-    over one state per stage, and later passes are one UAV's at a time)."""
+    over one state per stage, and later passes are one UAV's at a time); ``batches``: the
+    sequential sweep's batches of runs (None: one per UAV)."""
     n, N, M = tm.n_uavs, mm.N, int(numbersim)
     S = float(min(b_size, ((3 if counts and not sequential else 2) * M if noisy else math.ceil(exploration * M)) + 1))
     reach = np.array([_reach(mm, i, None if finals is None else finals[i]) for i in range(n)]).reshape(n, N + 1)  # |R_i^k|
@@ -79,21 +81,23 @@ def estimate(tm, mm, *, numbersim: int, max_finals: int, b_size: int, sequential
         transient += float((entries * 2.0 * F).max())
     cells = float(n * (N + 1))
     sims = (16.0 + 24.0) * M * cells  # the evaluation normals; a batch's nodes and b-states
-    if sequential:  # the n batches' draws: normals, exploration uniforms, explorer uniforms
-        sims += 16.0 * M * n * cells + 16.0 * M * n * N + 8.0 * M * n
+    if sequential:  # the B batches' draws: normals, exploration uniforms, explorer uniforms
+        B = n if batches is None else min(n, int(batches))
+        sims += 16.0 * M * B * cells + 16.0 * M * B * N + 8.0 * M * B
     tables = float(per_uav.sum())
     return {"per_uav": per_uav, "tables": tables, "transient": transient, "sims": sims, "total": tables + transient + sims}
 
 
 def size_check(tm, mm, *, numbersim: int, max_finals: int, b_size: int, sequential: bool, noisy: bool = True, exploration: float = 0.2, finals=None, counts: bool = False,
-               budget: float = NDP_BUDGET) -> dict:
+               batches: int | None = None, budget: float = NDP_BUDGET) -> dict:
     """:func:`estimate`, refused past ``budget`` bytes.
 
     Raises
     ------
     SizeLimitError
         With the estimate in the message."""
-    est = estimate(tm, mm, numbersim=numbersim, max_finals=max_finals, b_size=b_size, sequential=sequential, noisy=noisy, exploration=exploration, finals=finals, counts=counts)
+    est = estimate(tm, mm, numbersim=numbersim, max_finals=max_finals, b_size=b_size, sequential=sequential, noisy=noisy, exploration=exploration, finals=finals, counts=counts,
+                   batches=batches)
     if est["total"] > budget:
         gib = 2.0**30
         raise SizeLimitError(
