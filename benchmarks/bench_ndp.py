@@ -19,7 +19,11 @@ Tables (Markdown, written to benchmarks/results/ndp[_quick].md):
    (:data:`OURS`), beside partial-info, at snr 10 and without noise (``--ring-only`` writes
    only this table, to ndp_ring[_quick].md);
 6. ``--suite-only``: the random suite of comparisons/random_suite.py at n = 3-5, the paper's
-   defaults against :data:`SUITE_OURS`, against the certified optimum (ndp_suite[_quick].md).
+   defaults against :data:`SUITE_OURS`, against the certified optimum (ndp_suite[_quick].md);
+7. ``--scale``: the large-team family of :func:`optuav.report.instances.large_team_scenario`
+   (n = 30, 60, 100, three missions), both presets before (the tree at ``--base``, main at the
+   session's start) and after, side by side in the same run, each run a child process
+   (:func:`scale`; ndp_scale_<ns>.md and .csv).
 
 Medians; the machine (platform, CPU count) is printed at the top.  ``--quick``: small sizes
 only (under a minute).
@@ -28,7 +32,6 @@ only (under a minute).
 from __future__ import annotations
 
 import argparse
-import math
 import os
 import platform
 import statistics
@@ -39,7 +42,6 @@ import types
 import warnings
 from pathlib import Path
 
-import numpy as np
 
 import optuav
 from optuav.map import as_map
@@ -193,65 +195,89 @@ def gap_suite(seeds, ns, ns_sim):
     return rows
 
 
-def large_team_map(n: int, n_threats: int, seed: int = 1):
-    """(map, N*) of the large-team family of issue 20: a ring of n + 4 + n//3 (+ n − 60 past 60)
-    threats about 7 apart round a centred target, the others random outside it, the box grown
-    with the ring, the UAVs spread evenly on the border (the first seed from ``seed`` whose map
-    builds)."""
-    from optuav.errors import OptuavError
-    from optuav.map import build_map
-    from optuav.motion import min_horizon
-    from optuav.scenario import UAV, Mission, Region, Scenario, Threat
+#: the baseline tree of the --scale table (main at the session's start)
+BASE = Path("/work/wt/base2")
 
-    for s in range(seed, seed + 30):
-        rng = np.random.default_rng([s, n_threats, n])
-        n_ring = min(n_threats, n + 4 + n // 3 + max(0, n - 60))
-        R = max(16.0, n_ring * 7.0 / (2 * math.pi))
-        size = float(round(2 * R + 50))
-        c = size / 2
-        th = []
-        ph = rng.uniform(0, 2 * math.pi)
-        for j in range(n_ring):
-            a = ph + 2 * math.pi * j / n_ring
-            r = rng.uniform(R - 0.5, R + 0.5)
-            th.append(Threat(round(c + r * math.cos(a), 3), round(c + r * math.sin(a), 3), round(rng.uniform(1.5, 2.5), 3)))
-        while len(th) < n_threats:
-            x, y = rng.uniform(1, size - 1, 2)
-            rad = rng.uniform(1.0, 4.0)
-            if math.hypot(x - c, y - c) > R + 6 + rad:
-                th.append(Threat(round(float(x), 3), round(float(y), 3), round(float(rad), 3)))
-        uavs = []
-        for j in range(n):
-            side, t = divmod((j + 0.5) / n * 4 * size, size)
-            pt = [(t, 0.0), (size, t), (size - t, size), (0.0, size - t)][int(side) % 4]
-            uavs.append(UAV((round(float(pt[0]), 3), round(float(pt[1]), 3))))
-        try:
-            tm = build_map(Scenario(f"large_n{n}_s{s}", Region(0.0, size, 0.0, size), (c, c), tuple(th), tuple(uavs), Mission()))
-            return tm, min_horizon(tm)
-        except OptuavError:
-            continue
-    raise RuntimeError(f"no large-team map for n={n}")
+#: the child of one --scale row: the large-team mission, partial-info (with --pi) and one NDP
+#: run, CPU seconds per iteration stamped around each iteration (``_improve`` to ``_record``)
+CHILD = r"""
+import json, resource, sys, time, warnings
+warnings.simplefilter("ignore")
+import optuav
+import optuav.planners.ndp.algorithm as A
+from optuav.report.instances import first_feasible, large_team_scenario
+spec = json.loads(sys.argv[1])
+assert optuav.__file__.startswith(spec["root"]), optuav.__file__
+marks, cpu = [], []
+imp, rec = A._improve, A._record
+def _improve(run, it):
+    marks.append(time.process_time())
+    return imp(run, it)
+def _record(*a, **k):
+    row = rec(*a, **k)
+    cpu.append(time.process_time() - marks[-1])
+    return row
+A._improve, A._record = _improve, _record
+s, tm, N = first_feasible(lambda s: large_team_scenario(s, spec["n"]), spec["seed"])
+out = {"nodes": tm.n_nodes, "N": N, "mission": s}
+if spec["pi"]:
+    pi = optuav.solve(tm, "partial-info", horizon=N, seed=1, time_limit=spec["time_limit"])
+    out["pi"] = pi.cost
+t0, w0 = time.process_time(), time.perf_counter()
+r = optuav.solve(tm, "ndp", horizon=N, seed=1, preset=spec["preset"], time_limit=spec["time_limit"])
+out.update(J=r.cost, status=r.status, iterations=r.iterations, cpu_it=cpu, wall_it=r.extras["time_per_iteration"], cpu_s=time.process_time() - t0,
+           wall_s=time.perf_counter() - w0, memory=r.extras["memory_bytes"], estimate=r.extras["memory_estimate"],
+           rss=resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024)
+print("RESULT " + json.dumps(out))
+"""
 
 
-def scale(ns, threats, iterations, time_limit, seed=1, presets=("ours", "paper")):
-    """Both presets and partial-info on the large-team family: J, J / partial-info J, s per
-    iteration, memory (measured, estimated), status."""
-    import optuav
+def _child(root: Path, spec: dict) -> dict:
+    """One --scale row run by the tree at ``root`` (its optuav imported in a subprocess with
+    PYTHONPATH and cwd at ``root``)."""
+    import json
 
+    env = dict(os.environ, PYTHONPATH=str(root))
+    res = subprocess.run([sys.executable, "-c", CHILD, json.dumps(dict(spec, root=str(root)))], cwd=root, env=env, capture_output=True, text=True)
+    line = [x for x in res.stdout.splitlines() if x.startswith("RESULT ")]
+    if not line:
+        raise RuntimeError(f"child failed in {root}: {res.stderr[-2000:]}")
+    return json.loads(line[-1][7:])
+
+
+def scale(ns, seeds, time_limit, presets=("ours", "paper"), base: Path | None = BASE, paper_seeds=1):
+    """The large-team family (:func:`optuav.report.instances.large_team_scenario`, missions
+    ``seeds``), NDP of each preset before (the tree at ``base``) and after (this tree), side by
+    side in the same run, beside partial-info (this tree): J, J / partial-info J, CPU and wall
+    seconds per iteration (medians over the iterations), the tables' memory (measured and
+    estimated) and the child's peak RSS, status.  ``paper``: the first ``paper_seeds`` missions only."""
     rows = []
-    for n, m in zip(ns, threats):
-        tm, N = large_team_map(n, m, seed)
-        pi = optuav.solve(tm, "partial-info", horizon=N, seed=seed, time_limit=time_limit)
-        rows.append({"n": n, "nodes": tm.n_nodes, "N": N, "planner": "partial-info", "J": pi.cost, "J/pi": 1.0, "s/it": pi.runtime_s / max(1, pi.iterations),
-                     "iterations": pi.iterations, "memory MiB": float("nan"), "estimate MiB": float("nan"), "status": pi.status})
-        for preset in presets:
-            r = optuav.solve(tm, "ndp", horizon=N, seed=seed, preset=preset, iterations=iterations, time_limit=time_limit)
-            tpi = r.extras.get("time_per_iteration") or [float("nan")]
-            rows.append({"n": n, "nodes": tm.n_nodes, "N": N, "planner": f"ndp {preset}", "J": r.cost, "J/pi": r.cost / pi.cost, "s/it": float(np.median(tpi)),
-                         "iterations": r.iterations, "memory MiB": r.extras.get("memory_bytes", 0) / 2**20, "estimate MiB": r.extras.get("memory_estimate", 0) / 2**20,
-                         "status": r.status})
-            print(rows[-1], flush=True)
+    for n in ns:
+        for j, seed in enumerate(seeds):
+            pi = None
+            for preset in presets:
+                if preset == "paper" and j >= paper_seeds:
+                    continue
+                for tree, root in (("after", ROOT), ("before", base)):
+                    if root is None:
+                        continue
+                    out = _child(root, {"n": n, "seed": seed, "preset": preset, "time_limit": time_limit, "pi": pi is None})
+                    pi = out.get("pi", pi)
+                    rows.append({"n": n, "mission": out["mission"], "nodes": out["nodes"], "N": out["N"], "preset": preset, "tree": tree, "J": out["J"], "J/pi": out["J"] / pi,
+                                 "CPU s/it": statistics.median(out["cpu_it"]) if out["cpu_it"] else float("nan"),
+                                 "wall s/it": statistics.median(out["wall_it"]) if out["wall_it"] else float("nan"), "iterations": out["iterations"],
+                                 "CPU s": out["cpu_s"], "wall s": out["wall_s"], "memory MiB": out["memory"] / 2**20, "estimate MiB": out["estimate"] / 2**20,
+                                 "RSS MiB": out["rss"] / 2**20, "status": out["status"], "pi J": pi})
+                    print(rows[-1], flush=True)
     return rows
+
+
+def scale_summary(df) -> str:
+    """Medians over the missions per n, preset and tree."""
+    g = df.groupby(["n", "preset", "tree"], sort=False)
+    med = g[["J/pi", "CPU s/it", "wall s/it", "memory MiB", "RSS MiB"]].median()
+    med["missions"] = g.size()
+    return markdown_table(med.reset_index())
 
 
 def main(argv=None) -> int:
@@ -263,10 +289,13 @@ def main(argv=None) -> int:
     ap.add_argument("--ring-only", action="store_true", help="only the ring-map table of the paper's defaults against ours")
     ap.add_argument("--suite-only", action="store_true", help="only the random suite (n = 3-5) of the paper's defaults against ours")
     ap.add_argument("--count", type=int, default=6, help="random-suite missions per size")
-    ap.add_argument("--scale", action="store_true", help="only the large-team family: both presets against partial-info (n = 30, 60, 100)")
+    ap.add_argument("--scale", action="store_true", help="only the large-team family: both presets before and after, against partial-info (n = 30, 60, 100)")
     ap.add_argument("--ns", default="30,60,100", help="--scale: the team sizes")
-    ap.add_argument("--time-limit", type=float, default=120.0, help="--scale: seconds per run")
+    ap.add_argument("--seeds", default="1,2,3", help="--scale: the missions (large_team_scenario seeds)")
+    ap.add_argument("--paper-seeds", type=int, default=1, help="--scale: how many of the missions the paper preset runs on")
+    ap.add_argument("--time-limit", type=float, default=60.0, help="--scale: seconds per run")
     ap.add_argument("--presets", default="ours,paper", help="--scale: the NDP presets")
+    ap.add_argument("--base", default=str(BASE), help="--scale: the baseline tree ('' for none)")
     args = ap.parse_args(argv)
     warnings.simplefilter("ignore")
     q = args.quick
@@ -275,12 +304,17 @@ def main(argv=None) -> int:
     t_start = time.perf_counter()
     if args.scale:
         ns = [int(x) for x in args.ns.split(",")]
-        threats = [{30: 100, 60: 120, 100: 200}.get(n, 2 * n) for n in ns]
-        df = pd.DataFrame(scale(ns, threats, 2 if q else 5, args.time_limit, presets=tuple(args.presets.split(","))))
-        text += f"Load: {os.getloadavg()[0]:.1f} (1-min average at the end)\n\n## Large-team family, both presets against partial-info (seed 1, time_limit {args.time_limit:g} s)\n\n" + markdown_table(df)
+        seeds = [int(x) for x in args.seeds.split(",")]
+        df = pd.DataFrame(scale(ns, seeds, args.time_limit, presets=tuple(args.presets.split(",")), base=Path(args.base) if args.base else None, paper_seeds=args.paper_seeds))
+        text += (f"Load: {os.getloadavg()[0]:.1f} (1-min average at the end)\n\n## Large-team family (large_team_scenario, missions {args.seeds}), NDP before "
+                 f"({BASE if args.base else 'none'}) and after, beside partial-info, time_limit {args.time_limit:g} s\n\n"
+                 "CPU s/it: the child's process time from the start of an iteration's improvement to its history row; wall s/it: the planner's time_per_iteration; "
+                 "medians over the iterations. memory: the tables' peak (measured) and the size check's estimate; RSS: the child's peak resident memory (map, partial-info and NDP).\n\n")
+        text += markdown_table(df) + "\n### Medians over the missions\n\n" + scale_summary(df)
         text += f"\nTotal benchmark time {time.perf_counter() - t_start:.0f} s.\n"
         args.out.mkdir(parents=True, exist_ok=True)
         (args.out / f"ndp_scale{'_quick' if q else ''}_{'_'.join(map(str, ns))}.md").write_text(text)
+        df.to_csv(args.out / f"ndp_scale{'_quick' if q else ''}_{'_'.join(map(str, ns))}.csv", index=False)
         print(text)
         return 0
     if args.suite_only:

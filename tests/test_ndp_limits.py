@@ -178,12 +178,13 @@ def test_presets_are_the_options_they_name(ex1):
     paper = solve_ndp(ex1, preset="paper", **kw)
     as_paper = solve_ndp(ex1, preset="ours", init="target", update="simultaneous", accept="none", finish="none", step_size=0.5, grid=span / 40, **kw)
     ours = solve_ndp(ex1, preset="ours", **kw)
-    as_ours = solve_ndp(ex1, preset="paper", update="sequential", finish="nash", step_size=1.0, grid=span / 100, **kw)
+    as_ours = solve_ndp(ex1, preset="paper", init="partial", update="sequential", finish="nash", step_size=1.0, grid=span / 100, batches=4, **kw)
     for a, b in ((paper, as_paper), (ours, as_ours)):
         np.testing.assert_array_equal(a.paths, b.paths)
         assert [h["cost"] for h in a.history] == [h["cost"] for h in b.history]
     assert paper.options["update"] == "simultaneous" and paper.options["finish"] == "none" and paper.options["grid"] == pytest.approx(span / 40)
     assert ours.options["update"] == "sequential" and ours.options["finish"] == "nash" and ours.extras["finish"] is not None
+    assert ours.options["init"] == "partial" and ours.options["batches"] == 4 and paper.options["batches"] is None
     assert paper.extras["finish"] is None
 
 

@@ -5,10 +5,10 @@ temporal difference (:mod:`.update`), until the policies stop changing.
 
 :func:`solve_ndp` is a driver over named steps: :func:`settle_options` (the preset's values
 for the options left to it), :func:`candidate_finals`, the size check (:mod:`.size`),
-:func:`_setup`, then per
-iteration :func:`_improve` (2a-i, simultaneous or sequential) with :func:`_value_iteration`
-(2a-ii and 2a-iii), :func:`_record` (the history row) and :func:`_stop`; then
-:func:`_finish` and :func:`_result`.
+:func:`_setup`, then :func:`_iterate`: per iteration :func:`_improve` (2a-i: every UAV at
+once, or the sequential :func:`_sweep` over blocks of UAVs, :func:`sweep_blocks`) with
+:func:`_value_iteration` (2a-ii and 2a-iii), :func:`_record` (the history row) and
+:func:`_stop`; then :func:`_finish` and :func:`_result`.
 
 Stopping rule.  ``"converged"``: the team's greedy paths (noise-free, no exploration) and
 the final assignment were the same for ``patience`` consecutive iterations (default 2: the
@@ -18,7 +18,8 @@ greedy run visits.  Under noise the tables of the states only noisy runs visit k
 Otherwise ``"max_iterations"``, or ``"time_limit"``: the clock (:mod:`.clock`) is checked
 inside every phase, and the run then returns the least-cost admissible paths it formed
 (with ``finish="nash"`` the iterations stop at 75 % of the limit and the finish improves
-those paths in the rest, :data:`FINISH_RESERVE`).
+those paths in the rest, :data:`FINISH_RESERVE`).  The finish starts from the last greedy
+paths and from the least-cost paths formed, and keeps the better result.
 
 Presets.  ``preset="paper"`` is the paper's algorithm; ``preset="ours"`` (the default) adds
 the options of ours of docs/ndp.md (:data:`PRESETS`); an option given explicitly overrides
@@ -40,7 +41,7 @@ from ...map import ThreatMap
 from ...motion import MotionModel
 from ...result import PlanResult
 from ..best_response import regret
-from ..partial_information import solo_final_costs
+from ..kernels import solo_final_costs
 from .clock import Clock, TimeUp
 from .coordination import greedy_paths, improve_one, improve_team, nash_finish, repair_collisions
 from .model import NDPModel, build_model, start_features
@@ -65,7 +66,7 @@ STEP_RULES = ("constant", "replace_first", "replace_new")
 #: is the longer side of the region / grid_cells when ``grid`` is None
 PRESETS = {
     "paper": {"init": "target", "update": "simultaneous", "accept": "none", "finish": "none", "step_size": 0.5, "grid_cells": 40, "batches": None},
-    "ours": {"init": "target", "update": "sequential", "accept": "none", "finish": "nash", "step_size": 1.0, "grid_cells": 100, "batches": 4},
+    "ours": {"init": "partial", "update": "sequential", "accept": "none", "finish": "nash", "step_size": 1.0, "grid_cells": 100, "batches": 4},
 }
 
 
@@ -288,22 +289,48 @@ def _stop(run: _Run, repeats: int) -> tuple[int, str | None, str]:
     return repeats, None, ""
 
 
+def _iterate(run: _Run) -> tuple[str, str]:
+    """Step 2 (after ``init="counts"``'s first batch) until the stopping rule (:func:`_stop`),
+    the iteration cap or the clock: (status, message).  At the time limit the greedy paths of
+    the policies as they stand join the paths formed."""
+    repeats, prev_pol, cap = 0, None, int(run.opts["iterations"])
+    try:
+        if run.opts["init"] == "counts":
+            _counts_batch(run)
+        for it in range(1, cap + 1):
+            t_it = (run.clock.elapsed(), run.clock.cpu())
+            sims = _improve(run, it)
+            run.history.append(_record(run, it, sims, prev_pol, t_it))
+            run.measure()
+            prev_pol = run.policies
+            repeats, stop, message = _stop(run, repeats)
+            if stop:
+                return stop, message
+        return "max_iterations", f"the greedy paths still changed at iteration {cap} (iterations={cap})"
+    except TimeUp as e:
+        message = f"stopped in the {e.phase} of iteration {len(run.history) + 1} at the time limit of {run.clock.limit:g} s"
+        if run.policies is not None:
+            run.keep(greedy_paths(run.model, run.policies))
+        return "time_limit", message
+
+
 def _finish(run: _Run, starts: list, status: str, message: str):
     """``finish="nash"`` from each of ``starts`` (the last greedy paths, the least-cost paths
-    formed; within the time left), keeping the least-cost result; stopped by the clock, its
-    regret is not computed: None.  Returns (paths, the finish's record or None, status,
-    message)."""
+    formed; the same ones once; within the time left), keeping the least-cost result (its
+    record: ``start`` its index among the distinct starts, ``starts`` their number); stopped
+    by the clock, its regret is not computed: None.  Returns (paths, the finish's record or
+    None, status, message)."""
     if run.opts["finish"] != "nash":
         return starts[0], None, status, message
     tm = run.tm
     uniq = [P for j, P in enumerate(starts) if not any(np.array_equal(P, Q) for Q in starts[:j])]
     best = None
-    for P in uniq:
+    for j, P in enumerate(uniq):
         before = team_cost(tm, P)
         P, rounds, stopped = nash_finish(run.model, P, clock=run.clock)
         J = run.keep(P)
         if best is None or J < best[1]["cost"]:
-            best = (P, {"cost_before": before, "cost": J, "rounds": rounds, "regret": None, "starts": len(uniq)}, stopped)
+            best = (P, {"cost_before": before, "cost": J, "rounds": rounds, "regret": None, "starts": len(uniq), "start": j}, stopped)
         if stopped:
             break
     paths, fin, stopped = best
@@ -441,28 +468,8 @@ def solve_ndp(
     cands = candidate_finals(tm, model.mm, max_finals)
     est = size_check(tm, model.mm, numbersim=numbersim, max_finals=max_finals, b_size=model.size, sequential=opts["update"] == "sequential",
                      noisy=snr is not None, exploration=exploration, finals=cands, counts=opts["init"] == "counts", batches=opts["batches"], budget=budget)
-    status, message = "max_iterations", ""
     run = _setup(tm, model, opts, seed, clock, cands)
-    repeats, prev_pol = 0, None
-    try:
-        if opts["init"] == "counts":
-            _counts_batch(run)
-        for it in range(1, int(iterations) + 1):
-            t_it = (clock.elapsed(), clock.cpu())
-            sims = _improve(run, it)
-            run.history.append(_record(run, it, sims, prev_pol, t_it))
-            run.measure()
-            prev_pol = run.policies
-            repeats, stop, message = _stop(run, repeats)
-            if stop:
-                status = stop
-                break
-        else:
-            message = f"the greedy paths still changed at iteration {it} (iterations={iterations})"
-    except TimeUp as e:
-        status, message = "time_limit", f"stopped in the {e.phase} of iteration {len(run.history) + 1} at the time limit of {clock.limit:g} s"
-        if run.policies is not None:
-            run.keep(greedy_paths(model, run.policies))
+    status, message = _iterate(run)
     # the paths: the last greedy ones, or at the time limit (or before any iteration) the
     # least-cost ones formed; the finish starts from both
     last = run.best[1] if status == "time_limit" or not run.history else run.history[-1]["paths"]

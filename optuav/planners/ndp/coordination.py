@@ -5,9 +5,9 @@ team's paths are formed.
 Terminal direction rule.  Every UAV reports c[i, f] = J̃_i^0(x_i^0, b_i^0; f) for its
 candidate final vertices f (from the single backward pass of :mod:`.policy`; the candidates
 are its ``max_finals`` cheapest vertices by solo cost,
-:func:`~optuav.planners.partial_information.solo_final_costs`, plus its current one; when
+:func:`~optuav.planners.kernels.solo_final_costs`, plus its current one; when
 they admit no compatible assignment the pass is redone over all its vertices); the team
-assigns the vertices with :func:`~optuav.planners.partial_information.assign_finals` (least
+assigns the vertices with :func:`~optuav.planners.kernels.assign_finals` (least
 Σ_i c[i, f_i]: the Hungarian method for distinct vertices, a branch and bound under
 ``min_separation``); then (``coordinate`` = 64 candidates) that assignment and its one-swap /
 one-move neighbours are each simulated once, noise-free and greedy, and the one of least
@@ -35,7 +35,7 @@ from ...cost import team_cost, validate
 from ...errors import OptuavError
 from ...motion import feasible_joint_path, terminal_compatible
 from ..best_response import best_response
-from ..partial_information import assign_finals, reduced_dp
+from ..kernels import assign_finals, reduced_dp
 from .model import NDPModel, start_features
 from .policy import TeamMoves, policy_improvement
 from .simulation import simulate

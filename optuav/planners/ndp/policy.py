@@ -27,7 +27,7 @@ from scipy import sparse
 from scipy.spatial import cKDTree
 
 from ...errors import OptuavError
-from ..best_response import stage_weights, successor_min
+from ...dp import stage_weights, successor_min
 from .model import NDPModel
 from .predictor import Predictor, csr_from_arrays, row_entries
 
@@ -75,14 +75,18 @@ class NDPPolicy:
         if miss.any():
             if self._slots is None:
                 self._slots = [None] * len(self.states)
-            if self._slots[k] is None:  # (the k-d tree, the nearest state found for each b-state, −1: not yet)
-                self._slots[k] = (cKDTree(model.point(S)), np.full(model.size, -1, dtype=np.int32))
-            tree, known = self._slots[k]
+            if self._slots[k] is None:  # the k-d tree; the b-states met so far (sorted) and their nearest states
+                self._slots[k] = [cKDTree(model.point(S)), np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.int64)]
+            memo = self._slots[k]
             bm = b[miss]
-            new = np.unique(bm[known[bm] < 0])
+            at = np.minimum(np.searchsorted(memo[1], bm), max(len(memo[1]) - 1, 0))
+            new = np.unique(bm[memo[1][at] != bm]) if len(memo[1]) else np.unique(bm)
             if len(new):
-                known[new] = tree.query(model.point(new))[1]
-            pos[miss] = known[bm]
+                keys = np.concatenate([memo[1], new])
+                order = np.argsort(keys, kind="stable")
+                memo[1], memo[2] = keys[order], np.concatenate([memo[2], tree_query(memo[0], model.point(new))])[order]
+                at = np.searchsorted(memo[1], bm)
+            pos[miss] = memo[2][at]
         return pos
 
     def move(self, model: NDPModel, k: int, y: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -208,6 +212,11 @@ class TeamDP:
         if self._slots is None:  # the state look-up tables depend on S only: shared by the finals' policies
             self._slots = [None] * len(self.states)
         return NDPPolicy(self.nodes, self.states, nxt, moves, int(f), _slots=self._slots)
+
+
+def tree_query(tree: cKDTree, points: np.ndarray) -> np.ndarray:
+    """The index of the nearest point of ``tree`` to each of ``points``."""
+    return np.asarray(tree.query(points)[1], dtype=np.int64)
 
 
 def _keep_columns(M, cols: np.ndarray) -> sparse.csr_matrix:

@@ -25,7 +25,7 @@ import numpy as np
 from scipy import sparse
 
 from ...errors import OptuavError
-from ..partial_information import assign_finals, reduced_dp, solo_final_costs
+from ..kernels import assign_finals, reduced_dp, solo_final_costs
 from .model import NDPModel
 
 __all__ = ["INITS", "Predictor", "solo_plans", "partial_plans", "solo_trajectories"]
@@ -38,7 +38,7 @@ INITS = ("target", "identity", "solo", "counts", "partial")
 
 def solo_plans(model: NDPModel) -> np.ndarray:
     """The no-communication plans, shape (n, N+1): the final vertices assigned by least total
-    solo cost (:func:`~optuav.planners.partial_information.assign_finals`), then each UAV's
+    solo cost (:func:`~optuav.planners.kernels.assign_finals`), then each UAV's
     least solo cost path Σ_k w_k ||p(x^k) − ω||² to its vertex (its own position stands for
     the centre, the partial information planner's iteration 1; collisions are ignored: the
     plans only seed the prediction)."""
