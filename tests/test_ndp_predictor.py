@@ -89,3 +89,36 @@ def test_solo_plans_are_each_uavs_solo_optimum(ex1):
     for i in range(ex1.n_uavs):
         best = min(float(d2[p] @ w) for p in walks(ex1, i, N) if p[-1] == plans[i, -1])
         assert float(d2[plans[i]] @ w) == pytest.approx(best, rel=1e-12)
+
+
+def test_partial_options_are_partial_infos_defaults():
+    """init='partial' runs partial-info with its record's defaults."""
+    from optuav.planners import get
+    from optuav.planners.ndp.predictor import PARTIAL_OPTIONS
+
+    specs = get("partial-info").options
+    assert {k: specs[k].default for k in PARTIAL_OPTIONS} == PARTIAL_OPTIONS
+
+
+def test_partial_rule_follows_partial_infos_paths_and_starts_there(ex1):
+    """init='partial': Ψ's initial rule moves b by the others' centre along partial-info's
+    paths (the same paths optuav.solve's partial-info returns), and the run, which starts
+    there, never ends costlier than they are."""
+    import optuav
+    from optuav.cost import team_cost
+    from optuav.planners.ndp import solve_ndp
+    from optuav.planners.ndp.predictor import partial_plans
+
+    N = min_horizon(ex1)
+    model = build_model(ex1, N, 5.0)
+    pi = optuav.solve(ex1, "partial-info", horizon=N, seed=3)
+    P = partial_plans(model, 3, None)
+    np.testing.assert_array_equal(P, pi.paths)
+    traj = solo_trajectories(model, P)
+    pred = Predictor(model, "solo", traj[1])
+    b = np.array([model.size // 2])
+    want = model.b_index(model.point(b) + traj[1][1] - traj[1][0])
+    assert pred.matrix(0, b).indices.tolist() == np.atleast_1d(want).tolist()
+    r = solve_ndp(ex1, horizon=N, seed=3, iterations=1, numbersim=8)
+    assert r.options["init"] == "partial" and r.extras["finish"]["starts"] in (1, 2)
+    assert r.cost <= team_cost(ex1, pi.paths) + 1e-12

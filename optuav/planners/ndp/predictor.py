@@ -28,7 +28,7 @@ from ...errors import OptuavError
 from ..kernels import assign_finals, reduced_dp, solo_final_costs
 from .model import NDPModel
 
-__all__ = ["INITS", "Predictor", "solo_plans", "partial_plans", "solo_trajectories"]
+__all__ = ["INITS", "PARTIAL_OPTIONS", "Predictor", "solo_plans", "partial_plans", "solo_trajectories"]
 
 #: the initial rules of Ψ (``"counts"``, ours: ``"solo"``, then replaced by the counts of a
 #: first batch of simulations; ``"partial"``, ours: the ``"solo"`` rule along the partial
@@ -55,15 +55,19 @@ def solo_plans(model: NDPModel) -> np.ndarray:
     return out
 
 
-def partial_plans(model: NDPModel, seed: int | None, time_limit: float | None) -> np.ndarray:
-    """The partial information planner's paths, shape (n, N+1) (its record's options, the
-    scenario's ``[planners.partial-info]`` table, ``seed`` and ``time_limit``): admissible
-    paths for ``init="partial"`` to predict from and start at."""
-    from ..registry import get, resolve_options, run_planner
+#: the options ``init="partial"`` runs the partial information planner with: its record's
+#: defaults (``optuav planners``; tests/test_ndp_predictor.py checks that they agree)
+PARTIAL_OPTIONS = {"iterations": 10, "grid": None, "update": "sequential", "local_search": True, "local_search_tries": None, "stretch": 3, "tol": 1e-9, "inertia": 0.5}
 
-    rec = get("partial-info")
-    opts = resolve_options(rec, model.map, {"horizon": model.N, "seed": seed, "time_limit": time_limit})
-    return np.asarray(run_planner(rec, model.map, model.mm, opts).paths, dtype=np.int64)
+
+def partial_plans(model: NDPModel, seed: int | None, time_limit: float | None) -> np.ndarray:
+    """The partial information planner's paths, shape (n, N+1) (:data:`PARTIAL_OPTIONS`,
+    ``seed`` and ``time_limit``): admissible paths for ``init="partial"`` to predict from and
+    start at."""
+    from ..partial_information import solve_partial_information
+
+    res = solve_partial_information(model.map, horizon=model.N, seed=seed, motion=model.mm, time_limit=time_limit, **PARTIAL_OPTIONS)
+    return np.asarray(res.paths, dtype=np.int64)
 
 
 def solo_trajectories(model: NDPModel, plans: np.ndarray) -> np.ndarray:
