@@ -166,8 +166,12 @@ def test_nash_finish_reaches_an_equilibrium(seed):
     best, _, _ = brute_force(tm, N)
     r = solve_ndp(tm, horizon=N, seed=seed, snr=10.0, iterations=2, numbersim=8, grid=2.0, update="sequential", init="counts", step_rule="replace_new", finish="nash")
     assert validate(tm, r.paths, N) == []
-    assert best - 1e-9 <= r.cost <= r.extras["finish"]["cost_before"] + 1e-9
-    assert r.extras["finish"]["cost_before"] == pytest.approx(r.history[-1]["cost"])
+    fin = r.extras["finish"]
+    assert best - 1e-9 <= r.cost <= fin["cost_before"] + 1e-9
+    # the finish starts from the last greedy paths and the least-cost ones formed, the better kept
+    assert r.cost <= min(h["cost"] for h in r.history) + 1e-9 and r.cost <= r.history[-1]["cost"] + 1e-9
+    if fin["start"] == 0:
+        assert fin["cost_before"] == pytest.approx(r.history[-1]["cost"])
     assert r.extras["regret"] == 0.0
     for i in range(tm.n_uavs):
         assert best_deviation(tm, r.paths, i)[0] >= r.cost - 1e-9
@@ -197,3 +201,28 @@ def test_our_options_keep_example3s_costs_down_on_example1(ex1):
         assert all(b <= a + 1e-9 * a for a, b in zip(J, J[1:]))
         assert all(b <= a + 1e-9 * a for a, b in zip(noisy, noisy[1:]))
         assert validate(ex1, r.paths, N) == [] and r.cost >= best - 1e-9
+
+
+def test_sweep_blocks_split_the_team_in_order():
+    from optuav.planners.ndp.algorithm import sweep_blocks
+
+    assert sweep_blocks(5, None) == [[0], [1], [2], [3], [4]]
+    assert sweep_blocks(10, 4) == [[0, 1, 2], [3, 4, 5], [6, 7], [8, 9]]
+    assert sweep_blocks(3, 8) == [[0], [1], [2]]
+
+
+@pytest.mark.parametrize("batches", [1, 2, None])
+def test_sequential_batches_stay_admissible_and_not_below_the_optimum(batches):
+    """update='sequential' in 1, 2 or n batches per sweep (init target, no finish): every
+    iteration's paths admissible, never below the brute-force optimum, cost the true J; the
+    history has each iteration's wall and CPU seconds."""
+    tm = random_map(1, n_threats=5, n_uavs=3)
+    N = min_horizon(tm)
+    best, _, _ = brute_force(tm, N)
+    r = solve_ndp(tm, horizon=N, seed=1, snr=10.0, iterations=3, numbersim=8, grid=2.0, init="target", finish="none", batches=batches)
+    assert r.options["batches"] == (4 if batches is None else batches)
+    assert validate(tm, r.paths, N) == [] and r.cost == pytest.approx(team_cost(tm, r.paths)) and r.cost >= best - 1e-9
+    for h in r.history:
+        assert validate(tm, h["paths"], N) == [] and h["cost"] >= best - 1e-9
+        assert h["cpu_s"] >= 0 and h["time_s"] >= 0
+    assert len(r.extras["cpu_per_iteration"]) == r.iterations

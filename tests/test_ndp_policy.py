@@ -152,3 +152,33 @@ def test_exact_predictor_gives_the_best_response(seed):
     assert c[j] == pytest.approx(oracle_cost, rel=1e-9)
 
 
+
+
+def test_team_moves_are_each_policys_moves_and_misses_take_a_nearest_state(ex1):
+    """TeamMoves.move (one gather per stage over many policies) gives NDPPolicy.move's answer
+    for every entry, b-states outside S^k included; those take a state of S^k at the least
+    distance (brute force over S^k), asked twice (the remembered answers)."""
+    from optuav.planners.ndp import TeamMoves
+
+    N = min_horizon(ex1)
+    model = build_model(ex1, N, 5.0)
+    b0 = model.true_features(ex1.starts)
+    pols = []
+    for i in range(ex1.n_uavs):
+        dp = policy_improvement(model, i, Predictor(model), b0[i], visited=[np.arange(0, model.size, 7)] * (N + 1))
+        pols += [dp.policy_for(model, int(f)) for f in dp.finals[:2]]
+    team = TeamMoves(model, pols)
+    rng = np.random.default_rng(0)
+    for k in range(N):
+        which = rng.integers(0, len(pols), 200)
+        y = np.array([rng.choice(pols[p].nodes[k]) for p in which])
+        b = rng.integers(0, model.size, 200)
+        for _ in range(2):
+            got = team.move(k, which, y, b)
+            want = np.array([pols[p].move(model, k, y[j : j + 1], b[j : j + 1])[0] for j, p in enumerate(which)])
+            np.testing.assert_array_equal(got, want)
+        for j in range(20):
+            S = pols[which[j]].states[k]
+            col = pols[which[j]].state_slot(model, k, b[j : j + 1])[0]
+            d = np.sum((model.point(S) - model.point(b[j])) ** 2, axis=1)
+            assert d[col] == pytest.approx(d.min())

@@ -21,8 +21,8 @@ docs/ndp.md describes the algorithm as built and what is ours beyond the paper.
 from .algorithm import PRESETS, solve_ndp
 from .coordination import greedy_paths, improve_team, repair_collisions
 from .model import NDPModel, build_model, default_ndp_grid_step, start_features
-from .policy import NDPPolicy, TeamDP, policy_improvement
-from .predictor import INITS, Predictor, solo_plans, solo_trajectories
+from .policy import NDPPolicy, TeamDP, TeamMoves, policy_improvement
+from .predictor import INITS, Predictor, partial_plans, solo_plans, solo_trajectories
 from .simulation import qmc_draws, simulate
 from .size import NDP_BUDGET, estimate, size_check
 from .update import temporal_difference, training_set
@@ -40,9 +40,11 @@ __all__ = [
     "Predictor",
     "INITS",
     "solo_plans",
+    "partial_plans",
     "solo_trajectories",
     "NDPPolicy",
     "TeamDP",
+    "TeamMoves",
     "policy_improvement",
     "improve_team",
     "greedy_paths",
