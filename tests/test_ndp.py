@@ -22,8 +22,12 @@ from optuav.map import build_map
 from optuav.motion import min_horizon
 from optuav.motion import MotionModel
 from optuav.planners.best_response import regret
-from optuav.planners.ndp import solve_ndp
+from optuav.planners import get
 from optuav.scenario import load_scenario
+
+
+#: solve_ndp as the registry runs it (with partial-info's defaults for init="partial")
+solve_ndp = get("ndp").run
 
 ROOT = Path(__file__).resolve().parent.parent
 FAST = dict(iterations=2, numbersim=8)

@@ -14,12 +14,16 @@ from oracle import brute_force, random_map
 
 from optuav.cost import team_cost, validate
 from optuav.motion import terminal_compatible
-from optuav.planners.ndp import solve_ndp
+from optuav.planners import get
 from optuav.planners.partial_information import assign_finals
 
 from optuav.map import build_map
 from optuav.motion import min_horizon
 from optuav.scenario import load_scenario
+
+
+#: solve_ndp as the registry runs it (with partial-info's defaults for init="partial")
+solve_ndp = get("ndp").run
 
 ROOT = Path(__file__).resolve().parent.parent
 

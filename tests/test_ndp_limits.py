@@ -17,9 +17,14 @@ from optuav.cost import team_cost, validate
 from optuav.errors import SizeLimitError
 from optuav.map import build_map
 from optuav.motion import MotionModel, min_horizon
-from optuav.planners.ndp import algorithm, estimate, size_check, solve_ndp
+from optuav.planners.ndp import algorithm, estimate, size_check
+from optuav.planners import get
 from optuav.planners.ndp.clock import Clock, TimeUp
 from optuav.scenario import load_scenario
+
+
+#: solve_ndp as the registry runs it (with partial-info's defaults for init="partial")
+solve_ndp = get("ndp").run
 
 ROOT = Path(__file__).resolve().parent.parent
 

@@ -91,28 +91,29 @@ def test_solo_plans_are_each_uavs_solo_optimum(ex1):
         assert float(d2[plans[i]] @ w) == pytest.approx(best, rel=1e-12)
 
 
-def test_partial_options_are_partial_infos_defaults():
-    """init='partial' runs partial-info with its record's defaults."""
-    from optuav.planners import get
-    from optuav.planners.ndp.predictor import PARTIAL_OPTIONS
+def test_partial_init_needs_the_partial_info_options(ex1):
+    from optuav.errors import OptuavError
+    from optuav.planners.ndp import solve_ndp
 
-    specs = get("partial-info").options
-    assert {k: specs[k].default for k in PARTIAL_OPTIONS} == PARTIAL_OPTIONS
+    with pytest.raises(OptuavError, match="partial_options"):
+        solve_ndp(ex1, horizon=min_horizon(ex1), seed=0, iterations=1, numbersim=4)
 
 
 def test_partial_rule_follows_partial_infos_paths_and_starts_there(ex1):
     """init='partial': Ψ's initial rule moves b by the others' centre along partial-info's
-    paths (the same paths optuav.solve's partial-info returns), and the run, which starts
-    there, never ends costlier than they are."""
+    paths (with the options the ndp record passes, the same paths optuav.solve's partial-info
+    returns with its defaults), and the run, which starts there, never ends costlier."""
     import optuav
     from optuav.cost import team_cost
-    from optuav.planners.ndp import solve_ndp
+    from optuav.planners import get
     from optuav.planners.ndp.predictor import partial_plans
+
+    solve_ndp = get("ndp").run
 
     N = min_horizon(ex1)
     model = build_model(ex1, N, 5.0)
     pi = optuav.solve(ex1, "partial-info", horizon=N, seed=3)
-    P = partial_plans(model, 3, None)
+    P = partial_plans(model, 3, None, solve_ndp.keywords["partial_options"])
     np.testing.assert_array_equal(P, pi.paths)
     traj = solo_trajectories(model, P)
     pred = Predictor(model, "solo", traj[1])

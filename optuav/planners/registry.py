@@ -146,7 +146,8 @@ def _records() -> list[Planner]:
 
     grid = O("grid", "float", None, "step h of the grid Z of centre estimates (None: the planner's default)", low=0, low_open=True, nullable=True, check=grid_check)
     polish = O("polish", "choice", "none", "ours: then pair moves (pairs), or pair and triple moves (triples), until no group improves", choices=POLISH_MODES)
-    return [_full_info_record(), _partial_info_record(grid, polish), _ndp_record(polish), _milp_record()]
+    pi = _partial_info_record(grid, polish)
+    return [_full_info_record(), pi, _ndp_record(polish, pi), _milp_record()]
 
 
 def _full_info_record() -> Planner:
@@ -193,16 +194,20 @@ def _partial_info_record(grid: OptionSpec, polish: OptionSpec) -> Planner:
     )
 
 
-def _ndp_record(polish: OptionSpec) -> Planner:
-    """The ndp record."""
+def _ndp_record(polish: OptionSpec, partial_info: Planner) -> Planner:
+    """The ndp record (its run: ``solve_ndp`` with ``partial_options`` the defaults of the
+    ``partial_info`` record's own options, for ``init="partial"``)."""
+    import functools
+
     from .ndp import solve_ndp
     from .ndp.algorithm import PRESETS, STEP_RULES
     from .ndp.predictor import INITS
     from .ndp.size import NDP_BUDGET
 
+    partial = MappingProxyType({k: o.default for k, o in partial_info.options.items() if k not in COMMON and k != "polish"})
     return Planner(
         "ndp",
-        solve_ndp,
+        functools.partial(solve_ndp, partial_options=partial),
         exact=False,
         proves_bound=False,
         supports=frozenset(FEATURES),

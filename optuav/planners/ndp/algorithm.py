@@ -33,10 +33,12 @@ for the expectations, and O(numbersim n N) for the simulations: polynomial in n.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import Any, Mapping
 
 import numpy as np
 
 from ...cost import centre_trajectory, team_cost
+from ...errors import OptuavError
 from ...map import ThreatMap
 from ...motion import MotionModel
 from ...result import PlanResult
@@ -139,16 +141,19 @@ def candidate_finals(tm: ThreatMap, mm: MotionModel, max_finals: int) -> list:
     return [np.argsort(solo[i], kind="stable")[: min(max_finals, int(np.isfinite(solo[i]).sum()))] for i in range(tm.n_uavs)]
 
 
-def _setup(tm: ThreatMap, model: NDPModel, opts: dict, seed, clock: Clock, base_cands: list) -> _Run:
-    """The predictors (``init``), the shared evaluation draws and the start paths (the no-communication plans, collision-repaired: admissible before any
-    iteration)."""
+def _setup(tm: ThreatMap, model: NDPModel, opts: dict, seed, clock: Clock, base_cands: list, partial_options=None) -> _Run:
+    """The predictors (``init``), the shared evaluation draws and the start paths (the
+    no-communication plans, collision-repaired, or with ``init="partial"`` partial-info's
+    paths run with ``partial_options``: admissible before any iteration)."""
     n = tm.n_uavs
     rng = np.random.default_rng(seed)
     # the evaluation runs share one set of noise draws over the iterations (common random
     # numbers: the iterations' mean noisy costs differ by their policies, not their samples)
     eval_normals = qmc_draws(model, int(opts["numbersim"]), np.random.default_rng(seed).spawn(1)[0])[0]
     partial = opts["init"] == "partial"
-    plans = partial_plans(model, seed, None if clock.limit is None else PARTIAL_SHARE * clock.limit) if partial else solo_plans(model)
+    if partial and partial_options is None:
+        raise OptuavError("ndp: init='partial' needs partial_options, the partial-info planner's options (optuav.solve passes its record's defaults)")
+    plans = partial_plans(model, seed, None if clock.limit is None else PARTIAL_SHARE * clock.limit, partial_options) if partial else solo_plans(model)
     init = "solo" if opts["init"] in ("counts", "partial") else opts["init"]
     traj = solo_trajectories(model, plans) if init == "solo" else [None] * n
     preds = [Predictor(model, init, traj[i]) for i in range(n)]
@@ -409,6 +414,7 @@ def solve_ndp(
     coordinate: int = 64,
     batches: int | None = None,
     budget: float = NDP_BUDGET,
+    partial_options: Mapping[str, Any] | None = None,
 ) -> PlanResult:
     """Plan with the NDP Algorithm (paper Sec. V.C).  The arguments are trusted: through
     :func:`optuav.solve` the registry's option specs check them and give the defaults
@@ -443,6 +449,10 @@ def solve_ndp(
         candidate final vertices per UAV; assignments compared by a simulated greedy run.
     budget : float
         Memory budget, bytes (:func:`~optuav.planners.ndp.size.size_check`, before any work).
+    partial_options : mapping, optional
+        The partial-info planner's options (but the common ones and ``polish``) that
+        ``init="partial"`` runs it with; needed for that init (the registry's record passes
+        partial-info's defaults).
 
     Returns
     -------
@@ -458,7 +468,7 @@ def solve_ndp(
     SizeLimitError
         When the estimate exceeds ``budget``.
     OptuavError
-        A motion model of another horizon.
+        A motion model of another horizon; ``init="partial"`` without ``partial_options``.
     """
     clock = Clock(time_limit, FINISH_RESERVE if (finish or PRESETS[preset]["finish"]) == "nash" else 0.0)
     given = dict(iterations=iterations, numbersim=numbersim, grid=grid, snr=snr, exploration=exploration, step_size=step_size, init=init, evaluate=evaluate,
@@ -468,7 +478,7 @@ def solve_ndp(
     cands = candidate_finals(tm, model.mm, max_finals)
     est = size_check(tm, model.mm, numbersim=numbersim, max_finals=max_finals, b_size=model.size, sequential=opts["update"] == "sequential",
                      noisy=snr is not None, exploration=exploration, finals=cands, counts=opts["init"] == "counts", batches=opts["batches"], budget=budget)
-    run = _setup(tm, model, opts, seed, clock, cands)
+    run = _setup(tm, model, opts, seed, clock, cands, partial_options)
     status, message = _iterate(run)
     # the paths: the last greedy ones, or at the time limit (or before any iteration) the
     # least-cost ones formed; the finish starts from both

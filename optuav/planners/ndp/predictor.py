@@ -28,7 +28,7 @@ from ...errors import OptuavError
 from ..kernels import assign_finals, reduced_dp, solo_final_costs
 from .model import NDPModel
 
-__all__ = ["INITS", "PARTIAL_OPTIONS", "Predictor", "solo_plans", "partial_plans", "solo_trajectories"]
+__all__ = ["INITS", "Predictor", "solo_plans", "partial_plans", "solo_trajectories"]
 
 #: the initial rules of Ψ (``"counts"``, ours: ``"solo"``, then replaced by the counts of a
 #: first batch of simulations; ``"partial"``, ours: the ``"solo"`` rule along the partial
@@ -55,18 +55,14 @@ def solo_plans(model: NDPModel) -> np.ndarray:
     return out
 
 
-#: the options ``init="partial"`` runs the partial information planner with: its record's
-#: defaults (``optuav planners``; tests/test_ndp_predictor.py checks that they agree)
-PARTIAL_OPTIONS = {"iterations": 10, "grid": None, "update": "sequential", "local_search": True, "local_search_tries": None, "stretch": 3, "tol": 1e-9, "inertia": 0.5}
-
-
-def partial_plans(model: NDPModel, seed: int | None, time_limit: float | None) -> np.ndarray:
-    """The partial information planner's paths, shape (n, N+1) (:data:`PARTIAL_OPTIONS`,
-    ``seed`` and ``time_limit``): admissible paths for ``init="partial"`` to predict from and
-    start at."""
+def partial_plans(model: NDPModel, seed: int | None, time_limit: float | None, options) -> np.ndarray:
+    """The partial information planner's paths, shape (n, N+1), run with ``options`` (its
+    planner's options but the common ones and ``polish``; :func:`optuav.solve` passes its
+    record's defaults), ``seed`` and ``time_limit``: admissible paths for ``init="partial"``
+    to predict from and start at."""
     from ..partial_information import solve_partial_information
 
-    res = solve_partial_information(model.map, horizon=model.N, seed=seed, motion=model.mm, time_limit=time_limit, **PARTIAL_OPTIONS)
+    res = solve_partial_information(model.map, horizon=model.N, seed=seed, motion=model.mm, time_limit=time_limit, **dict(options))
     return np.asarray(res.paths, dtype=np.int64)
 
 
@@ -161,7 +157,7 @@ class Predictor:
         order = np.lexsort((cols, rows))
         rows, cols, vals = rows[order], cols[order], vals[order]
         first = np.concatenate([[True], (rows[1:] != rows[:-1]) | (cols[1:] != cols[:-1])])
-        vals = np.add.reduceat(vals, np.nonzero(first)[0]) if len(vals) else vals
+        vals = np.add.reduceat(vals, np.nonzero(first)[0])
         rows, cols = rows[first], cols[first]
         good = vals >= 1e-15  # (γ = 1 zeroes the old row: no explicit zeros, 0 · inf is nan)
         rows, cols, vals = rows[good], cols[good], vals[good]
