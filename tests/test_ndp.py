@@ -174,7 +174,7 @@ def test_nash_finish_reaches_an_equilibrium(seed):
     assert best - 1e-9 <= r.cost <= fin["cost_before"] + 1e-9
     # the finish starts from the last greedy paths and the least-cost ones formed, the better kept
     assert r.cost <= min(h["cost"] for h in r.history) + 1e-9 and r.cost <= r.history[-1]["cost"] + 1e-9
-    if fin["start"] == 0:
+    if fin["start"] == fin["starts"] - 1:  # the last greedy paths
         assert fin["cost_before"] == pytest.approx(r.history[-1]["cost"])
     assert r.extras["regret"] == 0.0
     for i in range(tm.n_uavs):

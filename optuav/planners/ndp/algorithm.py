@@ -19,7 +19,7 @@ Otherwise ``"max_iterations"``, or ``"time_limit"``: the clock (:mod:`.clock`) i
 inside every phase, and the run then returns the least-cost admissible paths it formed
 (with ``finish="nash"`` the iterations stop at 75 % of the limit and the finish improves
 those paths in the rest, :data:`FINISH_RESERVE`).  The finish starts from the last greedy
-paths and from the least-cost paths formed, and keeps the better result.
+paths formed, then (in the time left) from the last greedy paths, and keeps the better result.
 
 Presets.  ``preset="paper"`` is the paper's algorithm; ``preset="ours"`` (the default) adds
 the options of ours of docs/ndp.md (:data:`PRESETS`); an option given explicitly overrides
@@ -320,13 +320,14 @@ def _iterate(run: _Run) -> tuple[str, str]:
 
 
 def _finish(run: _Run, starts: list, status: str, message: str):
-    """``finish="nash"`` from each of ``starts`` (the last greedy paths, the least-cost paths
-    formed; the same ones once; within the time left), keeping the least-cost result (its
+    """``finish="nash"`` from each of ``starts`` in order (the least-cost paths formed, the
+    last greedy paths; the same ones once; within the time left; without the finish: the
+    last of ``starts``), keeping the least-cost result (its
     record: ``start`` its index among the distinct starts, ``starts`` their number); stopped
     by the clock, its regret is not computed: None.  Returns (paths, the finish's record or
     None, status, message)."""
     if run.opts["finish"] != "nash":
-        return starts[0], None, status, message
+        return starts[-1], None, status, message
     tm = run.tm
     uniq = [P for j, P in enumerate(starts) if not any(np.array_equal(P, Q) for Q in starts[:j])]
     best = None
@@ -481,7 +482,7 @@ def solve_ndp(
     run = _setup(tm, model, opts, seed, clock, cands, partial_options)
     status, message = _iterate(run)
     # the paths: the last greedy ones, or at the time limit (or before any iteration) the
-    # least-cost ones formed; the finish starts from both
+    # least-cost ones formed; the finish starts from the least-cost ones, then from the last
     last = run.best[1] if status == "time_limit" or not run.history else run.history[-1]["paths"]
-    paths, fin, status, message = _finish(run, [last, run.best[1]], status, message)
+    paths, fin, status, message = _finish(run, [run.best[1], last], status, message)
     return _result(run, paths, status, message, fin, est)
