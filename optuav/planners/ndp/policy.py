@@ -30,9 +30,9 @@ from ...errors import OptuavError
 from ...cost import stage_weights
 from ...dp import successor_min
 from .model import NDPModel
-from .predictor import Predictor
+from .predictor import Predictor, csr_from_arrays, row_entries
 
-__all__ = ["NDPPolicy", "TeamDP", "policy_improvement"]
+__all__ = ["NDPPolicy", "TeamDP", "TeamMoves", "policy_improvement", "table_nodes", "grown_support", "given_support", "backward_pass"]
 
 
 @dataclass
@@ -76,14 +76,18 @@ class NDPPolicy:
         if miss.any():
             if self._slots is None:
                 self._slots = [None] * len(self.states)
-            if self._slots[k] is None:
-                self._slots[k] = (cKDTree(model.point(S)), {})
-            tree, known = self._slots[k]
-            u, inv = np.unique(b[miss], return_inverse=True)
-            new = [x for x in u.tolist() if x not in known]
-            if new:
-                known.update(zip(new, tree.query(model.point(np.array(new, dtype=np.int64)))[1].tolist()))
-            pos[miss] = np.array([known[x] for x in u.tolist()], dtype=np.int64)[inv]
+            if self._slots[k] is None:  # the k-d tree; the b-states met so far (sorted) and their nearest states
+                self._slots[k] = [cKDTree(model.point(S)), np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.int64)]
+            memo = self._slots[k]
+            bm = b[miss]
+            at = np.minimum(np.searchsorted(memo[1], bm), max(len(memo[1]) - 1, 0))
+            new = np.unique(bm[memo[1][at] != bm]) if len(memo[1]) else np.unique(bm)
+            if len(new):
+                keys = np.concatenate([memo[1], new])
+                order = np.argsort(keys, kind="stable")
+                memo[1], memo[2] = keys[order], np.concatenate([memo[2], tree_query(memo[0], model.point(new))])[order]
+                at = np.searchsorted(memo[1], bm)
+            pos[miss] = memo[2][at]
         return pos
 
     def move(self, model: NDPModel, k: int, y: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -109,6 +113,52 @@ class NDPPolicy:
             c = other.move(model, k, yy[ok], bb[ok])
             total += int(np.count_nonzero(a != c)) + int(np.count_nonzero(~ok))
         return total
+
+
+class TeamMoves:
+    """μ^k of many policies at once (the team's moves in one gather per stage).
+
+    ``policies``: a list of :class:`NDPPolicy`; :meth:`move` takes, per entry, the index of
+    the policy that acts, its node and its b-state.  Per stage the policies' tables are laid
+    end to end (built on first use): a (len(policies), V) map from node to table row, the
+    policies' states as one sorted key p·|Z| + b, and the tables' entries.  A b-state outside
+    a policy's S^k takes that policy's nearest state (:meth:`NDPPolicy.state_slot`), so the
+    answers are :meth:`NDPPolicy.move`'s.
+    """
+
+    def __init__(self, model: NDPModel, policies: list):
+        self.model, self.policies = model, list(policies)
+        self._stages: dict = {}
+
+    def _stage(self, k: int) -> tuple:
+        hit = self._stages.get(k)
+        if hit is None:
+            pols, V, Z = self.policies, self.model.map.n_nodes, self.model.size
+            rows = np.full((len(pols), V), -1, dtype=np.int64)
+            for p, pol in enumerate(pols):
+                rows[p, pol.nodes[k]] = np.arange(len(pol.nodes[k]))
+            width = np.array([len(pol.states[k]) for pol in pols], dtype=np.int64)
+            start = np.concatenate([[0], np.cumsum(width)[:-1]])
+            keys = np.concatenate([p * Z + pol.states[k] for p, pol in enumerate(pols)])
+            size = np.array([pol.next[k].size for pol in pols], dtype=np.int64)
+            off = np.concatenate([[0], np.cumsum(size)[:-1]])
+            flat = np.concatenate([pol.next[k].ravel() for pol in pols])
+            hit = self._stages[k] = (rows, width, start, keys, off, flat)
+        return hit
+
+    def move(self, k: int, which: np.ndarray, y: np.ndarray, b: np.ndarray) -> np.ndarray:
+        """μ^k(y, b) of policy ``which`` per entry (arrays of one shape, int)."""
+        rows, width, start, keys, off, flat = self._stage(k)
+        which, y, b = (np.asarray(a, dtype=np.int64) for a in (which, y, b))
+        key = which * self.model.size + b
+        pos = np.minimum(np.searchsorted(keys, key), len(keys) - 1)
+        col = pos - start[which]
+        miss = keys[pos] != key
+        if miss.any():
+            for p in np.unique(which[miss]).tolist():
+                sel = miss & (which == p)
+                col[sel] = self.policies[p].state_slot(self.model, k, b[sel])
+        return flat[off[which] + rows[which, y] * width[which] + col].astype(np.int64)
 
 
 @dataclass
@@ -159,23 +209,35 @@ class TeamDP:
         exploration move sets, for greedy evaluation only)."""
         j = int(np.searchsorted(self.finals, f))
         nxt = [np.ascontiguousarray(p[:, :, j]) for p in self.policy]
-        V = model.map.n_nodes
-        moves = []
-        for k in range(model.N if explore else 0):
-            ok = np.zeros(V)
-            ok[self.nodes[k + 1][self.reach[k + 1][:, j]]] = 1.0
-            M = (model.mm.moves[k + 1] @ sparse.diags(ok)).tocsr().astype(bool)
-            M.eliminate_zeros()
-            M.sort_indices()
-            moves.append(M)
+        moves = [_keep_columns(model.mm.moves[k + 1], self.nodes[k + 1][self.reach[k + 1][:, j]]) for k in range(model.N if explore else 0)]
         if self._slots is None:  # the state look-up tables depend on S only: shared by the finals' policies
             self._slots = [None] * len(self.states)
         return NDPPolicy(self.nodes, self.states, nxt, moves, int(f), _slots=self._slots)
 
 
+def tree_query(tree: cKDTree, points: np.ndarray) -> np.ndarray:
+    """The index of the nearest point of ``tree`` to each of ``points``."""
+    return np.asarray(tree.query(points)[1], dtype=np.int64)
+
+
+def _keep_columns(M, cols: np.ndarray) -> sparse.csr_matrix:
+    """The boolean CSR matrix of the entries of ``M`` in the columns ``cols`` (sorted indices)."""
+    M = sparse.csr_matrix(M)
+    ok = np.zeros(M.shape[1], dtype=bool)
+    ok[cols] = True
+    keep = ok[M.indices] & (M.data != 0)
+    row = np.repeat(np.arange(M.shape[0]), np.diff(M.indptr))
+    ptr = np.concatenate([[0], np.cumsum(np.bincount(row[keep], minlength=M.shape[0]))])
+    out = sparse.csr_matrix((np.ones(int(keep.sum()), dtype=bool), M.indices[keep], ptr), shape=M.shape)
+    out.sort_indices()
+    return out
+
+
 def policy_improvement(model: NDPModel, i: int, predictor: Predictor, b0, visited=None, support=None, finals=None, clock=None) -> TeamDP:
     """Step 2a-i for UAV i: the stochastic backward Bellman equation under its predictor,
-    for every final vertex it can reach in one pass (module docstring).
+    for every final vertex it can reach in one pass (module docstring): the nodes
+    (:func:`table_nodes`), the support and its transitions (:func:`grown_support` or
+    :func:`given_support`), then the backward pass (:func:`backward_pass`).
 
     Parameters
     ----------
@@ -190,9 +252,15 @@ def policy_improvement(model: NDPModel, i: int, predictor: Predictor, b0, visite
     clock : Clock, optional
         Checked at every stage (:class:`~optuav.planners.ndp.clock.Clock`).
     """
-    tm, mm, N, n = model.map, model.mm, model.N, model.n
-    alpha = tm.scenario.mission.discount
-    w = stage_weights(N, alpha)
+    nodes = table_nodes(model, i, finals)
+    states, T = given_support(predictor, support) if support is not None else grown_support(predictor, b0, visited)
+    return backward_pass(model, nodes, states, T, clock)
+
+
+def table_nodes(model: NDPModel, i: int, finals=None) -> list:
+    """R_i^k per stage (sorted node ids), restricted to the nodes that can reach one of
+    ``finals`` (None: every final vertex UAV i can reach)."""
+    tm, mm, N = model.map, model.mm, model.N
     allowed = mm.reachable[i].copy()
     if finals is not None:
         keep = np.zeros(tm.n_nodes, dtype=bool)
@@ -200,33 +268,59 @@ def policy_improvement(model: NDPModel, i: int, predictor: Predictor, b0, visite
         allowed[N] &= keep
         for k in range(N - 1, -1, -1):  # prune the nodes that cannot reach the kept finals
             allowed[k] &= (mm.moves[k + 1] @ allowed[k + 1].astype(float)) > 0
-    nodes = [np.nonzero(allowed[k])[0] for k in range(N + 1)]
-    finals = nodes[N]
-    # the support S^k and the transitions restricted to it
-    states, T = [], []
-    if support is not None:
-        states = [np.unique(np.asarray(s, dtype=np.int64)) for s in support]
-        for k in range(N):
-            P = predictor.matrix(k, states[k])[:, states[k + 1]].tocsr()
-            tot = np.asarray(P.sum(axis=1)).ravel()
-            if np.any(tot <= 0):
-                raise OptuavError(f"ndp: the given support of stage {k + 1} misses every successor of a state of stage {k}")
-            T.append(sparse.diags(1.0 / tot) @ P)
-    else:
-        S = np.unique(np.atleast_1d(np.asarray(b0, dtype=np.int64)))
+    return [np.nonzero(allowed[k])[0] for k in range(N + 1)]
+
+
+def grown_support(predictor: Predictor, b0, visited=None) -> tuple[list, list]:
+    """(S^k per stage, Ψ^k restricted to S^k × S^{k+1}): S^0 = b0 (with the visited states),
+    S^{k+1} the successors of S^k under Ψ^k with the states visited at k+1."""
+    N = predictor.model.N
+    S = np.unique(np.atleast_1d(np.asarray(b0, dtype=np.int64)))
+    states = [S if visited is None else np.union1d(S, visited[0])]
+    T = []
+    for k in range(N):
+        P = predictor.matrix(k, states[k])
+        nxt = np.unique(P.indices).astype(np.int64)
         if visited is not None:
-            S = np.union1d(S, visited[0])
-        states.append(S)
-        for k in range(N):
-            P = predictor.matrix(k, states[k])
-            nxt = np.unique(P.indices)
-            if visited is not None:
-                nxt = np.union1d(nxt, visited[k + 1])
-            states.append(nxt.astype(np.int64))
-            T.append(P[:, nxt].tocsr())
-    s = 1.0 / n
+            nxt = np.union1d(nxt, visited[k + 1]).astype(np.int64)
+        states.append(nxt)
+        T.append(csr_from_arrays(P.data, np.searchsorted(nxt, P.indices), P.indptr, (len(states[k]), len(nxt))))
+    return states, T
+
+
+def given_support(predictor: Predictor, support) -> tuple[list, list]:
+    """(S^k, Ψ^k restricted to S^k × S^{k+1}, renormalised per row) for a given support."""
+    states = [np.unique(np.asarray(s, dtype=np.int64)) for s in support]
+    T = []
+    for k in range(len(states) - 1):
+        P = predictor.matrix(k, states[k])[:, states[k + 1]].tocsr()
+        tot = np.asarray(P.sum(axis=1)).ravel()
+        if np.any(tot <= 0):
+            raise OptuavError(f"ndp: the given support of stage {k + 1} misses every successor of a state of stage {k}")
+        T.append(sparse.diags(1.0 / tot) @ P)
+    return states, T
+
+
+def _submatrix(M, rows: np.ndarray, cols: np.ndarray) -> sparse.csr_matrix:
+    """M[rows][:, cols] for sorted ``cols`` (CSR, sorted indices)."""
+    M = sparse.csr_matrix(M)
+    ok = np.zeros(M.shape[1], dtype=bool)
+    ok[cols] = True
+    ent = row_entries(M.indptr, rows)
+    keep = ok[M.indices[ent]]
+    ent, lens = ent[keep], np.bincount(np.repeat(np.arange(len(rows)), np.diff(M.indptr)[rows])[keep], minlength=len(rows))
+    out = sparse.csr_matrix((M.data[ent], np.searchsorted(cols, M.indices[ent]), np.concatenate([[0], np.cumsum(lens)])), shape=(len(rows), len(cols)))
+    out.sort_indices()
+    return out
+
+
+def backward_pass(model: NDPModel, nodes: list, states: list, T: list, clock=None) -> TeamDP:
+    """The backward Bellman equation over (y, b) on ``nodes`` × ``states`` with the
+    transitions ``T`` (module docstring), every final vertex (= ``nodes[N]``) at once."""
+    tm, mm, N, n = model.map, model.mm, model.N, model.n
+    w = stage_weights(N, tm.scenario.mission.discount)
+    s, finals = 1.0 / n, nodes[N]
     F = len(finals)
-    policy = [None] * N
     pts = [model.point(S) for S in states]
 
     def g(k):  # (|R_k|, |S_k|) stage cost w_k ||a(y, b) − ω||²
@@ -234,13 +328,9 @@ def policy_improvement(model: NDPModel, i: int, predictor: Predictor, b0, visite
         return w[k] * np.sum((a - tm.target) ** 2, axis=2)
 
     small = np.int16 if tm.n_nodes < 2**15 else np.int32
-    vN = np.full((F, len(states[N]), F), np.inf)
-    gN = g(N)
-    vN[np.arange(F), :, np.arange(F)] = gN
-    value = vN  # the values of stage k+1 while stage k is computed: two stages at a time
-    reach = [None] * (N + 1)
-    reach[N] = np.eye(F, dtype=bool)
-    work = 0
+    value = np.full((F, len(states[N]), F), np.inf)  # the values of stage k+1 while stage k is computed
+    value[np.arange(F), :, np.arange(F)] = g(N)
+    reach, policy, work = [None] * N + [np.eye(F, dtype=bool)], [None] * N, 0
     for k in range(N - 1, -1, -1):
         if clock is not None:
             clock.check("policy improvement")
@@ -249,9 +339,7 @@ def policy_improvement(model: NDPModel, i: int, predictor: Predictor, b0, visite
         E = T[k] @ nxt.transpose(1, 0, 2).reshape(S1, R1 * F)  # (S0, R1 F)
         S0 = E.shape[0]
         E = np.asarray(E).reshape(S0, R1, F).transpose(1, 0, 2).reshape(R1, S0 * F)
-        M = mm.moves[k + 1][nodes[k]][:, nodes[k + 1]].tocsr()
-        M.sort_indices()
-        best, arg = successor_min(M, E)
+        best, arg = successor_min(_submatrix(mm.moves[k + 1], nodes[k], nodes[k + 1]), E)
         value = g(k)[:, :, None] + best.reshape(len(nodes[k]), S0, F)
         work = max(work, nxt.nbytes + value.nbytes + E.nbytes)
         reach[k] = np.isfinite(value[:, 0, :])
