@@ -407,6 +407,7 @@ def main(argv=None) -> int:
     ap.add_argument("--cache", default=str(Path(tempfile.gettempdir()) / "optuav_scaling_maps"))
     ap.add_argument("--out", default=None, help="stem of the outputs (default benchmarks/results/scaling[_quick])")
     ap.add_argument("--render", action="store_true", help="only rewrite the .md and .png from the existing .csv of --out")
+    ap.add_argument("--header", default=None, help="with --render: the text under the title (the runs' machine and commands)")
     ap.add_argument("--child", default=None, help=argparse.SUPPRESS)
     a = ap.parse_args(argv)
     if a.child:
@@ -414,7 +415,7 @@ def main(argv=None) -> int:
     if a.render:
         stem = Path(a.out) if a.out else OUT / ("scaling_quick" if a.quick else "scaling")
         rows = read_rows(stem.with_suffix(".csv"))
-        print(render(rows, stem.with_suffix(".md"), f"Rendered from {stem.with_suffix('.csv').name} (the run's machine and command are in its first report)."))
+        print(render(rows, stem.with_suffix(".md"), a.header or f"Rendered from {stem.with_suffix('.csv').name} (the run's machine and command are in its first report)."))
         figure(rows, stem.with_suffix(".png"))
         return 0
     ns = [int(x) for x in (a.ns or ("10,30" if a.quick else "10,30,60,100,200,300")).split(",")]
