@@ -58,8 +58,9 @@ and cannot be left to the centre estimate.  The mechanism:
    the time over target and the arrival slots are settled beforehand): each UAV's solo cost
    of ending at each vertex of D (a forward DP) is computed, and the assignment minimises the
    sum of these costs (Hungarian method) for ``distinct_vertices``; for ``min_separation`` a
-   backtracking search takes the first compatible assignment in order of preference.  In
-   iteration 1 each UAV ends at its assigned vertex.
+   backtracking search takes the first compatible assignment in order of preference (when
+   the time limit is spent before, the feasibility check's assignment).  In iteration 1 each
+   UAV ends at its assigned vertex.
 2. From iteration 2 on, the announced final vertices are shared information (a discrete
    message beside the consensus on the centre): a UAV only picks a final vertex compatible
    with the others' announced finals (``terminal_compatible``).  In the simultaneous update,
