@@ -305,67 +305,81 @@ def _collision_free_feasible(mm: MotionModel, C: np.ndarray) -> bool:
     return _collision_free_paths(mm, C) is not None
 
 
-def _collision_free_paths(mm: MotionModel, C: np.ndarray) -> np.ndarray | None:
-    """A collision-free admissible joint path (n, N+1), or None when there is none (MILP feasibility)."""
-    from scipy.optimize import Bounds, LinearConstraint, milp
+class _Rows:
+    """Sparse constraint rows lo <= A y <= hi, added one at a time."""
 
-    tm, N, n = mm.map, mm.N, mm.n_uavs
-    # variables: y[i, k, u, v] for admissible moves within reachable sets
+    def __init__(self):
+        self.rows, self.cols, self.vals, self.lo, self.hi = [], [], [], [], []
+
+    def add(self, entries, lb, ub):
+        r = len(self.lo)
+        for c, a in entries:
+            self.rows.append(r)
+            self.cols.append(c)
+            self.vals.append(a)
+        self.lo.append(lb)
+        self.hi.append(ub)
+
+    def matrix(self, nv: int) -> sparse.csr_matrix:
+        return sparse.csr_matrix((self.vals, (self.rows, self.cols)), shape=(len(self.lo), nv))
+
+
+def _move_variables(mm: MotionModel) -> dict:
+    """One variable y[i, k, u, v] per admissible move of UAV i into stage k within its reachable sets."""
     var_index = {}
-    for i in range(n):
-        for k in range(1, N + 1):
+    for i in range(mm.n_uavs):
+        for k in range(1, mm.N + 1):
             M = mm.moves[k].tocoo()
             ok = mm.reachable[i, k - 1, M.row] & mm.reachable[i, k, M.col]
             for u, v in zip(M.row[ok], M.col[ok]):
                 var_index[(i, k, int(u), int(v))] = len(var_index)
-    nv = len(var_index)
-    if nv == 0:
-        return None
-    rows, cols, vals, lo, hi = [], [], [], [], []
-    r = 0
+    return var_index
 
-    def add(entries, lb, ub):
-        nonlocal r
-        for c, a in entries:
-            rows.append(r)
-            cols.append(c)
-            vals.append(a)
-        lo.append(lb)
-        hi.append(ub)
-        r += 1
 
+def _collision_free_rows(mm: MotionModel, C: np.ndarray, var_index: dict) -> _Rows:
+    """Flow from each start, occupancy <= 1 per node and stage k >= 1 (distinct final vertices
+    included), and the separation conflicts C at stage N."""
+    tm, N, n = mm.map, mm.N, mm.n_uavs
     out_of: dict = {}
     in_of: dict = {}
     for (i, k, u, v), c in var_index.items():
         out_of.setdefault((i, k - 1, u), []).append(c)
         in_of.setdefault((i, k, v), []).append(c)
+    rows = _Rows()
     for i in range(n):
-        s = int(tm.starts[i])
-        add([(c, 1.0) for c in out_of.get((i, 0, s), [])], 1, 1)
+        rows.add([(c, 1.0) for c in out_of.get((i, 0, int(tm.starts[i])), [])], 1, 1)
         for k in range(1, N):
             for v in mm.R(i, k):
-                ent = [(c, 1.0) for c in in_of.get((i, k, int(v)), [])] + [(c, -1.0) for c in out_of.get((i, k, int(v)), [])]
-                add(ent, 0, 0)
-    # occupancy <= 1 per node and stage k >= 1 (covers distinct final vertices)
+                rows.add([(c, 1.0) for c in in_of.get((i, k, int(v)), [])] + [(c, -1.0) for c in out_of.get((i, k, int(v)), [])], 0, 0)
     for k in range(1, N + 1):
         for v in range(tm.n_nodes):
             ent = [(c, 1.0) for i in range(n) for c in in_of.get((i, k, v), [])]
             if len(ent) > 1:
-                add(ent, 0, 1)
-    # separation conflicts at stage N
+                rows.add(ent, 0, 1)
     D = tm.final_domain
     for a, u in enumerate(D):
         for w in D[a + 1 :]:
             if not C[u, w]:
                 ent = [(c, 1.0) for i in range(n) for v in (int(u), int(w)) for c in in_of.get((i, N, v), [])]
                 if len(ent) > 1:
-                    add(ent, 0, 1)
-    A = sparse.csr_matrix((vals, (rows, cols)), shape=(r, nv))
-    res = milp(np.zeros(nv), constraints=LinearConstraint(A, lo, hi), integrality=np.ones(nv), bounds=Bounds(0, 1))
+                    rows.add(ent, 0, 1)
+    return rows
+
+
+def _collision_free_paths(mm: MotionModel, C: np.ndarray) -> np.ndarray | None:
+    """A collision-free admissible joint path (n, N+1), or None when there is none (MILP feasibility)."""
+    from scipy.optimize import Bounds, LinearConstraint, milp
+
+    var_index = _move_variables(mm)
+    nv = len(var_index)
+    if nv == 0:
+        return None
+    rows = _collision_free_rows(mm, C, var_index)
+    res = milp(np.zeros(nv), constraints=LinearConstraint(rows.matrix(nv), rows.lo, rows.hi), integrality=np.ones(nv), bounds=Bounds(0, 1))
     if res.status != 0:
         return None
-    P = np.empty((n, N + 1), dtype=int)
-    P[:, 0] = tm.starts
+    P = np.empty((mm.n_uavs, mm.N + 1), dtype=int)
+    P[:, 0] = mm.map.starts
     for (i, k, u, v), c in var_index.items():
         if res.x[c] > 0.5:
             P[i, k] = v

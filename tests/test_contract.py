@@ -407,9 +407,8 @@ def test_milp_default_method_is_the_search_and_oa_for_linear_objectives(ex1):
         optuav.solve(ex1, "milp", objective="l1", method="search")  # an explicit request is never changed
 
 
-#: functions of optuav/ allowed past FUNCTION_LINES code lines (docstring excluded), with the
-#: length they may not grow past; every other function is a short driver or a step
-LONG_FUNCTIONS = {"optuav/planners/ndp/policy.py:policy_improvement": 69, "optuav/motion.py:_collision_free_paths": 64}
+#: no function of optuav/ is longer (code lines, docstring excluded): a pipeline is a short
+#: driver over named steps
 FUNCTION_LINES = 60
 
 
@@ -427,5 +426,4 @@ def test_pipelines_are_short_drivers_over_named_steps():
         for node in ast.walk(ast.parse(path.read_text(encoding="utf-8"))):
             if isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef)) and _code_lines(node) > FUNCTION_LINES:
                 long[f"{path.relative_to(ROOT).as_posix()}:{node.name}"] = _code_lines(node)
-    over = {k: v for k, v in long.items() if v > LONG_FUNCTIONS.get(k, FUNCTION_LINES)}
-    assert not over, f"functions over {FUNCTION_LINES} code lines (split them into named steps): {over}"
+    assert not long, f"functions over {FUNCTION_LINES} code lines (split them into named steps): {long}"
