@@ -85,15 +85,19 @@ def _motion(tm: ThreatMap, horizon, motion: MotionModel | None) -> MotionModel:
 def run(rec: registry.Planner, tm: ThreatMap, opts: Mapping[str, Any], *, motion: MotionModel | None = None) -> PlanResult:
     """Run a prepared planner (:func:`prepare`'s record, map and resolved options; the map
     takes the options' ``discount``): the horizon and its motion model (``motion`` reused when it fits), then
-    :func:`~optuav.planners.registry.run_planner`.  An outcome exception (infeasible, size
-    limit, time out) comes back as a result without paths with its status."""
+    :func:`~optuav.planners.registry.run_planner`, whose time limit is what the motion model
+    left of ``time_limit`` (its seconds in ``extras["motion_s"]``).  An outcome exception
+    (infeasible, size limit, time out) comes back as a result without paths with its status."""
     t0 = time.perf_counter()
     tm = _with_discount(tm, opts.get("discount"))
     record = dict(opts)
     try:
         mm = _motion(tm, opts["horizon"], motion)
         record["horizon"] = mm.N
-        return registry.run_planner(rec, tm, mm, opts)
+        spent = time.perf_counter() - t0
+        res = registry.run_planner(rec, tm, mm, opts, spent=spent)
+        res.extras.setdefault("motion_s", spent)
+        return res
     except (InfeasibleMissionError, SizeLimitError, TimeoutError) as exc:
         record.pop("start", None)
         return outcome_result(tm, rec.name, status_of(exc), str(exc), record, time.perf_counter() - t0)

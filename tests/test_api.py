@@ -150,3 +150,35 @@ def test_evaluate_without_resolved_options(ex1):
     assert res.status == "infeasible" and row["N"] == 2
     row, res = evaluate(ex1, "full-info", options={"budget": -1})  # bad input inside a sweep: an error row
     assert res is None and row["status"] == "error" and "option budget" in row["message"]
+
+
+def test_the_motion_models_time_counts_against_the_limit(ex1, monkeypatch):
+    """The planner is handed what the motion model left of time_limit (at least 1 ms); the
+    result records the limit as asked and the model's seconds."""
+    import time as _time
+
+    import optuav.api as api
+
+    seen = []
+
+    def spy(tm, *, horizon, seed, motion, time_limit=None):
+        seen.append(time_limit)
+        return PlanResult.without_paths(tm, "spy", "time_limit", "spy", horizon=horizon)
+
+    real = api.plan_horizon
+
+    def slow(tm, horizon):
+        _time.sleep(0.3)
+        return real(tm, horizon)
+
+    register(Planner("spy", spy, False, False, frozenset(FEATURES), {}, "spy"))
+    monkeypatch.setattr(api, "plan_horizon", slow)
+    try:
+        long = optuav.solve(ex1, "spy", time_limit=10.0)
+        spent = optuav.solve(ex1, "spy", time_limit=0.1)
+        free = optuav.solve(ex1, "spy")
+    finally:
+        unregister("spy")
+    assert 9.0 < seen[0] <= 10.0 - 0.3 and long.extras["motion_s"] >= 0.3
+    assert seen[1] == pytest.approx(1e-3) and spent.options["time_limit"] == 0.1 and long.options["time_limit"] == 10.0
+    assert seen[2] is None and free.options["time_limit"] is None

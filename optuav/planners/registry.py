@@ -499,21 +499,30 @@ def check_start(planner: str, tm, start, N: int) -> np.ndarray:
     return P
 
 
-def run_planner(planner: Planner, tm, motion, options: Mapping[str, Any]) -> PlanResult:
+#: the least time limit handed to a planner whose run's limit was spent before it started
+#: (it then returns at once with what it has: status time_limit)
+_MIN_TIME_S = 1e-3
+
+
+def run_planner(planner: Planner, tm, motion, options: Mapping[str, Any], *, spent: float = 0.0) -> PlanResult:
     """The one step around every planner run: ``planner.run`` on the map ``tm`` with the
     motion model ``motion`` (at the run's horizon) and the resolved ``options``, then the
     ``polish`` option (:func:`optuav.planners.polish.polish_run` on its paths, within the time
     left).  ``start`` is checked (:func:`check_start`) and passed on only when given.
+    ``spent``: seconds the run has already taken (building the motion model): the planner's
+    ``time_limit`` is what is left of the one asked for (which the result records as asked).
 
     The result records the resolved options (with the values the planner settled for those
     left to it, e.g. a grid step) and the seed.  A ``polish`` left at None is the one the
     planner settled in its result's ``options`` (``"none"`` if it says nothing).
     """
-    t0 = time.perf_counter()
+    t0 = time.perf_counter() - spent
     N = int(motion.N)
     opts = dict(options)
     mode = opts.pop("polish", None) if "polish" in planner.options else "none"
     run_opts = {k: v for k, v in opts.items() if k not in ("horizon", "seed", "discount", "start")}
+    if opts.get("time_limit") is not None:
+        run_opts["time_limit"] = max(_MIN_TIME_S, float(opts["time_limit"]) - spent)
     if opts.get("start") is not None:
         run_opts["start"] = check_start(planner.name, tm, opts["start"], N)
     res = planner.run(tm, horizon=N, seed=opts["seed"], motion=motion, **run_opts)
