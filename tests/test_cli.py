@@ -91,7 +91,10 @@ def test_planner_flags_document_themselves_from_the_registry(capsys):
     for option in ("horizon", "seed", "time_limit", "export", "equilibria", "iterations", "grid", "snr", "numbersim"):
         spec = next(p.options[option] for p in available() if option in p.options)
         assert " ".join(spec.doc.split()) in text, option
-    assert "default 10 (partial-info), 5 (ndp)" in text
+    from optuav.planners import get
+
+    it = {name: get(name).options["iterations"].default for name in ("partial-info", "ndp")}
+    assert f"default {it['partial-info']} (partial-info), {it['ndp']} (ndp)" in text
 
 
 def test_compare_refused_writes_nothing(tmp_path, capsys):

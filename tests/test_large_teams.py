@@ -86,4 +86,4 @@ def test_pairs_on_thirty_uavs_never_raise_J_and_keep_the_time_limit(team30):
     res = optuav.solve(tm, "partial-info", horizon=N, seed=1, polish="pairs", time_limit=30.0)
     assert time.perf_counter() - t <= 30.0 * 1.1 + 2.0
     assert res.cost <= base.cost + 1e-12 and validate(tm, res.paths, N) == []
-    assert res.extras["polish"]["groups"] == "neighbours"
+    assert res.extras["polish"]["groups"] in ("neighbours", "all")  # "all": widened once the neighbours were stable

@@ -180,7 +180,7 @@ def _partial_info_record(grid: OptionSpec, polish: OptionSpec) -> Planner:
         proves_bound=False,
         supports=frozenset(FEATURES),
         options=_specs(
-            O("iterations", "int", 10, "maximum iterations (iteration 1 is the no-communication plan)", low=1),
+            O("iterations", "int", 40, "maximum iterations (iteration 1 is the no-communication plan)", low=1),
             grid,
             O("update", "choice", "sequential", "one UAV at a time, or all at once", choices=tuple(UPDATES)),
             O("local_search", "bool", True, "perturb and re-plan when an iteration changes nothing"),
