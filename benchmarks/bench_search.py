@@ -323,6 +323,80 @@ def run_issue19(base: str, here: str, tl: float, work: int, reps: int, which: st
     return 0
 
 
+# --------------------------------------------------------------------------------------------
+# issue 20 item 4 / issue 19: the certificate at n = 60 and 100 (``large_team_scenario``) with the
+# paths of partial-info + pairs as ``start``, this tree against the baseline tree in one run
+
+_CHILD_LARGE_START = """
+import json, pickle, sys, warnings
+warnings.simplefilter("ignore")
+import optuav
+a = json.loads(sys.argv[1])
+assert optuav.__file__.startswith(a["tree"]), optuav.__file__
+tm = pickle.loads(open(a["pickle"], "rb").read())
+r = optuav.solve(tm, "partial-info", horizon=a["N"], seed=1, time_limit=a["tl"], polish="pairs")
+print(json.dumps(dict(status=r.status, cost=r.cost, paths=r.paths.tolist(), s=r.runtime_s)))
+"""
+
+_CHILD_LARGE = """
+import json, pickle, resource, sys, time, warnings
+warnings.simplefilter("ignore")
+import numpy as np
+import optuav
+from optuav.planners.milp import solve_milp
+a = json.loads(sys.argv[1])
+assert optuav.__file__.startswith(a["tree"]), optuav.__file__
+tm = pickle.loads(open(a["pickle"], "rb").read())
+t, c = time.perf_counter(), time.process_time()
+r = solve_milp(tm, horizon=a["N"], method="search", seed=1, time_limit=a["tl"], start=np.array(a["start"]) if a["start"] else None)
+e = r.extras
+print(json.dumps(dict(s=time.perf_counter() - t, cpu=time.process_time() - c, status=r.status, cost=r.cost, lb=r.lower_bound, root=e.get("root_bound"), start_cost=e.get("start_cost"),
+                      phases=e.get("phase_times_s"), build=e.get("build_time_s"), inc=e.get("incumbent_history"), bounds=e.get("bound_history"), expanded=e.get("states_expanded"),
+                      team=e.get("team_cost"), rss_mb=resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024)))
+"""
+
+
+def run_large(base: str, here: str, tl: float, ns, seeds, cache: str) -> int:
+    """Write benchmarks/results/certificate.large.md: per mission, partial-info + pairs (this
+    tree, ``tl`` s), then the certificate with its paths as ``start`` in the baseline tree and in
+    this tree (``tl`` s each, one child process at a time)."""
+    import json
+    import os
+
+    from bench_scaling import mission
+
+    load0 = os.getloadavg()
+    lines = [f"# The certificate on teams of 60 and 100 with partial-info + pairs as start ({time.strftime('%Y-%m-%d %H:%M UTC', time.gmtime())})", "",
+             f"Machine: {machine()}; load average at the start {load0[0]:.1f} / {load0[1]:.1f} / {load0[2]:.1f}.  `large_team_scenario` (spread starts), N = N*, "
+             f"time limit {tl:g} s per solve; J, proven LB, gap, wall s (CPU s).", "",
+             "| n | seed | N | pi+pairs J | base: J, LB, gap, s | new: J, LB, gap, s | new: root LB, heuristic / root / rest s |", "|---|---|---|---|---|---|---|"]
+    for n in ns:
+        for seed in seeds:
+            pkl, _, s, _, N = mission("large", n, seed, Path(cache))
+            pi = _child(here, _CHILD_LARGE_START, pickle=pkl, N=N, tl=tl)
+            start = pi.get("paths") if pi.get("status") in ("optimal", "converged", "time_limit", "max_iterations", "ok") or pi.get("paths") else None
+            b = _child(base, _CHILD_LARGE, pickle=pkl, N=N, tl=tl, start=start)
+            c = _child(here, _CHILD_LARGE, pickle=pkl, N=N, tl=tl, start=start)
+
+            def cell(d):
+                if d.get("status") == "crashed":
+                    return f"crashed: {d.get('message')}"
+                return f"{d['cost']:.6f}, {d['lb']:.6f}, {100 * _gap(d):.2f} %, {d['s']:.1f} ({d['cpu']:.1f})"
+
+            ph = c.get("phases") or {}
+            lines.append(f"| {n} | {s} | {N} | {pi.get('cost', float('nan')):.6f} | {cell(b)} | {cell(c)} | {c.get('root', float('nan')):.6f}, "
+                         f"{ph.get('heuristic', 0):.1f} / {ph.get('root', 0):.1f} / {ph.get('incumbents_and_search', 0):.1f} |")
+            print(lines[-1], flush=True)
+            with open(OUT / "certificate.large.jsonl", "a") as fh:
+                fh.write(json.dumps(dict(n=n, seed=s, N=N, pi={k: v for k, v in pi.items() if k != "paths"}, base=b, new=c)) + "\n")
+    load1 = os.getloadavg()
+    lines += ["", f"Load average at the end {load1[0]:.1f} / {load1[1]:.1f} / {load1[2]:.1f}.",
+              f"Reproduce: `python benchmarks/bench_search.py --large --base {base} --time-limit {tl:g}`.", ""]
+    (OUT / "certificate.large.md").write_text("\n".join(lines))
+    print("\n".join(lines))
+    return 0
+
+
 if __name__ == "__main__":
     import argparse
 
@@ -333,6 +407,13 @@ if __name__ == "__main__":
     ap.add_argument("--work-limit", type=int, default=10_000_000)
     ap.add_argument("--reps", type=int, default=3)
     ap.add_argument("--only", default=None, help="comma-separated indices into ISSUE19 (default: every instance)")
+    ap.add_argument("--large", action="store_true", help="the certificate at n = --ns (default 60,100), seeds --seeds (1,2,3), with partial-info + pairs as start")
+    ap.add_argument("--ns", default="60,100")
+    ap.add_argument("--seeds", default="1,2,3")
+    ap.add_argument("--cache", default=str(Path(__import__("tempfile").gettempdir()) / "optuav_scaling_maps"), help="bench_scaling.py's map cache")
     args = ap.parse_args()
+    if args.large:
+        raise SystemExit(run_large(args.base, str(Path(__file__).resolve().parents[1]), args.time_limit, [int(x) for x in args.ns.split(",")],
+                                   [int(x) for x in args.seeds.split(",")], args.cache))
     only = [int(x) for x in args.only.split(",")] if args.only else None
     raise SystemExit(run_issue19(args.base, str(Path(__file__).resolve().parents[1]), args.time_limit, args.work_limit, args.reps, args.issue19, only))

@@ -395,7 +395,7 @@ def test_ascending_proofs_raise_the_bound_and_stop_at_the_cap():
     tm, N = _ring(8, 100, 0)
     capped = solve_search(build_model(tm, N), max_states=2_000, work_limit=2_000_000, lns=False)
     hist = [v for _, v in capped.stats["bound_history"]]
-    assert hist[0] == capped.stats["root_bound"] and hist[-1] == capped.lower_bound
+    assert hist[0] == capped.stats["box_bound"] and max(capped.stats["box_bound"], capped.stats["root_bound"]) in hist and hist[-1] == capped.lower_bound
     assert all(a < b for a, b in zip(hist, hist[1:]))
     assert capped.stats["root_bound"] <= capped.lower_bound <= capped.cost
     # with the time limit alone (beams and group moves on their time shares)
@@ -469,3 +469,110 @@ def test_group_moves_keep_their_step_budget():
     assert moves == 0 and np.array_equal(Q, P) and c == pytest.approx(team_cost(tm, P))
     Q, c, moves = improve_by_groups(build_model(tm, N).motion, P, max_steps=1)
     assert moves <= 1 and c <= team_cost(tm, P) + 1e-12 and validate(tm, Q, N) == [] and c == pytest.approx(team_cost(tm, Q))
+
+
+# ---- issue 20: every phase keeps the time limit; the large assignment by matching ------------
+
+import time  # noqa: E402
+
+from optuav.formulation import lagrangian  # noqa: E402
+
+
+def test_heuristic_deadline_ends_the_rounds_and_the_other_orders():
+    tm = _map(2, n_uavs=3)
+    N = min_horizon(tm) + 1
+    f = build_model(tm, N)
+    first, rounds = heuristic_paths(f.motion, f.weights, max_rounds=0)  # the first planning pass alone
+    late, late_rounds = heuristic_paths(f.motion, f.weights, starts=4, seed=1, deadline=time.perf_counter() - 1.0)
+    assert rounds == 0 and late_rounds == 1 and np.array_equal(late, first)
+    assert validate(tm, late, N) == []
+    full, _ = heuristic_paths(f.motion, f.weights, starts=4, seed=1, deadline=time.perf_counter() + 60.0)
+    assert f.true_cost(full) <= f.true_cost(first) + 1e-12
+
+
+def test_root_bound_deadline_keeps_the_first_iteration():
+    tm = _map(2, n_uavs=3)
+    N = min_horizon(tm) + 1
+    best, _, _ = brute_force(tm, N)
+    f, tb, P = _tables(tm, N)
+    rb = root_bound(tb, P, deadline=time.perf_counter() - 1.0)
+    assert rb.iterations == 1 and rb.bound <= best + 1e-9
+    assert root_bound(tb, P).bound >= rb.bound - 1e-12
+
+
+def test_group_moves_stop_when_the_deadline_passes_inside_a_batch(monkeypatch):
+    tm = _map(2, n_uavs=3)
+    N = min_horizon(tm) + 1
+    mm = build_model(tm, N).motion
+    P = feasible_joint_path(tm, N, mm)
+    monkeypatch.setattr("optuav.formulation.lns.group_best_costs", lambda *a, **k: None)  # its answer past the deadline
+    Q, c, moves = improve_by_groups(mm, P, deadline=time.perf_counter() + 60.0)
+    assert moves == 0 and np.array_equal(Q, P) and c == pytest.approx(team_cost(tm, P))
+
+
+def test_assignment_by_matching_against_the_lp():
+    """Value equal to the LP's; prices >= 0 whose dual value Σ_i min_v (C + σ) − Σ σ is the
+    value (so they are optimal duals); inf where no assignment is finite."""
+    rng = np.random.default_rng(0)
+    checked = 0
+    for _ in range(200):
+        n = int(rng.integers(1, 7))
+        m = n + int(rng.integers(0, 4))
+        C = rng.uniform(0, 5, (n, m + 2))
+        C[rng.uniform(size=C.shape) < 0.3] = np.inf
+        dom = np.arange(2, m + 2)
+        val, sig = lagrangian._assignment_matching(C, dom)
+        if not np.isfinite(C[:, dom]).any(axis=1).all():
+            assert val == math.inf
+            continue
+        lp, _, _ = lagrangian._assignment_lp(C, dom, [[int(v)] for v in dom])
+        assert val == pytest.approx(lp, abs=1e-9) or val == lp == math.inf
+        if math.isfinite(val):
+            assert (sig >= 0).all()
+            assert np.min(C[:, dom] + sig, axis=1).sum() - sig.sum() == pytest.approx(val, abs=1e-9)
+            checked += 1
+    assert checked > 100
+    assert lagrangian._assignment_matching(np.array([[1.0, np.inf], [2.0, np.inf]]), np.array([0, 1]))[0] == math.inf  # both need vertex 0
+    assert lagrangian._assignment_matching(np.ones((3, 2)), np.array([0, 1]))[0] == math.inf  # more UAVs than vertices
+
+
+@pytest.mark.parametrize("seed,mission", [(0, {}), (5, dict(loiter=True)), (1, dict(discount=0.8))])
+def test_search_with_the_matching_bound_is_exact(seed, mission, monkeypatch):
+    tm = _map(seed, **mission)
+    N = min_horizon(tm) + 1
+    best, _, _ = brute_force(tm, N)
+    f, tb, P = _tables(tm, N)
+    lp = root_bound(tb, P)
+    monkeypatch.setattr(lagrangian, "MATCHING_ABOVE", 0)
+    rb = root_bound(tb, P)
+    assert rb.bound <= best + 1e-9 and rb.bound == pytest.approx(lp.bound, rel=1e-6, abs=1e-9)
+    out = solve_search(build_model(tm, N), lns=False)
+    assert out.status == "optimal" and out.cost == pytest.approx(best, rel=1e-9) and out.lower_bound <= best + 1e-9
+
+
+def test_every_phase_keeps_a_tiny_time_limit():
+    """A mid-size team (ring, 100 threats, n = 30): status time_limit within the limit
+    + 10 % + 2 s, admissible paths, cost = the team cost of the paths, a bound below it."""
+    tm = build_map(certificate_scenario(0, 100, 30, family="ring", size=150.0))
+    N = min_horizon(tm)
+    for limit in (0.5, 2.0):
+        t0 = time.perf_counter()
+        res = solve_milp(tm, horizon=N, time_limit=limit)
+        wall = time.perf_counter() - t0
+        assert wall <= 1.1 * limit + 2.0, (limit, wall, res.extras.get("phase_times_s"))
+        assert res.status == "time_limit" and validate(tm, res.paths, N) == []
+        assert res.cost == team_cost(tm, res.paths) == res.extras["team_cost"]
+        assert res.lower_bound <= res.cost
+
+
+def test_stage_box_bound_is_the_floor_of_a_weak_root(monkeypatch):
+    from optuav.formulation import search as search_mod
+
+    tm = _map(2, n_uavs=3)
+    N = min_horizon(tm) + 1
+    best, _, _ = brute_force(tm, N)
+    real = search_mod.root_bound
+    monkeypatch.setattr(search_mod, "root_bound", lambda *a, **k: dataclasses.replace(real(*a, **k), bound=-1e9))  # a root cut short
+    out = solve_search(build_model(tm, N), work_limit=1, lns=False, bisection=False, terminal_subsets=False)
+    assert out.status == "time_limit" and "stage boxes'" in out.message
+    assert out.lower_bound == out.stats["box_bound"] > -1e9 and out.lower_bound <= best + 1e-9

@@ -8,10 +8,15 @@ positions fixed), restricted to final vertices compatible with the others' final
 not occupy.  The first round plans the UAVs one after the other, with the not-yet-planned UAVs
 standing at ω; later rounds are best responses, repeated until no UAV improves the team cost
 J (so the result is a pure Nash equilibrium of the path game of docs/model.md section 4, an upper
-bound on the optimum, not the optimum).
+bound on the optimum, not the optimum).  With a ``deadline`` the first planning pass of the
+first order always completes (it is the admissible path the caller falls back on); the
+best-response rounds stop at the deadline and a further planning order starts only when, at
+the first one's pace, it ends before it.
 """
 
 from __future__ import annotations
+
+import time
 
 import numpy as np
 
@@ -64,11 +69,14 @@ def best_response_path(
     return path, value
 
 
-def heuristic_paths(mm: MotionModel, weights: np.ndarray, *, collision_free: bool = False, norm: str = "l2", max_rounds: int = 50, starts: int = 1, seed=None):
+def heuristic_paths(mm: MotionModel, weights: np.ndarray, *, collision_free: bool = False, norm: str = "l2", max_rounds: int = 50, starts: int = 1, seed=None,
+                    deadline: float | None = None):
     """A feasible joint path by sequential planning and best-response rounds (None if none found).
 
     ``starts`` > 1 repeats it from other planning orders (the reverse order, then random
-    orders drawn with ``seed``) and keeps the cheapest result.
+    orders drawn with ``seed``) and keeps the cheapest result.  ``deadline`` (a
+    ``time.perf_counter()`` value, module docstring) ends the rounds and skips the orders
+    that would not end before it.
 
     Returns
     -------
@@ -81,9 +89,12 @@ def heuristic_paths(mm: MotionModel, weights: np.ndarray, *, collision_free: boo
     rng = np.random.default_rng(seed)
     best_p, best_c, best_r = None, np.inf, 0
     off = tm.pos - tm.target
+    t0 = time.perf_counter()
     for s in range(max(int(starts), 1)):
         order = base if s == 0 else base[::-1] if s == 1 else rng.permutation(tm.n_uavs)
-        P, rounds = _one_start(mm, weights, order, collision_free, norm, max_rounds)
+        if s and deadline is not None and time.perf_counter() + (time.perf_counter() - t0) / s > deadline:
+            break
+        P, rounds = _one_start(mm, weights, order, collision_free, norm, max_rounds, deadline)
         if P is not None:
             c = float(weights @ _stage(off[P].mean(axis=0), norm))
             if c < best_c - 1e-12 * max(1.0, abs(c)):
@@ -91,7 +102,7 @@ def heuristic_paths(mm: MotionModel, weights: np.ndarray, *, collision_free: boo
     return best_p, best_r
 
 
-def _one_start(mm, weights, order, collision_free, norm, max_rounds):
+def _one_start(mm, weights, order, collision_free, norm, max_rounds, deadline=None):
     tm, N = mm.map, mm.N
     n, V = tm.n_uavs, tm.n_nodes
     off = tm.pos - tm.target
@@ -128,6 +139,8 @@ def _one_start(mm, weights, order, collision_free, norm, max_rounds):
     for rounds in range(1, max_rounds + 1):
         improved = False
         for i in everyone:
+            if deadline is not None and time.perf_counter() > deadline:
+                return P, rounds
             allowed, blocked = constraints(i, everyone)
             S = off[P].sum(axis=0) - off[P[i]]
             path, c = best_response_path(mm, i, S, n, weights, allowed, blocked, norm)

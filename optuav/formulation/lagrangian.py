@@ -206,6 +206,56 @@ def _assignment_lp(C: np.ndarray, domain: np.ndarray, cliques) -> tuple[float, n
     return float(res.fun), sigma, X
 
 
+#: assignments of more UAV-vertex pairs than this, with one-vertex cliques, go to
+#: :func:`_assignment_matching` (the LP's simplex takes seconds there)
+MATCHING_ABOVE = 20_000
+
+
+def _final_assignment(C: np.ndarray, domain: np.ndarray, cliques) -> tuple[float, np.ndarray]:
+    """The value and clique prices of :func:`_assignment_lp`, by :func:`_assignment_matching`
+    for a large assignment whose cliques are the single vertices of ``domain``."""
+    if C.shape[0] * len(domain) > MATCHING_ABOVE and len(cliques) == len(domain) and all(len(q) == 1 for q in cliques) \
+            and sorted(q[0] for q in cliques) == sorted(map(int, domain)):
+        return _assignment_matching(C, np.array([q[0] for q in cliques], dtype=int))
+    val, sigma, _ = _assignment_lp(C, domain, cliques)
+    return val, sigma
+
+
+def _assignment_matching(C: np.ndarray, verts: np.ndarray) -> tuple[float, np.ndarray]:
+    """min Σ_i C[i, a(i)] over injective a into ``verts`` (the LP of :func:`_assignment_lp`
+    with one-vertex cliques, which is integral), by ``linear_sum_assignment``, and optimal dual
+    prices σ_v >= 0 of the vertices: σ_v = 0 where no UAV ends, else the shortest chain of
+    reassignments that frees v (Bellman-Ford on the reduced costs), so that
+    C[i, a(i)] + σ_a(i) <= C[i, v] + σ_v for every i, v (dual feasibility with
+    complementary slackness).  (inf, zeros) when no assignment has finite cost."""
+    from scipy.optimize import linear_sum_assignment
+
+    Cd = C[:, verts]
+    n, m = Cd.shape
+    fin = np.isfinite(Cd)
+    if n > m or not fin.any(axis=1).all():
+        return math.inf, np.zeros(m)
+    lo, span = float(Cd[fin].min()), float(np.ptp(Cd[fin]))
+    big = lo + (n + 1) * (span + 1.0)  # an assignment with one such entry costs more than any finite one
+    rows, cols = linear_sum_assignment(np.where(fin, Cd, big))
+    if not fin[rows, cols].all():
+        return math.inf, np.zeros(m)
+    owner = np.full(m, -1)
+    owner[cols] = rows
+    taken = owner >= 0
+    # L[v, w]: the change of cost when w's UAV moves to v (w taken), the edge v -> w
+    L = (Cd[owner[taken]] - Cd[owner[taken], np.nonzero(taken)[0]][:, None]).T
+    d = np.where(taken, (m + 1) * (span + 1.0), 0.0)
+    for _ in range(m + 1):
+        new = np.minimum(d[taken], np.min(d[:, None] + L, axis=0))
+        if np.all(new >= d[taken] - 1e-12 * (1.0 + abs(span))):
+            break
+        d[taken] = new
+    if not taken.all() or n == 0:
+        return float(Cd[rows, cols].sum()), np.maximum(d, 0.0)
+    return float(Cd[rows, cols].sum()), d - d.min()  # square: prices up to a common shift
+
+
 def vertex_prices(tb: MotionTables, sigma_q: np.ndarray) -> np.ndarray:
     """σ(v) = Σ_{Q ∋ v} σ_Q, shape (V,)."""
     s = np.zeros(tb.V)
@@ -226,7 +276,7 @@ def lagrangian_bound(tb: MotionTables, lam: np.ndarray) -> tuple[float, np.ndarr
     lam[0] = tb.d0
     ell = stage_linear(tb, lam)
     F = forward_values(tb, ell)
-    val, sigma, _ = _assignment_lp(F[tb.N], tb.domain, tb.cliques)
+    val, sigma = _final_assignment(F[tb.N], tb.domain, tb.cliques)
     return _const(tb, lam) + val, sigma, F
 
 
@@ -321,7 +371,8 @@ def root_bound(tb: MotionTables, init_paths, *, max_iter: int = 60, rel_tol: flo
     per_uav : int
         New columns per UAV and iteration at most (the cheapest under the reduced costs).
     deadline : float, optional
-        ``time.perf_counter()`` value after which no new iteration starts.
+        ``time.perf_counter()`` value: no iteration after the first starts that would end
+        past it at the last one's pace (the first one's: twice its master and bound).
     """
     t0 = time.perf_counter()
     n, N = tb.n, tb.N
@@ -333,7 +384,9 @@ def root_bound(tb: MotionTables, init_paths, *, max_iter: int = 60, rel_tol: flo
     master = math.inf
     it = 0
     lam = None
+    last = 0.0  # seconds of the last whole iteration
     for it in range(1, max_iter + 1):
+        t1 = time.perf_counter()
         master, lam, sig_m = _solve_master(tb, cols, np.array(owner))
         L, sigma, F = lagrangian_bound(tb, lam)
         if L > best[0]:
@@ -341,7 +394,8 @@ def root_bound(tb: MotionTables, init_paths, *, max_iter: int = 60, rel_tol: flo
         history.append((time.perf_counter() - t0, best[0]))
         if master - best[0] <= rel_tol * max(1.0, abs(master)):
             break
-        if deadline is not None and time.perf_counter() >= deadline:
+        now = time.perf_counter()
+        if deadline is not None and now + (last or 2.0 * (now - t1)) > deadline:
             break
         # pricing: the reduced cost of UAV i ending at v is F[N, i, v] + σ(v) − π_i
         ell = stage_linear(tb, lam)
@@ -365,6 +419,7 @@ def root_bound(tb: MotionTables, init_paths, *, max_iter: int = 60, rel_tol: flo
                     added += 1
         if not added:
             break
+        last = time.perf_counter() - t1
     L, lam_b, sig_b = best
     return RootBound(float(L), float(master), lam_b, sig_b, it, len(cols), time.perf_counter() - t0, history)
 

@@ -33,7 +33,8 @@ def improve_by_groups(mm: MotionModel, paths, *, discount: float | None = None, 
         An admissible joint path.
     discount : float, optional
     deadline : float, optional
-        ``time.perf_counter()`` value after which no new batch starts.
+        ``time.perf_counter()`` value after which no new batch starts (a batch in progress
+        stops between its chunks of groups, without a move).
     seed : int
         Seeds the order of the triple batches.
     triples : bool
@@ -79,8 +80,10 @@ def improve_by_groups(mm: MotionModel, paths, *, discount: float | None = None, 
             return False
         t0 = time.perf_counter()
         steps[0] += 1
-        best = group_best_costs(mm, P, groups, discount=discount)
+        best = group_best_costs(mm, P, groups, discount=discount, deadline=deadline)
         last[0] = time.perf_counter() - t0
+        if best is None:  # the deadline passed between chunks
+            return False
         b = int(np.argmin(best))
         if not best[b] < J - 1e-12 * max(1.0, abs(J)):
             return False

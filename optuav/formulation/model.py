@@ -456,17 +456,20 @@ def _flow_rows(rows: _Rows, x_index, y_index, xcol, n: int) -> None:
     yin = xcol[yi, yk, yv]
     rows.add(np.concatenate([np.arange(nx_), yin]), np.concatenate([np.arange(nx_), ycols]),
              np.concatenate([np.ones(nx_), -np.ones(ny_)]), 0.0, 0.0, "flow_in", nx_)
-    out_keys = np.unique(np.stack([yi, yk, yu], axis=1), axis=0) if ny_ else np.zeros((0, 3), dtype=np.int64)
-    key_row = {tuple(map(int, q)): j for j, q in enumerate(out_keys)}
-    yrow = np.array([key_row[(int(a), int(b), int(c))] for a, b, c in zip(yi, yk, yu)], dtype=np.int64)
+    # one row per (i, k, u), in lexicographic order: the mixed-radix key (i, k, u) sorts the same way
+    K, V = xcol.shape[1], xcol.shape[2]
+    keys, yrow = np.unique((yi * K + yk) * V + yu, return_inverse=True)
+    out_keys = np.stack([keys // (K * V), keys // V % K, keys % V], axis=1).astype(np.int64)
+    yrow = yrow.reshape(-1).astype(np.int64)
     later = out_keys[:, 1] >= 2
     xs_prev = xcol[out_keys[later, 0], out_keys[later, 1] - 1, out_keys[later, 2]]
     rhs = np.where(later, 0.0, 1.0)
     rows.add(np.concatenate([yrow, np.nonzero(later)[0]]), np.concatenate([ycols, xs_prev]),
              np.concatenate([np.ones(ny_), -np.ones(len(xs_prev))]), rhs, rhs, "flow_out", len(out_keys))
-    for i in range(n):
-        if not np.any((out_keys[:, 0] == i) & (out_keys[:, 1] == 1)):
-            rows.add([], [], [], 1.0, 1.0, "flow_out", 1)  # 0 = 1: infeasible by construction
+    moves_first = np.zeros(n, dtype=bool)
+    moves_first[out_keys[out_keys[:, 1] == 1, 0]] = True
+    for _ in range(int(n - moves_first.sum())):
+        rows.add([], [], [], 1.0, 1.0, "flow_out", 1)  # 0 = 1: infeasible by construction
 
 
 def _centre_rows(rows: _Rows, x_index, off, n: int, N: int, d_off: int) -> None:

@@ -35,6 +35,10 @@ __all__ = ["SearchBounds", "search_bounds", "SearchResult", "joint_search", "lab
 #: ``max_states`` None: derived from ``budget`` (:func:`search_max_states`)
 SEARCH_DEFAULTS = dict(max_states=None, beam=8192, lookahead=2, lns=True, lns_share=0.1, bisection=True, root_iterations=60, terminal_subsets=True, work_limit=None, budget=2**31, order="id")
 
+#: shares of the time left under a time limit: the warm-start heuristic's rounds and extra
+#: planning orders (:func:`_first_incumbent`), the root bound's iterations after the first (:func:`_root`)
+HEURISTIC_SHARE, ROOT_SHARE = 0.4, 0.5
+
 #: group evaluations of one group-move run under a work limit (:func:`_lns`)
 LNS_STEPS = 12
 
@@ -82,6 +86,13 @@ class _Run:
 
     def now(self) -> float:
         return time.perf_counter() - self.t0
+
+    def share(self, frac: float) -> float | None:
+        """The ``time.perf_counter()`` value ``frac`` of the time left from now (None without a time limit)."""
+        if self.deadline is None:
+            return None
+        now = time.perf_counter()
+        return now + frac * max(self.deadline - now, 0.0)
 
     def tol(self) -> float:
         return max(self.abs_gap, self.rel_gap * abs(self.ub))
@@ -176,7 +187,7 @@ def _first_incumbent(run: _Run, start, heuristic_starts: int) -> np.ndarray | No
     from .heuristic import heuristic_paths
 
     f = run.f
-    H, _ = heuristic_paths(f.motion, f.weights, collision_free=f.collision_free, starts=heuristic_starts, seed=run.seed)
+    H, _ = heuristic_paths(f.motion, f.weights, collision_free=f.collision_free, starts=heuristic_starts, seed=run.seed, deadline=run.share(HEURISTIC_SHARE))
     if H is None or validate(f.map, H, f.N):
         H = feasible_joint_path(f.map, f.N, f.motion)
     if H is None:
@@ -191,10 +202,13 @@ def _first_incumbent(run: _Run, start, heuristic_starts: int) -> np.ndarray | No
 
 
 def _root(run: _Run, H) -> None:
-    """The root bound by column generation, lifted by the terminal vertex sets, and the
-    search's bound tables at its centres."""
-    o, tb = run.o, run.tb
-    rb = root_bound(tb, H, max_iter=int(o["root_iterations"]), deadline=run.deadline)
+    """The root bound by column generation, lifted by the terminal vertex sets (and at least
+    the stage-0 cost plus each stage's box bound, ``Formulation.col_lo``), and the search's
+    bound tables at its centres."""
+    o, tb, f = run.o, run.tb, run.f
+    run.extras["box_bound"] = f.offset + float(f.cost[f.t_offset:] @ f.col_lo[f.t_offset:])
+    run.prove(run.extras["box_bound"])  # a floor under a root bound cut short by the clock
+    rb = root_bound(tb, H, max_iter=int(o["root_iterations"]), deadline=run.share(ROOT_SHARE))
     run.root = rb
     run.prove(rb.bound)
     qN = 0.0
@@ -202,6 +216,7 @@ def _root(run: _Run, H) -> None:
     if subsets is not None and len(subsets):
         ls, qN = subset_bound(tb, rb.lam, subsets)
         run.prove(ls)
+    run.extras["root_floor"] = run.lb  # the best of the bounds above
     run.sb = search_bounds(tb, rb.lam, rb.sigma, lookahead=int(o["lookahead"]), terminal=qN)
     if run.closed():
         run.status, run.certified = "optimal", "root"
@@ -284,8 +299,9 @@ def _outcome(run: _Run) -> SolveOutcome:
     if run.status != "optimal" and run.closed():
         run.status, run.certified = "optimal", run.certified or "root"
     why = run.last.status if run.last is not None else "time"
-    message = "" if run.status == "optimal" else f"search ended without proof ({why})" + ("; the bound is the root's raised by threshold proofs" if run.lb > run.root.bound else "")
     rb = run.root
+    message = "" if run.status == "optimal" else f"search ended without proof ({why})" + ("; the bound is the root's raised by threshold proofs" if run.lb > run.extras["root_floor"] else
+                                                                                        "; the bound is the stage boxes' (above the root's)" if run.lb == run.extras["box_bound"] > rb.bound else "")
     extras = {**run.extras, "phase_times_s": run.phases, "certified_by": run.certified, "root_bound": rb.bound, "root_time_s": rb.time_s, "root_iterations": rb.iterations,
               "root_columns": rb.columns, "bound_history": run.bound_history, "incumbent_history": run.incumbent_history, "states_expanded": run.expanded, "work": run.expanded,
               "peak_memory_mb": run.peak_mb, "searches": run.searches, "max_states": int(run.o["max_states"]), "budget": int(run.o["budget"]), "work_limit": run.o["work_limit"]}
