@@ -303,9 +303,10 @@ def run_issue19(base: str, here: str, tl: float, work: int, reps: int, which: st
             a = dict(family=fam, m=m, n=n, dN=dN)
             b = _child(base, _CHILD_SOLVE, tl=tl, so=None, **a)
             c = _child(here, _CHILD_SOLVE, tl=tl, so=None, **a)
-            w1 = _child(here, _CHILD_SOLVE, tl=None, so={"work_limit": work}, **a)
-            w2 = _child(here, _CHILD_SOLVE, tl=None, so={"work_limit": work}, **a)
-            same = all(w1.get(x) == w2.get(x) for x in ("status", "cost", "lb"))
+            if work:
+                w1 = _child(here, _CHILD_SOLVE, tl=None, so={"work_limit": work}, **a)
+                w2 = _child(here, _CHILD_SOLVE, tl=None, so={"work_limit": work}, **a)
+            same = all(w1.get(x) == w2.get(x) for x in ("status", "cost", "lb")) if work else None
 
             def cell(d, states=False):
                 if d.get("status") == "crashed":
@@ -313,7 +314,7 @@ def run_issue19(base: str, here: str, tl: float, work: int, reps: int, which: st
                 g = _gap(d)
                 return f"{d['status']}, {d['cost']:.6f}, {d['lb']:.6f}, {100 * g:.2f} %, {d['s']:.1f}" + (f", {d['expanded']}" if states else "")
 
-            lines.append(f"| {fam}/{m}/{n}/N*{'+' + str(dN) if dN else ''} | {cell(b)} | {cell(c)} | {cell(w1, True)} | {'yes' if same else 'NO'} |")
+            lines.append(f"| {fam}/{m}/{n}/N*{'+' + str(dN) if dN else ''} | {cell(b)} | {cell(c)} | {cell(w1, True) if work else 'not run'} | {'–' if same is None else 'yes' if same else 'NO'} |")
             print(lines[-1], flush=True)
     load1 = os.getloadavg()
     lines += ["", f"Load average at the end {load1[0]:.1f} / {load1[1]:.1f} / {load1[2]:.1f}.",
@@ -374,7 +375,7 @@ def run_large(base: str, here: str, tl: float, ns, seeds, cache: str) -> int:
         for seed in seeds:
             pkl, _, s, _, N = mission("large", n, seed, Path(cache))
             pi = _child(here, _CHILD_LARGE_START, pickle=pkl, N=N, tl=tl)
-            start = pi.get("paths") if pi.get("status") in ("optimal", "converged", "time_limit", "max_iterations", "ok") or pi.get("paths") else None
+            start = pi.get("paths") or None  # partial-info's paths are admissible whatever its status
             b = _child(base, _CHILD_LARGE, pickle=pkl, N=N, tl=tl, start=start)
             c = _child(here, _CHILD_LARGE, pickle=pkl, N=N, tl=tl, start=start)
 
@@ -404,7 +405,7 @@ if __name__ == "__main__":
     ap.add_argument("--issue19", choices=("kernel", "goals", "all"), default="all")
     ap.add_argument("--base", default="/work/wt/base", help="the baseline tree (PYTHONPATH of its child processes)")
     ap.add_argument("--time-limit", type=float, default=60.0)
-    ap.add_argument("--work-limit", type=int, default=10_000_000)
+    ap.add_argument("--work-limit", type=int, default=10_000_000, help="0: no work-limited runs")
     ap.add_argument("--reps", type=int, default=3)
     ap.add_argument("--only", default=None, help="comma-separated indices into ISSUE19 (default: every instance)")
     ap.add_argument("--large", action="store_true", help="the certificate at n = --ns (default 60,100), seeds --seeds (1,2,3), with partial-info + pairs as start")
