@@ -3,6 +3,8 @@
 * :func:`stage_norm`: the stage cost of centre offsets under the squared (paper eq. (5)) or a
   linear norm;
 * :func:`successor_min`: the min-over-successors step of every backward DP here;
+* :func:`compressed_reduce`: the reduction (min, max, or) over each row of a move matrix of
+  values given per move, under :func:`successor_min` and the certificate's bound tables;
 * :func:`single_path_dp`: one UAV's cheapest path through its reachable sets for given stage
   costs, by backward DP (the best response of paper Sec. III, the warm-start heuristic of the
   certificate).
@@ -17,7 +19,7 @@ from scipy import sparse
 
 from .motion import MotionModel
 
-__all__ = ["stage_norm", "successor_min", "single_path_dp"]
+__all__ = ["stage_norm", "successor_min", "compressed_reduce", "single_path_dp"]
 
 
 def stage_norm(d: np.ndarray, objective: str = "l2") -> np.ndarray:
@@ -28,6 +30,44 @@ def stage_norm(d: np.ndarray, objective: str = "l2") -> np.ndarray:
     if objective == "l1":
         return np.sum(np.abs(d), axis=-1)
     return np.max(np.abs(d), axis=-1)
+
+
+def compressed_reduce(M, entry_values: np.ndarray, ufunc=np.minimum, fill=np.inf, axis: int = 0) -> np.ndarray:
+    """``ufunc`` reduced over each compressed slice of the sparse ``M`` (a row of a CSR matrix,
+    a column of a CSC one) of values given per stored entry.
+
+    Parameters
+    ----------
+    M : csr_matrix or csc_matrix
+    entry_values : ndarray
+        One value per stored entry of ``M`` (in its storage order) along ``axis``.
+    ufunc : numpy ufunc
+        ``np.minimum``, ``np.maximum``, ``np.bitwise_or``, ...
+    fill : scalar
+        The value of an empty slice.
+    axis : int
+
+    Returns
+    -------
+    ndarray
+        ``entry_values``' shape with ``axis`` of length the number of slices.
+
+    Examples
+    --------
+    >>> M = sparse.csr_matrix(np.array([[0, 1, 1], [0, 0, 0], [1, 0, 0]], dtype=bool))
+    >>> compressed_reduce(M, np.array([4.0, 3.0, 7.0])).tolist()
+    [3.0, inf, 7.0]
+    """
+    vals = np.asarray(entry_values)
+    shape = list(vals.shape)
+    shape[axis] = len(M.indptr) - 1
+    out = np.full(shape, fill, dtype=vals.dtype)
+    nz = np.diff(M.indptr) > 0
+    if vals.shape[axis]:
+        idx = [slice(None)] * vals.ndim
+        idx[axis] = nz
+        out[tuple(idx)] = ufunc.reduceat(vals, M.indptr[:-1][nz], axis=axis)
+    return out
 
 
 def successor_min(M: sparse.csr_matrix, values: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -59,19 +99,18 @@ def successor_min(M: sparse.csr_matrix, values: np.ndarray) -> tuple[np.ndarray,
     if squeeze:
         vals = vals[:, None]
     V, Q = M.shape[0], vals.shape[1]
-    best = np.full((V, Q), np.inf)
+    cand = vals[M.indices]  # (nnz, Q)
+    best = compressed_reduce(M, cand)
     arg = np.full((V, Q), -1, dtype=int)
     counts = np.diff(M.indptr)
     rows = np.nonzero(counts)[0]
     if len(rows):
-        cand = vals[M.indices]  # (nnz, Q)
         starts = M.indptr[rows]
-        mins = np.minimum.reduceat(cand, starts, axis=0)
+        mins = best[rows]
         hit = cand <= np.repeat(mins, counts[rows], axis=0)
         pos = np.where(hit, np.arange(len(M.indices))[:, None], len(M.indices))
         first = np.minimum.reduceat(pos, starts, axis=0)
         ok = np.isfinite(mins)
-        best[rows] = mins
         arg[rows] = np.where(ok, M.indices[np.minimum(first, len(M.indices) - 1)], -1)
     if squeeze:
         return best[:, 0], arg[:, 0]

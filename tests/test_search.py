@@ -576,3 +576,35 @@ def test_stage_box_bound_is_the_floor_of_a_weak_root(monkeypatch):
     out = solve_search(build_model(tm, N), work_limit=1, lns=False, bisection=False, terminal_subsets=False)
     assert out.status == "time_limit" and "stage boxes'" in out.message
     assert out.lower_bound == out.stats["box_bound"] > -1e9 and out.lower_bound <= best + 1e-9
+
+
+def test_compressed_reduce_against_a_loop():
+    """optuav.dp.compressed_reduce (the bound tables' kernel) against a plain loop over the rows
+    of a CSR and the columns of a CSC matrix, with empty rows, for min, max and bitwise or."""
+    from scipy import sparse
+
+    from optuav.dp import compressed_reduce
+
+    rng = np.random.default_rng(3)
+    A = sparse.random(7, 5, density=0.4, random_state=4, format="csr")
+    A.data[:] = 1.0
+    A[2, :] = 0.0
+    A.eliminate_zeros()
+    A.sort_indices()
+    vals = rng.uniform(-1, 1, (A.nnz, 2))
+    for uf, fill in ((np.minimum, np.inf), (np.maximum, -np.inf)):
+        got = compressed_reduce(A, vals, uf, fill)
+        for u in range(7):
+            seg = vals[A.indptr[u] : A.indptr[u + 1]]
+            assert np.array_equal(got[u], uf.reduce(seg, axis=0) if len(seg) else np.full(2, fill))
+    bits = rng.integers(0, 2**40, A.nnz).astype(np.uint64)
+    got = compressed_reduce(A, bits, np.bitwise_or, 0)
+    assert got.dtype == np.uint64 and got[2] == 0
+    assert all(got[u] == np.bitwise_or.reduce(bits[A.indptr[u] : A.indptr[u + 1]]) for u in range(7) if A.indptr[u + 1] > A.indptr[u])
+    C = A.tocsc()
+    per = rng.uniform(size=(3, C.nnz))
+    got = compressed_reduce(C, per, axis=1)
+    for v in range(5):
+        seg = per[:, C.indptr[v] : C.indptr[v + 1]]
+        assert np.array_equal(got[:, v], seg.min(axis=1) if seg.shape[1] else np.full(3, np.inf))
+    assert np.all(compressed_reduce(sparse.csr_matrix((3, 3)), np.zeros(0)) == np.inf)

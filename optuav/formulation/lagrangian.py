@@ -39,6 +39,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy import sparse
 
+from ..dp import compressed_reduce
 from ..motion import MotionModel, terminal_compatible
 
 __all__ = ["MotionTables", "motion_tables", "forward_values", "backward_values", "RootBound", "root_bound", "lagrangian_bound"]
@@ -120,15 +121,6 @@ def motion_tables(mm: MotionModel, weights, cliques, collision_free: bool = Fals
     return MotionTables(mm, np.asarray(weights, dtype=float), tm.pos - tm.target, alive, succ, pred, [list(map(int, q)) for q in cliques], terminal_compatible(tm), bool(collision_free), np.asarray(tm.final_domain, dtype=int))
 
 
-def _rowmin(M: sparse.csr_matrix, vals: np.ndarray, fill=np.inf) -> np.ndarray:
-    """min over each row of M of ``vals`` (one value per stored entry, M's order); ``fill`` on empty rows."""
-    out = np.full(M.shape[0], fill)
-    nz = np.diff(M.indptr) > 0
-    if len(vals):
-        out[nz] = np.minimum.reduceat(vals, M.indptr[:-1][nz])
-    return out
-
-
 def stage_linear(tb: MotionTables, lam: np.ndarray) -> np.ndarray:
     """ℓ_k(v) = (2 w_k / n) λ_k · o(v), shape (N+1, V) (row 0 is zero); ``lam`` is (N+1, 2)."""
     ell = (2.0 * tb.weights[:, None] / tb.n) * (lam @ tb.offsets.T)
@@ -145,7 +137,7 @@ def backward_values(tb: MotionTables, ell: np.ndarray, terminal: np.ndarray) -> 
     for k in range(N - 1, -1, -1):
         M = tb.succ[k]
         a = ell[k + 1] + T[k + 1]
-        T[k] = _rowmin(M, a[M.indices])
+        T[k] = compressed_reduce(M, a[M.indices])
     return T
 
 
@@ -156,12 +148,7 @@ def forward_values(tb: MotionTables, ell: np.ndarray) -> np.ndarray:
     F[0, np.arange(n), tb.starts] = 0.0
     for k in range(1, N + 1):
         P = tb.pred[k - 1]
-        vals = F[k - 1][:, P.indices]  # (n, nnz)
-        out = np.full((n, V), np.inf)
-        nz = np.diff(P.indptr) > 0
-        if vals.shape[1]:
-            out[:, nz] = np.minimum.reduceat(vals, P.indptr[:-1][nz], axis=1)
-        F[k] = out + ell[k][None, :]
+        F[k] = compressed_reduce(P, F[k - 1][:, P.indices], axis=1) + ell[k][None, :]  # min over each node's predecessors
     return F
 
 

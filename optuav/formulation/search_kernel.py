@@ -36,6 +36,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from ..dp import compressed_reduce
 from .lagrangian import MotionTables, backward_values, stage_linear, vertex_prices
 
 __all__ = ["SearchBounds", "search_bounds", "SearchResult", "joint_search", "labelled_search", "prove_threshold", "state_bytes", "radius_order"]
@@ -101,12 +102,8 @@ def search_bounds(tb: MotionTables, lam: np.ndarray, sigma_q: np.ndarray, lookah
     for t in range(1, L + 1):
         for k in range(0, N - t + 1):
             M = tb.succ[k]
-            nz = np.diff(M.indptr) > 0
-            if not len(M.indices):
-                continue
-            for c in (0, 1):
-                lo[t, k, nz, c] = np.minimum.reduceat(lo[t - 1, k + 1, M.indices, c], M.indptr[:-1][nz])
-                hi[t, k, nz, c] = np.maximum.reduceat(hi[t - 1, k + 1, M.indices, c], M.indptr[:-1][nz])
+            lo[t, k] = compressed_reduce(M, lo[t - 1, k + 1, M.indices])
+            hi[t, k] = compressed_reduce(M, hi[t - 1, k + 1, M.indices], np.maximum, -np.inf)
     fin = None
     D = tb.domain
     if len(D) <= 64:
@@ -114,9 +111,7 @@ def search_bounds(tb: MotionTables, lam: np.ndarray, sigma_q: np.ndarray, lookah
         fin[N, D] = np.left_shift(np.uint64(1), np.arange(len(D), dtype=np.uint64))
         for k in range(N - 1, -1, -1):
             M = tb.succ[k]
-            nz = np.diff(M.indptr) > 0
-            if len(M.indices):
-                fin[k, nz] = np.bitwise_or.reduceat(fin[k + 1, M.indices], M.indptr[:-1][nz])
+            fin[k] = compressed_reduce(M, fin[k + 1, M.indices], np.bitwise_or, 0)
     return SearchBounds(lam, ell, T, A, const, lo, hi, L, fin, float(terminal))
 
 
