@@ -608,3 +608,23 @@ def test_compressed_reduce_against_a_loop():
         seg = per[:, C.indptr[v] : C.indptr[v + 1]]
         assert np.array_equal(got[:, v], seg.min(axis=1) if seg.shape[1] else np.full(3, np.inf))
     assert np.all(compressed_reduce(sparse.csr_matrix((3, 3)), np.zeros(0)) == np.inf)
+
+
+def test_group_moves_draw_their_triples_on_large_teams(monkeypatch):
+    from optuav.formulation import lns
+
+    rng = np.random.default_rng(0)
+    listed, total = lns._triple_batches(5, 4, rng)
+    seen = np.concatenate([next(listed) for _ in range(3)])
+    assert total == 10 and len({tuple(t) for t in seen[:10]}) == 10  # every triple once, then again
+    monkeypatch.setattr(lns, "TRIPLES_LISTED", 2)
+    drawn, total = lns._triple_batches(9, 50, rng)
+    T = next(drawn)
+    assert total == 2 and T.shape == (50, 3) and (T.min() >= 0) and (T.max() < 9)
+    assert np.all(T[:, 0] < T[:, 1]) and np.all(T[:, 1] < T[:, 2])  # distinct UAVs
+    tm = _map(2, n_uavs=4)
+    N = min_horizon(tm) + 1
+    mm = build_model(tm, N).motion
+    P = feasible_joint_path(tm, N, mm)
+    Q, c, moves = improve_by_groups(mm, P, seed=1)
+    assert validate(tm, Q, N) == [] and c <= team_cost(tm, P) + 1e-12 and c == pytest.approx(team_cost(tm, Q), rel=1e-12)

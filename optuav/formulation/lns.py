@@ -7,12 +7,14 @@ of its members' reachable sets with the joint rules as masks: the shared kernel
 :func:`optuav.groups.group_best_costs` / :func:`optuav.groups.group_best_response`.  Each round
 evaluates every pair at once and moves the pair with the largest gain; when no pair gains,
 batches of triples drawn with ``seed`` are tried the same way (all triples of a large team
-cost too much per round), and after a triple move the pairs are tried again.  Every accepted
+cost too much per round; beyond :data:`TRIPLES_LISTED` triples they are drawn at random), and
+after a triple move the pairs are tried again.  Every accepted
 move lowers J, so the search ends; at its end no pair (and no triple tried) can gain.
 """
 
 from __future__ import annotations
 
+import math
 import time
 
 import numpy as np
@@ -21,6 +23,34 @@ from ..groups import all_groups, group_best_costs, group_best_response
 from ..motion import MotionModel
 
 __all__ = ["improve_by_groups"]
+
+#: teams with more triples than this draw their triple batches at random (listing C(n, 3)
+#: triples takes seconds at n = 300)
+TRIPLES_LISTED = 200_000
+
+
+def _triple_batches(n: int, batch: int, rng):
+    """(an endless iterator of batches of ``batch`` triples, how many to try without a gain):
+    every triple once in a random order, cycling, when there are at most
+    :data:`TRIPLES_LISTED`; else triples of distinct UAVs drawn afresh, :data:`TRIPLES_LISTED`
+    of them."""
+    total = math.comb(n, 3)
+    if total <= TRIPLES_LISTED:
+        trip = all_groups(n, 3)[rng.permutation(total)]
+
+        def listed():
+            cursor = 0
+            while True:
+                yield trip[cursor : cursor + batch]
+                cursor = (cursor + batch) % total
+
+        return listed(), total
+
+    def drawn():
+        while True:
+            yield np.sort(np.argsort(rng.random((batch, n)), axis=1)[:, :3], axis=1)
+
+    return drawn(), TRIPLES_LISTED
 
 
 def improve_by_groups(mm: MotionModel, paths, *, discount: float | None = None, deadline: float | None = None, seed=0, triples: bool = True, batch: int = 64, max_moves: int = 10_000, max_steps: int | None = None) -> tuple[np.ndarray, float, int]:
@@ -60,9 +90,7 @@ def improve_by_groups(mm: MotionModel, paths, *, discount: float | None = None, 
     J = team_cost(mm.map, P, discount)
     rng = np.random.default_rng(seed)
     pairs = all_groups(n, 2) if n >= 2 else np.zeros((0, 2), dtype=int)
-    trip = all_groups(n, 3) if triples and n >= 3 else np.zeros((0, 3), dtype=int)
-    trip = trip[rng.permutation(len(trip))]
-    cursor = 0  # next triple batch
+    batches, n_trip = _triple_batches(n, batch, rng) if triples and n >= 3 else (None, 0)
     tried = 0  # triples tried since the last move
     moves = 0
 
@@ -97,10 +125,9 @@ def improve_by_groups(mm: MotionModel, paths, *, discount: float | None = None, 
     while moves < max_moves and not late():
         if step(pairs):
             continue
-        if not len(trip) or tried >= len(trip) or late():
+        if not n_trip or tried >= n_trip or late():
             break
-        chunk = trip[cursor : cursor + batch]
-        cursor = (cursor + batch) % len(trip)
+        chunk = next(batches)
         if step(chunk):
             tried = 0
         else:

@@ -39,7 +39,7 @@ SEARCH_DEFAULTS = dict(max_states=None, beam=8192, lookahead=2, lns=True, lns_sh
 
 #: shares of the time left under a time limit: the warm-start heuristic's rounds and extra
 #: planning orders (:func:`_first_incumbent`), the root bound's iterations after the first (:func:`_root`)
-HEURISTIC_SHARE, ROOT_SHARE = 0.4, 0.5
+HEURISTIC_SHARE, ROOT_SHARE = 0.6, 0.5
 
 #: group evaluations of one group-move run under a work limit (:func:`_lns`)
 LNS_STEPS = 12
@@ -241,6 +241,18 @@ def _lns(run: _Run) -> None:
     run.offer(Q, c)
 
 
+def _last_moves(run: _Run) -> None:
+    """Under a time limit alone, group moves from the incumbent in the time a search that
+    stopped on the clock (its next sub-layer predicted past the deadline) left over."""
+    from .lns import improve_by_groups
+
+    f = run.f
+    if not run.o["lns"] or run.closed() or run.deadline is None or run.work_left is not None or f.map.n_uavs < 2 or time.perf_counter() >= run.deadline:
+        return
+    Q, c, _ = improve_by_groups(f.motion, run.P, discount=f.discount, deadline=run.deadline, seed=run.seed)
+    run.offer(Q, c)
+
+
 def _cheap(run: _Run) -> int:
     """A beam of 128, group moves and the exact search capped at 1e5 states per layer;
     returns the beam width used (0: no beams)."""
@@ -366,5 +378,6 @@ def solve_search(f, *, time_limit: float | None = None, start=None, seed=0, heur
         _beams(run, width)
         if o["bisection"]:
             _ascend(run)
+        _last_moves(run)
     run.phases["incumbents_and_search"] = run.now() - t1
     return _outcome(run)
