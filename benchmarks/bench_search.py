@@ -248,10 +248,10 @@ print(json.dumps(dict(s=dt, status=r.status, expanded=r.expanded, peak_states=r.
 
 _CHILD_SOLVE = _CHILD_SETUP + """
 from optuav.planners.milp import solve_milp
-t = time.perf_counter()
+t, c = time.perf_counter(), time.process_time()
 r = solve_milp(tm, horizon=N, method="search", seed=0, time_limit=a["tl"], **({"search_options": a["so"]} if a["so"] else {}))
 e = r.extras
-print(json.dumps(dict(s=time.perf_counter() - t, status=r.status, cost=r.cost, lb=r.lower_bound, by=e.get("certified_by"), expanded=e.get("states_expanded"), mb=e.get("peak_memory_mb"))))
+print(json.dumps(dict(s=time.perf_counter() - t, cpu=time.process_time() - c, status=r.status, cost=r.cost, lb=r.lower_bound, by=e.get("certified_by"), expanded=e.get("states_expanded"), mb=e.get("peak_memory_mb"))))
 """
 
 
@@ -357,6 +357,26 @@ print(json.dumps(dict(s=time.perf_counter() - t, cpu=time.process_time() - c, st
 """
 
 
+def run_corners(base: str, here: str, reps: int) -> int:
+    """Print CPU seconds (medians of ``reps`` alternating runs per tree) of the corner instances
+    of :data:`ISSUE19`, which certify: the "no corner instance more than 10 % slower" check."""
+    import os
+
+    print(f"load {os.getloadavg()[0]:.1f}")
+    for fam, m, n, dN in [x for x in ISSUE19 if x[0] == "corner"]:
+        a = dict(family=fam, m=m, n=n, dN=dN, tl=None, so=None)
+        cpu = {"base": [], "new": []}
+        for _ in range(reps):
+            for name, tree in (("base", base), ("new", here)):
+                d = _child(tree, _CHILD_SOLVE, **a)
+                assert d["status"] == "optimal", d
+                cpu[name].append(d["cpu"])
+        mb, mn = statistics.median(cpu["base"]), statistics.median(cpu["new"])
+        print(f"| {fam}/{m}/{n}/N*{'+' + str(dN) if dN else ''} | {mb:.2f} ({', '.join(f'{x:.2f}' for x in cpu['base'])}) | {mn:.2f} ({', '.join(f'{x:.2f}' for x in cpu['new'])}) | {mn / mb:.2f} |", flush=True)
+    print(f"load {os.getloadavg()[0]:.1f}")
+    return 0
+
+
 def run_large(base: str, here: str, tl: float, ns, seeds, cache: str) -> int:
     """Write benchmarks/results/certificate.large.md: per mission, partial-info + pairs (this
     tree, ``tl`` s), then the certificate with its paths as ``start`` in the baseline tree and in
@@ -409,10 +429,13 @@ if __name__ == "__main__":
     ap.add_argument("--reps", type=int, default=3)
     ap.add_argument("--only", default=None, help="comma-separated indices into ISSUE19 (default: every instance)")
     ap.add_argument("--large", action="store_true", help="the certificate at n = --ns (default 60,100), seeds --seeds (1,2,3), with partial-info + pairs as start")
+    ap.add_argument("--corners", action="store_true", help="CPU seconds of the corner instances, --reps alternating runs per tree")
     ap.add_argument("--ns", default="60,100")
     ap.add_argument("--seeds", default="1,2,3")
     ap.add_argument("--cache", default=str(Path(__import__("tempfile").gettempdir()) / "optuav_scaling_maps"), help="bench_scaling.py's map cache")
     args = ap.parse_args()
+    if args.corners:
+        raise SystemExit(run_corners(args.base, str(Path(__file__).resolve().parents[1]), args.reps))
     if args.large:
         raise SystemExit(run_large(args.base, str(Path(__file__).resolve().parents[1]), args.time_limit, [int(x) for x in args.ns.split(",")],
                                    [int(x) for x in args.seeds.split(",")], args.cache))

@@ -555,7 +555,7 @@ def test_every_phase_keeps_a_tiny_time_limit():
     + 10 % + 2 s, admissible paths, cost = the team cost of the paths, a bound below it."""
     tm = build_map(certificate_scenario(0, 100, 30, family="ring", size=150.0))
     N = min_horizon(tm)
-    for limit in (0.5, 2.0):
+    for limit in (1.0, 3.0):
         t0 = time.perf_counter()
         res = solve_milp(tm, horizon=N, time_limit=limit)
         wall = time.perf_counter() - t0

@@ -346,7 +346,8 @@ def solve_search(f, *, time_limit: float | None = None, start=None, seed=0, heur
         ``method="search"``; ``stats``: ``certified_by`` ("root", "search", "threshold" or
         None), ``root_bound``, ``bound_history`` and ``incumbent_history`` ((seconds, value)
         pairs), ``states_expanded`` (= ``work``), ``peak_memory_mb``, ``max_states``,
-        ``budget``, ``work_limit``, ``phase_times_s``, ``searches``, ``start_cost``.
+        ``budget``, ``work_limit``, ``phase_times_s``, ``searches``, ``start_cost``,
+        ``box_bound`` (the stage-box bound under the root's).
 
     Raises
     ------
