@@ -4,7 +4,8 @@
   linear norm;
 * :func:`successor_min`: the min-over-successors step of every backward DP here;
 * :func:`compressed_reduce`: the reduction (min, max, or) over each row of a move matrix of
-  values given per move, under :func:`successor_min` and the certificate's bound tables;
+  values given per move, under the certificate's bound tables (:func:`successor_min` keeps
+  its own, with the argmin, in the planners' inner loops);
 * :func:`single_path_dp`: one UAV's cheapest path through its reachable sets for given stage
   costs, by backward DP (the best response of paper Sec. III, the warm-start heuristic of the
   certificate).
@@ -99,18 +100,19 @@ def successor_min(M: sparse.csr_matrix, values: np.ndarray) -> tuple[np.ndarray,
     if squeeze:
         vals = vals[:, None]
     V, Q = M.shape[0], vals.shape[1]
-    cand = vals[M.indices]  # (nnz, Q)
-    best = compressed_reduce(M, cand)
+    best = np.full((V, Q), np.inf)
     arg = np.full((V, Q), -1, dtype=int)
     counts = np.diff(M.indptr)
     rows = np.nonzero(counts)[0]
     if len(rows):
+        cand = vals[M.indices]  # (nnz, Q)
         starts = M.indptr[rows]
-        mins = best[rows]
+        mins = np.minimum.reduceat(cand, starts, axis=0)
         hit = cand <= np.repeat(mins, counts[rows], axis=0)
         pos = np.where(hit, np.arange(len(M.indices))[:, None], len(M.indices))
         first = np.minimum.reduceat(pos, starts, axis=0)
         ok = np.isfinite(mins)
+        best[rows] = mins
         arg[rows] = np.where(ok, M.indices[np.minimum(first, len(M.indices) - 1)], -1)
     if squeeze:
         return best[:, 0], arg[:, 0]
