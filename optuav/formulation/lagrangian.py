@@ -39,7 +39,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy import sparse
 
-from ..dp import compressed_reduce
+from ..dp import successor_reduce
 from ..motion import MotionModel, terminal_compatible
 
 __all__ = ["MotionTables", "motion_tables", "forward_values", "backward_values", "RootBound", "root_bound", "lagrangian_bound"]
@@ -135,9 +135,7 @@ def backward_values(tb: MotionTables, ell: np.ndarray, terminal: np.ndarray) -> 
     T = np.full((N + 1, tb.V), np.inf)
     T[N] = np.where(tb.alive[N], terminal, np.inf)
     for k in range(N - 1, -1, -1):
-        M = tb.succ[k]
-        a = ell[k + 1] + T[k + 1]
-        T[k] = compressed_reduce(M, a[M.indices])
+        T[k] = successor_reduce(tb.succ[k], ell[k + 1] + T[k + 1])
     return T
 
 
@@ -147,8 +145,7 @@ def forward_values(tb: MotionTables, ell: np.ndarray) -> np.ndarray:
     F = np.full((N + 1, n, V), np.inf)
     F[0, np.arange(n), tb.starts] = 0.0
     for k in range(1, N + 1):
-        P = tb.pred[k - 1]
-        F[k] = compressed_reduce(P, F[k - 1][:, P.indices], axis=1) + ell[k][None, :]  # min over each node's predecessors
+        F[k] = successor_reduce(tb.pred[k - 1], F[k - 1].T).T + ell[k][None, :]  # the csc form: over predecessors
     return F
 
 

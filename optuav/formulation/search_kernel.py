@@ -36,7 +36,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ..dp import compressed_reduce
+from ..dp import successor_reduce
 from .lagrangian import MotionTables, backward_values, stage_linear, vertex_prices
 
 __all__ = ["SearchBounds", "search_bounds", "SearchResult", "joint_search", "labelled_search", "prove_threshold", "state_bytes", "radius_order"]
@@ -101,17 +101,15 @@ def search_bounds(tb: MotionTables, lam: np.ndarray, sigma_q: np.ndarray, lookah
     hi[0] = tb.offsets[None]
     for t in range(1, L + 1):
         for k in range(0, N - t + 1):
-            M = tb.succ[k]
-            lo[t, k] = compressed_reduce(M, lo[t - 1, k + 1, M.indices])
-            hi[t, k] = compressed_reduce(M, hi[t - 1, k + 1, M.indices], np.maximum, -np.inf)
+            lo[t, k] = successor_reduce(tb.succ[k], lo[t - 1, k + 1], np.minimum, np.inf)
+            hi[t, k] = successor_reduce(tb.succ[k], hi[t - 1, k + 1], np.maximum, -np.inf)
     fin = None
     D = tb.domain
     if len(D) <= 64:
         fin = np.zeros((N + 1, V), dtype=np.uint64)
         fin[N, D] = np.left_shift(np.uint64(1), np.arange(len(D), dtype=np.uint64))
         for k in range(N - 1, -1, -1):
-            M = tb.succ[k]
-            fin[k] = compressed_reduce(M, fin[k + 1, M.indices], np.bitwise_or, 0)
+            fin[k] = successor_reduce(tb.succ[k], fin[k + 1], np.bitwise_or, 0)
     return SearchBounds(lam, ell, T, A, const, lo, hi, L, fin, float(terminal))
 
 

@@ -146,7 +146,8 @@ def _records() -> list[Planner]:
 
     grid = O("grid", "float", None, "step h of the grid Z of centre estimates (None: the planner's default)", low=0, low_open=True, nullable=True, check=grid_check)
     polish = O("polish", "choice", "none", "ours: then pair moves (pairs), or pair and triple moves (triples), until no group improves", choices=POLISH_MODES)
-    return [_full_info_record(), _partial_info_record(grid, polish), _ndp_record(polish), _milp_record()]
+    pi = _partial_info_record(grid, polish)
+    return [_full_info_record(), pi, _ndp_record(polish, pi), _milp_record()]
 
 
 def _full_info_record() -> Planner:
@@ -193,22 +194,26 @@ def _partial_info_record(grid: OptionSpec, polish: OptionSpec) -> Planner:
     )
 
 
-def _ndp_record(polish: OptionSpec) -> Planner:
-    """The ndp record."""
+def _ndp_record(polish: OptionSpec, partial_info: Planner) -> Planner:
+    """The ndp record (its run: ``solve_ndp`` with ``partial_options`` the defaults of the
+    ``partial_info`` record's own options, for ``init="partial"``)."""
+    import functools
+
     from .ndp import solve_ndp
     from .ndp.algorithm import PRESETS, STEP_RULES
     from .ndp.predictor import INITS
     from .ndp.size import NDP_BUDGET
 
+    partial = MappingProxyType({k: o.default for k, o in partial_info.options.items() if k not in COMMON and k != "polish"})
     return Planner(
         "ndp",
-        solve_ndp,
+        functools.partial(solve_ndp, partial_options=partial),
         exact=False,
         proves_bound=False,
         supports=frozenset(FEATURES),
         options=_specs(
-            O("preset", "choice", "ours", "the values of init, update, accept, finish, step_size and grid left unset: ours (sequential update, "
-              "step_size 1, grid region/100, finish nash) or paper (the paper's algorithm: simultaneous, 0.5, region/40, no finish)", choices=tuple(PRESETS)),
+            O("preset", "choice", "ours", "the values of init, update, accept, finish, step_size, grid and batches left unset: ours (init partial, sequential update "
+              "in 4 batches, step_size 1, grid region/100, finish nash) or paper (the paper's algorithm: target, simultaneous, 0.5, region/40, no finish)", choices=tuple(PRESETS)),
             O("iterations", "int", 5, "maximum NDP iterations", low=1),
             O("numbersim", "int", 64, "simulated runs per value iteration", low=1),
             O("grid", "float", None, "step h of the grid Z of centre estimates", low=0, low_open=True, nullable=True, check=grid_check,
@@ -218,8 +223,8 @@ def _ndp_record(polish: OptionSpec) -> Planner:
             O("exploration", "float", 0.2, "probability that a run's explorer takes a random admissible move", low=0, high=1),
             O("step_size", "float", None, "temporal-difference step gamma", low=0, low_open=True, high=1, nullable=True,
               default_doc="by preset: 1 (ours) or 0.5 (paper)"),
-            O("init", "choice", None, "how the predictor starts (target, identity: the paper's; solo, counts: ours)", choices=INITS, nullable=True,
-              default_doc="by preset: target"),
+            O("init", "choice", None, "how the predictor starts (target, identity: the paper's; solo, counts, partial: ours)", choices=INITS, nullable=True,
+              default_doc="by preset: partial (ours) or target (paper)"),
             O("evaluate", "bool", True, "also simulate the pure policies under noise each iteration"),
             O("patience", "int", 2, "iterations the greedy paths must repeat to stop as converged", low=1),
             O("step_rule", "choice", "constant", "TD step rule (replace_new: ours)", choices=STEP_RULES),
@@ -227,11 +232,13 @@ def _ndp_record(polish: OptionSpec) -> Planner:
               default_doc="by preset: sequential (ours) or simultaneous (paper)"),
             O("accept", "choice", None, "ours, with update=sequential: keep a change only when the simulated costs do not rise", choices=("none", "simulated"), nullable=True,
               default_doc="by preset: none"),
-            O("finish", "choice", None, "ours: exact best responses on the final greedy paths until no UAV gains", choices=("none", "nash"), nullable=True,
+            O("finish", "choice", None, "ours: exact best responses on the final greedy and the least-cost paths until no UAV gains; the better kept", choices=("none", "nash"), nullable=True,
               default_doc="by preset: nash (ours) or none (paper)"),
             polish,
             O("max_finals", "int", 8, "candidate final vertices per UAV in the policy improvement", low=1),
             O("coordinate", "int", 64, "final-vertex assignments compared by a simulated greedy run (0: least total cost only)", low=0),
+            O("batches", "int", None, "ours, with update=sequential: fresh batches of runs per sweep, one per block of UAVs (None: by preset)", low=1, nullable=True,
+              default_doc="by preset: 4 (ours) or one per UAV (paper)"),
             O("budget", "float", NDP_BUDGET, "memory budget of the run, bytes (estimated before any work; refused past it, status size_limit)", low=0, low_open=True),
         ),
         summary="neuro-dynamic programming: a learned predictor of the rest of the team (polynomial in n)",
