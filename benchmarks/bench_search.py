@@ -248,10 +248,10 @@ print(json.dumps(dict(s=dt, status=r.status, expanded=r.expanded, peak_states=r.
 
 _CHILD_SOLVE = _CHILD_SETUP + """
 from optuav.planners.milp import solve_milp
-t = time.perf_counter()
+t, c = time.perf_counter(), time.process_time()
 r = solve_milp(tm, horizon=N, method="search", seed=0, time_limit=a["tl"], **({"search_options": a["so"]} if a["so"] else {}))
 e = r.extras
-print(json.dumps(dict(s=time.perf_counter() - t, status=r.status, cost=r.cost, lb=r.lower_bound, by=e.get("certified_by"), expanded=e.get("states_expanded"), mb=e.get("peak_memory_mb"))))
+print(json.dumps(dict(s=time.perf_counter() - t, cpu=time.process_time() - c, status=r.status, cost=r.cost, lb=r.lower_bound, by=e.get("certified_by"), expanded=e.get("states_expanded"), mb=e.get("peak_memory_mb"))))
 """
 
 
@@ -303,9 +303,10 @@ def run_issue19(base: str, here: str, tl: float, work: int, reps: int, which: st
             a = dict(family=fam, m=m, n=n, dN=dN)
             b = _child(base, _CHILD_SOLVE, tl=tl, so=None, **a)
             c = _child(here, _CHILD_SOLVE, tl=tl, so=None, **a)
-            w1 = _child(here, _CHILD_SOLVE, tl=None, so={"work_limit": work}, **a)
-            w2 = _child(here, _CHILD_SOLVE, tl=None, so={"work_limit": work}, **a)
-            same = all(w1.get(x) == w2.get(x) for x in ("status", "cost", "lb"))
+            if work:
+                w1 = _child(here, _CHILD_SOLVE, tl=None, so={"work_limit": work}, **a)
+                w2 = _child(here, _CHILD_SOLVE, tl=None, so={"work_limit": work}, **a)
+            same = all(w1.get(x) == w2.get(x) for x in ("status", "cost", "lb")) if work else None
 
             def cell(d, states=False):
                 if d.get("status") == "crashed":
@@ -313,12 +314,106 @@ def run_issue19(base: str, here: str, tl: float, work: int, reps: int, which: st
                 g = _gap(d)
                 return f"{d['status']}, {d['cost']:.6f}, {d['lb']:.6f}, {100 * g:.2f} %, {d['s']:.1f}" + (f", {d['expanded']}" if states else "")
 
-            lines.append(f"| {fam}/{m}/{n}/N*{'+' + str(dN) if dN else ''} | {cell(b)} | {cell(c)} | {cell(w1, True)} | {'yes' if same else 'NO'} |")
+            lines.append(f"| {fam}/{m}/{n}/N*{'+' + str(dN) if dN else ''} | {cell(b)} | {cell(c)} | {cell(w1, True) if work else 'not run'} | {'–' if same is None else 'yes' if same else 'NO'} |")
             print(lines[-1], flush=True)
     load1 = os.getloadavg()
     lines += ["", f"Load average at the end {load1[0]:.1f} / {load1[1]:.1f} / {load1[2]:.1f}.",
               f"Reproduce: `python benchmarks/bench_search.py --issue19 {which} --base {base} --time-limit {tl:g} --work-limit {work} --reps {reps}`.", ""]
     (OUT / f"certificate.issue19.{which}{'.' + '-'.join(map(str, only)) if only else ''}.md").write_text("\n".join(lines))
+    print("\n".join(lines))
+    return 0
+
+
+# --------------------------------------------------------------------------------------------
+# issue 20 item 4 / issue 19: the certificate at n = 60 and 100 (``large_team_scenario``) with the
+# paths of partial-info + pairs as ``start``, this tree against the baseline tree in one run
+
+_CHILD_LARGE_START = """
+import json, pickle, sys, warnings
+warnings.simplefilter("ignore")
+import optuav
+a = json.loads(sys.argv[1])
+assert optuav.__file__.startswith(a["tree"]), optuav.__file__
+tm = pickle.loads(open(a["pickle"], "rb").read())
+r = optuav.solve(tm, "partial-info", horizon=a["N"], seed=1, time_limit=a["tl"], polish="pairs")
+print(json.dumps(dict(status=r.status, cost=r.cost, paths=r.paths.tolist(), s=r.runtime_s)))
+"""
+
+_CHILD_LARGE = """
+import json, pickle, resource, sys, time, warnings
+warnings.simplefilter("ignore")
+import numpy as np
+import optuav
+from optuav.planners.milp import solve_milp
+a = json.loads(sys.argv[1])
+assert optuav.__file__.startswith(a["tree"]), optuav.__file__
+tm = pickle.loads(open(a["pickle"], "rb").read())
+t, c = time.perf_counter(), time.process_time()
+r = solve_milp(tm, horizon=a["N"], method="search", seed=1, time_limit=a["tl"], start=np.array(a["start"]) if a["start"] else None)
+e = r.extras
+print(json.dumps(dict(s=time.perf_counter() - t, cpu=time.process_time() - c, status=r.status, cost=r.cost, lb=r.lower_bound, root=e.get("root_bound"), start_cost=e.get("start_cost"),
+                      phases=e.get("phase_times_s"), build=e.get("build_time_s"), inc=e.get("incumbent_history"), bounds=e.get("bound_history"), expanded=e.get("states_expanded"),
+                      team=e.get("team_cost"), rss_mb=resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024)))
+"""
+
+
+def run_corners(base: str, here: str, reps: int) -> int:
+    """Print CPU seconds (medians of ``reps`` alternating runs per tree) of the corner instances
+    of :data:`ISSUE19`, which certify: the "no corner instance more than 10 % slower" check."""
+    import os
+
+    print(f"load {os.getloadavg()[0]:.1f}")
+    for fam, m, n, dN in [x for x in ISSUE19 if x[0] == "corner"]:
+        a = dict(family=fam, m=m, n=n, dN=dN, tl=None, so=None)
+        cpu = {"base": [], "new": []}
+        for _ in range(reps):
+            for name, tree in (("base", base), ("new", here)):
+                d = _child(tree, _CHILD_SOLVE, **a)
+                assert d["status"] == "optimal", d
+                cpu[name].append(d["cpu"])
+        mb, mn = statistics.median(cpu["base"]), statistics.median(cpu["new"])
+        print(f"| {fam}/{m}/{n}/N*{'+' + str(dN) if dN else ''} | {mb:.2f} ({', '.join(f'{x:.2f}' for x in cpu['base'])}) | {mn:.2f} ({', '.join(f'{x:.2f}' for x in cpu['new'])}) | {mn / mb:.2f} |", flush=True)
+    print(f"load {os.getloadavg()[0]:.1f}")
+    return 0
+
+
+def run_large(base: str, here: str, tl: float, ns, seeds, cache: str) -> int:
+    """Write benchmarks/results/certificate.large.md: per mission, partial-info + pairs (this
+    tree, ``tl`` s), then the certificate with its paths as ``start`` in the baseline tree and in
+    this tree (``tl`` s each, one child process at a time)."""
+    import json
+    import os
+
+    from bench_scaling import mission
+
+    load0 = os.getloadavg()
+    lines = [f"# The certificate on teams of 60 and 100 with partial-info + pairs as start ({time.strftime('%Y-%m-%d %H:%M UTC', time.gmtime())})", "",
+             f"Machine: {machine()}; load average at the start {load0[0]:.1f} / {load0[1]:.1f} / {load0[2]:.1f}.  `large_team_scenario` (spread starts), N = N*, "
+             f"time limit {tl:g} s per solve; J, proven LB, gap, wall s (CPU s).", "",
+             "| n | seed | N | pi+pairs J | base: J, LB, gap, s | new: J, LB, gap, s | new: root LB, heuristic / root / rest s |", "|---|---|---|---|---|---|---|"]
+    for n in ns:
+        for seed in seeds:
+            pkl, _, s, _, N = mission("large", n, seed, Path(cache))
+            pi = _child(here, _CHILD_LARGE_START, pickle=pkl, N=N, tl=tl)
+            start = pi.get("paths") or None  # partial-info's paths are admissible whatever its status
+            b = _child(base, _CHILD_LARGE, pickle=pkl, N=N, tl=tl, start=start)
+            c = _child(here, _CHILD_LARGE, pickle=pkl, N=N, tl=tl, start=start)
+
+            def cell(d):
+                if d.get("status") == "crashed":
+                    return f"crashed: {d.get('message')}"
+                return f"{d['cost']:.6f}, {d['lb']:.6f}, {100 * _gap(d):.2f} %, {d['s']:.1f} ({d['cpu']:.1f})"
+
+            ph = c.get("phases") or {}
+            lines.append(f"| {n} | {s} | {N} | {pi.get('cost', float('nan')):.6f} | {cell(b)} | {cell(c)} | {c.get('root', float('nan')):.6f}, "
+                         f"{ph.get('heuristic', 0):.1f} / {ph.get('root', 0):.1f} / {ph.get('incumbents_and_search', 0):.1f} |")
+            print(lines[-1], flush=True)
+            with open(OUT / "certificate.large.jsonl", "a") as fh:
+                fh.write(json.dumps(dict(n=n, seed=s, N=N, pi={k: v for k, v in pi.items() if k != "paths"}, base=b, new=c)) + "\n")
+    load1 = os.getloadavg()
+    lines += ["", f"Load average at the end {load1[0]:.1f} / {load1[1]:.1f} / {load1[2]:.1f}.",
+              f"Reproduce: `python benchmarks/bench_search.py --large --base {base} --time-limit {tl:g}`.", ""]
+    (OUT / "certificate.large.md").write_text("\n".join(lines))
     print("\n".join(lines))
     return 0
 
@@ -330,9 +425,19 @@ if __name__ == "__main__":
     ap.add_argument("--issue19", choices=("kernel", "goals", "all"), default="all")
     ap.add_argument("--base", default="/work/wt/base", help="the baseline tree (PYTHONPATH of its child processes)")
     ap.add_argument("--time-limit", type=float, default=60.0)
-    ap.add_argument("--work-limit", type=int, default=10_000_000)
+    ap.add_argument("--work-limit", type=int, default=10_000_000, help="0: no work-limited runs")
     ap.add_argument("--reps", type=int, default=3)
     ap.add_argument("--only", default=None, help="comma-separated indices into ISSUE19 (default: every instance)")
+    ap.add_argument("--large", action="store_true", help="the certificate at n = --ns (default 60,100), seeds --seeds (1,2,3), with partial-info + pairs as start")
+    ap.add_argument("--corners", action="store_true", help="CPU seconds of the corner instances, --reps alternating runs per tree")
+    ap.add_argument("--ns", default="60,100")
+    ap.add_argument("--seeds", default="1,2,3")
+    ap.add_argument("--cache", default=str(Path(__import__("tempfile").gettempdir()) / "optuav_scaling_maps"), help="bench_scaling.py's map cache")
     args = ap.parse_args()
+    if args.corners:
+        raise SystemExit(run_corners(args.base, str(Path(__file__).resolve().parents[1]), args.reps))
+    if args.large:
+        raise SystemExit(run_large(args.base, str(Path(__file__).resolve().parents[1]), args.time_limit, [int(x) for x in args.ns.split(",")],
+                                   [int(x) for x in args.seeds.split(",")], args.cache))
     only = [int(x) for x in args.only.split(",")] if args.only else None
     raise SystemExit(run_issue19(args.base, str(Path(__file__).resolve().parents[1]), args.time_limit, args.work_limit, args.reps, args.issue19, only))

@@ -37,6 +37,10 @@ __all__ = ["SearchBounds", "search_bounds", "SearchResult", "joint_search", "lab
 #: from ``budget`` (:func:`search_max_states`)
 SEARCH_DEFAULTS = dict(max_states=None, beam=8192, lookahead=2, lns=True, lns_share=0.1, bisection=True, root_iterations=60, terminal_subsets=True, work_limit=None, budget=2**31, order="id")
 
+#: shares of the time left under a time limit: the warm-start heuristic's rounds and extra
+#: planning orders (:func:`_first_incumbent`), the root bound's iterations after the first (:func:`_root`)
+HEURISTIC_SHARE, ROOT_SHARE = 0.6, 0.5
+
 #: group evaluations of one group-move run under a work limit (:func:`_lns`)
 LNS_STEPS = 12
 
@@ -84,6 +88,13 @@ class _Run:
 
     def now(self) -> float:
         return time.perf_counter() - self.t0
+
+    def share(self, frac: float) -> float | None:
+        """The ``time.perf_counter()`` value ``frac`` of the time left from now (None without a time limit)."""
+        if self.deadline is None:
+            return None
+        now = time.perf_counter()
+        return now + frac * max(self.deadline - now, 0.0)
 
     def tol(self) -> float:
         return max(self.abs_gap, self.rel_gap * abs(self.ub))
@@ -178,7 +189,7 @@ def _first_incumbent(run: _Run, start, heuristic_starts: int) -> np.ndarray | No
     from .heuristic import heuristic_paths
 
     f = run.f
-    H, _ = heuristic_paths(f.motion, f.weights, collision_free=f.collision_free, starts=heuristic_starts, seed=run.seed)
+    H, _ = heuristic_paths(f.motion, f.weights, collision_free=f.collision_free, starts=heuristic_starts, seed=run.seed, deadline=run.share(HEURISTIC_SHARE))
     if H is None or validate(f.map, H, f.N):
         H = feasible_joint_path(f.map, f.N, f.motion)
     if H is None:
@@ -193,10 +204,13 @@ def _first_incumbent(run: _Run, start, heuristic_starts: int) -> np.ndarray | No
 
 
 def _root(run: _Run, H) -> None:
-    """The root bound by column generation, lifted by the terminal vertex sets, and the
-    search's bound tables at its centres."""
-    o, tb = run.o, run.tb
-    rb = root_bound(tb, H, max_iter=int(o["root_iterations"]), deadline=run.deadline)
+    """The root bound by column generation, lifted by the terminal vertex sets (and at least
+    the stage-0 cost plus each stage's box bound, ``Formulation.col_lo``), and the search's
+    bound tables at its centres."""
+    o, tb, f = run.o, run.tb, run.f
+    run.extras["box_bound"] = f.offset + float(f.cost[f.t_offset:] @ f.col_lo[f.t_offset:])
+    run.prove(run.extras["box_bound"])  # a floor under a root bound cut short by the clock
+    rb = root_bound(tb, H, max_iter=int(o["root_iterations"]), deadline=run.share(ROOT_SHARE))
     run.root = rb
     run.prove(rb.bound)
     qN = 0.0
@@ -204,6 +218,7 @@ def _root(run: _Run, H) -> None:
     if subsets is not None and len(subsets):
         ls, qN = subset_bound(tb, rb.lam, subsets)
         run.prove(ls)
+    run.extras["root_floor"] = run.lb  # the best of the bounds above
     run.sb = search_bounds(tb, rb.lam, rb.sigma, lookahead=int(o["lookahead"]), terminal=qN)
     if run.closed():
         run.status, run.certified = "optimal", "root"
@@ -223,6 +238,18 @@ def _lns(run: _Run) -> None:
         until = time.perf_counter() + float(run.o["lns_share"]) * max(run.deadline - time.perf_counter(), 0.0)
     steps = LNS_STEPS if run.work_left is not None else None
     Q, c, _ = improve_by_groups(f.motion, run.P, discount=f.discount, deadline=until, seed=run.seed, max_steps=steps)
+    run.offer(Q, c)
+
+
+def _last_moves(run: _Run) -> None:
+    """Under a time limit alone, group moves from the incumbent in the time a search that
+    stopped on the clock (its next sub-layer predicted past the deadline) left over."""
+    from .lns import improve_by_groups
+
+    f = run.f
+    if not run.o["lns"] or run.closed() or run.deadline is None or run.work_left is not None or f.map.n_uavs < 2 or time.perf_counter() >= run.deadline:
+        return
+    Q, c, _ = improve_by_groups(f.motion, run.P, discount=f.discount, deadline=run.deadline, seed=run.seed)
     run.offer(Q, c)
 
 
@@ -286,8 +313,9 @@ def _outcome(run: _Run) -> SolveOutcome:
     if run.status != "optimal" and run.closed():
         run.status, run.certified = "optimal", run.certified or "root"
     why = run.last.status if run.last is not None else "time"
-    message = "" if run.status == "optimal" else f"search ended without proof ({why})" + ("; the bound is the root's raised by threshold proofs" if run.lb > run.root.bound else "")
     rb = run.root
+    message = "" if run.status == "optimal" else f"search ended without proof ({why})" + ("; the bound is the root's raised by threshold proofs" if run.lb > run.extras["root_floor"] else
+                                                                                        "; the bound is the stage boxes' (above the root's)" if run.lb == run.extras["box_bound"] > rb.bound else "")
     extras = {**run.extras, "phase_times_s": run.phases, "certified_by": run.certified, "root_bound": rb.bound, "root_time_s": rb.time_s, "root_iterations": rb.iterations,
               "root_columns": rb.columns, "bound_history": run.bound_history, "incumbent_history": run.incumbent_history, "states_expanded": run.expanded, "work": run.expanded,
               "peak_memory_mb": run.peak_mb, "searches": run.searches, "max_states": int(run.o["max_states"]), "budget": int(run.o["budget"]), "work_limit": run.o["work_limit"]}
@@ -318,7 +346,8 @@ def solve_search(f, *, time_limit: float | None = None, start=None, seed=0, heur
         ``method="search"``; ``stats``: ``certified_by`` ("root", "search", "threshold" or
         None), ``root_bound``, ``bound_history`` and ``incumbent_history`` ((seconds, value)
         pairs), ``states_expanded`` (= ``work``), ``peak_memory_mb``, ``max_states``,
-        ``budget``, ``work_limit``, ``phase_times_s``, ``searches``, ``start_cost``.
+        ``budget``, ``work_limit``, ``phase_times_s``, ``searches``, ``start_cost``,
+        ``box_bound`` (the stage-box bound under the root's).
 
     Raises
     ------
@@ -350,5 +379,6 @@ def solve_search(f, *, time_limit: float | None = None, start=None, seed=0, heur
         _beams(run, width)
         if o["bisection"]:
             _ascend(run)
+        _last_moves(run)
     run.phases["incumbents_and_search"] = run.now() - t1
     return _outcome(run)
