@@ -32,8 +32,9 @@ Before any array is built, :func:`build_map` refuses (one line naming the file a
 more UAVs than the target's cell can have vertices (g + 3 for g generators) and a map whose
 estimated memory (:func:`map_size_estimate`: at most 3 g + 4 nodes and a dense nodes x nodes
 chord table) exceeds :data:`MAP_BUDGET`; then the clipping work is extrapolated from a few
-sampled cells and refused past :data:`MAP_WORK_BUDGET` (collinear threats make every cell
-meet every other one).
+sampled cells (collinear threats make every cell meet every other one), the chord table's
+segment-threat checks are counted on the target's cell, and the map is refused when the two
+together exceed :data:`MAP_WORK_BUDGET`.
 """
 
 from __future__ import annotations
@@ -144,12 +145,7 @@ class ThreatMap:
         self.neighbors = [np.sort(self.adjacency.indices[self.adjacency.indptr[v] : self.adjacency.indptr[v + 1]]) for v in range(V)]
         self.in_domain = np.zeros(V, dtype=bool)
         self.in_domain[self.final_domain] = True
-        self.chord = np.zeros((V, V), dtype=bool)
-        D = self.final_domain
-        for a_i, a in enumerate(D):
-            for b in D[a_i + 1 :]:
-                if _segment_clear(self.pos[a], self.pos[b], self.threats, self.tol):
-                    self.chord[a, b] = self.chord[b, a] = True
+        self.chord = _chord_table(self.pos, np.asarray(self.final_domain, dtype=int), self.threats, self.tol)
         g = nx.Graph(name=self.scenario.name)
         for v in range(V):
             g.add_node(v, pos=(float(self.pos[v, 0]), float(self.pos[v, 1])), in_domain=bool(self.in_domain[v]), border=bool(self._on_border(self.pos[v])))
@@ -282,11 +278,60 @@ def _segments_clear(A: np.ndarray, B: np.ndarray, threats: np.ndarray, tol: floa
 
 
 def _segment_clear(a, b, threats: np.ndarray, tol: float) -> bool:
-    """True when the segment [a, b] comes no closer to any threat centre than its radius."""
-    if len(threats) == 0:
-        return True
+    """True when the segment [a, b] comes no closer to any threat centre than its radius (less tol)."""
     d = segment_point_distance(a, b, threats[:, :2])
     return bool(np.all(d >= threats[:, 2] - tol))
+
+
+_CHORD_CHUNK = 1 << 15
+
+
+def _chord_table(pos: np.ndarray, D: np.ndarray, threats: np.ndarray, tol: float) -> np.ndarray:
+    """The (V, V) chord table: two distinct vertices of D are joined when :func:`_segment_clear`
+    holds for the segment between them.
+
+    Vectorised per first vertex over the later ones and over the threats that can come
+    within their radius of D's bounding disc; a (segment, threat) pair whose distance lies
+    within rounding reach of the radius less ``tol`` is decided by :func:`_segment_clear`
+    itself, so the table is the pairwise one."""
+    V = len(pos)
+    chord = np.zeros((V, V), dtype=bool)
+    P = pos[D]
+    band = tol + 1e-9 * (1.0 + float(np.abs(P).max(initial=0.0)))
+    T = _threats_near(P, threats, band) if len(P) and len(threats) else threats
+    step = max(1, _CHORD_CHUNK // max(1, len(T)))  # segments per bulk test: arrays of about _CHORD_CHUNK cells
+    for a_i in range(len(D) - 1):
+        rest = P[a_i + 1 :]
+        ok = np.concatenate([_clear_from(P[a_i], rest[j : j + step], T, tol, band) for j in range(0, len(rest), step)])
+        for j in np.nonzero(ok == 2)[0]:  # too close to call in bulk
+            ok[j] = _segment_clear(P[a_i], P[a_i + 1 + j], T, tol)
+        b = D[a_i + 1 :][ok == 1]
+        chord[D[a_i], b] = chord[b, D[a_i]] = True
+    return chord
+
+
+def _threats_near(P: np.ndarray, threats: np.ndarray, slack: float) -> np.ndarray:
+    """The threats whose circle (grown by ``slack``) meets the disc round the points ``P``
+    (centred on their mean): no segment between two of the points can come nearer to the others."""
+    c0 = P.mean(axis=0)
+    rad = float(np.linalg.norm(P - c0, axis=1).max())
+    return threats[np.linalg.norm(threats[:, :2] - c0, axis=1) < rad + threats[:, 2] + slack]
+
+
+def _clear_from(a: np.ndarray, B: np.ndarray, T: np.ndarray, tol: float, band: float) -> np.ndarray:
+    """Per segment [a, B_j]: 1 when it clears every threat of ``T`` by more than ``band``
+    (radius less ``tol``), 0 when it cuts one by more than ``band``, else 2 (undecided)."""
+    if len(T) == 0:
+        return np.ones(len(B), dtype=np.int8)
+    ab = B - a
+    q = T[:, :2] - a
+    L2 = np.einsum("ij,ij->i", ab, ab)
+    t = np.clip((ab @ q.T) / np.where(L2 > 0, L2, 1.0)[:, None], 0.0, 1.0)
+    dx = q[None, :, 0] - t * ab[:, None, 0]
+    dy = q[None, :, 1] - t * ab[:, None, 1]
+    margin = np.sqrt(dx * dx + dy * dy) - (T[:, 2] - tol)[None, :]
+    out = np.where((margin < -band).any(axis=1), 0, np.where((margin > band).all(axis=1), 1, 2))
+    return out.astype(np.int8)
 
 
 def _clip(poly: list[tuple[float, float]], nrm: np.ndarray, off: float, tol: float):
@@ -453,8 +498,10 @@ MAP_BUDGET = 2 * 2**30
 """Memory budget (bytes) of building one map; past the estimate the map is refused
 (:class:`~optuav.errors.SizeLimitError`) before any work."""
 MAP_WORK_BUDGET = 400_000
-"""Clipping budget of one map: half-plane clips of all cells together (about 20 s)."""
+"""Work budget of one map, in half-plane clips (about 20 s): the clips of all cells together
+plus the chord checks of the target's cell, :data:`_CHECKS_PER_CLIP` to a clip."""
 _SAMPLE_CELLS = 16  # cells clipped to estimate the clipping work
+_CHECKS_PER_CLIP = 700  # segment-threat distance checks of the chord table that cost one clip
 #: bytes per node and per generator in the memory estimate (arrays, the graph, the cells)
 _BYTES_PER_NODE = 6_000
 _BYTES_PER_GENERATOR = 4_000
@@ -464,12 +511,21 @@ _BYTES_PER_GENERATOR = 4_000
 class MapEstimate:
     """What building a map will take, estimated before the work: ``generators`` (target and
     distinct threat centres), ``nodes`` (an upper bound, 3 per generator and the corners),
-    ``bytes`` (peak memory) and ``clips`` (half-plane clips; None before the sample)."""
+    ``bytes`` (peak memory), ``clips`` (half-plane clips) and ``chord_checks`` (segment-threat
+    distances of the chord table; both None before the sample)."""
 
     generators: int
     nodes: int
     bytes: float
     clips: float | None = None
+    chord_checks: float | None = None
+
+    @property
+    def work(self) -> float | None:
+        """Clips plus chord checks, in clips (None before the sample)."""
+        if self.clips is None:
+            return None
+        return self.clips + (self.chord_checks or 0.0) / _CHECKS_PER_CLIP
 
 
 def map_size_estimate(scenario: Scenario, sample: bool = True) -> MapEstimate:
@@ -479,7 +535,9 @@ def map_size_estimate(scenario: Scenario, sample: bool = True) -> MapEstimate:
     points and 4 corners for g generators); ``bytes`` is the dense chord table (nodes²
     booleans) plus a per-node and per-generator allowance; with ``sample`` the clipping work
     is extrapolated from :data:`_SAMPLE_CELLS` cells spread over the generators (collinear or
-    clustered generators make every cell meet many others)."""
+    clustered generators make every cell meet many others), the target's cell among them,
+    and the chord checks are counted on that cell: its vertex pairs times the threats that
+    can reach its bounding disc (what :func:`_chord_table` tests)."""
     gens = _generators(scenario)
     g = len(gens)
     V = 3 * g + 4
@@ -491,8 +549,11 @@ def map_size_estimate(scenario: Scenario, sample: bool = True) -> MapEstimate:
     tree = _tree(gens)
     picks = np.unique(np.linspace(0, g - 1, min(g, _SAMPLE_CELLS)).round().astype(int))
     with np.errstate(over="raise", divide="raise", invalid="raise"):
-        clips = [_voronoi_cell(gens, int(i), tree, region, tol, scenario.source or scenario.name)[1] for i in picks]
-    return dataclasses.replace(est, clips=float(np.mean(clips)) * g)
+        cells = [_voronoi_cell(gens, int(i), tree, region, tol, scenario.source or scenario.name) for i in picks]
+        threats = _threat_array(scenario)
+        k = len(cells[0][0])  # picks[0] is the target's cell
+        near = len(_threats_near(cells[0][0], threats, tol)) if len(threats) else 0
+    return dataclasses.replace(est, clips=float(np.mean([c for _, c in cells])) * g, chord_checks=k * (k - 1) / 2.0 * near)
 
 
 def _check_counts(scenario: Scenario, src: str) -> None:
@@ -515,11 +576,12 @@ def _refuse_over_budget(est: MapEstimate, src: str) -> None:
             f"{src}: threats: the map of {est.generators} generators needs about {est.bytes / 2**30:.3g} GiB "
             f"(up to {est.nodes} nodes, a nodes x nodes chord table), more than the budget {MAP_BUDGET / 2**30:.3g} GiB"
         )
-    if est.clips is not None and est.clips > MAP_WORK_BUDGET:
+    if est.work is not None and est.work > MAP_WORK_BUDGET:
         raise SizeLimitError(
-            f"{src}: threats: the map of {est.generators} generators needs about {est.clips:.3g} half-plane clips "
-            f"(from {_SAMPLE_CELLS} sampled cells: collinear or clustered threats make each cell meet many others), "
-            f"more than the budget {MAP_WORK_BUDGET:g}"
+            f"{src}: threats: the map of {est.generators} generators needs about {est.work:.3g} units of work: "
+            f"{est.clips:.3g} half-plane clips (from {_SAMPLE_CELLS} sampled cells: collinear or clustered threats make "
+            f"each cell meet many others) and {est.chord_checks:.3g} chord checks in the target's cell "
+            f"({_CHECKS_PER_CLIP} to a clip), more than the budget {MAP_WORK_BUDGET:g}"
         )
 
 

@@ -267,14 +267,25 @@ def _assign_finals(finals: list[np.ndarray], C: np.ndarray, distinct_only: bool)
         g = nx.Graph()
         left = [("u", i) for i in range(n)]
         g.add_nodes_from(left)
-        for i, f in enumerate(finals):
-            for v in f:
-                g.add_edge(("u", i), ("v", int(v)))
+        g.add_edges_from((("u", i), ("v", v)) for i, f in enumerate(finals) for v in np.asarray(f, dtype=int).tolist())
         match = nx.bipartite.hopcroft_karp_matching(g, top_nodes=left)
         if all(("u", i) in match for i in range(n)):
             return [match[("u", i)][1] for i in range(n)]
         return None
     return compatible_assignment([[int(v) for v in f] for f in finals], C)
+
+
+def _has_assignment(finals: list[np.ndarray], C: np.ndarray, distinct_only: bool, V: int) -> bool:
+    """Whether :func:`_assign_finals` finds an assignment (the same answer, without building
+    it: with distinct vertices only, a maximum bipartite matching by SciPy covers every UAV)."""
+    if not distinct_only:
+        return compatible_assignment([[int(v) for v in f] for f in finals], C) is not None
+    from scipy.sparse.csgraph import maximum_bipartite_matching
+
+    cols = np.concatenate([np.asarray(f, dtype=np.int32) for f in finals]) if finals else np.zeros(0, np.int32)
+    rows = np.repeat(np.arange(len(finals), dtype=np.int32), [len(f) for f in finals])
+    B = sparse.csr_matrix((np.ones(len(cols), dtype=np.int8), (rows, cols)), shape=(len(finals), V))
+    return bool((maximum_bipartite_matching(B, perm_type="column") >= 0).all())
 
 
 def compatible_assignment(cands: list[list[int]], C: np.ndarray) -> list[int] | None:
@@ -495,7 +506,7 @@ def _search_horizon(tm: ThreatMap, max_horizon: int | None = None) -> "MotionMod
             stages_of[i].append(N)
         if not ind.all():
             continue
-        if _assign_finals([np.nonzero(f)[0] for f in fin], C, distinct_only) is None:
+        if not _has_assignment([np.nonzero(f)[0] for f in fin], C, distinct_only, tm.n_nodes):
             continue
         mm = MotionModel(tm, N)
         f = feasibility(tm, N, mm)
