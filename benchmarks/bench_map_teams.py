@@ -45,6 +45,7 @@ def child(spec: dict) -> None:
     import warnings
 
     import optuav
+    from optuav.api import prepare
     from optuav.map import build_map
     from optuav.report.instances import large_team_scenario
 
@@ -61,7 +62,7 @@ def child(spec: dict) -> None:
             times.append(time.process_time() - t)
         print(json.dumps({"case": name, "nodes": tm.n_nodes, "D": len(tm.final_domain), "digest": digest(tm), "cpu": statistics.median(times)}), flush=True)
     for planner in spec["refuse"]:
-        optuav.api.prepare(tm, planner)  # imports before the clock
+        prepare(tm, planner)  # imports before the clock
         t, w = time.process_time(), time.perf_counter()
         r = optuav.solve(tm, planner, seed=1, time_limit=spec["time_limit"])
         cpu, wall = time.process_time() - t, time.perf_counter() - w
@@ -72,7 +73,9 @@ def run_tree(tree: str, spec: dict) -> list[dict]:
     env = dict(os.environ, PYTHONPATH=tree)
     code = ("import json, sys, optuav; assert optuav.__file__.startswith(sys.argv[1]), optuav.__file__; "
             "sys.path.append(sys.argv[3]); import bench_map_teams as b; b.child(json.loads(sys.argv[2]))")
-    out = subprocess.run([sys.executable, "-c", code, tree, json.dumps(spec), str(ROOT / "benchmarks")], cwd=tree, env=env, capture_output=True, text=True, check=True)
+    out = subprocess.run([sys.executable, "-c", code, tree, json.dumps(spec), str(ROOT / "benchmarks")], cwd=tree, env=env, capture_output=True, text=True)
+    if out.returncode:
+        raise SystemExit(f"the child in {tree} failed:\n{out.stderr[-3000:]}")
     return [json.loads(line) for line in out.stdout.splitlines() if line.startswith("{")]
 
 
