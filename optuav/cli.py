@@ -588,10 +588,36 @@ def _format_warning(message, category, filename, lineno, line=None) -> str:
 
 
 def main(argv: list[str] | None = None) -> int:
-    """The ``optuav`` command; ``argv`` None reads ``sys.argv`` (and installs the Ctrl-C
-    watchdog, :func:`_install_watchdog`)."""
+    """The ``optuav`` command; ``argv`` None reads ``sys.argv``, installs the Ctrl-C
+    watchdog (:func:`_install_watchdog`) and ends an interrupted run with :func:`_exit_now`."""
     if argv is None:
         _install_watchdog()
+    code = _run(argv)
+    if code == EXIT_INTERRUPTED and argv is None:
+        _exit_now(code)
+    return code
+
+
+def _exit_now(code: int) -> None:
+    """Flush the standard streams and end the process with ``code`` at once.
+
+    CPython keeps a flag for a KeyboardInterrupt that ended a string ``exec``/``eval`` (the
+    code that dataclasses and namedtuples generate while a module is imported), even when a
+    caller caught it; under ``python -m`` it then ends the process by SIGINT instead of with
+    the exit code.  Ending here skips that check, so an interrupted run exits 130 wherever the
+    interrupt landed (the results store has committed its rows already)."""
+    import os
+
+    for stream in (sys.stdout, sys.stderr):
+        try:
+            stream.flush()
+        except (OSError, ValueError):  # a closed pipe or stream: nothing more to say
+            pass
+    os._exit(code)
+
+
+def _run(argv: list[str] | None) -> int:
+    """The command's work and its exit code: one line on stderr for every error."""
     parser = build_parser()
     args, extra = parser.parse_known_args(argv)
     if extra:  # the command's own usage line, not the top-level one

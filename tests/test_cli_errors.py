@@ -76,6 +76,63 @@ def test_ctrl_c_during_solve_is_exit_130_in_one_line():
     assert time.time() - t0 < 3.0
 
 
+_KBI_MODULE = """
+import sys
+from optuav import cli
+
+def interrupted(args):
+    exec("raise KeyboardInterrupt", {})  # the interrupt lands inside a string exec, as in a dataclass's creation
+
+build = cli.build_parser
+
+def parser():
+    p = build()
+    for sub in p.commands.values():
+        sub.set_defaults(func=interrupted)
+    return p
+
+cli.build_parser = parser
+sys.exit(cli.main())
+"""
+
+
+def test_an_interrupt_inside_a_string_exec_still_exits_130(tmp_path):
+    # under `python -m`, CPython ends the process by SIGINT (returncode -2) after a caught
+    # KeyboardInterrupt that once ended a string exec, unless the process ends itself first
+    (tmp_path / "kbi_mod.py").write_text(_KBI_MODULE)
+    env = dict(os.environ, PYTHONPATH=os.pathsep.join([str(tmp_path), str(ROOT)]))
+    p = subprocess.run([sys.executable, "-m", "kbi_mod", "map", EX1], cwd=tmp_path, env=env, capture_output=True, text=True, timeout=120)
+    assert p.returncode == 130 and p.stderr == "optuav: interrupted\n", (p.returncode, p.stderr)
+
+
+def test_the_command_line_run_ends_an_interrupt_with_exit_now(monkeypatch):
+    from optuav import cli
+
+    ended = []
+    monkeypatch.setattr(cli, "_install_watchdog", lambda: None)
+    monkeypatch.setattr(cli, "_exit_now", ended.append)
+    monkeypatch.setattr(cli, "_run", lambda argv: cli.EXIT_INTERRUPTED)
+    monkeypatch.setattr(sys, "argv", ["optuav", "map", EX1])
+    assert main() == 130 and ended == [130]
+    assert main(["map", EX1]) == 130 and ended == [130]  # called with arguments (from Python): a return, no exit
+
+
+def test_exit_now_flushes_what_it_can_then_exits(monkeypatch):
+    import io
+
+    from optuav import cli
+
+    out, err = io.StringIO(), io.StringIO()
+    err.close()  # a closed stream: its flush fails and is skipped
+    codes = []
+    monkeypatch.setattr(sys, "stdout", out)
+    monkeypatch.setattr(sys, "stderr", err)
+    monkeypatch.setattr(os, "_exit", codes.append)
+    out.write("the table")
+    cli._exit_now(130)
+    assert codes == [130] and out.getvalue() == "the table"
+
+
 def test_ndp_size_guard_before_any_work(capfd):
     import time as _t
 
