@@ -32,7 +32,7 @@ COV_JSON     := build/coverage.json
 test: $(STAMP)
 	$(BIN)/python -m pytest tests optuav README.md docs models --cov --cov-report=term-missing:skip-covered \
 		--cov-report=json:$(COV_JSON) --cov-fail-under=$(COV_BRANCHES)
-	$(BIN)/python tests/coverage_floor.py $(COV_JSON) --lines $(COV_LINES) --branches $(COV_BRANCHES)
+	$(BIN)/python tests/coverage_floor.py $(COV_JSON) --lines $(COV_LINES) --branches $(COV_BRANCHES) --readme README.md
 
 # fresh random hypothesis examples (the tests' own counts); keep every failing one as an @example
 fuzz: $(STAMP)
