@@ -17,9 +17,14 @@ from optuav.cost import team_cost, validate
 from optuav.errors import SizeLimitError
 from optuav.map import build_map
 from optuav.motion import MotionModel, min_horizon
-from optuav.planners.ndp import algorithm, estimate, size_check, solve_ndp
+from optuav.planners.ndp import algorithm, estimate, size_check
+from optuav.planners import get
 from optuav.planners.ndp.clock import Clock, TimeUp
 from optuav.scenario import load_scenario
+
+
+#: solve_ndp as the registry runs it (with partial-info's defaults for init="partial")
+solve_ndp = get("ndp").run
 
 ROOT = Path(__file__).resolve().parent.parent
 
@@ -151,7 +156,8 @@ def test_memory_estimate_covers_what_is_stored_within_2x(ex1, preset, case):
     used, est = r.extras["memory_bytes"], r.extras["memory_estimate"]
     assert 0 < used <= est <= 2 * used, (used, est)
     mm = MotionModel(tm, N)
-    e = estimate(tm, mm, numbersim=32, max_finals=8, b_size=r.extras["b_size"], sequential=preset == "ours", finals=algorithm.candidate_finals(tm, mm, 8))
+    e = estimate(tm, mm, numbersim=32, max_finals=8, b_size=r.extras["b_size"], sequential=preset == "ours", finals=algorithm.candidate_finals(tm, mm, 8),
+                 batches=algorithm.PRESETS[preset]["batches"])
     assert e["total"] == pytest.approx(est)
     assert e["per_uav"].shape == (tm.n_uavs,) and e["per_uav"].sum() == pytest.approx(e["tables"])
 
@@ -177,12 +183,13 @@ def test_presets_are_the_options_they_name(ex1):
     paper = solve_ndp(ex1, preset="paper", **kw)
     as_paper = solve_ndp(ex1, preset="ours", init="target", update="simultaneous", accept="none", finish="none", step_size=0.5, grid=span / 40, **kw)
     ours = solve_ndp(ex1, preset="ours", **kw)
-    as_ours = solve_ndp(ex1, preset="paper", update="sequential", finish="nash", step_size=1.0, grid=span / 100, **kw)
+    as_ours = solve_ndp(ex1, preset="paper", init="partial", update="sequential", finish="nash", step_size=1.0, grid=span / 100, batches=4, **kw)
     for a, b in ((paper, as_paper), (ours, as_ours)):
         np.testing.assert_array_equal(a.paths, b.paths)
         assert [h["cost"] for h in a.history] == [h["cost"] for h in b.history]
     assert paper.options["update"] == "simultaneous" and paper.options["finish"] == "none" and paper.options["grid"] == pytest.approx(span / 40)
     assert ours.options["update"] == "sequential" and ours.options["finish"] == "nash" and ours.extras["finish"] is not None
+    assert ours.options["init"] == "partial" and ours.options["batches"] == 4 and paper.options["batches"] is None
     assert paper.extras["finish"] is None
 
 

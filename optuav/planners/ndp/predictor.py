@@ -25,19 +25,20 @@ import numpy as np
 from scipy import sparse
 
 from ...errors import OptuavError
-from ..partial_information import assign_finals, reduced_dp, solo_final_costs
+from ..kernels import assign_finals, reduced_dp, solo_final_costs
 from .model import NDPModel
 
-__all__ = ["INITS", "Predictor", "solo_plans", "solo_trajectories"]
+__all__ = ["INITS", "Predictor", "solo_plans", "partial_plans", "solo_trajectories"]
 
 #: the initial rules of Ψ (``"counts"``, ours: ``"solo"``, then replaced by the counts of a
-#: first batch of simulations, see :func:`~optuav.planners.ndp.algorithm.solve_ndp`)
-INITS = ("target", "identity", "solo", "counts")
+#: first batch of simulations; ``"partial"``, ours: the ``"solo"`` rule along the partial
+#: information planner's paths, see :func:`~optuav.planners.ndp.algorithm.solve_ndp`)
+INITS = ("target", "identity", "solo", "counts", "partial")
 
 
 def solo_plans(model: NDPModel) -> np.ndarray:
     """The no-communication plans, shape (n, N+1): the final vertices assigned by least total
-    solo cost (:func:`~optuav.planners.partial_information.assign_finals`), then each UAV's
+    solo cost (:func:`~optuav.planners.kernels.assign_finals`), then each UAV's
     least solo cost path Σ_k w_k ||p(x^k) − ω||² to its vertex (its own position stands for
     the centre, the partial information planner's iteration 1; collisions are ignored: the
     plans only seed the prediction)."""
@@ -52,6 +53,17 @@ def solo_plans(model: NDPModel) -> np.ndarray:
             mask[assigned[i]] = True
         out[i] = reduced_dp(tm, mm, i, zero, self_weight=1.0, final_mask=mask).path(int(tm.starts[i]))
     return out
+
+
+def partial_plans(model: NDPModel, seed: int | None, time_limit: float | None, options) -> np.ndarray:
+    """The partial information planner's paths, shape (n, N+1), run with ``options`` (its
+    planner's options but the common ones and ``polish``; :func:`optuav.solve` passes its
+    record's defaults), ``seed`` and ``time_limit``: admissible paths for ``init="partial"``
+    to predict from and start at."""
+    from ..partial_information import solve_partial_information
+
+    res = solve_partial_information(model.map, horizon=model.N, seed=seed, motion=model.mm, time_limit=time_limit, **dict(options))
+    return np.asarray(res.paths, dtype=np.int64)
 
 
 def solo_trajectories(model: NDPModel, plans: np.ndarray) -> np.ndarray:
@@ -99,21 +111,24 @@ class Predictor:
         return np.asarray(self.model.b_index(p + (w - p) / (self.model.N - k)), dtype=np.int64)
 
     def matrix(self, k: int, states: np.ndarray) -> sparse.csr_matrix:
-        """Rows ``states`` of Ψ^k, shape (len(states), Z)."""
+        """Rows ``states`` of Ψ^k, shape (len(states), Z) (canonical: columns sorted per row)."""
         states = np.asarray(states, dtype=np.int64)
-        Z, keys = self.model.size, self.keys[k]
+        keys, L = self.keys[k], self.learned[k]
         pos = np.minimum(np.searchsorted(keys, states), max(len(keys) - 1, 0))
         hit = (keys[pos] == states) if len(keys) else np.zeros(len(states), dtype=bool)
-        r_init = np.nonzero(~hit)[0]
-        rows, cols, vals = [r_init], [self.initial(k, states[r_init])], [np.ones(len(r_init))]
+        lens = np.ones(len(states), dtype=np.int64)
+        lens[hit] = np.diff(L.indptr)[pos[hit]]
+        indptr = np.concatenate([[0], np.cumsum(lens)])
+        indices = np.empty(int(indptr[-1]), dtype=np.int64)
+        data = np.ones(len(indices))
+        miss = np.nonzero(~hit)[0]
+        indices[indptr[miss]] = self.initial(k, states[miss])
         if hit.any():
-            sub = self.learned[k][pos[hit]].tocoo()
-            rows.append(np.nonzero(hit)[0][sub.row])
-            cols.append(sub.col.astype(np.int64))
-            vals.append(sub.data)
-        out = sparse.csr_matrix((np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))), shape=(len(states), Z))
-        out.sort_indices()
-        return out
+            src = row_entries(L.indptr, pos[hit])
+            dst = row_entries(indptr, np.nonzero(hit)[0])
+            indices[dst] = L.indices[src]
+            data[dst] = L.data[src]
+        return csr_from_arrays(data, indices, indptr, (len(states), self.model.size))
 
     def full(self, k: int) -> sparse.csr_matrix:
         """The whole Ψ^k, shape (Z, Z) (for small Z: tests, inspection)."""
@@ -133,18 +148,50 @@ class Predictor:
         gam = np.full(len(seen), float(step_size))
         if new_rows is not None:
             gam[~np.isin(seen, self.keys[k])] = float(new_rows)
-        old = self.matrix(k, seen).tocoo()
-        rows = np.concatenate([old.row, r])
-        cols = np.concatenate([old.col, dst])
-        vals = np.concatenate([(1.0 - gam[old.row]) * old.data, gam[r] / tot[r]])
-        new = sparse.csr_matrix((vals, (rows, cols)), shape=(len(seen), Z))
-        new.sum_duplicates()
-        new.data[new.data < 1e-15] = 0.0  # (γ = 1 zeroes the old row: no explicit zeros, 0 · inf is nan)
-        new.eliminate_zeros()
-        keys = self.keys[k]
-        keep = ~np.isin(keys, seen)
+        old = self.matrix(k, seen)
+        old_rows = np.repeat(np.arange(len(seen)), np.diff(old.indptr))
+        code, cnt = np.unique(r * Z + dst, return_counts=True)
+        rows = np.concatenate([old_rows, code // Z])
+        cols = np.concatenate([old.indices, code % Z])
+        vals = np.concatenate([(1.0 - gam[old_rows]) * old.data, gam[code // Z] * cnt / tot[code // Z]])
+        order = np.lexsort((cols, rows))
+        rows, cols, vals = rows[order], cols[order], vals[order]
+        first = np.concatenate([[True], (rows[1:] != rows[:-1]) | (cols[1:] != cols[:-1])])
+        vals = np.add.reduceat(vals, np.nonzero(first)[0])
+        rows, cols = rows[first], cols[first]
+        good = vals >= 1e-15  # (γ = 1 zeroes the old row: no explicit zeros, 0 · inf is nan)
+        rows, cols, vals = rows[good], cols[good], vals[good]
+        new_ptr = np.concatenate([[0], np.cumsum(np.bincount(rows, minlength=len(seen)))])
+        keys, L = self.keys[k], self.learned[k]
+        keep = np.nonzero(~np.isin(keys, seen))[0]
         allkeys = np.concatenate([keys[keep], seen])
         order = np.argsort(allkeys, kind="stable")
+        # the kept rows, then the new ones, as one set of rows; then taken in key order
+        lens = np.concatenate([np.diff(L.indptr)[keep], np.diff(new_ptr)])
+        ent = row_entries(L.indptr, keep)
+        indices = np.concatenate([L.indices[ent], cols])
+        data = np.concatenate([L.data[ent], vals])
+        ptr = np.concatenate([[0], np.cumsum(lens)])
+        take = row_entries(ptr, order)
         self.keys[k] = allkeys[order]
-        self.learned[k] = sparse.vstack([self.learned[k][np.nonzero(keep)[0]], new], format="csr")[order]
+        self.learned[k] = csr_from_arrays(data[take], indices[take], np.concatenate([[0], np.cumsum(lens[order])]), (len(allkeys), Z))
         return len(seen)
+
+
+def row_entries(indptr: np.ndarray, rows: np.ndarray) -> np.ndarray:
+    """The positions in a CSR matrix's data of the entries of ``rows``, row after row."""
+    rows = np.asarray(rows, dtype=np.int64)
+    starts, lens = indptr[rows], indptr[rows + 1] - indptr[rows]
+    total = int(lens.sum())
+    if not total:
+        return np.zeros(0, dtype=np.int64)
+    ends = np.cumsum(lens)
+    return np.repeat(starts - (ends - lens), lens) + np.arange(total)
+
+
+def csr_from_arrays(data, indices, indptr, shape) -> sparse.csr_matrix:
+    """A CSR matrix from canonical arrays (columns sorted within each row, no duplicates)."""
+    out = sparse.csr_matrix((data, np.asarray(indices, dtype=np.int32), np.asarray(indptr, dtype=np.int32)), shape=shape, copy=False)
+    out.has_sorted_indices = True
+    out.has_canonical_format = True
+    return out
