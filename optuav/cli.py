@@ -589,31 +589,26 @@ def _format_warning(message, category, filename, lineno, line=None) -> str:
 
 def main(argv: list[str] | None = None) -> int:
     """The ``optuav`` command; ``argv`` None reads ``sys.argv``, installs the Ctrl-C
-    watchdog (:func:`_install_watchdog`) and ends an interrupted run with :func:`_exit_now`."""
+    watchdog (:func:`_install_watchdog`) and settles an interrupted run (:func:`_settle_interrupt`)."""
     if argv is None:
         _install_watchdog()
     code = _run(argv)
     if code == EXIT_INTERRUPTED and argv is None:
-        _exit_now(code)
+        _settle_interrupt()
     return code
 
 
-def _exit_now(code: int) -> None:
-    """Flush the standard streams and end the process with ``code`` at once.
+def _settle_interrupt() -> None:
+    """Make the interrupted run's exit status 130 whatever happens while the interpreter ends.
 
-    CPython keeps a flag for a KeyboardInterrupt that ended a string ``exec``/``eval`` (the
-    code that dataclasses and namedtuples generate while a module is imported), even when a
-    caller caught it; under ``python -m`` it then ends the process by SIGINT instead of with
-    the exit code.  Ending here skips that check, so an interrupted run exits 130 wherever the
-    interrupt landed (the results store has committed its rows already)."""
-    import os
-
-    for stream in (sys.stdout, sys.stderr):
-        try:
-            stream.flush()
-        except (OSError, ValueError):  # a closed pipe or stream: nothing more to say
-            pass
-    os._exit(code)
+    A further Ctrl-C is ignored from here on (it would otherwise land in the interpreter's
+    shutdown, e.g. while it joins a worker pool's thread).  CPython also keeps a flag for a
+    KeyboardInterrupt that ended a string ``exec``/``eval`` (the code that dataclasses and
+    namedtuples generate while a module is imported), even when a caller caught it; under
+    ``python -m`` that flag ends the process by SIGINT instead of with its exit code.  Each
+    string ``exec`` clears the flag at its start, so one runs here."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    exec("pass", {})
 
 
 def _run(argv: list[str] | None) -> int:

@@ -105,32 +105,27 @@ def test_an_interrupt_inside_a_string_exec_still_exits_130(tmp_path):
     assert p.returncode == 130 and p.stderr == "optuav: interrupted\n", (p.returncode, p.stderr)
 
 
-def test_the_command_line_run_ends_an_interrupt_with_exit_now(monkeypatch):
+def test_the_command_line_run_settles_an_interrupt(monkeypatch):
     from optuav import cli
 
-    ended = []
+    settled = []
     monkeypatch.setattr(cli, "_install_watchdog", lambda: None)
-    monkeypatch.setattr(cli, "_exit_now", ended.append)
+    monkeypatch.setattr(cli, "_settle_interrupt", lambda: settled.append(1))
     monkeypatch.setattr(cli, "_run", lambda argv: cli.EXIT_INTERRUPTED)
     monkeypatch.setattr(sys, "argv", ["optuav", "map", EX1])
-    assert main() == 130 and ended == [130]
-    assert main(["map", EX1]) == 130 and ended == [130]  # called with arguments (from Python): a return, no exit
+    assert main() == 130 and settled == [1]
+    assert main(["map", EX1]) == 130 and settled == [1]  # called with arguments (from Python): nothing settled
 
 
-def test_exit_now_flushes_what_it_can_then_exits(monkeypatch):
-    import io
-
+def test_settling_an_interrupt_ignores_further_ctrl_c():
     from optuav import cli
 
-    out, err = io.StringIO(), io.StringIO()
-    err.close()  # a closed stream: its flush fails and is skipped
-    codes = []
-    monkeypatch.setattr(sys, "stdout", out)
-    monkeypatch.setattr(sys, "stderr", err)
-    monkeypatch.setattr(os, "_exit", codes.append)
-    out.write("the table")
-    cli._exit_now(130)
-    assert codes == [130] and out.getvalue() == "the table"
+    old = signal.getsignal(signal.SIGINT)
+    try:
+        cli._settle_interrupt()
+        assert signal.getsignal(signal.SIGINT) == signal.SIG_IGN
+    finally:
+        signal.signal(signal.SIGINT, old)
 
 
 def test_ndp_size_guard_before_any_work(capfd):
