@@ -76,6 +76,58 @@ def test_ctrl_c_during_solve_is_exit_130_in_one_line():
     assert time.time() - t0 < 3.0
 
 
+_KBI_MODULE = """
+import sys
+from optuav import cli
+
+def interrupted(args):
+    exec("raise KeyboardInterrupt", {})  # the interrupt lands inside a string exec, as in a dataclass's creation
+
+build = cli.build_parser
+
+def parser():
+    p = build()
+    for sub in p.commands.values():
+        sub.set_defaults(func=interrupted)
+    return p
+
+cli.build_parser = parser
+sys.exit(cli.main())
+"""
+
+
+def test_an_interrupt_inside_a_string_exec_still_exits_130(tmp_path):
+    # under `python -m`, CPython ends the process by SIGINT (returncode -2) after a caught
+    # KeyboardInterrupt that once ended a string exec, unless the process ends itself first
+    (tmp_path / "kbi_mod.py").write_text(_KBI_MODULE)
+    env = dict(os.environ, PYTHONPATH=os.pathsep.join([str(tmp_path), str(ROOT)]))
+    p = subprocess.run([sys.executable, "-m", "kbi_mod", "map", EX1], cwd=tmp_path, env=env, capture_output=True, text=True, timeout=120)
+    assert p.returncode == 130 and p.stderr == "optuav: interrupted\n", (p.returncode, p.stderr)
+
+
+def test_the_command_line_run_settles_an_interrupt(monkeypatch):
+    from optuav import cli
+
+    settled = []
+    monkeypatch.setattr(cli, "_install_watchdog", lambda: None)
+    monkeypatch.setattr(cli, "_settle_interrupt", lambda: settled.append(1))
+    monkeypatch.setattr(cli, "_run", lambda argv: cli.EXIT_INTERRUPTED)
+    monkeypatch.setattr(sys, "argv", ["optuav", "map", EX1])
+    assert main() == 130 and settled == [1]
+    assert main(["map", EX1]) == 130 and settled == [1]  # called with arguments (from Python): nothing settled
+
+
+def test_settling_an_interrupt_ignores_further_ctrl_c():
+    from optuav import cli
+
+    old = signal.getsignal(signal.SIGINT)
+    try:
+        cli._settle_interrupt()
+        assert signal.getsignal(signal.SIGINT) == signal.SIG_IGN
+    finally:
+        signal.signal(signal.SIGINT, old)
+
+
 def test_ndp_size_guard_before_any_work(capfd):
     import time as _t
 
