@@ -325,3 +325,28 @@ def test_single_uav_is_its_shortest_cost_path():
     costs = [team_cost(tm, [w]) for w in walks(tm, 0, N)]
     assert r.cost == pytest.approx(min(costs))
     assert r.extras["n_equilibria"] == sum(abs(c - min(costs)) <= 1e-9 * (1 + min(costs)) for c in costs)
+
+
+def test_size_estimate_logs_are_the_floats_and_survive_overflow():
+    """dp_size's log10 figures equal log10 of its floats where they are finite (team6), and give
+    a finite power of ten in the refusal where the floats overflow (300 UAVs x 50 nodes a stage)."""
+    import math
+
+    from optuav.errors import SizeLimitError
+    from optuav.motion import MotionModel
+    from optuav.planners.full_information import SizeEstimate, _log10_dp_size, dp_size
+
+    from pathlib import Path
+
+    tm = build_map(load_scenario(str(Path(__file__).resolve().parents[1] / "models" / "team6.toml")))
+    e = dp_size(MotionModel(tm, 7))
+    assert e.log10_bytes == pytest.approx(math.log10(e.bytes), abs=1e-9) and e.log10_work == pytest.approx(math.log10(e.work), abs=1e-9)
+    S = np.full((13, 300), 50.0)  # 13 stages of 50^300 = 10^509.7 joint states each
+    lg_bytes, lg_work = _log10_dp_size(S, np.full(13, 4), 300 * math.log10(50) + math.log10(13))
+    # closed form: the tables (13 stages) and 3 work arrays of 50^300 cells, 8 bytes each
+    assert lg_bytes == pytest.approx(math.log10(8 * (13 + 3)) + 300 * math.log10(50), abs=1e-9)
+    assert lg_work == pytest.approx(math.log10(12 * 300 * 4) + 300 * math.log10(50), abs=1e-9)
+    with pytest.raises(SizeLimitError) as err:
+        SizeEstimate("dp", math.inf, math.inf, math.inf, "huge", lg_bytes, lg_work).check(2**30)
+    msg = str(err.value)
+    assert "about inf" not in msg and f"10^{lg_bytes - 30 * math.log10(2):.1f} GiB" in msg and f"10^{lg_work:.1f} operations" in msg

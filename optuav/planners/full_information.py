@@ -105,22 +105,42 @@ class SizeEstimate:
     work: float
     cells: float
     detail: str
+    #: log10 of ``bytes`` and ``work`` (finite where the floats overflow, for the message)
+    log10_bytes: float | None = None
+    log10_work: float | None = None
 
     def check(self, budget: float) -> None:
         """Raise :class:`SizeLimitError` when ``bytes`` exceeds ``budget``."""
         if self.bytes > budget:
             raise SizeLimitError(
                 f"full-info: the {'backward DP' if self.what == 'dp' else 'list of all equilibria'} would need about "
-                f"{_fmt_bytes(self.bytes)} ({self.detail}; about {self.work:.3g} operations), more than the budget of "
-                f"{_fmt_bytes(budget)}; raise it with budget=<bytes> (CLI: -o budget=<bytes>) or plan a smaller team/horizon"
+                f"{_fmt_bytes(self.bytes, self.log10_bytes)} ({self.detail}; about {_fmt_count(self.work, self.log10_work)} operations), "
+                f"more than the budget of {_fmt_bytes(budget)}; raise it with budget=<bytes> (CLI: -o budget=<bytes>) or plan a smaller team/horizon"
             )
 
 
-def _fmt_bytes(b: float) -> str:
+def _fmt_count(x: float, log10: float | None = None) -> str:
+    """``x`` in 3 digits, or as a power of ten when it overflowed (``log10`` given)."""
+    if math.isfinite(x) or log10 is None or not math.isfinite(log10):
+        return f"{x:.3g}"
+    return f"10^{log10:.1f}"
+
+
+def _fmt_bytes(b: float, log10: float | None = None) -> str:
+    if not math.isfinite(b) and log10 is not None and math.isfinite(log10):
+        return f"10^{log10 - 30 * math.log10(2):.1f} GiB"
     for unit, scale in (("GiB", 2**30), ("MiB", 2**20), ("KiB", 2**10)):
         if b >= scale:
             return f"{b / scale:.3g} {unit}"
     return f"{b:.0f} B"
+
+
+def _log10_sum(log_terms: np.ndarray) -> float:
+    """log10 of Σ 10^t over ``log_terms`` without overflow."""
+    if not len(log_terms):
+        return -math.inf
+    m = float(np.max(log_terms))
+    return m + math.log10(float(np.sum(10.0 ** (log_terms - m))))
 
 
 def _sizes(mm: MotionModel) -> np.ndarray:
@@ -147,12 +167,28 @@ def dp_size(mm: MotionModel) -> SizeEstimate:
     cells = pre * suf
     peak = float(cells.max()) if cells.size else 0.0
     work = float((cells[:, :n] / np.maximum(S[1:], 1) * S[:-1] * deg[1:, None]).sum())
-    big = int(np.argmax(S.prod(axis=1)))
+    logS = np.log10(np.maximum(S, 1.0)).sum(axis=1)  # log10 of each stage's joint states
+    big = int(np.argmax(logS))
+    lg_tables = _log10_sum(logS)
     detail = (
-        f"{tables:.3g} joint states over N+1={N + 1} stages, the largest stage k={big} with "
-        f"{' x '.join(str(int(s)) for s in S[big])} = {S[big].prod():.3g} states, n={n} UAVs"
+        f"{_fmt_count(tables, lg_tables)} joint states over N+1={N + 1} stages, the largest stage k={big} with "
+        f"{' x '.join(str(int(s)) for s in S[big])} = {_fmt_count(float(S[big].prod()), float(logS[big]))} states, n={n} UAVs"
     )
-    return SizeEstimate("dp", 8.0 * (tables + 3 * peak), work, peak, detail)
+    return SizeEstimate("dp", 8.0 * (tables + 3 * peak), work, peak, detail, *_log10_dp_size(S, deg, lg_tables))
+
+
+def _log10_dp_size(S: np.ndarray, deg: np.ndarray, lg_tables: float) -> tuple[float, float]:
+    """log10 of :func:`dp_size`'s bytes and work, computed on logarithms (no overflow)."""
+    L = np.log10(np.maximum(S, 1.0))
+    N, n = L.shape[0] - 1, L.shape[1]
+    zero = np.zeros((N, 1))
+    pre = np.hstack([zero, np.cumsum(L[:-1], axis=1)])
+    suf = np.hstack([np.cumsum(L[1:, ::-1], axis=1)[:, ::-1], zero])
+    cells = pre + suf  # log10 of dp_size's cells
+    lg_peak = float(cells.max()) if cells.size else -math.inf
+    lg_bytes = math.log10(8.0) + _log10_sum(np.array([lg_tables, lg_peak + math.log10(3.0)]))
+    terms = cells[:, :n] - L[1:] + L[:-1] + np.log10(np.maximum(deg[1:, None], 1.0))
+    return lg_bytes, _log10_sum(terms.ravel())
 
 
 def equilibria_size(mm: MotionModel) -> SizeEstimate:
