@@ -24,8 +24,8 @@ demo: $(STAMP)
 		--geojson out/example1.geojson --html out/example1.html --animate out/example1.gif
 
 # coverage floors of optuav/, percent (lines and branches checked separately; see README "Development")
-COV_LINES    ?= 94
-COV_BRANCHES ?= 88
+COV_LINES    ?= 95
+COV_BRANCHES ?= 90
 COV_JSON     := build/coverage.json
 
 # the tests, the docstring examples and the Markdown examples, under line + branch coverage
