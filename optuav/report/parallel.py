@@ -230,3 +230,10 @@ def _end_pool(pool: ProcessPoolExecutor) -> None:
         p.join(timeout=2)
         if p.is_alive():
             p.kill()
+    # the pool's manager thread closes its wake-up pipe as it ends; CPython's exit hook would
+    # write to it and can race with that close (EBADF, a traceback at exit): take it off the hook
+    import concurrent.futures.process as _cfp
+
+    manager = getattr(pool, "_executor_manager_thread", None)
+    if manager is not None:
+        _cfp._threads_wakeups.pop(manager, None)
