@@ -281,3 +281,49 @@ def test_polish_stops_at_the_deadline_between_moves(monkeypatch):
     Q, info = polish(tm, P, time_limit=1e9)
     assert info["status"] == "time_limit" and info["rounds"] == 1 and len(calls) == 1
     assert team_cost(tm, Q) < team_cost(tm, P) and not validate(tm, Q, N)
+
+
+# ------------------------------------------------------------------ polish="windows": pairs and time-window moves of the whole team
+
+
+def test_windows_mode_is_pair_stable_and_never_above_pairs():
+    from optuav.planners.polish import polish_run
+
+    window_moves = []
+    for seed in range(4):
+        tm = _map(seed, 4)
+        N = min_horizon(tm) + 2
+        mm = MotionModel(tm, N)
+        singles = [walks(tm, i, N) for i in range(4)]
+        P = _random_joint(tm, N, singles, np.random.default_rng(seed))
+        Qp, _ = polish_run(mm, P, [], mode="pairs")
+        hist = []
+        Q, ex = polish_run(mm, P, hist, mode="windows")
+        assert not validate(tm, Q, N)
+        J = team_cost(tm, Q)
+        assert J <= team_cost(tm, Qp) + 1e-12 and hist[-1]["move"] == "windows" and hist[-1]["cost"] == pytest.approx(J, rel=1e-12)
+        assert ex["polish"]["cost"] == pytest.approx(J, rel=1e-12) and ex["polish"]["status"] == "stable"
+        _assert_no_pair_gains(tm, Q, N, singles, itertools.combinations(range(4), 2))
+        window_moves.append(ex["polish"]["window_moves"])
+        wins = [h for h in ex["polish"]["moves"] if h["group"] == "window"]
+        assert (ex["polish"]["window_moves"] > 0) == bool(wins) and all(h["gain"] > 0 for h in wins)
+        assert [h["iteration"] for h in ex["polish"]["moves"]] == list(range(1, len(ex["polish"]["moves"]) + 1))
+    assert max(window_moves) > 0  # the windows found what the pairs could not on some mission
+
+
+def test_windows_mode_keeps_a_zero_time_limit():
+    from optuav.planners.polish import polish_run
+
+    tm = _map(1, 4)
+    N = min_horizon(tm) + 2
+    P = _random_joint(tm, N, [walks(tm, i, N) for i in range(4)], np.random.default_rng(3))
+    Q, ex = polish_run(MotionModel(tm, N), P, [], mode="windows", time_limit=0.0)
+    assert np.array_equal(Q, P) and ex["polish"]["status"] == "time_limit" and ex["polish"]["window_moves"] == 0
+
+
+def test_partial_info_option_windows_is_above_the_optimum_and_not_above_pairs():
+    tm = _map(2, 3)
+    pairs = optuav.solve(tm, "partial-info", seed=0, polish="pairs")
+    r = optuav.solve(tm, "partial-info", seed=0, polish="windows")
+    assert brute_force(tm, r.horizon)[0] - 1e-12 <= r.cost <= pairs.cost + 1e-12
+    assert r.extras["polish"]["mode"] == "windows" and not validate(tm, r.paths, r.horizon)

@@ -42,13 +42,15 @@ from .best_response import regret
 
 __all__ = ["polish", "polish_mode", "polish_run", "candidate_groups", "POLISH_MODES", "MODE_SIZES", "ALL_GROUPS_UP_TO", "ALL_PAIRS_UP_TO"]
 
-#: Values of the planners' ``polish`` option: the paper's method alone, pair moves after it, or
+#: Values of the planners' ``polish`` option: the paper's method alone, pair moves after it,
 #: pair moves and, when no pair improves, triple moves (C(n, 3) DPs over |R|³ states a round:
-#: for small teams).
-POLISH_MODES = ("none", "pairs", "triples")
+#: for small teams), or pair moves and time-window moves of the whole team
+#: (:mod:`optuav.formulation.windows`: for large teams, whose centre needs many UAVs' small
+#: changes at once), alternating until neither gains.
+POLISH_MODES = ("none", "pairs", "triples", "windows")
 
 #: The group sizes of each polishing mode.
-MODE_SIZES = {"pairs": (2,), "triples": (2, 3)}
+MODE_SIZES = {"pairs": (2,), "triples": (2, 3), "windows": (2,)}
 
 
 #: Teams up to this size try every group; larger ones only the neighbours of :func:`candidate_groups`.
@@ -302,8 +304,33 @@ def polish_mode(value, planner: str) -> str:
     return mode
 
 
+def _with_windows(mm: MotionModel, P: np.ndarray, info: dict, sizes, deadline: float | None, discount) -> tuple[np.ndarray, dict]:
+    """``polish="windows"``: after the pair moves, window moves of the whole team
+    (:func:`optuav.formulation.windows.improve_by_windows`), then pairs again from their result,
+    until a window pass moves nothing or ``deadline`` passes.  The info is the last pair
+    polish's (its regrets are those of the returned paths), with ``initial_cost``, ``rounds`` and
+    the history of the whole step, and ``window_moves``."""
+    from ..formulation.windows import improve_by_windows
+
+    first, history, rounds, windows = info, list(info["history"]), info["rounds"], 0
+    while deadline is None or time.perf_counter() < deadline:
+        t, J = time.perf_counter(), info["cost"]
+        Q, c, moves = improve_by_windows(mm, P, discount=discount, deadline=deadline)
+        if not moves:
+            break
+        windows += moves
+        changed = np.nonzero(np.any(Q != P, axis=1))[0].tolist()
+        history.append({"iteration": len(history) + 1, "group": "window", "gain": J - c, "cost": c, "changed": changed, "time_s": time.perf_counter() - t})
+        left = None if deadline is None else max(deadline - time.perf_counter(), 0.0)
+        P, info = polish(mm, Q, group_size=sizes, time_limit=left, discount=discount)
+        rounds += info["rounds"]
+        history += [dict(h, iteration=len(history) + 1) for h in info["history"]]
+    return P, dict(info, initial_cost=first["initial_cost"], rounds=rounds, history=history, window_moves=windows)
+
+
 def polish_run(mm: MotionModel, paths, history: list[dict], *, mode: str = "pairs", time_limit: float | None = None, discount: float | None = None) -> tuple[np.ndarray, dict]:
-    """A planner's ``polish="pairs"`` (or ``"triples"``) step: :func:`polish` on its final paths, recorded.
+    """A planner's ``polish="pairs"`` (``"triples"``, ``"windows"``) step: :func:`polish` on its final
+    paths (with ``"windows"``, alternating with window moves: :func:`_with_windows`), recorded.
 
     Appends one row to ``history`` (the planner's, one dict per iteration): ``iteration``
     (the next), ``move`` (the mode), ``paths``, ``cost``, ``regret``, ``regret_per_uav``,
@@ -320,9 +347,13 @@ def polish_run(mm: MotionModel, paths, history: list[dict], *, mode: str = "pair
         the info of :func:`polish` without its history (``status``, ``rounds``, ``cost``,
         ``initial_cost``, ``runtime_s``) plus its ``moves`` (that history).
     """
+    t0 = time.perf_counter()
     P0 = np.asarray(paths)
     sizes = tuple(g for g in MODE_SIZES[mode] if g <= P0.shape[0]) or (1,)
     P, info = polish(mm, P0, group_size=sizes, time_limit=time_limit, discount=discount)
+    if mode == "windows":
+        P, info = _with_windows(mm, P, info, sizes, None if time_limit is None else t0 + float(time_limit), discount)
+        info["runtime_s"] = time.perf_counter() - t0
     changed = np.nonzero(np.any(P != P0, axis=1))[0].tolist()
     history.append(
         {

@@ -145,7 +145,7 @@ def _records() -> list[Planner]:
     from .polish import POLISH_MODES
 
     grid = O("grid", "float", None, "step h of the grid Z of centre estimates (None: the planner's default)", low=0, low_open=True, nullable=True, check=grid_check)
-    polish = O("polish", "choice", "none", "ours: then pair moves (pairs), or pair and triple moves (triples), until no group improves", choices=POLISH_MODES)
+    polish = O("polish", "choice", "none", "ours: then pair moves (pairs), pair and triple moves (triples), or pair moves and time-window moves of the whole team (windows), until none improves", choices=POLISH_MODES)
     pi = _partial_info_record(grid, polish)
     return [_full_info_record(), pi, _ndp_record(polish, pi), _milp_record()]
 
