@@ -134,3 +134,10 @@ def _infeasible_lp(S):
     lp.a_matrix_.start_, lp.a_matrix_.index_, lp.a_matrix_.value_ = np.arange(S + 1), np.zeros(S, dtype=int), np.ones(S)
     lp.integrality_ = [highspy.HighsVarType.kInteger] * S
     return lp
+
+
+def test_same_input_same_answer_without_a_deadline():
+    tm, mm, P = _instance(2, 5)
+    a = improve_by_windows(mm, P, node_limit=50)
+    b = improve_by_windows(mm, P, node_limit=50)
+    assert np.array_equal(a[0], b[0]) and a[1] == b[1] and a[2] == b[2]
