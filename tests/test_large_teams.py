@@ -87,3 +87,32 @@ def test_pairs_on_thirty_uavs_never_raise_J_and_keep_the_time_limit(team30):
     assert time.perf_counter() - t <= 30.0 * 1.1 + 2.0
     assert res.cost <= base.cost + 1e-12 and validate(tm, res.paths, N) == []
     assert res.extras["polish"]["groups"] in ("neighbours", "all")  # "all": widened once the neighbours were stable
+
+
+def test_windows_on_thirty_uavs_beat_pairs_and_keep_the_time_limit(team30):
+    import time
+
+    tm, N = team30
+    pairs = optuav.solve(tm, "partial-info", horizon=N, seed=1, polish="pairs")
+    t = time.perf_counter()
+    res = optuav.solve(tm, "partial-info", horizon=N, seed=1, polish="windows", time_limit=10.0)
+    assert time.perf_counter() - t <= 10.0 * 1.1 + 2.0
+    assert validate(tm, res.paths, N) == [] and res.cost == pytest.approx(team_cost(tm, res.paths), rel=1e-12)
+    assert res.cost <= pairs.cost + 1e-12 and res.extras["polish"]["mode"] == "windows"
+
+
+def test_the_certificate_runs_window_moves_in_large_teams_and_its_bound_stays(team30):
+    """On 30 UAVs (>= WINDOWS_FROM) the certificate's window moves lower its incumbent or keep it,
+    the bound does not move (it is the root's, whatever the incumbent), and under a work limit
+    two runs give the same answer."""
+    from optuav.formulation.search import WINDOWS_FROM
+    from optuav.planners.milp import solve_milp
+
+    tm, N = team30
+    assert tm.n_uavs >= WINDOWS_FROM
+    so = {"work_limit": 200_000, "beam": 0}
+    off = solve_milp(tm, horizon=N, method="search", seed=1, search_options={**so, "windows": False})
+    on = [solve_milp(tm, horizon=N, method="search", seed=1, search_options=so) for _ in range(2)]
+    assert on[0].cost < off.cost and on[0].lower_bound == pytest.approx(off.lower_bound, rel=1e-12)
+    assert on[0].cost == on[1].cost and np.array_equal(on[0].paths, on[1].paths)
+    assert validate(tm, on[0].paths, N) == [] and on[0].cost == pytest.approx(team_cost(tm, on[0].paths), rel=1e-12)

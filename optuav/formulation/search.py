@@ -4,7 +4,8 @@ search of :mod:`optuav.formulation.search_kernel` (docs/model.md sections 2, 4 a
 :func:`solve_search` runs named steps in order, each on one :class:`_Run` that holds the
 incumbent, the proven bound and the budgets: the first incumbent (:func:`_first_incumbent`:
 the ``start`` paths and the warm-start heuristic, the better kept), the root bound
-(:func:`_root`), cheap incumbents and a small exact search (:func:`_cheap`), wider beams
+(:func:`_root`), cheap incumbents, a small exact search and, in large teams, window moves of the
+whole team (:func:`_cheap`), wider beams
 (:func:`_beams`), then ascending threshold proofs ending with the exact search at the
 incumbent (:func:`_ascend`).  Every bound it reports was proven by one of them: the root
 bound, or a search that ended below its threshold; the status is ``optimal`` only when the
@@ -35,7 +36,7 @@ __all__ = ["SearchBounds", "search_bounds", "SearchResult", "joint_search", "lab
 #: when not given: the one table of these values (the milp record's ``search_options`` specs in
 #: :mod:`optuav.planners.registry` read their defaults from it); ``max_states`` None: derived
 #: from ``budget`` (:func:`search_max_states`)
-SEARCH_DEFAULTS = dict(max_states=None, beam=8192, lookahead=2, lns=True, lns_share=0.1, bisection=True, root_iterations=60, terminal_subsets=True, work_limit=None, budget=2**31, order="id")
+SEARCH_DEFAULTS = dict(max_states=None, beam=8192, lookahead=2, lns=True, lns_share=0.1, windows=True, bisection=True, root_iterations=60, terminal_subsets=True, work_limit=None, budget=2**31, order="id")
 
 #: shares of the time left under a time limit: the warm-start heuristic's rounds and extra
 #: planning orders (:func:`_first_incumbent`), the root bound's iterations after the first (:func:`_root`)
@@ -43,6 +44,13 @@ HEURISTIC_SHARE, ROOT_SHARE = 0.6, 0.5
 
 #: group evaluations of one group-move run under a work limit (:func:`_lns`)
 LNS_STEPS = 12
+
+#: teams of at least this many UAVs get window moves of the whole team on the incumbent
+#: (``windows``; :mod:`.windows`): below it the exact search and the group moves do better
+WINDOWS_FROM = 20
+
+#: share of the time left that the window moves after the cheap phase may take (:func:`_cheap`)
+WINDOWS_SHARE = 0.5
 
 #: ``order``: in which order the UAVs of a stage move (:func:`.search_kernel.joint_search`)
 ORDERS = ("id", "radius")
@@ -251,6 +259,21 @@ def _last_moves(run: _Run) -> None:
         return
     Q, c, _ = improve_by_groups(f.motion, run.P, discount=f.discount, deadline=run.deadline, seed=run.seed)
     run.offer(Q, c)
+    _windows(run, run.deadline)
+
+
+def _windows(run: _Run, until: float | None) -> None:
+    """Window moves of the whole team (:func:`.windows.improve_by_windows`) on the incumbent,
+    for teams of :data:`WINDOWS_FROM` UAVs or more, until ``until``; under a work limit one pass
+    bounded by HiGHS's node limits alone (deterministic while the time limit does not bind)."""
+    from .windows import improve_by_windows
+
+    f = run.f
+    if not run.o["windows"] or f.map.n_uavs < WINDOWS_FROM or run.closed() or run.out_of_budget():
+        return
+    rounds, until = (1, run.deadline) if run.work_left is not None else (2, until)
+    Q, c, _ = improve_by_windows(f.motion, run.P, discount=f.discount, deadline=until, rounds=rounds)
+    run.offer(Q, c)
 
 
 def _cheap(run: _Run) -> int:
@@ -262,6 +285,7 @@ def _cheap(run: _Run) -> int:
     _lns(run)
     if not run.closed() and not run.out_of_budget():
         run.exact(run.ub, min(int(run.o["max_states"]), 100_000))
+    _windows(run, run.share(WINDOWS_SHARE))
     return width
 
 

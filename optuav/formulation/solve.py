@@ -37,12 +37,12 @@ from typing import Any
 import numpy as np
 from scipy.sparse import csc_matrix as sparse_csc
 
-from .._stdout import quiet_stdout
 from ..cost import check_paths, validate
 from ..errors import OptionError, OptuavError, PathError
 from ..map import ThreatMap
 from ..motion import feasibility
 from .heuristic import heuristic_paths
+from .highs import new_highs
 from .model import Formulation, build_model
 from .outcome import SolveOutcome
 
@@ -98,44 +98,6 @@ def default_method(objective: str = "l2") -> str:
 def _closed(ub: float, lb: float, rel_gap: float, abs_gap: float) -> bool:
     """The proven gap ub − lb is within the tolerance asked for."""
     return ub - lb <= max(abs_gap, rel_gap * abs(ub))
-
-
-_BANNER_SHOWN = False
-_SCHEDULER_THREADS = None  # the thread count HiGHS's global scheduler was last set up for
-
-
-def set_threads(h, threads) -> None:
-    """Give ``h`` the thread count ``threads`` (None or 0: HiGHS's default).  HiGHS has one
-    global task scheduler per process and refuses to run ("Not Set") an instance whose
-    ``threads`` differs from the scheduler's, so the scheduler is reset whenever the count
-    changes; every instance of the package goes through here."""
-    global _SCHEDULER_THREADS
-    t = int(threads or 0)
-    if _SCHEDULER_THREADS != t:
-        h.resetGlobalScheduler(True)
-        _SCHEDULER_THREADS = t
-    h.setOptionValue("threads", t)
-
-
-def new_highs(threads=None):
-    """A ``highspy.Highs`` instance with ``threads`` (:func:`set_threads`); the first one's
-    licence banner (which HiGHS prints to the C-level stdout on construction, ahead of any
-    ``output_flag``) is kept out of stdout so that ``optuav solve --json`` prints pure JSON."""
-    h = _new_highs()
-    set_threads(h, threads)
-    return h
-
-
-def _new_highs():
-    global _BANNER_SHOWN
-    import highspy
-
-    if _BANNER_SHOWN:
-        return highspy.Highs()
-    with quiet_stdout(to="devnull"):
-        h = highspy.Highs()
-    _BANNER_SHOWN = True
-    return h
 
 
 def _highs_model(f: Formulation, verbose: bool, threads=None):

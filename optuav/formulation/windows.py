@@ -142,7 +142,7 @@ def _milp_choice(mm: MotionModel, P: np.ndarray, k0: int, k1: int, w: np.ndarray
     than ``max_alternatives`` stretches or HiGHS returns no solution."""
     import highspy
 
-    from .solve import new_highs
+    from .highs import new_highs
 
     A, owner, current = _stretches(mm, P, k0, k1)
     if len(A) > max_alternatives:
