@@ -66,33 +66,39 @@ def prepare(problem, planner: str = "milp", *, option_source: str | Mapping[str,
     return rec, _with_discount(tm, opts.get("discount")), opts
 
 
-def _motion(tm: ThreatMap, horizon, motion: MotionModel | None) -> MotionModel:
+def _motion(tm: ThreatMap, horizon, motion: MotionModel | None, time_limit: float | None = None) -> MotionModel:
     """The motion model of the run: ``motion`` when it is one of ``tm`` at the horizon asked
-    (checked for feasibility), else :func:`plan_horizon`'s.
+    (checked for feasibility), else :func:`plan_horizon`'s, within ``time_limit`` seconds.
 
     Raises
     ------
-    InfeasibleMissionError, SizeLimitError
+    InfeasibleMissionError, SizeLimitError, TimeoutError
     """
     if motion is None or motion.map is not tm or (horizon not in (None, "min") and motion.N != horizon):
-        return plan_horizon(tm, horizon)
-    f = feasibility(tm, motion.N, motion)
+        return plan_horizon(tm, horizon, time_limit=time_limit)
+    f = feasibility(tm, motion.N, motion, deadline=None if time_limit is None else time.perf_counter() + time_limit)
     if not f.feasible:
         raise InfeasibleMissionError(f"{tm.scenario.source or tm.scenario.name}: horizon {motion.N} is infeasible: {f.reason}")
     return motion
 
 
-def run(rec: registry.Planner, tm: ThreatMap, opts: Mapping[str, Any], *, motion: MotionModel | None = None) -> PlanResult:
+def run(rec: registry.Planner, tm: ThreatMap, opts: Mapping[str, Any], *, motion: MotionModel | None = None,
+        motion_s: float = 0.0) -> PlanResult:
     """Run a prepared planner (:func:`prepare`'s record, map and resolved options; the map
     takes the options' ``discount``): the horizon and its motion model (``motion`` reused when it fits), then
     :func:`~optuav.planners.registry.run_planner`, whose time limit is what the motion model
-    left of ``time_limit`` (its seconds in ``extras["motion_s"]``).  An outcome exception
-    (infeasible, size limit, time out) comes back as a result without paths with its status."""
-    t0 = time.perf_counter()
+    left of ``time_limit`` (its seconds in ``extras["motion_s"]``).  The horizon search and
+    the model's build read the clock: past ``time_limit`` they stop, and the result is status
+    ``time_limit`` without paths (the message says where the search stopped).  ``motion_s``:
+    seconds already spent building a given ``motion`` (``compare`` shares one), charged the
+    same way.  An outcome exception (infeasible, size limit, time out) comes back as a result
+    without paths with its status."""
+    t0 = time.perf_counter() - motion_s
     tm = _with_discount(tm, opts.get("discount"))
     record = dict(opts)
+    limit = opts.get("time_limit")
     try:
-        mm = _motion(tm, opts["horizon"], motion)
+        mm = _motion(tm, opts["horizon"], motion, None if limit is None else float(limit) - motion_s)
         record["horizon"] = mm.N
         spent = time.perf_counter() - t0
         res = registry.run_planner(rec, tm, mm, opts, spent=spent)
@@ -100,7 +106,10 @@ def run(rec: registry.Planner, tm: ThreatMap, opts: Mapping[str, Any], *, motion
         return res
     except (InfeasibleMissionError, SizeLimitError, TimeoutError) as exc:
         record.pop("start", None)
-        return outcome_result(tm, rec.name, status_of(exc), str(exc), record, time.perf_counter() - t0)
+        msg = str(exc)
+        if isinstance(exc, TimeoutError) and limit is not None:  # the horizon search or the model's build
+            msg = f"{tm.scenario.source or tm.scenario.name}: {msg} (time_limit {float(limit):g} s): no paths"
+        return outcome_result(tm, rec.name, status_of(exc), msg, record, time.perf_counter() - t0)
 
 
 def solve(

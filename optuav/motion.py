@@ -25,7 +25,8 @@ empty search is a proof of infeasibility; with ``collision_free`` it is a bound 
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+import time
+from dataclasses import InitVar, dataclass, field
 from functools import cached_property
 
 import networkx as nx
@@ -52,6 +53,8 @@ __all__ = [
     "count_paths",
     "feasible_joint_path",
     "compatible_assignment",
+    "deadline_of",
+    "check_clock",
 ]
 
 
@@ -101,6 +104,19 @@ def default_max_horizon(tm: ThreatMap) -> int:
     return int(mh) if mh is not None else 2 * tm.n_nodes + 4
 
 
+def deadline_of(time_limit: float | None) -> float | None:
+    """The ``time.perf_counter()`` reading by which a step given ``time_limit`` seconds from
+    now must stop (None: no limit)."""
+    return None if time_limit is None else time.perf_counter() + max(0.0, float(time_limit))
+
+
+def check_clock(deadline: float | None, what: str) -> None:
+    """Raise ``TimeoutError`` (the status ``time_limit``) saying ``what`` was stopped, once
+    ``time.perf_counter()`` is past ``deadline`` (None: never)."""
+    if deadline is not None and time.perf_counter() > deadline:
+        raise TimeoutError(f"the time limit was reached {what}")
+
+
 def _periodic_fill(X: np.ndarray, k: int, stop: int, step: int) -> bool:
     """Stages k-1, k-2 (or k+1, k+2 with ``step`` = -1) of ``X`` along axis 1 were made by one
     move matrix: when stage k repeats stage k-step (period 1) or k-2 step (period 2), every
@@ -116,7 +132,7 @@ def _periodic_fill(X: np.ndarray, k: int, stop: int, step: int) -> bool:
     return False
 
 
-def _propagate_forward(F: np.ndarray, moves: list, N: int) -> None:
+def _propagate_forward(F: np.ndarray, moves: list, N: int, deadline: float | None = None) -> None:
     """F[:, k] = the nodes reachable at stage k (from F[:, 0]), in place, shape (n, N+1, V).
     Stages 1..N-2 share one move matrix, so once the sets repeat (period 1 or 2) they are
     filled without further products."""
@@ -127,6 +143,7 @@ def _propagate_forward(F: np.ndarray, moves: list, N: int) -> None:
         MT = transposed.get(id(M))
         if MT is None:
             MT = transposed[id(M)] = M.T.tocsr()
+        check_clock(deadline, f"while building the motion model at N={N} (stage {k})")
         F[:, k, :] = (MT @ F[:, k - 1, :].T.astype(np.int32)).T > 0
         if 3 <= k <= N - 2 and moves[k - 2] is M and _periodic_fill(F, k, N - 2, 1):
             k = N - 1
@@ -134,12 +151,13 @@ def _propagate_forward(F: np.ndarray, moves: list, N: int) -> None:
         k += 1
 
 
-def _propagate_backward(B: np.ndarray, moves: list, N: int) -> None:
+def _propagate_backward(B: np.ndarray, moves: list, N: int, deadline: float | None = None) -> None:
     """B[k] = the nodes from which D can be reached at stage N, in place, shape (N+1, V);
     stages N-3..0 all step back through the shared matrix of stages 1..N-2, so once the sets
     repeat they are filled without further products."""
     k = N
     while k >= 1:
+        check_clock(deadline, f"while building the motion model at N={N} (stage {k - 1})")
         B[k - 1] = (moves[k] @ B[k].astype(np.int32)) > 0
         j = k - 1  # the stage just made; stages j-1 .. 0 use moves[j] .. moves[1], all the shared one
         if j <= N - 5 and j >= 1 and _periodic_fill(B[None], j, 0, -1):
@@ -161,16 +179,20 @@ class MotionModel:
     reachable : ndarray, shape (n, N+1, V), bool
         ``reachable[i, k, v]``: v ∈ R_i^k (reachable from the start by stage k and able to
         reach D at stage N).
+
+    ``deadline`` (a ``time.perf_counter()`` reading, not kept): the build stops there with
+    ``TimeoutError`` (checked once per stage).
     """
 
     map: ThreatMap
     N: int
     loiter: bool | None = None
+    deadline: InitVar[float | None] = None
     moves: list = field(init=False, repr=False)
     forward: np.ndarray = field(init=False, repr=False)
     reachable: np.ndarray = field(init=False, repr=False)
 
-    def __post_init__(self):
+    def __post_init__(self, deadline: float | None = None):
         tm = self.map
         if self.loiter is None:
             self.loiter = tm.scenario.mission.loiter
@@ -188,10 +210,10 @@ class MotionModel:
         self.moves = [None] + [inner if k <= N - 2 else stage_moves(tm, k, N, self.loiter) for k in range(1, N + 1)]
         F = np.zeros((n, N + 1, V), dtype=bool)
         F[np.arange(n), 0, tm.starts] = True
-        _propagate_forward(F, self.moves, N)
+        _propagate_forward(F, self.moves, N, deadline)
         B = np.zeros((N + 1, V), dtype=bool)
         B[N] = tm.in_domain
-        _propagate_backward(B, self.moves, N)
+        _propagate_backward(B, self.moves, N, deadline)
         self.forward = F
         self.reachable = F & B[None, :, :]
 
@@ -311,9 +333,13 @@ def compatible_assignment(cands: list[list[int]], C: np.ndarray) -> list[int] | 
     return [chosen[i] for i in range(n)] if rec(0) else None
 
 
-def _collision_free_feasible(mm: MotionModel, C: np.ndarray) -> bool:
-    """Exact feasibility of the joint constraints with collision_free, by a small MILP (HiGHS via SciPy)."""
-    return _collision_free_paths(mm, C) is not None
+def _collision_free_feasible(mm: MotionModel, C: np.ndarray, deadline: float | None = None) -> bool:
+    """Exact feasibility of the joint constraints with collision_free, by a small MILP (HiGHS
+    via SciPy); the joint path it finds is kept on ``mm`` for :func:`feasible_joint_path`."""
+    P = _collision_free_paths(mm, C, deadline)
+    if P is not None:
+        mm.__dict__["_collision_free_path"] = P
+    return P is not None
 
 
 class _Rows:
@@ -335,10 +361,11 @@ class _Rows:
         return sparse.csr_matrix((self.vals, (self.rows, self.cols)), shape=(len(self.lo), nv))
 
 
-def _move_variables(mm: MotionModel) -> dict:
+def _move_variables(mm: MotionModel, deadline: float | None = None) -> dict:
     """One variable y[i, k, u, v] per admissible move of UAV i into stage k within its reachable sets."""
     var_index = {}
     for i in range(mm.n_uavs):
+        check_clock(deadline, f"in the collision-free feasibility check at N={mm.N}")
         for k in range(1, mm.N + 1):
             M = mm.moves[k].tocoo()
             ok = mm.reachable[i, k - 1, M.row] & mm.reachable[i, k, M.col]
@@ -347,7 +374,7 @@ def _move_variables(mm: MotionModel) -> dict:
     return var_index
 
 
-def _collision_free_rows(mm: MotionModel, C: np.ndarray, var_index: dict) -> _Rows:
+def _collision_free_rows(mm: MotionModel, C: np.ndarray, var_index: dict, deadline: float | None = None) -> _Rows:
     """Flow from each start, occupancy <= 1 per node and stage k >= 1 (distinct final vertices
     included), and the separation conflicts C at stage N."""
     tm, N, n = mm.map, mm.N, mm.n_uavs
@@ -358,6 +385,7 @@ def _collision_free_rows(mm: MotionModel, C: np.ndarray, var_index: dict) -> _Ro
         in_of.setdefault((i, k, v), []).append(c)
     rows = _Rows()
     for i in range(n):
+        check_clock(deadline, f"in the collision-free feasibility check at N={N}")
         rows.add([(c, 1.0) for c in out_of.get((i, 0, int(tm.starts[i])), [])], 1, 1)
         for k in range(1, N):
             for v in mm.R(i, k):
@@ -377,17 +405,25 @@ def _collision_free_rows(mm: MotionModel, C: np.ndarray, var_index: dict) -> _Ro
     return rows
 
 
-def _collision_free_paths(mm: MotionModel, C: np.ndarray) -> np.ndarray | None:
-    """A collision-free admissible joint path (n, N+1), or None when there is none (MILP feasibility)."""
+def _collision_free_paths(mm: MotionModel, C: np.ndarray, deadline: float | None = None) -> np.ndarray | None:
+    """A collision-free admissible joint path (n, N+1), or None when there is none (MILP
+    feasibility).  Past ``deadline`` (HiGHS's own time limit) without an answer: ``TimeoutError``."""
     from scipy.optimize import Bounds, LinearConstraint, milp
 
-    var_index = _move_variables(mm)
+    what = f"in the collision-free feasibility check at N={mm.N}"
+    var_index = _move_variables(mm, deadline)
     nv = len(var_index)
     if nv == 0:
         return None
-    rows = _collision_free_rows(mm, C, var_index)
-    res = milp(np.zeros(nv), constraints=LinearConstraint(rows.matrix(nv), rows.lo, rows.hi), integrality=np.ones(nv), bounds=Bounds(0, 1))
-    if res.status != 0:
+    rows = _collision_free_rows(mm, C, var_index, deadline)
+    check_clock(deadline, what)
+    # HiGHS's presolve does not read its clock (0.5 s asked, 3.5 s taken at 60 UAVs): off under a limit
+    limit = {} if deadline is None else {"time_limit": max(1e-3, deadline - time.perf_counter()), "presolve": False}
+    res = milp(np.zeros(nv), constraints=LinearConstraint(rows.matrix(nv), rows.lo, rows.hi), integrality=np.ones(nv), bounds=Bounds(0, 1),
+               options=limit)
+    if res.status == 1 and res.x is None:  # HiGHS stopped at its time limit with no answer either way
+        raise TimeoutError(f"the time limit was reached {what}")
+    if res.status not in (0, 1) or res.x is None:
         return None
     P = np.empty((mm.n_uavs, mm.N + 1), dtype=int)
     P[:, 0] = mm.map.starts
@@ -422,7 +458,8 @@ def feasible_joint_path(tm: ThreatMap, N: int, mm: MotionModel | None = None) ->
     if not f.feasible:
         return None
     if tm.scenario.mission.collision_free:
-        return _collision_free_paths(mm, terminal_compatible(tm))
+        kept = mm.__dict__.get("_collision_free_path")
+        return kept.copy() if kept is not None else _collision_free_paths(mm, terminal_compatible(tm))
     return np.array([_path_to(mm, i, v) for i, v in enumerate(f.finals)], dtype=int)
 
 
@@ -436,19 +473,20 @@ class Feasibility:
     finals: tuple[int, ...] | None = None
 
 
-def feasibility(tm: ThreatMap, N: int, mm: MotionModel | None = None) -> Feasibility:
+def feasibility(tm: ThreatMap, N: int, mm: MotionModel | None = None, *, deadline: float | None = None) -> Feasibility:
     """Decide whether horizon N admits a joint path satisfying every rule of docs/model.md
-    section 2.  The answer is kept on ``mm``, so asking again costs nothing."""
-    mm = mm if mm is not None and mm.N == N else MotionModel(tm, N)
+    section 2.  The answer is kept on ``mm``, so asking again costs nothing.  ``deadline``
+    (a ``time.perf_counter()`` reading): ``TimeoutError`` past it, nothing kept."""
+    mm = mm if mm is not None and mm.N == N else MotionModel(tm, N, deadline=deadline)
     cached = mm.__dict__.get("_feasibility")
     if cached is not None:
         return cached
-    f = _feasibility(tm, N, mm)
+    f = _feasibility(tm, N, mm, deadline)
     mm.__dict__["_feasibility"] = f
     return f
 
 
-def _feasibility(tm: ThreatMap, N: int, mm: MotionModel) -> Feasibility:
+def _feasibility(tm: ThreatMap, N: int, mm: MotionModel, deadline: float | None = None) -> Feasibility:
     ind = mm.individually_feasible()
     if not ind.all():
         bad = np.nonzero(~ind)[0].tolist()
@@ -458,12 +496,13 @@ def _feasibility(tm: ThreatMap, N: int, mm: MotionModel) -> Feasibility:
     C = terminal_compatible(tm)
     finals = [mm.R(i, N) for i in range(tm.n_uavs)]
     distinct_only = not (m.direction == "min_separation" and m.min_separation_deg > 0)
+    check_clock(deadline, f"in the feasibility check at N={N}")
     assign = _assign_finals(finals, C, distinct_only)
     if assign is None:
         rule = "distinct final vertices" if distinct_only else f"final bearings {m.min_separation_deg:g} degrees apart"
         detail = "; ".join(f"UAV {i} can end at {f.tolist()}" for i, f in enumerate(finals))
         return Feasibility(N, False, f"at N={N} no choice of final vertices gives {rule} ({detail})")
-    if m.collision_free and not _collision_free_feasible(mm, C):
+    if m.collision_free and not _collision_free_feasible(mm, C, deadline):
         return Feasibility(N, False, f"at N={N} every joint path puts two UAVs on one node at some stage (collision_free)")
     return Feasibility(N, True, "", tuple(assign))
 
@@ -492,20 +531,23 @@ def _final_sets(tm: ThreatMap, bound: int):
             G = ((AT @ G.T.astype(np.int32)).T > 0) & notD[None, :]
 
 
-def min_horizon(tm: ThreatMap, max_horizon: int | None = None) -> int:
+def min_horizon(tm: ThreatMap, max_horizon: int | None = None, *, time_limit: float | None = None) -> int:
     """N*: the least N >= 1 with a feasible joint path.
 
     Raises
     ------
     InfeasibleMissionError
         When no N up to the bound (:func:`default_max_horizon`) is feasible; the message says why.
+    TimeoutError
+        When the search takes more than ``time_limit`` seconds (the message says where it stopped).
     """
-    return _search_horizon(tm, max_horizon).N
+    return _search_horizon(tm, max_horizon, deadline_of(time_limit)).N
 
 
-def _search_horizon(tm: ThreatMap, max_horizon: int | None = None) -> "MotionModel":
+def _search_horizon(tm: ThreatMap, max_horizon: int | None = None, deadline: float | None = None) -> "MotionModel":
     """The motion model at N* (built once, for N* only: earlier horizons are ruled out by the
-    reachable final sets and the assignment of final vertices, without a model)."""
+    reachable final sets and the assignment of final vertices, without a model).  The clock
+    is read at every candidate N and inside the model's build and checks (``deadline``)."""
     bound = max_horizon if max_horizon is not None else default_max_horizon(tm)
     m = tm.scenario.mission
     C = terminal_compatible(tm)
@@ -514,6 +556,7 @@ def _search_horizon(tm: ThreatMap, max_horizon: int | None = None) -> "MotionMod
     reach_any = np.zeros(tm.n_uavs, dtype=bool)
     stages_of = [[] for _ in range(tm.n_uavs)]
     for N, fin in _final_sets(tm, bound):
+        check_clock(deadline, f"in the search for the minimum time over target, at the candidate N={N}")
         ind = fin.any(axis=1)
         reach_any |= ind
         for i in np.nonzero(ind)[0]:
@@ -522,8 +565,8 @@ def _search_horizon(tm: ThreatMap, max_horizon: int | None = None) -> "MotionMod
             continue
         if not _has_assignment([np.nonzero(f)[0] for f in fin], C, distinct_only, tm.n_nodes):
             continue
-        mm = MotionModel(tm, N)
-        f = feasibility(tm, N, mm)
+        mm = MotionModel(tm, N, deadline=deadline)
+        f = feasibility(tm, N, mm, deadline=deadline)
         if f.feasible:
             return mm
         reasons.append(f.reason)
@@ -537,7 +580,7 @@ def _search_horizon(tm: ThreatMap, max_horizon: int | None = None) -> "MotionMod
         raise InfeasibleMissionError(f"{src}: the UAVs can reach D only at different stages ({detail}), no common N <= {bound}")
     if reasons:
         raise InfeasibleMissionError(f"{src}: no feasible horizon N <= {bound}; at the last candidate: {reasons[-1]}")
-    f = feasibility(tm, bound)
+    f = feasibility(tm, bound, deadline=deadline)
     raise InfeasibleMissionError(f"{src}: no feasible horizon N <= {bound}; at N={bound}: {f.reason}")
 
 
@@ -563,9 +606,10 @@ def check_horizon(horizon, field: str = "horizon"):
     return int(horizon)
 
 
-def plan_horizon(tm: ThreatMap, horizon: int | str | None = None) -> MotionModel:
+def plan_horizon(tm: ThreatMap, horizon: int | str | None = None, *, time_limit: float | None = None) -> MotionModel:
     """The motion model to plan with, built once: at N* for ``"min"`` (the scenario's default),
     or at a fixed N that is checked feasible (an infeasible N raises with the reason).
+    ``time_limit``: seconds for all of it (the search, the build, the feasibility checks).
 
     Raises
     ------
@@ -575,27 +619,30 @@ def plan_horizon(tm: ThreatMap, horizon: int | str | None = None) -> MotionModel
         When the horizon admits no joint path.
     SizeLimitError
         When the motion model at that horizon would exceed :data:`MOTION_BUDGET`.
+    TimeoutError
+        Past ``time_limit`` (status ``time_limit``; the message says where it stopped).
     """
+    deadline = deadline_of(time_limit)
     h = check_horizon(tm.scenario.mission.horizon if horizon is None else horizon)
     if h == "min":
-        return _search_horizon(tm)
-    mm = MotionModel(tm, h)
-    f = feasibility(tm, h, mm)
+        return _search_horizon(tm, None, deadline)
+    mm = MotionModel(tm, h, deadline=deadline)
+    f = feasibility(tm, h, mm, deadline=deadline)
     if not f.feasible:
         src = tm.scenario.source or tm.scenario.name
         try:
-            nstar = min_horizon(tm)
+            nstar = _search_horizon(tm, None, deadline).N
             extra = f" (the minimum time over target is N*={nstar})"
-        except InfeasibleMissionError:
+        except (InfeasibleMissionError, TimeoutError):  # no N* to name, or no time left to find it
             extra = ""
         raise InfeasibleMissionError(f"{src}: mission.horizon={h} is infeasible: {f.reason}{extra}")
     return mm
 
 
-def resolve_horizon(tm: ThreatMap, horizon: int | str | None = None) -> int:
+def resolve_horizon(tm: ThreatMap, horizon: int | str | None = None, *, time_limit: float | None = None) -> int:
     """The horizon to plan with: N* for ``"min"`` (the scenario's default), or a fixed N that
     is checked feasible (see :func:`plan_horizon`, which also returns the motion model)."""
-    return plan_horizon(tm, horizon).N
+    return plan_horizon(tm, horizon, time_limit=time_limit).N
 
 
 def model_for(tm: ThreatMap, N: int, motion: MotionModel | None = None) -> MotionModel:

@@ -167,9 +167,9 @@ def test_the_motion_models_time_counts_against_the_limit(ex1, monkeypatch):
 
     real = api.plan_horizon
 
-    def slow(tm, horizon):
+    def slow(tm, horizon, time_limit=None):
         _time.sleep(0.3)
-        return real(tm, horizon)
+        return real(tm, horizon, time_limit=time_limit)
 
     register(Planner("spy", spy, False, False, frozenset(FEATURES), {}, "spy"))
     monkeypatch.setattr(api, "plan_horizon", slow)

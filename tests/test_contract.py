@@ -217,9 +217,9 @@ def count_models(monkeypatch):
     built = []
     orig = MotionModel.__post_init__
 
-    def counting(self):
+    def counting(self, deadline=None):
         built.append(self.N)
-        orig(self)
+        orig(self, deadline)
 
     monkeypatch.setattr(MotionModel, "__post_init__", counting)
     return built

@@ -94,13 +94,16 @@ def evaluate(
     motion=None,
     resolved: dict[str, Any] | None = None,
     start_from: str | None = None,
+    motion_s: float = 0.0,
 ) -> tuple[dict[str, Any], PlanResult | None]:
     """Run one planner on one scenario and measure its result (one row of :func:`compare`,
     without the optimum columns that need the other planners).
 
     ``resolved``: the options already resolved by :func:`check_runs` (then ``horizon``,
     ``seed``, ``time_limit`` and ``options`` are not read again); ``start_from``: the planner
-    whose paths are the run's ``start`` (recorded as ``extras["start_from"]``).
+    whose paths are the run's ``start`` (recorded as ``extras["start_from"]``); ``motion_s``:
+    the seconds ``motion`` took to build, charged to the row's time limit as a lone
+    :func:`optuav.solve` would charge them.
 
     Returns
     -------
@@ -124,14 +127,15 @@ def evaluate(
             tm = problem if isinstance(problem, ThreatMap) else build_map(sc)
             if motion is not None:
                 row["N"] = int(motion.N)
-            res = _run(tm, planner, resolved, motion, horizon=horizon, seed=seed, time_limit=time_limit, options=options)
+            res = _run(tm, planner, resolved, motion, horizon=horizon, seed=seed, time_limit=time_limit, options=options, motion_s=motion_s)
     except Exception as exc:  # a planner crash must not end the sweep
         row.update(status=status_of(exc) or "error", message=str(exc) if isinstance(exc, OptuavError) else f"{type(exc).__name__}: {exc}")
     if res is None:
-        if motion is None and tm is not None:  # N of the rows of planners that refused the instance
-            with warnings.catch_warnings(), contextlib.suppress(OptuavError):
+        if motion is None and tm is not None:  # N of the rows of planners that refused the instance (within the row's limit)
+            limit = time_limit if resolved is None else resolved.get("time_limit")
+            with warnings.catch_warnings(), contextlib.suppress(OptuavError, TimeoutError):
                 warnings.simplefilter("ignore")
-                row["N"] = int(resolve_horizon(tm, horizon if resolved is None else resolved.get("horizon")))
+                row["N"] = int(resolve_horizon(tm, horizon if resolved is None else resolved.get("horizon"), time_limit=limit))
         row["runtime_s"] = time.perf_counter() - t0
         return row, None
     if start_from is not None:
@@ -151,7 +155,7 @@ def _run(tm: ThreatMap, planner: str, resolved, motion, **given) -> PlanResult:
         return solve(tm, planner, horizon=given["horizon"], seed=given["seed"], motion=motion, **opts)
     rec = registry.get(planner)
     registry.check_supports(rec, tm, resolved)
-    return api.run(rec, tm, resolved, motion=motion)
+    return api.run(rec, tm, resolved, motion=motion, motion_s=given["motion_s"] if motion is not None else 0.0)
 
 
 def _measure(row: dict[str, Any], res: PlanResult, tm: ThreatMap, motion, regret: bool) -> None:
@@ -398,6 +402,7 @@ class _Sweep:
         self.start_from: dict[tuple[int, str], str] = {}
         self.start_cost: dict[tuple[int, str], float] = {}
         self._motion: dict[int, Any] = {}
+        self._motion_s: dict[int, float] = {}
 
     def _key(self, slot: tuple[int, str]):
         """The results store's key of a row: scenario, planner, horizon, seed and the resolved
@@ -412,11 +417,18 @@ class _Sweep:
 
     def motion(self, case: int):
         """The scenario's motion model at the horizon (serial runs share it; None when it
-        cannot be built: each row then says why)."""
+        cannot be built: each row then says why).  Built within the largest time limit of the
+        scenario's rows (its seconds, :meth:`motion_s`, are charged to each row's limit); past
+        it, None: each row searches again within its own limit."""
         if self.serial and case not in self._motion:
-            with warnings.catch_warnings(), contextlib.suppress(OptuavError):
+            limits = [r.get("time_limit") for (c, _), r in self.resolved.items() if c == case]
+            limit = None if not limits or None in limits else max(float(x) for x in limits)
+            t0 = time.perf_counter()
+            self._motion[case] = None
+            with warnings.catch_warnings(), contextlib.suppress(OptuavError, TimeoutError):
                 warnings.simplefilter("ignore")
-                self._motion[case] = plan_horizon(self.maps[case], self.horizon)
+                self._motion[case] = plan_horizon(self.maps[case], self.horizon, time_limit=limit)
+            self._motion_s[case] = time.perf_counter() - t0
         return self._motion.get(case)
 
     def tasks(self, planners: Sequence[str]) -> tuple[list, list]:
@@ -431,7 +443,8 @@ class _Sweep:
                     if old is not None:
                         self.rows[slot] = dict(old, case=case, planner=p, reused=True)
                         continue
-                kw = dict(regret=self.regret, motion=self.motion(case), resolved=self.resolved[slot], start_from=self.start_from.get(slot), horizon=self.horizon)
+                kw = dict(regret=self.regret, motion=self.motion(case), resolved=self.resolved[slot], start_from=self.start_from.get(slot), horizon=self.horizon,
+                          motion_s=self._motion_s.get(case, 0.0))
                 tasks.append((self.maps[case] if self.serial else prob, p, kw))
                 slots.append(slot)
         return tasks, slots
