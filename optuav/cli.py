@@ -581,6 +581,20 @@ def _install_watchdog(grace: float = 1.5) -> None:
     t = threading.Thread(target=watch, name="optuav-interrupt", daemon=True)
     t.start()
     _WATCHDOG.append(t)
+    sys.unraisablehook = _unraisable
+
+
+def _unraisable(info) -> None:
+    """``sys.unraisablehook`` of the command: a Ctrl-C whose KeyboardInterrupt was raised inside
+    a destructor (``__del__``, where CPython can only print it, "Exception ignored in ...",
+    and carry on) is given to the main thread again, silently; anything else as CPython would."""
+    if info.exc_type is not None and issubclass(info.exc_type, KeyboardInterrupt):
+        import _thread
+
+        # from another thread, a moment later: raised here, in the hook, it would be lost again
+        threading.Timer(0.05, _thread.interrupt_main).start()
+        return
+    sys.__unraisablehook__(info)
 
 
 def _format_warning(message, category, filename, lineno, line=None) -> str:

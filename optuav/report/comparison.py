@@ -239,7 +239,8 @@ def optimum_columns(df: pd.DataFrame) -> pd.DataFrame:
 
 def check_runs(maps: Sequence[ThreatMap], planners: Sequence[str], per: dict[str, dict[str, Any]], *, horizon=None, seed=None, time_limit=None, option_source: str = "keyword") -> dict[tuple[int, str], dict[str, Any]]:
     """Refuse bad input before any work: an empty planner list, unknown planners, bad
-    options (for every planner named, on every scenario; a planner's own ``seed``,
+    options (for every planner named, on every scenario, and in ``per`` for a planner that
+    is not run: a bad value is refused, not ignored; a planner's own ``seed``,
     ``horizon`` or ``time_limit`` beats the common one), a bad horizon, seed or time limit.
     A mission feature a planner does not support is not bad input: its row says
     ``unsupported``.
@@ -257,6 +258,8 @@ def check_runs(maps: Sequence[ThreatMap], planners: Sequence[str], per: dict[str
     for case, tm in enumerate(maps):
         for rec in recs:
             out[(case, rec.name)] = registry.resolve_options(rec, tm, {**common, **per.get(rec.name, {})}, source=option_source)
+        for name in [p for p in per if per[p] and p not in planners]:  # options of a planner not run: checked all the same
+            registry.resolve_options(registry.get(name), tm, {**common, **per[name]}, source=option_source)
     return out
 
 
