@@ -10,6 +10,15 @@ batches of triples drawn with ``seed`` are tried the same way (all triples of a 
 cost too much per round; beyond :data:`TRIPLES_LISTED` triples they are drawn at random), and
 after a triple move the pairs are tried again.  Every accepted
 move lowers J, so the search ends; at its end no pair (and no triple tried) can gain.
+
+:func:`improve_by_search_groups` goes deeper: groups of 4 UAVs and more (up to ``group_max``),
+each re-optimised exactly with the others fixed by the certificate's joint search restricted
+to the group (:func:`optuav.formulation.group_search.group_improve`; a DP over the product of
+the members' reachable sets would be |R|^g per stage).  Sizes escalate: a pass over the
+candidate groups of size g (:func:`_candidates`: windows of consecutive UAVs in the bearing of
+their starts and of their final vertices, then groups drawn with ``seed``, or every group of
+that size in a seeded order when there are few) that gains is repeated, one that does not
+moves on to g + 1.  Every accepted move lowers J.
 """
 
 from __future__ import annotations
@@ -22,7 +31,7 @@ import numpy as np
 from ..groups import all_groups, group_best_costs, group_best_response
 from ..motion import MotionModel
 
-__all__ = ["improve_by_groups"]
+__all__ = ["improve_by_groups", "improve_by_search_groups"]
 
 #: teams with more triples than this draw their triple batches at random (listing C(n, 3)
 #: triples takes seconds at n = 300)
@@ -133,3 +142,87 @@ def improve_by_groups(mm: MotionModel, paths, *, discount: float | None = None, 
         else:
             tried += len(chunk)
     return P, J, moves
+
+
+#: candidate groups per pass of one size: this many per UAV (windows first, then drawn)
+GROUPS_PER_UAV = 4
+
+
+def _candidates(tb, P: np.ndarray, g: int, rng) -> list:
+    """The groups of size ``g`` of one pass (module docstring), as sorted index arrays."""
+    n, N = P.shape[0], P.shape[1] - 1
+    count = GROUPS_PER_UAV * n
+    out, seen = [], set()
+
+    def add(G) -> None:
+        key = tuple(int(x) for x in np.sort(G))
+        if key not in seen:
+            seen.add(key)
+            out.append(np.array(key, dtype=np.intp))
+
+    for k in (0, N):
+        o = tb.offsets[P[:, k]]
+        order = np.argsort(np.arctan2(o[:, 1], o[:, 0]), kind="stable")
+        for s in range(n):
+            add(order[(s + np.arange(g)) % n])
+    if math.comb(n, g) <= count:
+        rest = [G for G in all_groups(n, g) if tuple(int(x) for x in G) not in seen]
+        for i in rng.permutation(len(rest)):
+            add(rest[i])
+    else:
+        for _ in range(8 * count):
+            if len(out) >= count:
+                break
+            add(rng.choice(n, g, replace=False))
+    return out
+
+
+def improve_by_search_groups(tb, paths, *, lam=None, group_max: int = 10, group_min: int = 4, deadline: float | None = None, max_work: int | None = None, seed=0,
+                             max_states: int = 1_000_000, group_work: int = 6_000_000) -> tuple[np.ndarray, float, int, int]:
+    """Group moves of ``group_min``..``group_max`` UAVs (at most n − 1) from ``paths`` by the
+    exact joint search restricted to each group (module docstring).
+
+    Parameters
+    ----------
+    tb : MotionTables
+        The certificate's tables.
+    paths : ndarray, shape (n, N+1)
+        An admissible joint path.
+    lam : ndarray, optional
+        The team's relaxation centres (the groups' bounds at them; None: each group's own relaxation).
+    deadline : float, optional
+        ``time.perf_counter()`` value: no group starts after it, and a group's search stops at it.
+    max_work : int, optional
+        States the groups' searches may generate in all (deterministic: each search is
+        capped at what is left).
+    seed : int
+        Seeds the drawn groups.
+    max_states, group_work : int
+        Caps of one group's search: states per layer, states generated.
+
+    Returns
+    -------
+    paths, cost, moves, work
+        The joint path, its J, the accepted moves and the states generated.
+    """
+    from .group_search import group_improve
+
+    P = np.array(paths, dtype=np.intp)
+    n = P.shape[0]
+    J = tb.cost(P)
+    rng = np.random.default_rng(seed)
+    sizes = list(range(max(int(group_min), 2), min(int(group_max), n - 1) + 1))
+    work = moves = level = 0
+    while level < len(sizes):
+        gained = False
+        for G in _candidates(tb, P, sizes[level], rng):
+            left = None if max_work is None else max_work - work
+            if (deadline is not None and time.perf_counter() >= deadline) or (left is not None and left <= 0):
+                return P, J, moves, work
+            cap = group_work if left is None else min(group_work, left)
+            m = group_improve(tb, P, G, max_states=max_states, max_work=cap, deadline=deadline, lam=lam)
+            work += m.expanded
+            if m.paths is not None and m.cost < J:
+                P, J, moves, gained = m.paths, m.cost, moves + 1, True
+        level = level if gained else level + 1
+    return P, J, moves, work

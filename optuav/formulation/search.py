@@ -35,7 +35,7 @@ __all__ = ["SearchBounds", "search_bounds", "SearchResult", "joint_search", "lab
 #: when not given: the one table of these values (the milp record's ``search_options`` specs in
 #: :mod:`optuav.planners.registry` read their defaults from it); ``max_states`` None: derived
 #: from ``budget`` (:func:`search_max_states`)
-SEARCH_DEFAULTS = dict(max_states=None, beam=8192, lookahead=2, lns=True, lns_share=0.1, bisection=True, root_iterations=60, terminal_subsets=True, work_limit=None, budget=2**31, order="id")
+SEARCH_DEFAULTS = dict(max_states=None, beam=8192, lookahead=2, lns=True, lns_share=0.1, group_max=10, group_share=0.5, bisection=True, root_iterations=60, terminal_subsets=True, work_limit=None, budget=2**31, order="id")
 
 #: shares of the time left under a time limit: the warm-start heuristic's rounds and extra
 #: planning orders (:func:`_first_incumbent`), the root bound's iterations after the first (:func:`_root`)
@@ -43,6 +43,9 @@ HEURISTIC_SHARE, ROOT_SHARE = 0.6, 0.5
 
 #: group evaluations of one group-move run under a work limit (:func:`_lns`)
 LNS_STEPS = 12
+
+#: states the deep group moves (:func:`_deep`) may generate when neither a time nor a work limit is set
+DEEP_WORK = 30_000_000
 
 #: ``order``: in which order the UAVs of a stage move (:func:`.search_kernel.joint_search`)
 ORDERS = ("id", "radius")
@@ -241,6 +244,29 @@ def _lns(run: _Run) -> None:
     run.offer(Q, c)
 
 
+def _deep(run: _Run, until: float | None) -> None:
+    """Group moves of 4..``group_max`` UAVs through the joint search restricted to each group
+    (:func:`.lns.improve_by_search_groups`, bounds at the root's centres) until ``until``;
+    within ``group_share`` of the work left under a work limit (deterministic), and
+    :data:`DEEP_WORK` states without any limit; counted as work."""
+    from .lns import improve_by_search_groups
+
+    n = run.f.map.n_uavs
+    if int(run.o["group_max"]) < 4 or n < 5 or run.closed() or run.out_of_budget():
+        return
+    cap = DEEP_WORK if run.deadline is None else None
+    if run.work_left is not None:
+        cap = int(float(run.o["group_share"]) * run.work_left)
+        until = run.deadline
+    lam = run.root.lam if run.root is not None else None
+    Q, c, _, work = improve_by_search_groups(run.tb, run.P, lam=lam, group_max=int(run.o["group_max"]), deadline=until, max_work=cap, seed=run.seed,
+                                             max_states=min(int(run.o["max_states"]), 1_000_000))
+    run.expanded += work
+    if run.work_left is not None:
+        run.work_left -= work
+    run.offer(Q, c)
+
+
 def _last_moves(run: _Run) -> None:
     """Under a time limit alone, group moves from the incumbent in the time a search that
     stopped on the clock (its next sub-layer predicted past the deadline) left over."""
@@ -251,6 +277,7 @@ def _last_moves(run: _Run) -> None:
         return
     Q, c, _ = improve_by_groups(f.motion, run.P, discount=f.discount, deadline=run.deadline, seed=run.seed)
     run.offer(Q, c)
+    _deep(run, run.deadline)
 
 
 def _cheap(run: _Run) -> int:
@@ -262,6 +289,8 @@ def _cheap(run: _Run) -> int:
     _lns(run)
     if not run.closed() and not run.out_of_budget():
         run.exact(run.ub, min(int(run.o["max_states"]), 100_000))
+    if run.o["lns"] and not run.out_of_budget():
+        _deep(run, run.share(float(run.o["group_share"])))
     return width
 
 

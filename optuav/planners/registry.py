@@ -108,6 +108,8 @@ def search_keys() -> tuple[OptionSpec, ...]:
         O("lookahead", "int", D["lookahead"], "stages of box bounds in the search's cost-to-go", low=0),
         O("lns", "bool", D["lns"], "group moves on the incumbent"),
         O("lns_share", "float", D["lns_share"], "share of the time left the group moves may take", low=0, high=1),
+        O("group_max", "int", D["group_max"], "largest group of the deep group moves (exact joint search of 4..group_max UAVs, the others fixed; below 4: none)", low=0),
+        O("group_share", "float", D["group_share"], "share of the time (or, under work_limit, of the work) left the deep group moves may take", low=0, high=1),
         O("bisection", "bool", D["bisection"], "threshold proofs between the bound and the incumbent"),
         O("root_iterations", "int", D["root_iterations"], "column-generation iterations of the root bound", low=1),
         O("terminal_subsets", "bool", D["terminal_subsets"], "lift the root bound by the terminal vertex sets"),
