@@ -325,6 +325,80 @@ def run_issue19(base: str, here: str, tl: float, work: int, reps: int, which: st
 
 
 # --------------------------------------------------------------------------------------------
+# issue 19 item 3: less blow-up inside a stage, on ring / 100 / 12 / N* (the kernel's searches
+# below θ = 1.33 and at the optimum J*, and the solve with and without J* as start), this tree
+# against the baseline tree, alternating, one child process at a time
+
+JSTAR = 1.4279945  # the optimum of ring / 100 / 12 / N* (certified by the exact search)
+
+_CHILD_INTRA = _CHILD_KERNEL.split("t = time.perf_counter()")[0] + """
+import resource
+t, c = time.perf_counter(), time.process_time()
+r = joint_search(tb, sb, a["theta"], max_states=10**8, margin=a["margin"])
+print(json.dumps(dict(s=time.perf_counter() - t, cpu=time.process_time() - c, status=r.status, cost=r.cost, expanded=r.expanded, peak_states=r.peak_states,
+                      boundary=r.boundary_states, mb=r.peak_memory_mb, rss_mb=resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024,
+                      paths=None if r.paths is None else r.paths.tolist())))
+"""
+
+_CHILD_INTRA_SOLVE = _CHILD_SETUP + """
+import numpy as np
+from optuav.planners.milp import solve_milp
+t, c = time.perf_counter(), time.process_time()
+r = solve_milp(tm, horizon=N, method="search", seed=0, time_limit=a["tl"], start=None if a["start"] is None else np.array(a["start"]))
+e = r.extras
+print(json.dumps(dict(s=time.perf_counter() - t, cpu=time.process_time() - c, status=r.status, cost=r.cost, lb=r.lower_bound, by=e.get("certified_by"), expanded=e.get("states_expanded"),
+                      mb=e.get("peak_memory_mb"), bounds=e.get("bound_history"))))
+"""
+
+
+def run_intra(base: str, here: str, tl: float, reps: int) -> int:
+    """Write benchmarks/results/certificate.issue19.intra.md: per tree (alternating, ``reps``
+    runs each), the exact search below θ = 1.33 and the proof at J* (CPU s, states generated,
+    the largest layer, the largest stage-end layer), and the solve at ``tl`` s with J* as start
+    and without."""
+    import os
+
+    a = dict(family="ring", m=100, n=12, dN=0)
+    margin = 0.1 * max(1e-9, 1e-6 * JSTAR)  # the solve's margin at the incumbent J*
+    opt = _child(here, _CHILD_INTRA, theta=JSTAR + 1e-6, margin=0.0, **a)
+    start = opt["paths"]
+    load0 = os.getloadavg()
+    lines = [f"# Issue 19 item 3: less blow-up inside a stage ({time.strftime('%Y-%m-%d %H:%M UTC', time.gmtime())})", "",
+             f"Machine: {machine()}; load average at the start {load0[0]:.1f} / {load0[1]:.1f} / {load0[2]:.1f}.  ring / 100 threats / n = 12 / N* "
+             f"(`certificate_scenario`); J* = {opt['cost']:.7f} (found by this tree's exact search below J* + 1e-6, its paths the `start` below).", "",
+             f"Kernel searches ({reps} runs per tree, alternating; CPU seconds, medians):", "",
+             "| search | tree | CPU s | wall s | states generated | largest layer | largest stage-end layer | peak MB (counted) | status |", "|---|---|---|---|---|---|---|---|---|"]
+    runs = {}
+    for label, theta, m in (("below θ = 1.33", 1.33, 0.0), ("proof at J*", JSTAR, margin)):
+        for _ in range(reps):
+            for name, tree in (("base", base), ("new", here)):
+                runs.setdefault((label, name), []).append(_child(tree, _CHILD_INTRA, theta=theta, margin=m, **a))
+        for name in ("base", "new"):
+            d = runs[(label, name)]
+            lines.append(f"| {label} | {name} | {statistics.median(x['cpu'] for x in d):.2f} | {statistics.median(x['s'] for x in d):.2f} | {d[0]['expanded']} | {d[0]['peak_states']} | "
+                         f"{max(d[0]['boundary'] or [0])} | {d[0]['mb']:.0f} | {d[0]['status']} |")
+            print(lines[-1], flush=True)
+        b, c = (statistics.median(x["cpu"] for x in runs[(label, x)]) for x in ("base", "new"))
+        lines.append(f"| {label} | new/base | {c / b:.2f} | | {runs[(label, 'new')][0]['expanded'] / runs[(label, 'base')][0]['expanded']:.2f} | "
+                     f"{runs[(label, 'new')][0]['peak_states'] / runs[(label, 'base')][0]['peak_states']:.2f} | | | |")
+    lines += ["", f"Solves (`time_limit` {tl:g} s; status, J, LB, gap, wall s, CPU s, states):", "", "| start | base | new |", "|---|---|---|"]
+    for label, st in (("J* paths", start), ("none", None)):
+        cells = []
+        for tree in (base, here):
+            d = _child(tree, _CHILD_INTRA_SOLVE, tl=tl, start=st, **a)
+            cells.append(f"crashed: {d.get('message')}" if d.get("status") == "crashed" else
+                         f"{d['status']}, {d['cost']:.7f}, {d['lb']:.7f}, {100 * _gap(d):.2f} %, {d['s']:.1f}, {d['cpu']:.1f}, {d['expanded']}")
+        lines.append(f"| {label} | {cells[0]} | {cells[1]} |")
+        print(lines[-1], flush=True)
+    load1 = os.getloadavg()
+    lines += ["", f"Load average at the end {load1[0]:.1f} / {load1[1]:.1f} / {load1[2]:.1f}.",
+              f"Reproduce: `python benchmarks/bench_search.py --issue19 intra --base {base} --time-limit {tl:g} --reps {reps}`.", ""]
+    (OUT / "certificate.issue19.intra.md").write_text("\n".join(lines))
+    print("\n".join(lines))
+    return 0
+
+
+# --------------------------------------------------------------------------------------------
 # issue 20 item 4 / issue 19: the certificate at n = 60 and 100 (``large_team_scenario``) with the
 # paths of partial-info + pairs as ``start``, this tree against the baseline tree in one run
 
@@ -422,7 +496,7 @@ if __name__ == "__main__":
     import argparse
 
     ap = argparse.ArgumentParser(description="issue 19: the search against the baseline tree, side by side")
-    ap.add_argument("--issue19", choices=("kernel", "goals", "all"), default="all")
+    ap.add_argument("--issue19", choices=("kernel", "goals", "all", "intra"), default="all")
     ap.add_argument("--base", default="/work/wt/base", help="the baseline tree (PYTHONPATH of its child processes)")
     ap.add_argument("--time-limit", type=float, default=60.0)
     ap.add_argument("--work-limit", type=int, default=10_000_000, help="0: no work-limited runs")
@@ -439,5 +513,7 @@ if __name__ == "__main__":
     if args.large:
         raise SystemExit(run_large(args.base, str(Path(__file__).resolve().parents[1]), args.time_limit, [int(x) for x in args.ns.split(",")],
                                    [int(x) for x in args.seeds.split(",")], args.cache))
+    if args.issue19 == "intra":
+        raise SystemExit(run_intra(args.base, str(Path(__file__).resolve().parents[1]), args.time_limit, args.reps))
     only = [int(x) for x in args.only.split(",")] if args.only else None
     raise SystemExit(run_issue19(args.base, str(Path(__file__).resolve().parents[1]), args.time_limit, args.work_limit, args.reps, args.issue19, only))

@@ -26,7 +26,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .lagrangian import MotionTables, motion_tables, root_bound, subset_bound, terminal_subsets
-from .search_kernel import SearchBounds, SearchResult, joint_search, labelled_search, prove_threshold, radius_order, search_bounds, state_bytes
+from .search_kernel import SearchBounds, SearchResult, joint_search, labelled_search, prove_threshold, radius_order, search_bounds, spread_order, state_bytes
 from .outcome import SolveOutcome
 
 __all__ = ["SearchBounds", "search_bounds", "SearchResult", "joint_search", "labelled_search", "prove_threshold", "solve_search", "SEARCH_DEFAULTS", "ORDERS", "search_max_states"]
@@ -35,7 +35,7 @@ __all__ = ["SearchBounds", "search_bounds", "SearchResult", "joint_search", "lab
 #: when not given: the one table of these values (the milp record's ``search_options`` specs in
 #: :mod:`optuav.planners.registry` read their defaults from it); ``max_states`` None: derived
 #: from ``budget`` (:func:`search_max_states`)
-SEARCH_DEFAULTS = dict(max_states=None, beam=8192, lookahead=2, lns=True, lns_share=0.1, bisection=True, root_iterations=60, terminal_subsets=True, work_limit=None, budget=2**31, order="id")
+SEARCH_DEFAULTS = dict(max_states=None, beam=8192, lookahead=2, lns=True, lns_share=0.1, bisection=True, root_iterations=60, terminal_subsets=True, work_limit=None, budget=2**31, order="id", completion=8)
 
 #: shares of the time left under a time limit: the warm-start heuristic's rounds and extra
 #: planning orders (:func:`_first_incumbent`), the root bound's iterations after the first (:func:`_root`)
@@ -45,7 +45,7 @@ HEURISTIC_SHARE, ROOT_SHARE = 0.6, 0.5
 LNS_STEPS = 12
 
 #: ``order``: in which order the UAVs of a stage move (:func:`.search_kernel.joint_search`)
-ORDERS = ("id", "radius")
+ORDERS = ("id", "radius", "spread")
 
 #: the generated states a layer of ``max_states`` kept states makes, per kept state, that the
 #: memory budget provides for (a stage's moves per UAV, and the back-pointers of every layer)
@@ -125,8 +125,9 @@ class _Run:
     def search(self, bound: float, **kw) -> SearchResult:
         """One :func:`joint_search` below ``bound`` within what is left of the budgets;
         a path it finds is offered as incumbent."""
-        order = radius_order(self.tb) if self.o["order"] == "radius" else None
-        r = joint_search(self.tb, self.sb, bound, deadline=self.deadline, max_work=self.work_left, max_bytes=int(self.o["budget"]), order=order, **kw)
+        order = {"radius": radius_order, "spread": spread_order}.get(self.o["order"])
+        r = joint_search(self.tb, self.sb, bound, deadline=self.deadline, max_work=self.work_left, max_bytes=int(self.o["budget"]), order=order and order(self.tb),
+                         completion=int(self.o["completion"]), **kw)
         self.expanded += r.expanded
         if self.work_left is not None:
             self.work_left -= r.expanded

@@ -39,7 +39,7 @@ import numpy as np
 from ..dp import successor_reduce
 from .lagrangian import MotionTables, backward_values, stage_linear, vertex_prices
 
-__all__ = ["SearchBounds", "search_bounds", "SearchResult", "joint_search", "labelled_search", "prove_threshold", "state_bytes", "radius_order"]
+__all__ = ["SearchBounds", "search_bounds", "SearchResult", "joint_search", "labelled_search", "prove_threshold", "state_bytes", "radius_order", "spread_order"]
 
 
 @dataclass
@@ -404,12 +404,98 @@ def _sub_layer(tb: MotionTables, sb: SearchBounds, lay: _Layer, k: int, j: int, 
     return _Layer(new[keep], gn[keep], ln[keep], bx[keep]), f[keep], parent[keep], s[keep]
 
 
-def _select(tb: MotionTables, sb: SearchBounds, cand: _Layer, f, k: int, j: int, beam, hall_stages: int):
-    """Indices of the candidates kept: one per distinct row (least g), the Hall test in the
-    last ``hall_stages`` stages, at most ``beam`` of least f."""
+def _padded_moves(tb: MotionTables, sb: SearchBounds, k: int):
+    """Per node u at stage k−1, its moves to stage k as a row of the longest successor list:
+    the change of the linear accumulator (inf in the padding) and of stage k's box corners
+    (shapes (V, d) and (V, d, 4); cached on ``sb``)."""
+    cache = sb.__dict__.setdefault("_padded", {})
+    if k not in cache:
+        dlin, dbox = _edge_deltas(tb, sb, k)
+        ip = tb.succ[k - 1].indptr
+        cnt = np.diff(ip)
+        d = max(int(cnt.max()), 1)
+        col = np.arange(len(dlin)) - np.repeat(ip[:-1], cnt)
+        u = np.repeat(np.arange(tb.V), cnt)
+        dl = np.full((tb.V, d), np.inf)
+        db = np.zeros((tb.V, d, 4))
+        dl[u, col] = dlin
+        db[u, col] = dbox[:, 0]
+        cache[k] = (dl, db)
+    return cache[k]
+
+
+def _completion_bound(tb: MotionTables, sb: SearchBounds, lay: _Layer, k: int, j: int, cut: float = math.inf, chunk: int = 8192, cap: int = 1 << 18) -> np.ndarray:
+    """Per state of ``lay`` (columns < j at stage k, the others at k−1): a lower bound on g + the
+    rest of every completion, at least the bound f of the state: the least bound over the ways
+    of moving its unmoved UAVs to stage k (the stage's completion bound), inf when none stays
+    below ``cut``.
+
+    The unmoved UAVs are moved one at a time (the widest successor box first, so that the
+    partial bounds rise soonest), every successor, from the accumulators alone (no rows), and
+    the partial completions at or above ``cut`` are dropped at each step: each step's bound is
+    the bound of a state with those UAVs moved, so it bounds every completion through it.  Only
+    stage k's box moves; the later stages' box bounds are held at the state's own (they only
+    rise as UAVs move: a successor's box lies in its parent's).  The joint rules are not
+    applied (a relaxation).  A chunk whose partial completions would pass ``cap`` stops there:
+    its states get the least bound of their partial completions so far.  Without box bounds
+    (``lookahead`` 0) the state's own bound f."""
+    if not sb.lookahead:
+        return _f(tb, sb, lay.g, lay.lin, lay.box, k)
+    out = np.full(len(lay.rows), np.inf)
+    dl, db = _padded_moves(tb, sb, k)
+    d = dl.shape[1]
+    rest = lay.g + sb.const[k] + sum(_quad_lb(tb, sb, lay.box[:, t, :2], lay.box[:, t, 2:], k + t) for t in range(1, min(sb.lookahead, tb.N - k + 1)))
+    wide = np.sum(sb.box_hi[1, k - 1] - sb.box_lo[1, k - 1], axis=1)
+    rows = lay.rows[:, j:].astype(np.int64)
+    rows = np.take_along_axis(rows, np.argsort(-wide[rows], axis=1, kind="stable"), axis=1)
+    for a in range(0, len(out), chunk):
+        st = np.arange(a, min(a + chunk, len(out)))
+        ln, bx = lay.lin[st], lay.box[st, 0]
+        fv = rest[st] + ln + _quad_lb(tb, sb, bx[:, :2], bx[:, 2:], k)
+        for c in range(tb.n - j):
+            if len(st) * d > cap:
+                break
+            u = rows[st, c]
+            ln = (ln[:, None] + dl[u]).ravel()
+            bx = (bx[:, None, :] + db[u]).reshape(-1, 4)
+            st = np.repeat(st, d)
+            fv = rest[st] + ln + _quad_lb(tb, sb, bx[:, :2], bx[:, 2:], k)
+            live = np.flatnonzero(fv < cut)
+            st, ln, bx, fv = st[live], ln[live], bx[live], fv[live]
+        np.minimum.at(out, st, fv)
+    return out
+
+
+def _partial_acc(tb: MotionTables, sb: SearchBounds, rows: np.ndarray, k: int, j: int):
+    """The bound accumulators (:func:`_f` at stage k) of rows with columns < j at stage k and
+    the others at k−1 (what the search keeps incrementally; for the tests)."""
+    new, old = rows[:, :j], rows[:, j:]
+    lin = sb.A[k][new].sum(axis=1) + sb.T[k - 1][old].sum(axis=1)
+    box = np.zeros((len(rows), sb.lookahead, 4))
+    for t in range(min(sb.lookahead, tb.N - k + 1)):
+        box[:, t, :2] = sb.box_lo[t, k][new].sum(axis=1) + sb.box_lo[t + 1, k - 1][old].sum(axis=1)
+        box[:, t, 2:] = sb.box_hi[t, k][new].sum(axis=1) + sb.box_hi[t + 1, k - 1][old].sum(axis=1)
+    return lin, box
+
+
+def _completion_here(m: int, completion: int) -> bool:
+    """Whether the states that leave ``m`` UAVs of their stage to move get the completion bound:
+    m <= ``completion`` and even (every second sub-layer: the filter of one sub-layer also
+    thins the next one's moves, at half the cost)."""
+    return 0 < m <= completion and m % 2 == 0
+
+
+def _select(tb: MotionTables, sb: SearchBounds, cand: _Layer, f, k: int, j: int, beam, hall_stages: int, cut: float = math.inf, completion: int = 0):
+    """Indices of the candidates kept: one per distinct row (least g), where
+    :func:`_completion_here` those whose stage can be completed below ``cut``
+    (:func:`_completion_bound`), the Hall test in the last ``hall_stages`` stages, at most
+    ``beam`` of least f."""
     idx = _dedup(cand.rows, cand.g)
     if beam and len(idx) > 2 * beam:
         idx = idx[np.argpartition(f[idx], 2 * beam)[: 2 * beam]]
+    if _completion_here(tb.n - j - 1, completion) and len(idx):
+        sub = _Layer(cand.rows[idx], cand.g[idx], cand.lin[idx], cand.box[idx])
+        idx = idx[_completion_bound(tb, sb, sub, k, j + 1, cut) < cut]
     if sb.finals is not None and k >= tb.N - hall_stages:
         idx = idx[_hall_ok(tb, sb, cand.rows[idx], k, j + 1)]
     if beam and len(idx) > beam:
@@ -464,6 +550,19 @@ def radius_order(tb: MotionTables) -> np.ndarray:
     return np.argsort(-np.hypot(tb.offsets[:, 0], tb.offsets[:, 1]), kind="stable")
 
 
+def spread_order(tb: MotionTables) -> np.ndarray:
+    """Nodes from the widest spread of successors to the narrowest (the width plus the height
+    of the box of a node's successors, the largest over the stages; ties by node id): within a
+    stage the UAV whose move leaves the most open moves first."""
+    spread = np.zeros(tb.V)
+    for M in tb.succ:
+        lo = successor_reduce(M, tb.offsets, np.minimum, np.inf)
+        hi = successor_reduce(M, tb.offsets, np.maximum, -np.inf)
+        w = np.sum(hi - lo, axis=1)
+        spread = np.maximum(spread, np.where(np.isfinite(w), w, 0.0))
+    return np.argsort(-spread, kind="stable")
+
+
 def ranked(tb: MotionTables, sb: SearchBounds, perm: np.ndarray):
     """(tables, bounds) with node ``perm[r]`` renumbered r (cached on ``sb``)."""
     cache = sb.__dict__.setdefault("_ranked", {})
@@ -499,6 +598,7 @@ def joint_search(
     max_work: int | None = None,
     max_bytes: int | None = None,
     order: np.ndarray | None = None,
+    completion: int = 8,
 ) -> SearchResult:
     """The layered search of the module docstring below ``bound``.
 
@@ -528,11 +628,15 @@ def joint_search(
         the back-pointers held, would need more bytes.
     order : ndarray, optional
         A permutation of the nodes: within a stage the UAVs move in this order of their
-        nodes (e.g. :func:`radius_order`) instead of the order of the node ids.
+        nodes (e.g. :func:`radius_order`, :func:`spread_order`) instead of the order of the node ids.
+    completion : int
+        Prune, in the sub-layers that leave m <= ``completion`` UAVs of the stage to move (m
+        even), the states no way of moving those m UAVs keeps below the bound
+        (:func:`_completion_bound`; 0: off).
     """
     if order is not None:
         rt, rs = ranked(tb, sb, np.asarray(order, dtype=np.int64))
-        r = joint_search(rt, rs, bound, max_states=max_states, beam=beam, deadline=deadline, margin=margin, hall_stages=hall_stages, max_work=max_work, max_bytes=max_bytes)
+        r = joint_search(rt, rs, bound, max_states=max_states, beam=beam, deadline=deadline, margin=margin, hall_stages=hall_stages, max_work=max_work, max_bytes=max_bytes, completion=completion)
         if r.paths is not None:
             r.paths = np.asarray(order)[r.paths]
         return r
@@ -552,7 +656,7 @@ def joint_search(
             if stop:
                 return tally.result(stop)
             cand, f, parent, s = _sub_layer(tb, sb, lay, k, j, cut, dtype)
-            idx = _select(tb, sb, cand, f, k, j, beam, hall_stages)
+            idx = _select(tb, sb, cand, f, k, j, beam, hall_stages, cut, completion)
             lay = _Layer(cand.rows[idx], cand.g[idx], cand.lin[idx], cand.box[idx])
             back.append((parent[idx].astype(np.int32), s[idx]))
             stop = _kept(tally, lay, idx, j == n - 1, max_states, deadline)

@@ -113,7 +113,8 @@ def search_keys() -> tuple[OptionSpec, ...]:
         O("terminal_subsets", "bool", D["terminal_subsets"], "lift the root bound by the terminal vertex sets"),
         O("work_limit", "int", D["work_limit"], "expanded states for the whole search (deterministic; None: no limit)", low=1, nullable=True),
         O("budget", "float", float(D["budget"]), "memory of the search's layers, bytes (max_states is derived from it when not given)", low=0, low_open=True),
-        O("order", "choice", D["order"], "the order in which the UAVs of a stage move: node id, or farthest from the target first (radius)", choices=tuple(ORDERS)),
+        O("order", "choice", D["order"], "the order in which the UAVs of a stage move: node id, farthest from the target first (radius), or the widest spread of successors first (spread)", choices=tuple(ORDERS)),
+        O("completion", "int", D["completion"], "the stage-completion bound on the states that leave at most this many UAVs of a stage to move (0: off)", low=0),
     )
 
 
