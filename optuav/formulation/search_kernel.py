@@ -450,18 +450,17 @@ def _completion_bound(tb: MotionTables, sb: SearchBounds, lay: _Layer, k: int, j
     rows = np.take_along_axis(rows, np.argsort(-wide[rows], axis=1, kind="stable"), axis=1)
     for a in range(0, len(out), chunk):
         st = np.arange(a, min(a + chunk, len(out)))
-        ln, bx = lay.lin[st], lay.box[st, 0]
-        fv = rest[st] + ln + _quad_lb(tb, sb, bx[:, :2], bx[:, 2:], k)
+        acc, bx = rest[st] + lay.lin[st], lay.box[st, 0]
+        fv = acc + _quad_lb(tb, sb, bx[:, :2], bx[:, 2:], k)
         for c in range(tb.n - j):
             if len(st) * d > cap:
                 break
             u = rows[st, c]
-            ln = (ln[:, None] + dl[u]).ravel()
+            acc = (acc[:, None] + dl[u]).ravel()
             bx = (bx[:, None, :] + db[u]).reshape(-1, 4)
-            st = np.repeat(st, d)
-            fv = rest[st] + ln + _quad_lb(tb, sb, bx[:, :2], bx[:, 2:], k)
+            fv = acc + _quad_lb(tb, sb, bx[:, :2], bx[:, 2:], k)
             live = np.flatnonzero(fv < cut)
-            st, ln, bx, fv = st[live], ln[live], bx[live], fv[live]
+            st, acc, bx, fv = st[live // d], acc[live], bx[live], fv[live]
         np.minimum.at(out, st, fv)
     return out
 
