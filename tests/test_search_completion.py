@@ -102,6 +102,7 @@ def test_search_with_the_completion_bound_is_exact(seed, mission):
         assert below.status == "complete" and below.paths is None
     beam = joint_search(tb, sb, np.inf, beam=2, completion=SEARCH_DEFAULTS["completion"])
     assert beam.status == "beam" and (beam.paths is None or validate(tm, beam.paths, N) == [])
+    assert beam.expanded == joint_search(tb, sb, np.inf, beam=2, completion=0).expanded  # beams by f alone
 
 
 @pytest.mark.parametrize("seed,mission", [(0, {}), (5, dict(loiter=True)), (3, dict(direction="min_separation", min_separation_deg=40.0))])

@@ -631,7 +631,8 @@ def joint_search(
     completion : int
         Prune, in the sub-layers that leave m <= ``completion`` UAVs of the stage to move (m
         even), the states no way of moving those m UAVs keeps below the bound
-        (:func:`_completion_bound`; 0: off).
+        (:func:`_completion_bound`; 0: off).  Exact searches only: a beam keeps its states
+        by f alone (the filter's cost is not repaid on a beam's few states).
     """
     if order is not None:
         rt, rs = ranked(tb, sb, np.asarray(order, dtype=np.int64))
@@ -655,7 +656,7 @@ def joint_search(
             if stop:
                 return tally.result(stop)
             cand, f, parent, s = _sub_layer(tb, sb, lay, k, j, cut, dtype)
-            idx = _select(tb, sb, cand, f, k, j, beam, hall_stages, cut, completion)
+            idx = _select(tb, sb, cand, f, k, j, beam, hall_stages, cut, 0 if beam else completion)
             lay = _Layer(cand.rows[idx], cand.g[idx], cand.lin[idx], cand.box[idx])
             back.append((parent[idx].astype(np.int32), s[idx]))
             stop = _kept(tally, lay, idx, j == n - 1, max_states, deadline)
