@@ -26,7 +26,15 @@ from .planners.options import COMMON
 from .result import PlanResult, status_of
 from .scenario import Scenario
 
-__all__ = ["as_map", "solve", "outcome_result", "prepare", "run"]
+__all__ = ["as_map", "solve", "outcome_result", "prepare", "run", "search_limit"]
+
+
+def search_limit(time_limit: float | None) -> float | None:
+    """Seconds the search for the horizon (and the motion model's build) may take under a run's
+    ``time_limit``: the limit plus 10 % + 0.5 s of the allowance (limit + 10 % + 2 s), so
+    that a mission whose search is quick gets its first admissible plan even under a tiny
+    limit, and 1.5 s is left for the planner's first step when the search runs out."""
+    return None if time_limit is None else 1.1 * float(time_limit) + 0.5
 
 
 def outcome_result(tm: ThreatMap, planner: str, status: str, message: str, options: dict[str, Any], runtime_s: float = 0.0) -> PlanResult:
@@ -88,8 +96,8 @@ def run(rec: registry.Planner, tm: ThreatMap, opts: Mapping[str, Any], *, motion
     takes the options' ``discount``): the horizon and its motion model (``motion`` reused when it fits), then
     :func:`~optuav.planners.registry.run_planner`, whose time limit is what the motion model
     left of ``time_limit`` (its seconds in ``extras["motion_s"]``).  The horizon search and
-    the model's build read the clock: past ``time_limit`` they stop, and the result is status
-    ``time_limit`` without paths (the message says where the search stopped).  ``motion_s``:
+    the model's build read the clock: past :func:`search_limit` they stop, and the result is
+    status ``time_limit`` without paths (the message says where the search stopped).  ``motion_s``:
     seconds already spent building a given ``motion`` (``compare`` shares one), charged the
     same way.  An outcome exception (infeasible, size limit, time out) comes back as a result
     without paths with its status."""
@@ -98,7 +106,7 @@ def run(rec: registry.Planner, tm: ThreatMap, opts: Mapping[str, Any], *, motion
     record = dict(opts)
     limit = opts.get("time_limit")
     try:
-        mm = _motion(tm, opts["horizon"], motion, None if limit is None else float(limit) - motion_s)
+        mm = _motion(tm, opts["horizon"], motion, None if limit is None else search_limit(limit) - motion_s)
         record["horizon"] = mm.N
         spent = time.perf_counter() - t0
         res = registry.run_planner(rec, tm, mm, opts, spent=spent)

@@ -458,8 +458,7 @@ def feasible_joint_path(tm: ThreatMap, N: int, mm: MotionModel | None = None) ->
     if not f.feasible:
         return None
     if tm.scenario.mission.collision_free:
-        kept = mm.__dict__.get("_collision_free_path")
-        return kept.copy() if kept is not None else _collision_free_paths(mm, terminal_compatible(tm))
+        return mm.__dict__["_collision_free_path"].copy()  # found (and kept) by the feasibility check
     return np.array([_path_to(mm, i, v) for i, v in enumerate(f.finals)], dtype=int)
 
 

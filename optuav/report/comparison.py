@@ -421,7 +421,7 @@ class _Sweep:
     def motion(self, case: int):
         """The scenario's motion model at the horizon (serial runs share it; None when it
         cannot be built: each row then says why).  Built within the largest time limit of the
-        scenario's rows (its seconds, :meth:`motion_s`, are charged to each row's limit); past
+        scenario's rows (:func:`optuav.api.search_limit`; its seconds are charged to each row's limit); past
         it, None: each row searches again within its own limit."""
         if self.serial and case not in self._motion:
             limits = [r.get("time_limit") for (c, _), r in self.resolved.items() if c == case]
@@ -430,7 +430,7 @@ class _Sweep:
             self._motion[case] = None
             with warnings.catch_warnings(), contextlib.suppress(OptuavError, TimeoutError):
                 warnings.simplefilter("ignore")
-                self._motion[case] = plan_horizon(self.maps[case], self.horizon, time_limit=limit)
+                self._motion[case] = plan_horizon(self.maps[case], self.horizon, time_limit=api.search_limit(limit))
             self._motion_s[case] = time.perf_counter() - t0
         return self._motion.get(case)
 
