@@ -27,7 +27,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .lagrangian import MotionTables, motion_tables, root_bound, subset_bound, terminal_subsets
-from .search_kernel import SearchBounds, SearchResult, joint_search, labelled_search, prove_threshold, radius_order, search_bounds, state_bytes
+from .search_kernel import SearchBounds, SearchResult, joint_search, labelled_search, prove_threshold, radius_order, search_bounds, spread_order, state_bytes
 from .outcome import SolveOutcome
 
 __all__ = ["SearchBounds", "search_bounds", "SearchResult", "joint_search", "labelled_search", "prove_threshold", "solve_search", "SEARCH_DEFAULTS", "ORDERS", "search_max_states"]
@@ -36,7 +36,7 @@ __all__ = ["SearchBounds", "search_bounds", "SearchResult", "joint_search", "lab
 #: when not given: the one table of these values (the milp record's ``search_options`` specs in
 #: :mod:`optuav.planners.registry` read their defaults from it); ``max_states`` None: derived
 #: from ``budget`` (:func:`search_max_states`)
-SEARCH_DEFAULTS = dict(max_states=None, beam=8192, lookahead=2, lns=True, lns_share=0.1, windows=True, bisection=True, root_iterations=60, terminal_subsets=True, work_limit=None, budget=2**31, order="id")
+SEARCH_DEFAULTS = dict(max_states=None, beam=8192, lookahead=2, lns=True, lns_share=0.1, windows=True, group_max=10, group_share=0.5, bisection=True, root_iterations=60, terminal_subsets=True, work_limit=None, budget=2**31, order="id", completion=8)
 
 #: shares of the time left under a time limit: the warm-start heuristic's rounds and extra
 #: planning orders (:func:`_first_incumbent`), the root bound's iterations after the first (:func:`_root`)
@@ -52,8 +52,11 @@ WINDOWS_FROM = 20
 #: share of the time left that the window moves after the cheap phase may take (:func:`_cheap`)
 WINDOWS_SHARE = 0.5
 
+#: states the deep group moves (:func:`_deep`) may generate when neither a time nor a work limit is set
+DEEP_WORK = 30_000_000
+
 #: ``order``: in which order the UAVs of a stage move (:func:`.search_kernel.joint_search`)
-ORDERS = ("id", "radius")
+ORDERS = ("id", "radius", "spread")
 
 #: the generated states a layer of ``max_states`` kept states makes, per kept state, that the
 #: memory budget provides for (a stage's moves per UAV, and the back-pointers of every layer)
@@ -133,8 +136,9 @@ class _Run:
     def search(self, bound: float, **kw) -> SearchResult:
         """One :func:`joint_search` below ``bound`` within what is left of the budgets;
         a path it finds is offered as incumbent."""
-        order = radius_order(self.tb) if self.o["order"] == "radius" else None
-        r = joint_search(self.tb, self.sb, bound, deadline=self.deadline, max_work=self.work_left, max_bytes=int(self.o["budget"]), order=order, **kw)
+        order = {"radius": radius_order, "spread": spread_order}.get(self.o["order"])
+        r = joint_search(self.tb, self.sb, bound, deadline=self.deadline, max_work=self.work_left, max_bytes=int(self.o["budget"]), order=order and order(self.tb),
+                         completion=int(self.o["completion"]), **kw)
         self.expanded += r.expanded
         if self.work_left is not None:
             self.work_left -= r.expanded
@@ -249,6 +253,29 @@ def _lns(run: _Run) -> None:
     run.offer(Q, c)
 
 
+def _deep(run: _Run, until: float | None) -> None:
+    """Group moves of 4..``group_max`` UAVs through the joint search restricted to each group
+    (:func:`.lns.improve_by_search_groups`, bounds at the root's centres) until ``until``;
+    within ``group_share`` of the work left under a work limit (deterministic), and
+    :data:`DEEP_WORK` states without any limit; counted as work."""
+    from .lns import improve_by_search_groups
+
+    n = run.f.map.n_uavs
+    if int(run.o["group_max"]) < 4 or n < 5 or run.closed() or run.out_of_budget():
+        return
+    cap = DEEP_WORK if run.deadline is None else None
+    if run.work_left is not None:
+        cap = int(float(run.o["group_share"]) * run.work_left)
+        until = run.deadline
+    lam = run.root.lam if run.root is not None else None
+    Q, c, _, work = improve_by_search_groups(run.tb, run.P, lam=lam, group_max=int(run.o["group_max"]), deadline=until, max_work=cap, seed=run.seed,
+                                             max_states=min(int(run.o["max_states"]), 1_000_000))
+    run.expanded += work
+    if run.work_left is not None:
+        run.work_left -= work
+    run.offer(Q, c)
+
+
 def _last_moves(run: _Run) -> None:
     """Under a time limit alone, group moves from the incumbent in the time a search that
     stopped on the clock (its next sub-layer predicted past the deadline) left over."""
@@ -260,6 +287,7 @@ def _last_moves(run: _Run) -> None:
     Q, c, _ = improve_by_groups(f.motion, run.P, discount=f.discount, deadline=run.deadline, seed=run.seed)
     run.offer(Q, c)
     _windows(run, run.deadline)
+    _deep(run, run.deadline)
 
 
 def _windows(run: _Run, until: float | None) -> None:
@@ -286,6 +314,8 @@ def _cheap(run: _Run) -> int:
     if not run.closed() and not run.out_of_budget():
         run.exact(run.ub, min(int(run.o["max_states"]), 100_000))
     _windows(run, run.share(WINDOWS_SHARE))
+    if run.o["lns"] and not run.out_of_budget():
+        _deep(run, run.share(float(run.o["group_share"])))
     return width
 
 

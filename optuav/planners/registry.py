@@ -109,12 +109,15 @@ def search_keys() -> tuple[OptionSpec, ...]:
         O("lns", "bool", D["lns"], "group moves on the incumbent"),
         O("lns_share", "float", D["lns_share"], "share of the time left the group moves may take", low=0, high=1),
         O("windows", "bool", D["windows"], "window moves of the whole team on the incumbent (teams of 20 UAVs or more)"),
+        O("group_max", "int", D["group_max"], "largest group of the deep group moves (exact joint search of 4..group_max UAVs, the others fixed; below 4: none)", low=0),
+        O("group_share", "float", D["group_share"], "share of the time (or, under work_limit, of the work) left the deep group moves may take", low=0, high=1),
         O("bisection", "bool", D["bisection"], "threshold proofs between the bound and the incumbent"),
         O("root_iterations", "int", D["root_iterations"], "column-generation iterations of the root bound", low=1),
         O("terminal_subsets", "bool", D["terminal_subsets"], "lift the root bound by the terminal vertex sets"),
         O("work_limit", "int", D["work_limit"], "expanded states for the whole search (deterministic; None: no limit)", low=1, nullable=True),
         O("budget", "float", float(D["budget"]), "memory of the search's layers, bytes (max_states is derived from it when not given)", low=0, low_open=True),
-        O("order", "choice", D["order"], "the order in which the UAVs of a stage move: node id, or farthest from the target first (radius)", choices=tuple(ORDERS)),
+        O("order", "choice", D["order"], "the order in which the UAVs of a stage move: node id, farthest from the target first (radius), or the widest spread of successors first (spread)", choices=tuple(ORDERS)),
+        O("completion", "int", D["completion"], "the stage-completion bound on the states that leave at most this many UAVs of a stage to move (0: off)", low=0),
     )
 
 
