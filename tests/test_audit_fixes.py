@@ -13,6 +13,7 @@ from optuav.errors import OptionError, OptuavError
 from optuav.map import build_map
 from optuav.report.comparison import compare
 from optuav.scenario import load_scenario
+from procs import default_sigint
 
 ROOT = Path(__file__).resolve().parent.parent
 
@@ -67,6 +68,6 @@ class Bad:
         raise ValueError("other unraisables are printed as before")
 Bad()
 '''
-    out = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True, timeout=60)
+    out = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True, timeout=60, preexec_fn=default_sigint)
     assert out.stdout.strip() == "interrupted", out.stderr
     assert "KeyboardInterrupt" not in out.stderr and "other unraisables are printed as before" in out.stderr

@@ -12,6 +12,7 @@ from pathlib import Path
 import pytest
 
 from optuav.cli import main
+from procs import default_sigint
 
 ROOT = Path(__file__).resolve().parents[1]
 EX1 = str(ROOT / "models" / "example1.toml")
@@ -60,7 +61,7 @@ def test_internal_error_is_one_line_and_debug_shows_the_traceback(monkeypatch, c
 def test_ctrl_c_during_solve_is_exit_130_in_one_line():
     # a long integer program: Ctrl-C must act while the solver is inside its C code
     cmd = [sys.executable, "-m", "optuav.cli", "solve", EX1, "--planner", "milp", "--horizon", "16", "-o", 'method="oa"']
-    p = subprocess.Popen(cmd, cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True)
+    p = subprocess.Popen(cmd, cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True, preexec_fn=default_sigint)
     # wait until the solver library is loaded (past the imports, whatever the machine's load:
     # a Ctrl-C during `python -m`'s imports is Python's own, before optuav's handler exists)
     t_end = time.time() + 120

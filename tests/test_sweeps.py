@@ -18,6 +18,7 @@ from optuav.cli import main
 from optuav.report.instances import corner_scenario, first_feasible
 from optuav.report.store import ResultStore
 from optuav.scenario import save_scenario
+from procs import default_sigint
 
 ROOT = Path(__file__).resolve().parents[1]
 PLANNERS = "partial-info,ndp"
@@ -60,7 +61,7 @@ def test_interrupt_keeps_finished_rows_and_rerun_resumes(tmp_path):
     out = tmp_path / "out"
     db = out / "results.sqlite"
     tasks = len(paths) * 3  # partial-info, ndp, and the certificate (milp)
-    p = subprocess.Popen(_cmd(paths, out, "--jobs", "2"), cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True)
+    p = subprocess.Popen(_cmd(paths, out, "--jobs", "2"), cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True, preexec_fn=default_sigint)
     deadline = time.time() + 240
     while _rows(db) < 3 and p.poll() is None and time.time() < deadline:
         time.sleep(0.05)
