@@ -118,7 +118,8 @@ def test_candidate_groups_windows_then_every_group_or_drawn():
 
 
 @pytest.mark.parametrize("seed", [0, 3])
-def test_certificate_with_deep_moves_keeps_the_optimum_and_the_bound(seed):
+def test_certificate_with_deep_moves_keeps_the_optimum_and_the_bound(seed, monkeypatch):
+    monkeypatch.setattr(search_mod, "DEEP_FROM", 0)  # the deep moves in the cheap phase at any n
     tm, N, f, tb, P = _instance(seed, n=5, dN=0)
     best, _, _ = brute_force(tm, N)
     off = solve_search(build_model(tm, N), group_max=0)
@@ -141,6 +142,7 @@ def test_deep_moves_under_each_budget(monkeypatch):
 
     monkeypatch.setattr(search_mod, "_deep", spy)
     monkeypatch.setattr(search_mod, "DEEP_WORK", 5_000)
+    monkeypatch.setattr(search_mod, "DEEP_FROM", 0)
     a = solve_search(build_model(tm, N), bisection=False, beam=0)
     assert a.status in ("optimal", "time_limit") and a.cost <= team_cost(tm, P) + 1e-12
     w1 = solve_search(build_model(tm, N), work_limit=30_000, bisection=False)
@@ -150,3 +152,14 @@ def test_deep_moves_under_each_budget(monkeypatch):
     t = solve_search(build_model(tm, N), time_limit=2.0)
     assert time.perf_counter() - t0 < 2.0 * 1.1 + 2.0 and t.cost <= team_cost(tm, P) + 1e-12
     assert seen  # the deep phase ran (closed missions skip it inside)
+
+
+def test_small_teams_get_the_deep_moves_only_after_the_search(monkeypatch):
+    """Below DEEP_FROM UAVs the cheap phase leaves the deep moves out (the exact search gets the
+    time); they still run in the time a stopped search leaves."""
+    tm, N, f, tb, P = _instance(3, n=7, dN=1)
+    seen = []
+    monkeypatch.setattr(search_mod, "_deep", lambda run, until: seen.append(until))
+    assert tm.n_uavs < search_mod.DEEP_FROM
+    solve_search(build_model(tm, N), bisection=False, beam=0)
+    assert seen == []

@@ -55,6 +55,13 @@ WINDOWS_SHARE = 0.5
 #: states the deep group moves (:func:`_deep`) may generate when neither a time nor a work limit is set
 DEEP_WORK = 30_000_000
 
+#: teams of at least this many UAVs get the deep group moves in the cheap phase (:func:`_cheap`);
+#: smaller ones only in the time a stopped search leaves (:func:`_last_moves`).  Measured on
+#: ring / 100 / n = 12 / N* (60 s, docs/certificate.md, seventh round): with the deep moves in the
+#: cheap phase the incumbent reaches J* at 31 s but the proof does not end (gap 4.12 %); without
+#: them the exact search finds and proves J* in 37 s
+DEEP_FROM = 20
+
 #: ``order``: in which order the UAVs of a stage move (:func:`.search_kernel.joint_search`)
 ORDERS = ("id", "radius", "spread")
 
@@ -314,7 +321,7 @@ def _cheap(run: _Run) -> int:
     if not run.closed() and not run.out_of_budget():
         run.exact(run.ub, min(int(run.o["max_states"]), 100_000))
     _windows(run, run.share(WINDOWS_SHARE))
-    if run.o["lns"] and not run.out_of_budget():
+    if run.o["lns"] and not run.out_of_budget() and run.f.map.n_uavs >= DEEP_FROM:
         _deep(run, run.share(float(run.o["group_share"])))
     return width
 
