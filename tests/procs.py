@@ -11,3 +11,17 @@ def default_sigint() -> None:
     inherits that, so under such a launcher (``make test &``) the child would never see the
     test's Ctrl-C; what the test checks is the CLI's answer to one."""
     signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
+def reap(p) -> None:
+    """Finalizer of a test's child started with ``start_new_session=True``: if it still runs
+    (the test failed before it ended), kill its whole process group, so that no process outlives
+    the test."""
+    import os
+
+    if p.poll() is None:
+        try:
+            os.killpg(p.pid, signal.SIGKILL)
+        except ProcessLookupError:  # pragma: no cover - it ended in between
+            pass
+        p.wait()

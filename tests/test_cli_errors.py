@@ -12,7 +12,7 @@ from pathlib import Path
 import pytest
 
 from optuav.cli import main
-from procs import default_sigint
+from procs import default_sigint, reap
 
 ROOT = Path(__file__).resolve().parents[1]
 EX1 = str(ROOT / "models" / "example1.toml")
@@ -58,10 +58,11 @@ def test_internal_error_is_one_line_and_debug_shows_the_traceback(monkeypatch, c
     assert "Traceback" in capfd.readouterr().err
 
 
-def test_ctrl_c_during_solve_is_exit_130_in_one_line():
+def test_ctrl_c_during_solve_is_exit_130_in_one_line(request):
     # a long integer program: Ctrl-C must act while the solver is inside its C code
     cmd = [sys.executable, "-m", "optuav.cli", "solve", EX1, "--planner", "milp", "--horizon", "16", "-o", 'method="oa"']
     p = subprocess.Popen(cmd, cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True, preexec_fn=default_sigint)
+    request.addfinalizer(lambda: reap(p))
     # wait until the solver library is loaded (past the imports, whatever the machine's load:
     # a Ctrl-C during `python -m`'s imports is Python's own, before optuav's handler exists)
     t_end = time.time() + 120

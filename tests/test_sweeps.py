@@ -18,7 +18,7 @@ from optuav.cli import main
 from optuav.report.instances import corner_scenario, first_feasible
 from optuav.report.store import ResultStore
 from optuav.scenario import save_scenario
-from procs import default_sigint
+from procs import default_sigint, reap
 
 ROOT = Path(__file__).resolve().parents[1]
 PLANNERS = "partial-info,ndp"
@@ -56,12 +56,13 @@ def _cmd(paths, out, *extra):
             "--out", str(out), "--format", "json", "-o", "ndp.numbersim=48", "-o", "ndp.iterations=4", *extra]
 
 
-def test_interrupt_keeps_finished_rows_and_rerun_resumes(tmp_path):
+def test_interrupt_keeps_finished_rows_and_rerun_resumes(tmp_path, request):
     paths = _scenarios(tmp_path, 10)
     out = tmp_path / "out"
     db = out / "results.sqlite"
     tasks = len(paths) * 3  # partial-info, ndp, and the certificate (milp)
     p = subprocess.Popen(_cmd(paths, out, "--jobs", "2"), cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True, preexec_fn=default_sigint)
+    request.addfinalizer(lambda: reap(p))
     deadline = time.time() + 240
     while _rows(db) < 3 and p.poll() is None and time.time() < deadline:
         time.sleep(0.05)
