@@ -194,7 +194,8 @@ def improve_by_windows(mm: MotionModel, paths, *, discount: float | None = None,
                        rounds: int = WINDOW_DEFAULTS["rounds"], node_limit: int = WINDOW_DEFAULTS["node_limit"],
                        max_alternatives: int = WINDOW_DEFAULTS["max_alternatives"], threads=None) -> tuple[np.ndarray, float, int]:
     """Window moves (module docstring) over k0 = 0, 1, .., N − ``length`` (each window
-    ``length`` stages long, the last one ending at N), ``rounds`` passes or until a pass moves
+    ``length`` stages long, the last one ending at N), then the last two stages with twice
+    ``node_limit``, ``rounds`` passes or until a pass moves
     nothing or ``deadline`` (``time.perf_counter()``) passes; no MILP starts past the deadline
     and each gets the time left.  Returns (paths, J, moves)."""
     P = np.array(paths, dtype=int)
@@ -202,13 +203,16 @@ def improve_by_windows(mm: MotionModel, paths, *, discount: float | None = None,
     J = team_cost(mm.map, P, discount)
     moves = 0
     L = max(2, min(int(length), N))
+    # each pass: the windows of ``length`` stages, then the last two stages alone with twice the
+    # nodes (the final assignment is the hardest window: 10-16 thousand stretches at n = 100)
+    plan = [(k0, k0 + L, node_limit) for k0 in range(0, N - L + 1)] + ([(N - 2, N, 2 * node_limit)] if L > 2 else [])
     for _ in range(int(rounds)):
         before = moves
-        for k0 in range(0, N - L + 1):
+        for k0, k1, nodes in plan:
             left = None if deadline is None else deadline - time.perf_counter()
             if left is not None and left <= 0:
                 return P, J, moves
-            Q, c = window_move(mm, P, k0, k0 + L, discount=discount, node_limit=node_limit, time_limit=left, max_alternatives=max_alternatives, threads=threads)
+            Q, c = window_move(mm, P, k0, k1, discount=discount, node_limit=nodes, time_limit=left, max_alternatives=max_alternatives, threads=threads)
             if c < J:
                 P, J, moves = Q, c, moves + 1
         if moves == before:
